@@ -1,0 +1,35 @@
+"""safe-rmm: safe, robust coordination of connected and automated vehicles in mixed traffic.
+
+Entry point::
+
+    import safe_rmm
+    env = safe_rmm.make_env("intersection", noise="rand", seed=0)
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+
+def make_env(scenario: str, *, noise: str = "none", controller=None, seed: int | None = None,
+             config=None, config_file: str | None = None, sets=(), **overrides):
+    """Build the PettingZoo ``ParallelEnv`` of ``scenario`` (SPEC 3).
+
+    Args:
+        scenario: ``"intersection"`` or ``"highway"``.
+        noise: uncertainty model: ``none``, ``rand``, ``err_t`` or ``err_v``.
+        controller: a :class:`safe_rmm.control.base.Controller` (default: lane keeping).
+        seed: seed of the first episode.
+        config: a ready :class:`safe_rmm.settings.Config` (then no other overrides apply).
+        config_file, sets: a TOML file and ``"section.field=value"`` overrides.
+        **overrides: a section name with a dict (``scenario={"n_lanes": 4}``) or a bare field
+            name owned by exactly one section (``n_lanes=4``, ``decision_period=0.1``).
+    """
+    from safe_rmm.env.cav_env import CavEnv
+    from safe_rmm.settings import flat_overrides, load_config
+
+    if config is None:
+        config = load_config(scenario, config_file, sets, flat_overrides(overrides))
+    elif config.scenario.name != scenario:
+        raise ValueError(f"config is for {config.scenario.name!r}, not {scenario!r}")
+    return CavEnv(config, noise=noise, controller=controller, seed=seed)

@@ -1,0 +1,95 @@
+"""The controller interface and its small records.
+
+Every control tick the environment hands a controller one :class:`Scene` (what the CAVs know:
+their own exact states, the perceived states of everyone else, the references from the planner)
+and gets one :class:`ControlResult` per CAV back. The truth of other vehicles never reaches a
+controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Output of the planner z(x, a) for one CAV.
+
+    The reference path is the centre line of ``lane`` shifted by the lateral offset
+    ``d_ref(s) = d0 * (1 - smoothstep((s - s0) / length))`` [m] (a lane change when d0 != 0);
+    ``a_ref`` [m/s^2] is the reference acceleration and ``v_ref`` [m/s] the speed cap.
+    """
+
+    lane: int
+    a_ref: float
+    v_ref: float
+    d0: float = 0.0
+    s0: float = 0.0
+    length: float = 1.0
+
+    def d_ref(self, s: np.ndarray | float) -> np.ndarray | float:
+        u = np.clip((np.asarray(s) - self.s0) / self.length, 0.0, 1.0)
+        return self.d0 * (1.0 - u * u * (3.0 - 2.0 * u))
+
+
+@dataclass
+class Scene:
+    """What the CAVs know at one control tick.
+
+    Attributes:
+        ego: (n_cav, 6) exact own states (x, y, psi, v, a, phi) of the CAVs.
+        ego_index: (n_cav,) world indices of the CAVs.
+        ego_lane, ego_s, ego_d: (n_cav,) lane, arc length and offset of each CAV.
+        others: (n_cav, n, 4) perceived (x, y, vx, vy) of every vehicle as seen by each CAV
+            (row ``ego_index[i]`` of ``others[i]`` is exact).
+        kind: (n,) 0 CAV, 1 HDV; length, width: (n,) body sizes [m].
+        refs: one :class:`Reference` per CAV.
+        road: the road; time: simulation time [s]; vehicle: physical parameters.
+    """
+
+    ego: np.ndarray
+    ego_index: np.ndarray
+    ego_lane: np.ndarray
+    ego_s: np.ndarray
+    ego_d: np.ndarray
+    others: np.ndarray
+    kind: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    refs: list[Reference]
+    road: Road
+    time: float
+    vehicle: VehicleConfig
+
+
+@dataclass
+class ControlResult:
+    """A controller's answer for one CAV: the command and how it was obtained.
+
+    ``u`` = (a [m/s^2], phi [rad]); ``fallback`` is True when the safe fallback was applied (it is
+    penalised by the p^MPC reward term); ``info`` goes to ``infos[agent]["controller"]``.
+    """
+
+    u: np.ndarray
+    status: str = "ok"
+    fallback: bool = False
+    solve_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+
+class Controller:
+    """Interface of every low-level controller."""
+
+    name = "controller"
+
+    def reset(self, n_agents: int, seed: int | None = None) -> None:
+        """Forget any warm-start or integrator state (called at every episode start)."""
+
+    def control(self, scene: Scene) -> list[ControlResult]:
+        """One command per CAV for the current tick."""
+        raise NotImplementedError

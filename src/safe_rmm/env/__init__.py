@@ -1,0 +1,1 @@
+"""The multi-agent environment: observation, noise, reward and the ParallelEnv itself."""

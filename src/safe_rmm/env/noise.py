@@ -1,0 +1,132 @@
+"""State-uncertainty models (paper Sec. III-B and V): perceived = true + error, others only.
+
+Every model returns, per control tick, an error array of shape (n_cav, n, 4): the error on
+(x, y, vx, vy) of every vehicle as perceived by every CAV; the CAV's own row is always zero (the
+ego is exact). Models (paper values are the defaults):
+
+* ``none``: no error.
+* ``rand``: every tick, every (observer, vehicle, component): U(-3, 3).
+* ``err_t``: during a window [t0, t0 + T) of the episode, every other vehicle carries
+  e ~ U(e0 - 1/2, e0 + 1/2) per component, e0 = +-|e0|, |e0| ~ U(4, 5), sign random, fixed per
+  episode; the same error whoever observes it.
+* ``err_v``: a random subset V of the vehicles, drawn per episode, is observed by everyone with
+  such an error for the whole episode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from safe_rmm.config import Frozen
+
+
+class NoiseConfig(Frozen):
+    """Magnitudes of the uncertainty models; components are (x [m], y [m], vx, vy [m/s])."""
+
+    rand_bound: tuple[float, float, float, float] = Field((3.0, 3.0, 3.0, 3.0))
+    target_magnitude: tuple[float, float] = Field((4.0, 5.0), description="|e0| range")
+    target_jitter: float = Field(0.5, ge=0, description="half-width of the jitter around e0")
+    err_t_start: tuple[float, float] = Field((2.5, 4.0), description="window start range [s]")
+    err_t_duration: float = Field(5.0, gt=0, description="window length T [s]")
+    err_v_fraction: float = Field(0.5, gt=0, le=1, description="share of vehicles in V")
+
+    @model_validator(mode="after")
+    def _check(self) -> NoiseConfig:
+        if any(b < 0 for b in self.rand_bound):
+            raise ValueError("rand_bound must be non-negative")
+        lo, hi = self.target_magnitude
+        if not 0 <= lo <= hi:
+            raise ValueError("target_magnitude must satisfy 0 <= low <= high")
+        if not 0 <= self.err_t_start[0] <= self.err_t_start[1]:
+            raise ValueError("err_t_start must satisfy 0 <= low <= high")
+        return self
+
+    def bound(self, name: str) -> float:
+        """The largest |error| [m or m/s] model ``name`` can produce (its infinity-norm bound)."""
+        if name == "none":
+            return 0.0
+        if name == "rand":
+            return max(self.rand_bound)
+        return self.target_magnitude[1] + self.target_jitter
+
+
+class NoiseModel:
+    """Base: no error."""
+
+    name = "none"
+
+    def __init__(self, cfg: NoiseConfig) -> None:
+        self.cfg = cfg
+
+    def reset(self, rng: np.random.Generator, observers: np.ndarray, n: int) -> None:
+        """Start an episode; ``observers`` (n_cav,) are the world indices of the CAVs."""
+        self.rng, self.observers, self.n = rng, np.asarray(observers), n
+        self._ego = np.zeros((len(observers), n, 1))
+        self._ego[np.arange(len(observers)), self.observers, 0] = 1.0
+
+    def error(self, time: float) -> np.ndarray:
+        """(n_cav, n, 4) error at simulation time ``time`` [s]; own rows zero."""
+        return np.zeros((len(self.observers), self.n, 4))
+
+    def _targeted(self, mask: np.ndarray) -> np.ndarray:
+        """Per-vehicle e0 jittered, for the vehicles in ``mask`` (n,), broadcast to observers."""
+        jitter = self.rng.uniform(-self.cfg.target_jitter, self.cfg.target_jitter, (self.n, 4))
+        per_vehicle = (self.e0 + jitter) * mask[:, None]
+        return per_vehicle[None, :, :] * (1.0 - self._ego)
+
+    def _draw_e0(self) -> np.ndarray:
+        mag = self.rng.uniform(*self.cfg.target_magnitude, (self.n, 4))
+        return mag * self.rng.choice([-1.0, 1.0], (self.n, 4))
+
+
+class RandNoise(NoiseModel):
+    name = "rand"
+
+    def error(self, time: float) -> np.ndarray:
+        b = np.asarray(self.cfg.rand_bound)
+        err = self.rng.uniform(-1.0, 1.0, (len(self.observers), self.n, 4)) * b
+        return err * (1.0 - self._ego)
+
+
+class ErrT(NoiseModel):
+    name = "err_t"
+
+    def reset(self, rng, observers, n) -> None:
+        super().reset(rng, observers, n)
+        self.t0 = float(rng.uniform(*self.cfg.err_t_start))
+        self.e0 = self._draw_e0()
+
+    def active(self, time: float) -> bool:
+        return self.t0 <= time < self.t0 + self.cfg.err_t_duration
+
+    def error(self, time: float) -> np.ndarray:
+        if not self.active(time):
+            return super().error(time)
+        return self._targeted(np.ones(self.n))
+
+
+class ErrV(NoiseModel):
+    name = "err_v"
+
+    def reset(self, rng, observers, n) -> None:
+        super().reset(rng, observers, n)
+        k = max(1, int(round(self.cfg.err_v_fraction * n)))
+        self.subset = np.zeros(n)
+        self.subset[rng.choice(n, size=k, replace=False)] = 1.0
+        self.e0 = self._draw_e0()
+
+    def error(self, time: float) -> np.ndarray:
+        return self._targeted(self.subset)
+
+
+NOISES: dict[str, type[NoiseModel]] = {
+    "none": NoiseModel, "rand": RandNoise, "err_t": ErrT, "err_v": ErrV,
+}
+
+
+def make_noise(name: str, cfg: NoiseConfig) -> NoiseModel:
+    """Instantiate noise model ``name`` from :data:`NOISES`."""
+    if name not in NOISES:
+        raise ValueError(f"noise: unknown model {name!r}; choose from {sorted(NOISES)}")
+    return NOISES[name](cfg)

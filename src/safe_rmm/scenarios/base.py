@@ -1,0 +1,84 @@
+"""What a scenario hands to the environment: the road, the spawned world, the CAV goals."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from safe_rmm.config import ConfigError
+from safe_rmm.sim.collision import overlap_matrix
+from safe_rmm.sim.road import Road
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A fixed signal phase: lane ids facing green and red, and their stop-line arc lengths."""
+
+    green: tuple[int, ...] = ()
+    red: tuple[int, ...] = ()
+    stop_s: dict[int, float] = field(default_factory=dict)
+
+
+@dataclass
+class Spawn:
+    """Initial conditions of one episode.
+
+    Attributes:
+        state: (n, 6) initial true states; CAVs first, then HDVs.
+        kind: (n,) 0 CAV, 1 HDV.
+        lane: (n,) lane of each vehicle.
+        behaviour: (n_hdv,) HDV behaviour codes; v_des: (n_hdv,) desired speeds [m/s].
+        dest_s: (n_cav,) arc length on the CAV's lane where its destination lies [m].
+        start_s: (n_cav,) arc length at spawn [m].
+        stop_go: the stop-and-go script, if any HDV has one.
+        info: scenario-specific facts (e.g. which CAV each red-light runner targets).
+    """
+
+    state: np.ndarray
+    kind: np.ndarray
+    lane: np.ndarray
+    behaviour: np.ndarray
+    v_des: np.ndarray
+    dest_s: np.ndarray
+    start_s: np.ndarray
+    stop_go: object = None
+    info: dict = field(default_factory=dict)
+
+
+def place(road: Road, lanes: list[int], s: list[float], v: list[float]) -> np.ndarray:
+    """States (n, 6) of vehicles on the centre of ``lanes`` at arc lengths ``s`` and speeds ``v``."""
+    out = np.zeros((len(lanes), 6))
+    for k, (ln, sk, vk) in enumerate(zip(lanes, s, v, strict=True)):
+        lane = road.lanes[ln]
+        out[k, :2] = lane.position(sk)
+        out[k, 2] = lane.heading(sk)
+        out[k, 3] = vk
+    return out
+
+
+def check_clear(state: np.ndarray, length: float, width: float, margin: float) -> bool:
+    """True when no two spawned bodies (inflated by ``margin`` m) overlap."""
+    n = len(state)
+    hit = overlap_matrix(state, np.full(n, length + 2 * margin), np.full(n, width + margin))
+    return not hit.any()
+
+
+def sample_until(fn, rng: np.random.Generator, tries: int, field_name: str, why: str):
+    """Call ``fn(rng)`` until it returns non-None; after ``tries`` raise a ConfigError."""
+    for _ in range(tries):
+        out = fn(rng)
+        if out is not None:
+            return out
+    raise ConfigError(f"{field_name}: cannot spawn without overlap after {tries} tries ({why})")
+
+
+def arrival_time(distance: float, v0: float, a: float, v_max: float) -> float:
+    """Time [s] to cover ``distance`` from speed ``v0`` at constant ``a`` up to ``v_max``."""
+    if distance <= 0:
+        return 0.0
+    t_acc = max(v_max - v0, 0.0) / a
+    d_acc = v0 * t_acc + 0.5 * a * t_acc**2
+    if distance <= d_acc:
+        return float((-v0 + np.sqrt(v0 * v0 + 2 * a * distance)) / a)
+    return float(t_acc + (distance - d_acc) / v_max)

@@ -1,0 +1,104 @@
+"""The top-level run configuration: one validated record per component, and its loaders.
+
+``load_config("highway", config_file="my.toml", sets=["scenario.n_lanes=4"])`` starts from the
+defaults of every component, merges the TOML file, then the ``--set`` overrides, and validates
+the result once; any unknown key or bad value raises :class:`~safe_rmm.config.ConfigError`
+naming the field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Annotated, Any
+
+from pydantic import Field, model_validator
+
+from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
+from safe_rmm.control.planner import PlannerConfig
+from safe_rmm.env.noise import NoiseConfig
+from safe_rmm.env.observation import ObservationConfig
+from safe_rmm.env.reward import RewardConfig
+from safe_rmm.scenarios.highway import HighwayConfig
+from safe_rmm.scenarios.intersection import IntersectionConfig
+from safe_rmm.sim.drivers import DriverConfig
+from safe_rmm.sim.dynamics import VehicleConfig
+
+
+class EnvConfig(Frozen):
+    """Time scales of the hierarchy (SPEC 1) and the efficiency discount."""
+
+    decision_period: float = Field(0.2, gt=0, description="policy decision period [s]")
+    control_period: float = Field(0.05, gt=0, description="controller tick [s]")
+    substep: float = Field(0.01, gt=0, le=0.01, description="physics substep [s] (<= 0.01)")
+    gamma: float = Field(0.99, gt=0, le=1, description="discount of the efficiency return")
+
+    @model_validator(mode="after")
+    def _check(self) -> EnvConfig:
+        ratio = self.decision_period / self.control_period
+        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+            raise ValueError("decision_period must be a whole multiple of control_period")
+        if self.substep > self.control_period:
+            raise ValueError("substep must not exceed control_period")
+        return self
+
+    @property
+    def ticks_per_decision(self) -> int:
+        return int(round(self.decision_period / self.control_period))
+
+
+class Config(Frozen):
+    """Everything that defines an environment run."""
+
+    scenario: Annotated[IntersectionConfig | HighwayConfig, Field(discriminator="name")]
+    env: EnvConfig = EnvConfig()
+    noise: NoiseConfig = NoiseConfig()
+    vehicle: VehicleConfig = VehicleConfig()
+    drivers: DriverConfig = DriverConfig()
+    planner: PlannerConfig = PlannerConfig()
+    observation: ObservationConfig = ObservationConfig()
+    reward: RewardConfig = RewardConfig()
+
+
+SCENARIO_NAMES = ("intersection", "highway")
+
+
+def load_config(scenario: str | None = None, config_file: str | None = None,
+                sets: Iterable[str] = (), overrides: Mapping[str, Any] | None = None) -> Config:
+    """Defaults < TOML file < ``overrides`` (nested dict) < ``--set`` items, validated once."""
+    data: dict[str, Any] = {}
+    if config_file:
+        data = read_toml(config_file)
+    if overrides:
+        data = deep_merge(data, overrides)
+    data = deep_merge(data, parse_sets(sets))
+    scen = data.setdefault("scenario", {})
+    if not isinstance(scen, dict):
+        raise ConfigError("scenario: expected a table of scenario fields")
+    if scenario is not None:
+        scen["name"] = scenario
+    name = scen.setdefault("name", "intersection")
+    if name not in SCENARIO_NAMES:
+        raise ConfigError(f"scenario.name: unknown scenario {name!r}; choose from {SCENARIO_NAMES}")
+    return validate(Config, data)
+
+
+def flat_overrides(cfg_fields: Mapping[str, Any]) -> dict[str, Any]:
+    """Map ``make_env(**kw)`` keywords to sections: a section name takes a dict, and a bare
+    field name goes to the one section that has it (``n_lanes=4`` -> ``scenario.n_lanes``)."""
+    sections = {name: f.annotation for name, f in Config.model_fields.items()}
+    out: dict[str, Any] = {}
+    for key, value in cfg_fields.items():
+        if key in sections:
+            out = deep_merge(out, {key: value})
+            continue
+        owners = [s for s in sections if s != "scenario" and key in _fields_of(sections[s])]
+        if key in IntersectionConfig.model_fields or key in HighwayConfig.model_fields:
+            owners.append("scenario")
+        if len(owners) != 1:
+            raise ConfigError(f"{key}: unknown or ambiguous setting (found in {owners or 'none'})")
+        out = deep_merge(out, {owners[0]: {key: value}})
+    return out
+
+
+def _fields_of(model: Any) -> set[str]:
+    return set(getattr(model, "model_fields", {}))
