@@ -39,30 +39,6 @@ def curve_speed(lane, s: float, horizon: float, a_lat: float) -> float:
     return float(np.sqrt(a_lat / k)) if k > 1e-6 else float("inf")
 
 
-class PlannerConfig(Frozen):
-    """Reference generation parameters."""
-
-    throttle_levels: int = Field(5, ge=1, le=10, description="k lane-keeping throttle levels")
-    lc_duration: float = Field(3.0, gt=0, description="lane-change length in time at speed [s]")
-    lc_min_length: float = Field(15.0, gt=0, description="minimum lane-change length [m]")
-    lc_timeout: float = Field(4.0, gt=0, description="lane change gives up after this [s]")
-    lc_done_offset: float = Field(0.3, gt=0, description="|d| that completes a change [m]")
-    lat_accel_max: float = Field(3.0, gt=0, description="curve speed cap sqrt(a_lat / kappa)")
-
-
-def curve_speed(lane, s: float, horizon: float, a_lat: float) -> float:
-    """Highest speed [m/s] whose lateral acceleration stays below ``a_lat`` over ``horizon`` m."""
-    pts = lane.points
-    if len(pts) < 3:
-        return float("inf")
-    heading = np.unwrap(np.arctan2(np.diff(pts[:, 1]), np.diff(pts[:, 0])))
-    seg = np.diff(lane.cum_s)
-    kappa = np.abs(np.diff(heading)) / (0.5 * (seg[1:] + seg[:-1]))
-    s_mid = lane.cum_s[1:-1]
-    sel = (s_mid >= s - 2.0) & (s_mid <= s + horizon)
-    k = kappa[sel].max() if sel.any() else 0.0
-    return float(np.sqrt(a_lat / k)) if k > 1e-6 else float("inf")
-
 
 class Planner:
     """Per-episode planner state for ``n`` CAVs (lane changes in progress)."""

@@ -47,7 +47,7 @@ class Spawn:
 
 
 def place(road: Road, lanes: list[int], s: list[float], v: list[float]) -> np.ndarray:
-    """States (n, 6) of vehicles on the centre of ``lanes`` at arc lengths ``s`` and speeds ``v``."""
+    """States (n, 6) of vehicles on the centres of ``lanes`` at arc lengths ``s``, speeds ``v``."""
     out = np.zeros((len(lanes), 6))
     for k, (ln, sk, vk) in enumerate(zip(lanes, s, v, strict=True)):
         lane = road.lanes[ln]

@@ -123,7 +123,7 @@ class World:
         self.update_geometry()
 
     def step(self, cav_commands: np.ndarray, duration: float) -> list[Collision]:
-        """Advance ``duration`` seconds with CAV commands (n_cav, 2) held; returns new collisions."""
+        """Advance ``duration`` [s] with CAV commands (n_cav, 2) held; returns new collisions."""
         cmds = np.zeros((self.n, 2))
         cmds[self.cav_idx] = cav_commands
         if len(self.hdv_idx):
