@@ -1,0 +1,1 @@
+"""High-level policies that need no training."""

@@ -1,0 +1,1 @@
+"""Closed-loop evaluation: episodes, metrics, result cells and reports."""

@@ -1,0 +1,59 @@
+"""Evaluation cells: a (scenario, noise, policy, controller) over paired episode seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+from tqdm import tqdm
+
+from safe_rmm.eval.episode import EpisodeRecord, run_episode
+
+NOISE_MODELS = ("none", "rand", "err_v", "err_t")
+
+
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """The episode seeds of an evaluation: identical for every method, controller and noise."""
+    return [int(s) for s in np.random.SeedSequence(seed).generate_state(episodes, np.uint32)]
+
+
+def summarise(records: list[EpisodeRecord], **labels) -> dict:
+    """One result cell from episode records (labels: scenario, noise, policy, ...)."""
+    return {
+        **labels,
+        "episodes": len(records),
+        "collision_episodes": int(sum(r.collided for r in records)),
+        "collision_events": int(sum(r.collision_events for r in records)),
+        "efficiency_return_mean": float(np.mean([r.efficiency_return for r in records])),
+        "success_rate": float(np.mean([r.success for r in records])),
+        "fallback_rate": float(np.mean([r.fallback_rate for r in records])),
+        "min_true_barrier": float(np.nanmin([r.min_true_barrier for r in records]))
+        if any(np.isfinite(r.min_true_barrier) for r in records) else None,
+        "episode_seeds": [r.seed for r in records],
+        "records": [r.to_dict() for r in records],
+    }
+
+
+def evaluate_cell(make_env, policy, seeds: list[int], labels: dict, barrier_probe=None,
+                  progress: bool = True) -> dict:
+    """Run ``policy`` in a fresh env from ``make_env()`` on every seed; return the cell."""
+    env = make_env()
+    records = []
+    desc = " ".join(str(v) for v in labels.values())
+    for s in tqdm(seeds, desc=desc, disable=not progress, leave=False):
+        records.append(run_episode(env, policy, s, barrier_probe))
+    return summarise(records, **labels)
+
+
+def format_table(cells: list[dict]) -> str:
+    """A fixed-width text table of result cells."""
+    head = (f"{'scenario':<13}{'noise':<7}{'policy':<15}{'controller':<15}{'eps':>5}"
+            f"{'coll.eps':>9}{'events':>7}{'eff.ret':>9}{'success':>8}{'fallbk':>8}{'min b':>8}")
+    lines = [head, "-" * len(head)]
+    for c in cells:
+        mb = c.get("min_true_barrier")
+        lines.append(
+            f"{c['scenario']:<13}{c['noise']:<7}{c.get('method', c.get('policy')):<15}"
+            f"{c['controller']:<15}{c['episodes']:>5}{c['collision_episodes']:>9}"
+            f"{c['collision_events']:>7}{c['efficiency_return_mean']:>9.3f}"
+            f"{c['success_rate']:>8.2f}{c['fallback_rate']:>8.3f}"
+            f"{(f'{mb:.3f}' if mb is not None else 'n/a'):>8}")
+    return "\n".join(lines)
