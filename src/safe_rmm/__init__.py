@@ -11,13 +11,14 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 
-def make_env(scenario: str, *, noise: str = "none", controller=None, seed: int | None = None,
+def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | None = None,
              config=None, config_file: str | None = None, sets=(), **overrides):
     """Build the PettingZoo ``ParallelEnv`` of ``scenario`` (SPEC 3).
 
     Args:
         scenario: ``"intersection"`` or ``"highway"``.
-        noise: uncertainty model: ``none``, ``rand``, ``err_t`` or ``err_v``.
+        noise: uncertainty model: ``none``, ``rand``, ``err_t`` or ``err_v``; or a dict of
+            ``noise`` section fields, with the model name under ``"model"`` (default none).
         controller: a :class:`safe_rmm.control.base.Controller` (default: lane keeping).
         seed: seed of the first episode.
         config: a ready :class:`safe_rmm.settings.Config` (then no other overrides apply).
@@ -28,6 +29,10 @@ def make_env(scenario: str, *, noise: str = "none", controller=None, seed: int |
     from safe_rmm.env.cav_env import CavEnv
     from safe_rmm.settings import flat_overrides, load_config
 
+    if isinstance(noise, dict):
+        noise = dict(noise)
+        model = noise.pop("model", "none")
+        overrides["noise"], noise = noise, model
     if config is None:
         config = load_config(scenario, config_file, sets, flat_overrides(overrides))
     elif config.scenario.name != scenario:

@@ -9,7 +9,9 @@ that names the field (``scenario.hdv_speed_range: ...``).
 
 from __future__ import annotations
 
+import re
 import tomllib
+import typing
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,17 +29,55 @@ class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
 
 
-def format_validation_error(err: ValidationError, prefix: str = "") -> str:
-    """Render a pydantic error as ``field.path: message`` lines (union tags dropped)."""
+def format_validation_error(err: ValidationError, prefix: str = "",
+                            model: type[BaseModel] | None = None) -> str:
+    """Render a pydantic error as ``field.path: message`` lines (the scenario union's tag dropped).
+
+    A cross-field check of a section (a model validator) is reported by pydantic at the section;
+    when its message starts with a field name of that section (``"hdv_speed_range must ..."``)
+    and ``model`` is given, that field is appended to the path (``scenario.hdv_speed_range``).
+    """
     lines = []
     for e in err.errors():
-        loc = [str(p) for p in e["loc"] if p not in _UNION_TAGS]
+        loc = [str(p) for i, p in enumerate(e["loc"]) if not _is_union_tag(e["loc"], i)]
+        msg = e["msg"]
+        if model is not None and e["type"] == "value_error":
+            text = str(e.get("ctx", {}).get("error", msg))
+            first = re.match(r"[A-Za-z_]\w*", text)
+            if first and first.group() in _fields_at(model, e["loc"]):
+                loc.append(first.group())
+                msg = text
         field = ".".join(([prefix] if prefix else []) + loc) or "<config>"
-        lines.append(f"{field}: {e['msg']} (got {e.get('input')!r})")
+        lines.append(f"{field}: {msg} (got {e.get('input')!r})")
     return "invalid configuration:\n  " + "\n  ".join(lines)
 
 
 _UNION_TAGS: set[str] = {"intersection", "highway"}
+
+
+def _is_union_tag(loc: tuple, i: int) -> bool:
+    """pydantic puts the tag of the ``scenario`` union into the path (``scenario.highway.x``)."""
+    return i > 0 and loc[i - 1] == "scenario" and loc[i] in _UNION_TAGS
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The pydantic models an annotation can hold (through unions and ``Annotated``)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models_in(arg)]
+
+
+def _fields_at(model: type[BaseModel], loc: tuple) -> set[str]:
+    """Field names of the model(s) found at error location ``loc`` below ``model``."""
+    models = [model]
+    for i, part in enumerate(loc):
+        inner = [m for c in models if part in c.model_fields
+                 for m in _models_in(c.model_fields[part].annotation)]
+        if inner:
+            models = inner
+        elif not _is_union_tag(loc, i):
+            return set()
+    return {name for m in models for name in m.model_fields}
 
 
 def parse_value(text: str) -> Any:
@@ -66,11 +106,11 @@ def parse_sets(items: Iterable[str]) -> dict[str, Any]:
 
 
 def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    """Recursive dict merge; values of ``extra`` win."""
-    out = dict(base)
+    """Recursive dict merge into fresh dicts (the inputs are never modified); ``extra`` wins."""
+    out = {k: deep_merge(v, {}) if isinstance(v, Mapping) else v for k, v in base.items()}
     for key, value in extra.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = deep_merge(out[key], value)
+        if isinstance(value, Mapping):
+            out[key] = deep_merge(out[key] if isinstance(out.get(key), Mapping) else {}, value)
         else:
             out[key] = value
     return out
@@ -92,4 +132,4 @@ def validate(model: type[BaseModel], data: Mapping[str, Any], prefix: str = "") 
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, prefix)) from None
+        raise ConfigError(format_validation_error(exc, prefix, model)) from None

@@ -127,6 +127,6 @@ NOISES: dict[str, type[NoiseModel]] = {
 
 def make_noise(name: str, cfg: NoiseConfig) -> NoiseModel:
     """Instantiate noise model ``name`` from :data:`NOISES`."""
-    if name not in NOISES:
+    if not isinstance(name, str) or name not in NOISES:
         raise ValueError(f"noise: unknown model {name!r}; choose from {sorted(NOISES)}")
     return NOISES[name](cfg)

@@ -1,0 +1,257 @@
+"""Observations of SPEC 3 (``safe_rmm.env.observation`` and the env): layout, neighbours as
+perceived, presence flags and padding, the exact ego, and ``noise_scale``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import safe_rmm
+from safe_rmm.env.observation import (
+    N_EGO,
+    PER_OTHER,
+    ObservationConfig,
+    n_features,
+    noise_scale,
+    observe,
+)
+from safe_rmm.sim.world import HDV
+
+SCENARIOS = ("intersection", "highway")
+MODELS = ("none", "rand", "err_t", "err_v")
+
+
+def _truth(world):
+    st = world.state
+    return np.stack([st[:, 0], st[:, 1], st[:, 3] * np.cos(st[:, 2]),
+                     st[:, 3] * np.sin(st[:, 2])], axis=1)
+
+
+def _expected_others(env, k, perception_error):
+    """Neighbour block of CAV k rebuilt from the true world state plus its reported error."""
+    cfg = env.cfg.observation
+    world = env.world
+    truth = _truth(world)
+    own = world.cav_idx[k]
+    ids = [j for j in range(world.n) if j != own]
+    perceived = truth[ids] + perception_error
+    rel = perceived - truth[own]
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    keep = dist <= cfg.sense_range
+    order = np.argsort(np.where(keep, dist, np.inf), kind="stable")[: int(keep.sum())]
+    block = np.zeros((cfg.n_neighbours, PER_OTHER))
+    for slot, r in enumerate(order[: cfg.n_neighbours]):
+        block[slot] = [1.0, rel[r, 0] / cfg.pos_scale, rel[r, 1] / cfg.pos_scale,
+                       rel[r, 2] / cfg.vel_scale, rel[r, 3] / cfg.vel_scale,
+                       float(world.kind[ids[r]] == HDV)]
+    return block
+
+
+@pytest.mark.parametrize("noise", MODELS)
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_shapes_and_neighbours_as_perceived(scenario, noise):
+    env = safe_rmm.make_env(scenario, noise=noise, seed=2)
+    obs, infos = env.reset()
+    k_nb = env.cfg.observation.n_neighbours
+    assert n_features(env.cfg.observation) == N_EGO + PER_OTHER * k_nb
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        for k, a in enumerate(env.possible_agents):
+            if a not in obs:
+                continue
+            vec = obs[a]["observation"]
+            assert vec.shape == (N_EGO + PER_OTHER * k_nb,) and vec.dtype == np.float32
+            got = vec[N_EGO:].reshape(k_nb, PER_OTHER)
+            want = _expected_others(env, k, infos[a]["perception_error"])
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+        if not env.agents:
+            break
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, _, _, _, infos = env.step(acts)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_padding_when_fewer_vehicles_than_k(scenario):
+    env = safe_rmm.make_env(scenario, seed=1,
+                            observation={"n_neighbours": 8, "sense_range": 5000.0})
+    obs, _ = env.reset()
+    n_other = env.n_vehicles - 1
+    assert n_other < 8
+    for _ in range(10):
+        for o in obs.values():
+            vec = o["observation"]
+            assert vec.shape == (N_EGO + PER_OTHER * 8,)
+            slots = vec[N_EGO:].reshape(8, PER_OTHER)
+            np.testing.assert_array_equal(slots[:n_other, 0], 1.0)
+            np.testing.assert_array_equal(slots[n_other:], 0.0)
+            # nearest first
+            d = np.hypot(slots[:n_other, 1], slots[:n_other, 2])
+            assert np.all(np.diff(d) >= -1e-6)
+            # is_hdv flags count the HDVs (every other vehicle is present)
+            assert slots[:n_other, 5].sum() == env.cfg.scenario.n_hdvs
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: 3 for a in env.agents})
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_presence_flags_are_a_prefix(scenario):
+    """Default sensing range, k = 8: present slots come first, then zero padding."""
+    env = safe_rmm.make_env(scenario, seed=3, noise="rand", observation={"n_neighbours": 8})
+    obs, _ = env.reset()
+    n_other = env.n_vehicles - 1
+    for _ in range(10):
+        for o in obs.values():
+            slots = o["observation"][N_EGO:].reshape(8, PER_OTHER)
+            m = int(slots[:, 0].sum())
+            assert m <= n_other
+            np.testing.assert_array_equal(slots[:m, 0], 1.0)
+            np.testing.assert_array_equal(slots[m:], 0.0)
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: 3 for a in env.agents})
+
+
+def test_out_of_range_vehicles_are_absent():
+    env = safe_rmm.make_env("highway", seed=1, observation={"sense_range": 1e-3})
+    obs, _ = env.reset()
+    for o in obs.values():
+        np.testing.assert_array_equal(o["observation"][N_EGO:], 0.0)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("noise", ["rand", "err_t", "err_v"])
+def test_ego_features_and_truth_unaffected_by_noise(scenario, noise):
+    """The lane-keeping controller ignores others, so the true trajectory, the ego features and
+    the centralised state must not depend on the noise at all; the neighbour block must."""
+    ref = safe_rmm.make_env(scenario, noise="none", seed=4)
+    env = safe_rmm.make_env(scenario, noise=noise, seed=4)
+    o_ref, _ = ref.reset()
+    o_noi, _ = env.reset()
+    rng = np.random.default_rng(1)
+    neighbour_diff = False
+    steps = 0
+    while True:
+        assert set(o_ref) == set(o_noi)
+        for a in o_ref:
+            np.testing.assert_array_equal(o_noi[a]["observation"][:N_EGO],
+                                          o_ref[a]["observation"][:N_EGO])
+            np.testing.assert_array_equal(o_noi[a]["action_mask"], o_ref[a]["action_mask"])
+            neighbour_diff |= not np.array_equal(o_noi[a]["observation"][N_EGO:],
+                                                 o_ref[a]["observation"][N_EGO:])
+        np.testing.assert_array_equal(env.world.state, ref.world.state)
+        np.testing.assert_array_equal(env.state(), ref.state())
+        if not ref.agents or steps == 50:
+            break
+        acts = {a: int(rng.choice(np.flatnonzero(o_ref[a]["action_mask"]))) for a in ref.agents}
+        o_ref, *_ = ref.step(acts)
+        o_noi, *_ = env.step(acts)
+        steps += 1
+    if noise != "err_t" or ref.world.time > env.cfg.noise.err_t_start[1]:
+        assert neighbour_diff, f"{noise} never changed an observation"
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_ego_features_match_the_true_state(scenario):
+    env = safe_rmm.make_env(scenario, noise="rand", seed=5)
+    obs, _ = env.reset()
+    vs = env.cfg.observation.vel_scale
+    for _ in range(10):
+        world = env.world
+        for k, a in enumerate(env.possible_agents):
+            if a not in obs:
+                continue
+            ego = obs[a]["observation"][:N_EGO]
+            x, y, psi, v, acc = world.state[world.cav_idx[k], :5]
+            want_idx = {3: v * np.cos(psi) / vs, 4: v * np.sin(psi) / vs,
+                        5: acc / env.cfg.vehicle.a_max, 6: np.cos(psi), 7: np.sin(psi),
+                        11: world.time / env.cfg.scenario.episode_time}
+            for i, want in want_idx.items():
+                assert ego[i] == pytest.approx(want, rel=1e-5, abs=1e-6), f"ego feature {i}"
+            assert 0.0 <= ego[0] <= 1.0
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: 0 for a in env.agents})
+
+
+# -------------------------------------------------------------------------- observe / noise_scale
+def _scene(rng, n_cav=2, n=6):
+    pos = rng.uniform(-30, 30, (n, 2))
+    vel = rng.uniform(-10, 10, (n, 2))
+    truth = np.concatenate([pos, vel], axis=1)
+    ego_index = np.arange(n_cav)
+    perceived = np.repeat(truth[None], n_cav, axis=0)
+    is_hdv = (np.arange(n) >= n_cav).astype(float)
+    extra = rng.normal(size=(n_cav, N_EGO))
+    return truth, ego_index, perceived, is_hdv, extra
+
+
+def test_noise_scale_layout():
+    cfg = ObservationConfig(n_neighbours=3, pos_scale=40.0, vel_scale=25.0)
+    scale = noise_scale(cfg)
+    assert scale.shape == (n_features(cfg),)
+    np.testing.assert_array_equal(scale[:N_EGO], 0.0)
+    for slot in range(3):
+        s = scale[N_EGO + PER_OTHER * slot: N_EGO + PER_OTHER * (slot + 1)]
+        np.testing.assert_allclose(s, [0, 1 / 40, 1 / 40, 1 / 25, 1 / 25, 0], rtol=1e-6)
+
+
+def test_noise_scale_maps_a_unit_error_to_the_right_features():
+    """Perturbing one perceived component of one vehicle by e changes exactly the matching
+    feature of that vehicle's slot, by e * noise_scale, and nothing else."""
+    cfg = ObservationConfig(n_neighbours=4, pos_scale=40.0, vel_scale=25.0, sense_range=1000.0)
+    scale = noise_scale(cfg).astype(np.float64)
+    rng = np.random.default_rng(3)
+    truth, ego_index, perceived, is_hdv, extra = _scene(rng)
+    # spread along a line: distance gaps of ~10 m, so a unit error never reorders neighbours
+    truth[:, 0] = 12.0 * np.arange(len(truth)) ** 1.5
+    truth[:, 1] = rng.uniform(-2, 2, len(truth))
+    perceived = np.repeat(truth[None], len(ego_index), axis=0)
+    base = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra).astype(np.float64)
+    eps = 1.0  # a unit error
+    skipped = 0
+    for obs_k in range(len(ego_index)):
+        for j in range(len(truth)):
+            if j == ego_index[obs_k]:
+                continue
+            for c in range(4):
+                p = perceived.copy()
+                p[obs_k, j, c] += eps
+                new = observe(cfg, truth[ego_index], ego_index, p, is_hdv, extra)
+                diff = new.astype(np.float64) - base
+                # only observer obs_k changes
+                other = [i for i in range(len(ego_index)) if i != obs_k]
+                np.testing.assert_array_equal(diff[other], 0.0)
+                changed = np.flatnonzero(np.abs(diff[obs_k]) > 1e-7)
+                # j's slot: where presence is set and dx, dy match j's relative position
+                rel = perceived[obs_k, j] - truth[ego_index[obs_k]]
+                slots = base[obs_k, N_EGO:].reshape(-1, PER_OTHER)
+                hit = np.flatnonzero(np.all(np.isclose(slots[:, 1:5], np.r_[
+                    rel[:2] / cfg.pos_scale, rel[2:] / cfg.vel_scale], atol=1e-6), axis=1))
+                if len(hit) == 0:
+                    assert len(changed) == 0  # j not among the k nearest
+                    skipped += 1
+                    continue
+                assert len(hit) == 1
+                feat = N_EGO + PER_OTHER * hit[0] + 1 + c
+                assert list(changed) == [feat]
+                assert diff[obs_k, feat] == pytest.approx(eps * scale[feat], rel=1e-5)
+    assert skipped == 4 * len(ego_index)  # one vehicle beyond the k nearest per observer
+
+
+def test_observe_excludes_self_and_orders_by_distance():
+    cfg = ObservationConfig(n_neighbours=5, sense_range=1000.0)
+    rng = np.random.default_rng(4)
+    truth, ego_index, perceived, is_hdv, extra = _scene(rng, n_cav=2, n=4)
+    out = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra)
+    assert out.shape == (2, n_features(cfg)) and out.dtype == np.float32
+    np.testing.assert_allclose(out[:, :N_EGO], extra, rtol=1e-6)
+    for k in range(2):
+        slots = out[k, N_EGO:].reshape(5, PER_OTHER)
+        assert slots[:, 0].tolist() == [1, 1, 1, 0, 0]
+        np.testing.assert_array_equal(slots[3:], 0.0)
+        d = np.hypot(slots[:3, 1], slots[:3, 2]) * cfg.pos_scale
+        others = [j for j in range(4) if j != ego_index[k]]
+        want = np.sort(np.hypot(*(truth[others, :2] - truth[ego_index[k], :2]).T))
+        np.testing.assert_allclose(d, want, rtol=1e-5)
+        assert slots[:3, 5].sum() == is_hdv[others].sum()
