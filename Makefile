@@ -24,7 +24,7 @@ $(STAMP): $(UV) requirements.lock pyproject.toml
 
 # Re-resolve the pinned lock file from pyproject.toml (run after changing a dependency).
 lock: $(UV)
-	$(UV) pip compile --quiet --python-version 3.11 --extra test --extra bench pyproject.toml -o requirements.lock
+	$(UV) pip compile --quiet --python-version 3.11 --extra test --extra bench --extra ray pyproject.toml -o requirements.lock
 
 demo: venv
 	$(VENV)/bin/safe-rmm demo --out results/demo
