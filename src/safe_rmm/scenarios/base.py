@@ -57,10 +57,15 @@ def place(road: Road, lanes: list[int], s: list[float], v: list[float]) -> np.nd
     return out
 
 
-def check_clear(state: np.ndarray, length: float, width: float, margin: float) -> bool:
-    """True when no two spawned bodies (inflated by ``margin`` m) overlap."""
+def check_clear(state: np.ndarray, length: float, width: float, margin: float,
+                lane_width: float = np.inf) -> bool:
+    """True when no two spawned bodies overlap once inflated by ``margin`` m at each end and by
+    ``margin`` m in width. The width inflation is capped at half the free room between two
+    vehicles side by side in adjacent lanes, ``(lane_width - width) / 2``, so that such
+    neighbours are not rejected."""
     n = len(state)
-    hit = overlap_matrix(state, np.full(n, length + 2 * margin), np.full(n, width + margin))
+    lateral = min(margin, max(lane_width - width, 0.0) / 2)
+    hit = overlap_matrix(state, np.full(n, length + 2 * margin), np.full(n, width + lateral))
     return not hit.any()
 
 

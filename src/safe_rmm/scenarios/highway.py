@@ -40,7 +40,7 @@ class HighwayConfig(Frozen):
     stop_go_decel: float = Field(6.0, gt=0, description="hard-braking deceleration [m/s^2]")
     stop_go_min_speed: float = Field(0.5, ge=0, description="near-standstill speed [m/s]")
     stop_go_hold_range: tuple[float, float] = Field((1.0, 2.5), description="hold duration [s]")
-    stop_go_reaccel: float = Field(2.0, gt=0, description="re-acceleration [m/s^2]")
+    stop_go_reaccel: float = Field(2.0, gt=0, description="re-acceleration (IDM a_max) [m/s^2]")
     spawn_margin: float = Field(2.0, ge=0, description="clearance between spawned bodies [m]")
 
     @model_validator(mode="after")
@@ -91,7 +91,7 @@ def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: floa
         v = [rng.uniform(*cfg.cav_speed_range) for _ in cav_l]
         v_hdv = [rng.uniform(*cfg.hdv_speed_range) for _ in hdv_l]
         state = place(road, cav_l + hdv_l, s, v + v_hdv)
-        if not check_clear(state, length, width, cfg.spawn_margin):
+        if not check_clear(state, length, width, cfg.spawn_margin, cfg.lane_width):
             return None
         behaviour = np.full(cfg.n_hdvs, IDM)
         stop_go = None

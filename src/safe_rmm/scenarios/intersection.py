@@ -141,12 +141,16 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
           length: float, width: float, a_max: float) -> Spawn:
     """Sample one episode's initial conditions (no overlaps; runners timed to conflict)."""
 
+    usable = [i for i in range(cfg.lanes_per_direction)
+              if any(m in cfg.cav_moves for m in lane_moves(cfg, i))]
+
     def attempt(rng: np.random.Generator) -> Spawn | None:
         lanes, s, v, dest = [], [], [], []
         for _ in range(cfg.n_cavs):
             arm = cfg.cav_arms[rng.integers(len(cfg.cav_arms))]
-            i = int(rng.integers(cfg.lanes_per_direction))
-            moves = [m for m in lane_moves(cfg, i) if m in cfg.cav_moves] or ["straight"]
+            # approach lanes offering one of cav_moves (all of them with the default moves)
+            i = usable[rng.integers(len(usable))]
+            moves = [m for m in lane_moves(cfg, i) if m in cfg.cav_moves]
             lane = index[(arm, i, moves[rng.integers(len(moves))])]
             lanes.append(lane)
             s.append(cfg.arm_length - rng.uniform(*cfg.cav_spawn_range))
@@ -172,7 +176,7 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
             v.append(vh)
             targets.append(c)
         state = place(road, lanes, s, v)
-        if not check_clear(state, length, width, cfg.spawn_margin):
+        if not check_clear(state, length, width, cfg.spawn_margin, cfg.lane_width):
             return None
         n_h = cfg.n_hdvs
         return Spawn(state, np.array([0] * cfg.n_cavs + [1] * n_h), np.array(lanes),

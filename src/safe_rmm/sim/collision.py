@@ -28,9 +28,10 @@ def _corners(x, y, psi, length, width):
 def rect_overlap(xa, ya, pa, la, wa, xb, yb, pb, lb, wb):
     """True when the rectangles (centre, heading, length, width) overlap or touch."""
     dx, dy = xb - xa, yb - ya
-    if dx * dx + dy * dy > 0.25 * (la * la + wa * wa + lb * lb + wb * wb) + 0.5 * (
-        np.sqrt((la * la + wa * wa) * (lb * lb + wb * wb))
-    ):
+    # same 1e-9 tolerance as the axis test below, so that corner-to-corner contact (centre
+    # distance equal to the sum of the radii) is not lost to rounding
+    r_sum = 0.5 * (np.sqrt(la * la + wa * wa) + np.sqrt(lb * lb + wb * wb)) + 1e-9
+    if dx * dx + dy * dy > r_sum * r_sum:
         return False  # farther apart than the circumscribed circles
     ca = _corners(xa, ya, pa, la, wa)
     cb = _corners(xb, yb, pb, lb, wb)

@@ -38,7 +38,11 @@ class DriverConfig(Frozen):
 
 @dataclass
 class StopGo:
-    """Stop-and-go script: cruise, brake hard at ``t_brake`` to ``v_stop``, hold, re-accelerate."""
+    """Stop-and-go script: cruise, brake hard at ``t_brake`` to ``v_stop``, hold, re-accelerate.
+
+    The re-acceleration is IDM with ``reaccel`` as its maximum acceleration (so it starts at
+    ``reaccel`` and still respects a leader), until the desired speed is back.
+    """
 
     t_brake: float
     decel: float
@@ -84,7 +88,8 @@ def hdv_kernel(t, state, idx, behaviour, v_des, leader, gap, lanes, s, lc_d0, lc
             elif phase[k] == 2:
                 a = min(2.0 * (sg[2] - v), a_idm)
             elif phase[k] == 3:
-                a = min(sg[4], a_idm)
+                a = idm_accel(v, v_lead, gap[i], v_des[k], sg[4], idm[1], idm[2], idm[3],
+                              idm[4], j >= 0)
             else:
                 a = a_idm
         else:

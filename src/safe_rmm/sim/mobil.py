@@ -16,10 +16,14 @@ from safe_rmm.sim.tracking import idm_accel
 
 
 def _neighbours(world, lane: int, s_i: float, skip: int) -> tuple[int, float, int, float]:
-    """Leader and follower of position ``s_i`` on ``lane``: (lead, gap, follow, gap)."""
+    """Leader and follower of position ``s_i`` on ``lane``: (lead, gap, follow, gap).
+
+    A vehicle counts when its body is inside the lane corridor or it is assigned to ``lane``
+    (changing into it), so that two vehicles never start a change into the same gap at once.
+    """
     ln = world.road.lanes[lane]
     s, d = ln.to_frenet(world.state[:, :2])
-    inside = np.abs(d) < 0.5 * (ln.width + world.width)
+    inside = (np.abs(d) < 0.5 * (ln.width + world.width)) | (world.lane == lane)
     lead, lgap, fol, fgap = -1, 1e9, -1, 1e9
     for j in np.nonzero(inside)[0]:
         if j == skip:
