@@ -8,7 +8,31 @@ Entry point::
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 __version__ = "0.1.0"
+
+
+def _numba_cache_dir() -> str:
+    """A numba cache folder keyed by a hash of the package sources.
+
+    numba re-compiles a cached function only when its own file changes, not when a jitted
+    function it calls (in another file) does; keying the whole cache by the sources avoids
+    running stale kernels after an edit. Only modules that use numba are hashed.
+    """
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"numba" in text:  # only modules with jitted code matter
+            h.update(path.name.encode() + text)
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "safe-rmm" / "numba"
+    return str(base / h.hexdigest()[:16])
+
+
+os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
 
 
 def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | None = None,
