@@ -180,6 +180,7 @@ SECTION_CHANGES = {
     "scenario": {"n_cavs": 2}, "env": {"gamma": 0.9}, "noise": {"err_t_duration": 3.0},
     "vehicle": {"a_max": 3.0}, "drivers": {"idm_b": 2.5}, "planner": {"lc_timeout": 5.0},
     "observation": {"n_neighbours": 3}, "reward": {"own_weight": 0.5},
+    "train": {"lr_actor": 1e-4},
 }
 
 

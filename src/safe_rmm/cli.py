@@ -1,4 +1,4 @@
-"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``demo``.
+"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``train``, ``demo``.
 
 Every command accepts ``--config FILE`` (TOML) and any number of ``--set section.field=value``
 overrides, validated exactly like the defaults.
@@ -19,14 +19,15 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="override one config field, e.g. scenario.hdv_speed_range=[8,11]")
 
 
-def _scenario(p: argparse.ArgumentParser, default: str | None = "intersection") -> None:
-    p.add_argument("--scenario", choices=("intersection", "highway"), default=default)
+def _scenario(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", choices=("intersection", "highway"), default="intersection")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.registry import CONTROLLERS
     from safe_rmm.env.noise import NOISES
+    from safe_rmm.methods import LEARNED, METHODS
 
     parser = argparse.ArgumentParser(prog="safe-rmm", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -43,13 +44,27 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="closed-loop evaluation, writes DIR/results.json")
     _scenario(e)
     e.add_argument("--noise", choices=sorted(NOISES) + ["all"], default="none")
-    e.add_argument("--policy", choices=sorted(SCRIPTED), default="keep_lane_max")
+    e.add_argument("--policy", choices=sorted(SCRIPTED), default="keep_lane_max",
+                   help="scripted high-level policy (ignored with --method or --run)")
     e.add_argument("--controller", choices=sorted(CONTROLLERS), default="simple")
+    e.add_argument("--method", choices=sorted(METHODS), help="a method (rule needs no --run)")
+    e.add_argument("--run", help="trained run folder (its method, scenario and config)")
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--no-progress", action="store_true")
     _common(e)
+
+    t = sub.add_parser("train", help="train a learned method into a run folder")
+    _scenario(t)
+    t.add_argument("--method", choices=LEARNED, required=True)
+    t.add_argument("--episodes", type=int, help="training episodes (default: train.episodes)")
+    t.add_argument("--workers", type=int, help="rollout processes (default: train.workers)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
+    t.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    t.add_argument("--no-progress", action="store_true")
+    _common(t)
 
     d = sub.add_parser("demo", help="render a seeded episode per scenario; collision summary")
     d.add_argument("--out", default="results/demo")
@@ -66,38 +81,78 @@ def _config(args, scenario: str):
 
 def cmd_render(args) -> None:
     from safe_rmm.eval.render import render_episode
+    from safe_rmm.eval.runner import scripted
 
     cfg = _config(args, args.scenario)
-    path = render_episode(cfg, args.noise, args.policy, args.controller, args.seed, args.out)
+    path = render_episode(cfg, args.noise, scripted(args.policy), args.controller, args.seed,
+                          args.out)
     print(f"wrote {path}")
+
+
+def _evaluation_target(args):
+    """(config, policy factory, controller, labels) for the evaluate command."""
+    from safe_rmm.eval.runner import rule_policy, scripted
+    from safe_rmm.methods import get_method
+
+    if args.run:
+        from safe_rmm.eval.training import load_run
+        from safe_rmm.settings import load_config
+
+        method, run_cfg, policy = load_run(args.run)
+        cfg = load_config(run_cfg.scenario.name, args.config, args.set,
+                          base=run_cfg.model_dump(mode="json"))
+        labels = {"policy": "learned", "method": method, "run": str(args.run)}
+        return cfg, (lambda env: policy), get_method(method).controller, labels
+    cfg = _config(args, args.scenario)
+    if args.method:
+        m = get_method(args.method)
+        if m.learned:
+            raise ConfigError(f"--method {m.name} is learned: evaluate it with --run RUN_DIR")
+        return cfg, rule_policy, m.controller, {"policy": "rule", "method": m.name}
+    return cfg, scripted(args.policy), args.controller, {"policy": args.policy}
 
 
 def cmd_evaluate(args) -> None:
     from safe_rmm.eval.evaluate import NOISE_MODELS, format_table
-    from safe_rmm.eval.runner import evaluate_scripted, write_results
+    from safe_rmm.eval.runner import evaluate, write_results
 
-    cfg = _config(args, args.scenario)
+    cfg, policy_fn, controller, labels = _evaluation_target(args)
     noises = list(NOISE_MODELS) if args.noise == "all" else [args.noise]
-    cells = evaluate_scripted(cfg, noises, args.policy, args.controller, args.episodes,
-                              args.seed, progress=not args.no_progress)
+    cells = evaluate(cfg, noises, policy_fn, controller, args.episodes, args.seed, labels,
+                     progress=not args.no_progress)
     path = write_results(args.out, cells, cfg)
     print(format_table(cells))
     print(f"wrote {path}")
 
 
+def cmd_train(args) -> None:
+    from safe_rmm.eval.training import method_config, train
+
+    sets = list(args.set)
+    if args.episodes is not None:
+        sets.append(f"train.episodes={args.episodes}")
+    if args.workers is not None:
+        sets.append(f"train.workers={args.workers}")
+    cfg = method_config(args.method, args.scenario, args.config, sets)
+    out = train(args.method, cfg, args.seed, args.out, resume=args.resume,
+                progress=not args.no_progress)
+    print(f"trained {args.method} on {args.scenario}: {out}")
+
+
 def cmd_demo(args) -> None:
     from safe_rmm.eval.evaluate import format_table
     from safe_rmm.eval.render import render_episode
-    from safe_rmm.eval.runner import evaluate_scripted, write_results
+    from safe_rmm.eval.runner import evaluate, scripted, write_results
 
     out = Path(args.out)
     cells = []
     for scenario in ("intersection", "highway"):
         cfg = _config(args, scenario)
-        gif = render_episode(cfg, "rand", "keep_lane_max", "simple", 0,
+        gif = render_episode(cfg, "rand", scripted("keep_lane_max"), "simple", 0,
                              out / f"{scenario}_seed0.gif")
         print(f"wrote {gif}")
-        cells += evaluate_scripted(cfg, ["none"], "keep_lane_max", "simple", args.episodes, 0)
+        cells += evaluate(cfg, ["none"], scripted("keep_lane_max"), "simple", args.episodes, 0,
+                          {"policy": "keep_lane_max"})
         write_results(out / scenario, cells[-1:], cfg)
     print("\nFull-throttle CAVs that ignore everyone (simple controller, noise none):")
     print(format_table(cells))
@@ -106,14 +161,17 @@ def cmd_demo(args) -> None:
         print(f"  {c['scenario']}: {share:.0%} of episodes end in a collision")
 
 
-COMMANDS = {"render": cmd_render, "evaluate": cmd_evaluate, "demo": cmd_demo}
+COMMANDS = {"render": cmd_render, "evaluate": cmd_evaluate, "train": cmd_train,
+            "demo": cmd_demo}
 
 
 def main(argv: list[str] | None = None) -> int:
+    from safe_rmm.errors import CheckpointError
+
     args = build_parser().parse_args(argv)
     try:
         COMMANDS[args.command](args)
-    except ConfigError as exc:
+    except (ConfigError, CheckpointError) as exc:
         print(f"safe-rmm: {exc}", file=sys.stderr)
         return 2
     return 0
@@ -121,4 +179,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -18,6 +18,7 @@ from safe_rmm.control.planner import PlannerConfig
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import ObservationConfig
 from safe_rmm.env.reward import RewardConfig
+from safe_rmm.marl.config import TrainConfig
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig
 from safe_rmm.sim.drivers import DriverConfig
@@ -57,17 +58,20 @@ class Config(Frozen):
     planner: PlannerConfig = PlannerConfig()
     observation: ObservationConfig = ObservationConfig()
     reward: RewardConfig = RewardConfig()
+    train: TrainConfig = TrainConfig()
 
 
 SCENARIO_NAMES = ("intersection", "highway")
 
 
 def load_config(scenario: str | None = None, config_file: str | None = None,
-                sets: Iterable[str] = (), overrides: Mapping[str, Any] | None = None) -> Config:
-    """Defaults < TOML file < ``overrides`` (nested dict) < ``--set`` items, validated once."""
-    data: dict[str, Any] = {}
+                sets: Iterable[str] = (), overrides: Mapping[str, Any] | None = None,
+                base: Mapping[str, Any] | None = None) -> Config:
+    """Defaults < ``base`` (e.g. a method's) < TOML file < ``overrides`` < ``--set`` items,
+    validated once."""
+    data: dict[str, Any] = deep_merge({}, base or {})
     if config_file:
-        data = read_toml(config_file)
+        data = deep_merge(data, read_toml(config_file))
     if overrides:
         data = deep_merge(data, overrides)
     data = deep_merge(data, parse_sets(sets))

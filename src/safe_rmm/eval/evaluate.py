@@ -32,10 +32,11 @@ def summarise(records: list[EpisodeRecord], **labels) -> dict:
     }
 
 
-def evaluate_cell(make_env, policy, seeds: list[int], labels: dict, barrier_probe=None,
+def evaluate_cell(make_env, policy_fn, seeds: list[int], labels: dict, barrier_probe=None,
                   progress: bool = True) -> dict:
-    """Run ``policy`` in a fresh env from ``make_env()`` on every seed; return the cell."""
+    """Run ``policy_fn(env)`` in a fresh env from ``make_env()`` on every seed; return the cell."""
     env = make_env()
+    policy = policy_fn(env)
     records = []
     desc = " ".join(str(v) for v in labels.values())
     for s in tqdm(seeds, desc=desc, disable=not progress, leave=False):

@@ -1,4 +1,4 @@
-"""Evaluate scripted policies under a named controller, and write ``results.json``."""
+"""Evaluate a high-level policy under a named controller, and write ``results.json``."""
 
 from __future__ import annotations
 
@@ -6,26 +6,48 @@ import json
 from pathlib import Path
 
 from safe_rmm.baselines.scripted import SCRIPTED
-from safe_rmm.control.registry import make_controller
-from safe_rmm.env.cav_env import CavEnv
+from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.evaluate import episode_seeds, evaluate_cell
 from safe_rmm.provenance import versions
 
 
-def evaluate_scripted(cfg, noises: list[str], policy: str, controller: str, episodes: int,
-                      seed: int, progress: bool = True, barrier_probe=None) -> list[dict]:
-    """One cell per noise model; the same episode seeds for every noise and controller."""
+def scripted(name: str):
+    """Policy factory of a scripted policy."""
+    return lambda env: SCRIPTED[name]()
+
+
+def rule_policy(env):
+    from safe_rmm.baselines.rule import RuleConfig, RulePolicy
+
+    return RulePolicy(env, RuleConfig())
+
+
+def evaluate(cfg, noises: list[str], policy_fn, controller: str, episodes: int, seed: int,
+             labels: dict, progress: bool = True, barrier_probe=None) -> list[dict]:
+    """One cell per noise model; the same episode seeds for every noise, policy and controller.
+
+    ``policy_fn(env)`` builds the policy; ``labels`` (policy, method, ...) go into each cell.
+    """
     seeds = episode_seeds(seed, episodes)
+    if barrier_probe is None:
+        barrier_probe = default_probe(cfg)
     cells = []
     for noise in noises:
-        def make(noise=noise):
-            return CavEnv(cfg, noise=noise, controller=make_controller(controller, cfg))
-
-        labels = {"scenario": cfg.scenario.name, "noise": noise, "policy": policy,
-                  "controller": controller, "backend": "builtin"}
-        cells.append(evaluate_cell(make, SCRIPTED[policy](), seeds, labels, barrier_probe,
-                                   progress))
+        cell_labels = {"scenario": cfg.scenario.name, "noise": noise, **labels,
+                       "controller": controller, "backend": "builtin"}
+        cells.append(evaluate_cell(EnvSpec(cfg, noise, controller), policy_fn, seeds,
+                                   cell_labels, barrier_probe, progress))
     return cells
+
+
+def default_probe(cfg):
+    """The true-barrier probe of the control package, when it is available."""
+    try:
+        from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+    except ImportError:
+        return None
+    bc = BarrierConfig()
+    return lambda env: true_min_barrier(env.world, bc)
 
 
 def write_results(out_dir, cells: list[dict], cfg) -> Path:

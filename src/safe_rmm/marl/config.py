@@ -1,0 +1,53 @@
+"""Hyper-parameters of (robust) MAPPO; defaults follow MAPPO and the paper, not the authors'
+code (SPEC 5): clip 0.2, GAE lambda 0.95 (gamma is the env's, 0.99), IBP-reachable
+worst-case target, kappa ramped from zero."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from safe_rmm.config import Frozen
+
+
+class TrainConfig(Frozen):
+    """One training run."""
+
+    episodes: int = Field(200, ge=1, description="training episodes (paper: 200)")
+    episodes_per_update: int = Field(2, ge=1, description="episodes collected per PPO update")
+    workers: int = Field(2, ge=1, description="parallel rollout processes")
+    hidden: int = Field(64, ge=8, description="width of the two hidden layers")
+    lr_actor: float = Field(5e-4, gt=0)
+    lr_critic: float = Field(1e-3, gt=0)
+    lr_q: float = Field(1e-3, gt=0)
+    epochs: int = Field(8, ge=1, description="PPO epochs per update")
+    minibatches: int = Field(2, ge=1)
+    clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
+    lam: float = Field(0.95, ge=0, le=1, description="GAE lambda")
+    entropy: float = Field(0.01, ge=0)
+    max_grad_norm: float = Field(10.0, gt=0)
+    value_huber: float = Field(10.0, gt=0)
+    # robust parts (Safe-RMM); kappa_max = reg_weight = 0 is plain MAPPO (Safe-MM)
+    kappa_max: float = Field(0.0, ge=0, le=1, description="weight of the worst-case Q term")
+    kappa_schedule: Literal["linear", "exp", "constant"] = "linear"
+    ramp_start: float = Field(0.2, ge=0, lt=1, description="share of episodes before the ramp")
+    reg_weight: float = Field(0.0, ge=0, description="lambda_reg of the state regulariser")
+    eps_max: float = Field(5.5, ge=0, description="perturbation bound [m, m/s] on others")
+    reg_steps: int = Field(5, ge=1, description="signed-gradient steps of the KL maximiser")
+    wq_target: Literal["ibp", "all"] = Field("ibp", description="worst-case action set")
+    tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
+    q_epochs: int = Field(4, ge=1)
+    checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1)
+    torch_threads: int = Field(1, ge=1, description="torch threads of the learner")
+
+    @model_validator(mode="after")
+    def _check(self) -> TrainConfig:
+        if self.episodes_per_update > self.episodes:
+            raise ValueError("episodes_per_update must not exceed episodes")
+        return self
+
+    @property
+    def robust(self) -> bool:
+        return self.kappa_max > 0 or self.reg_weight > 0

@@ -1,0 +1,35 @@
+"""A trained actor as a high-level policy for evaluation (greedy or sampled)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from safe_rmm.marl.networks import Actor
+
+
+class LearnedPolicy:
+    """Acts with ``actor``: the most likely allowed action (``greedy``) or a sample."""
+
+    name = "learned"
+
+    def __init__(self, actor: Actor, greedy: bool = True) -> None:
+        self.actor, self.greedy = actor, greedy
+        self.gen = torch.Generator().manual_seed(0)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.gen = torch.Generator().manual_seed(int(seed or 0))
+
+    def act(self, observations: dict) -> dict:
+        if not observations:
+            return {}
+        agents = list(observations)
+        obs = torch.as_tensor(np.stack([observations[a]["observation"] for a in agents]))
+        mask = torch.as_tensor(np.stack([observations[a]["action_mask"] for a in agents]))
+        with torch.no_grad():
+            logits = self.actor.logits(obs, mask)
+            if self.greedy:
+                act = logits.argmax(1)
+            else:
+                act = torch.multinomial(logits.softmax(1), 1, generator=self.gen).squeeze(1)
+        return {a: int(act[i]) for i, a in enumerate(agents)}

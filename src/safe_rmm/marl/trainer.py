@@ -1,0 +1,134 @@
+"""The (robust) MAPPO trainer — reads like the paper's Algorithm 1.
+
+    for each batch of episodes:
+        kappa, eps <- schedules(episode)
+        trajectories <- rollout(actor, episode seeds)            # in parallel processes
+        A_hat, R <- GAE(critic)                                   # centralised critic
+        for epoch, minibatch:
+            critic step        (Huber on normalised returns)
+            worst-case Q step  (TD to min over IBP-reachable a')  # robust only
+            actor step         (clipped surrogate on A_hat + kappa Q_, + lambda_reg L_reg)
+
+Every random choice derives from the run seed and the episode / update index, so a run resumed
+from a checkpoint reproduces the uninterrupted run exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from safe_rmm.marl import losses
+from safe_rmm.marl.buffer import Batch, build_batch
+from safe_rmm.marl.config import TrainConfig
+from safe_rmm.marl.networks import Actor, Critic, ValueNorm, WorstQ
+from safe_rmm.marl.rollout import EpisodeResult
+from safe_rmm.marl.schedules import ramp
+
+
+class Learner:
+    """Networks, optimisers and the update step.
+
+    Args:
+        obs_dim, state_dim, n_actions: sizes F, S, A.
+        eps_scale: (F,) feature change per unit of perception error (0 on ego features).
+        gamma: discount (the environment's, shared with the efficiency return).
+    """
+
+    def __init__(self, cfg: TrainConfig, obs_dim: int, state_dim: int, n_actions: int,
+                 eps_scale: np.ndarray, seed: int, gamma: float = 0.99) -> None:
+        torch.manual_seed(seed)
+        self.cfg, self.seed, self.gamma = cfg, seed, gamma
+        self.actor = Actor(obs_dim, n_actions, cfg.hidden)
+        self.critic = Critic(state_dim + obs_dim, cfg.hidden)
+        self.q = WorstQ(obs_dim, n_actions, cfg.hidden)
+        self.q_target = WorstQ(obs_dim, n_actions, cfg.hidden)
+        self.q_target.load_state_dict(self.q.state_dict())
+        self.vnorm = ValueNorm()
+        self.scale = torch.as_tensor(eps_scale, dtype=torch.float32)
+        self.opt = {
+            "actor": torch.optim.Adam(self.actor.parameters(), cfg.lr_actor, eps=1e-5),
+            "critic": torch.optim.Adam(self.critic.parameters(), cfg.lr_critic, eps=1e-5),
+            "q": torch.optim.Adam(self.q.parameters(), cfg.lr_q, eps=1e-5),
+        }
+        self.updates = 0
+
+    @property
+    def actor_shape(self) -> tuple[int, int, int]:
+        return self.actor.net[0].in_features, self.actor.net[-1].out_features, self.cfg.hidden
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {"actor": self.actor, "critic": self.critic, "q": self.q,
+                "q_target": self.q_target, "vnorm": self.vnorm}
+
+    def values(self, critic_in: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            v = self.critic(torch.as_tensor(critic_in, dtype=torch.float32))
+            return self.vnorm.denormalise(v).numpy().astype(np.float64)
+
+    def schedules(self, episode: int) -> tuple[float, float]:
+        cfg = self.cfg
+        kappa = ramp(episode, cfg.episodes, cfg.ramp_start, cfg.kappa_max, cfg.kappa_schedule)
+        eps = ramp(episode, cfg.episodes, cfg.ramp_start, cfg.eps_max) if cfg.robust else 0.0
+        return kappa, eps
+
+    def update(self, results: list[EpisodeResult], episode: int) -> dict:
+        """One PPO update on the trajectories of ``results``; returns mean loss statistics."""
+        cfg = self.cfg
+        kappa, eps = self.schedules(episode)
+        batch = build_batch([t for r in results for t in r.trajectories], self.values,
+                            self.gamma, cfg.lam)
+        self.vnorm.update(batch.ret)
+        gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.updates)
+        logs: dict[str, list[float]] = {}
+        size = max(1, len(batch) // cfg.minibatches)
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(len(batch), generator=gen)
+            for start in range(0, len(batch), size):
+                mb = batch.rows(perm[start : start + size])
+                for k, v in self._minibatch(mb, kappa, eps, gen).items():
+                    logs.setdefault(k, []).append(v)
+        self.updates += 1
+        return {"kappa": kappa, "eps": eps, **{k: float(np.mean(v)) for k, v in logs.items()}}
+
+    def _minibatch(self, mb: Batch, kappa: float, eps: float, gen: torch.Generator) -> dict:
+        cfg = self.cfg
+        out = {"value_loss": self._step("critic", self.critic, losses.value_loss(
+            self.critic(mb.critic_in), self.vnorm.normalise(mb.ret), cfg.value_huber))}
+        q_sa = None
+        if cfg.robust:
+            target = losses.worst_case_target(self.q_target, self.actor, mb.next_obs,
+                                              mb.next_mask, mb.rew, mb.done, self.gamma, eps,
+                                              self.scale, cfg.wq_target)
+            q_pred = self.q(mb.obs).gather(1, mb.act[:, None]).squeeze(1)
+            out["q_loss"] = self._step("q", self.q, nn.functional.huber_loss(q_pred, target))
+            self._soft_update()
+            with torch.no_grad():
+                q_all = self.q_target(mb.obs)
+            q_sa = q_all.gather(1, mb.act[:, None]).squeeze(1)
+        adv = losses.robust_advantage(mb.adv, q_sa, kappa)
+        loss, diag = losses.policy_loss(self.actor, mb.obs, mb.mask, mb.act, mb.logp, adv,
+                                        cfg.clip, cfg.entropy)
+        if cfg.reg_weight > 0 and eps > 0:
+            kl = losses.state_kl(self.actor, mb.obs, mb.mask, eps * self.scale, cfg.reg_steps,
+                                 gen)
+            reg = (losses.importance(q_all, mb.mask) * kl).mean()
+            loss = loss + cfg.reg_weight * reg
+            out["reg"] = float(reg.detach())
+        out["policy_loss"] = self._step("actor", self.actor, loss)
+        return {**out, **diag}
+
+    def _step(self, name: str, module: nn.Module, loss: torch.Tensor) -> float:
+        opt = self.opt[name]
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(module.parameters(), self.cfg.max_grad_norm)
+        opt.step()
+        return float(loss.detach())
+
+    def _soft_update(self) -> None:
+        tau = self.cfg.tau
+        with torch.no_grad():
+            for p, tp in zip(self.q.parameters(), self.q_target.parameters(), strict=True):
+                tp.mul_(1 - tau).add_(tau * p)
