@@ -24,6 +24,7 @@ def fingerprint(method: str, seed: int, cfg) -> str:
     """Identity of a training run: method, seed and the resolved config (workers excluded)."""
     data = cfg.model_dump(mode="json")
     data["train"].pop("workers", None)
+    data["train"].pop("ray_address", None)
     blob = json.dumps({"method": method, "seed": seed, "config": data}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

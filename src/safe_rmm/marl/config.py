@@ -17,6 +17,7 @@ class TrainConfig(Frozen):
     episodes: int = Field(200, ge=1, description="training episodes (paper: 200)")
     episodes_per_update: int = Field(2, ge=1, description="episodes collected per PPO update")
     workers: int = Field(2, ge=1, description="parallel rollout processes")
+    ray_address: str | None = Field(None, description="run rollouts on Ray: auto, local, host:port")
     hidden: int = Field(64, ge=8, description="width of the two hidden layers")
     lr_actor: float = Field(5e-4, gt=0)
     lr_critic: float = Field(1e-3, gt=0)

@@ -159,8 +159,13 @@ class ProcessExecutor(Executor):
         self.pool.shutdown(cancel_futures=True)
 
 
-def make_executor(env_fn, actor_shape, workers: int) -> Executor:
-    """Serial for one worker, a process pool otherwise."""
+def make_executor(env_fn, actor_shape, workers: int, ray_address: str | None = None
+                  ) -> Executor:
+    """Ray when an address is given; else serial for one worker, a process pool otherwise."""
+    if ray_address:
+        from safe_rmm.marl.ray_executor import RayExecutor
+
+        return RayExecutor(env_fn, actor_shape, workers, ray_address)
     if workers <= 1:
         return SerialExecutor(env_fn, actor_shape)
     return ProcessExecutor(env_fn, actor_shape, workers)

@@ -117,7 +117,7 @@ class TrainingRun:
             self._truncate_logs(0)
         (self.out / "manifest.json").write_text(json.dumps(self.meta, indent=1))
         cfg, learner = self.cfg, self.learner
-        executor = make_executor(self.env_fn, learner.actor_shape, cfg.workers)
+        executor = make_executor(self.env_fn, learner.actor_shape, cfg.workers, cfg.ray_address)
         writer = SummaryWriter(str(self.out / "tb"), purge_step=self.episode)
         bar = tqdm(total=cfg.episodes, initial=self.episode, desc="train",
                    disable=not self.progress)
