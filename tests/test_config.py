@@ -172,15 +172,15 @@ def test_make_env_bare_and_section_overrides():
     assert env.cfg.scenario.n_lanes == 4
     assert env.cfg.env.decision_period == 0.1
     assert env.cfg.observation.n_neighbours == 2
-    assert flat_overrides({"n_lanes": 4, "gamma": 0.9}) == {"scenario": {"n_lanes": 4},
-                                                            "env": {"gamma": 0.9}}
+    assert flat_overrides({"n_lanes": 4, "substep": 0.005}) == {
+        "scenario": {"n_lanes": 4}, "env": {"substep": 0.005}}
 
 
 SECTION_CHANGES = {
     "scenario": {"n_cavs": 2}, "env": {"gamma": 0.9}, "noise": {"err_t_duration": 3.0},
     "vehicle": {"a_max": 3.0}, "drivers": {"idm_b": 2.5}, "planner": {"lc_timeout": 5.0},
     "observation": {"n_neighbours": 3}, "reward": {"own_weight": 0.5},
-    "train": {"lr_actor": 1e-4},
+    "train": {"lr_actor": 1e-4}, "mpc": {"horizon": 5}, "barrier": {"gamma": 0.3},
 }
 
 

@@ -14,6 +14,8 @@ from typing import Annotated, Any
 from pydantic import Field, model_validator
 
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
+from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.planner import PlannerConfig
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import ObservationConfig
@@ -56,6 +58,8 @@ class Config(Frozen):
     vehicle: VehicleConfig = VehicleConfig()
     drivers: DriverConfig = DriverConfig()
     planner: PlannerConfig = PlannerConfig()
+    mpc: MpcConfig = MpcConfig()
+    barrier: BarrierConfig = BarrierConfig()
     observation: ObservationConfig = ObservationConfig()
     reward: RewardConfig = RewardConfig()
     train: TrainConfig = TrainConfig()

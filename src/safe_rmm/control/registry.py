@@ -7,8 +7,31 @@ from collections.abc import Callable
 from safe_rmm.control.base import Controller
 from safe_rmm.control.simple import LaneKeepingController
 
+
+def _robust_mpc(cfg) -> Controller:
+    from safe_rmm.control.mpc import RobustMpcCbf
+
+    return RobustMpcCbf(cfg.vehicle, cfg.mpc, cfg.barrier)
+
+
+def _mpc(cfg) -> Controller:
+    """The same MPC without robustness (epsilon = 0): the negative control."""
+    from safe_rmm.control.mpc import RobustMpcCbf
+
+    return RobustMpcCbf(cfg.vehicle, cfg.mpc.model_copy(update={"robust": False}), cfg.barrier)
+
+
+def _nonlinear_mpc(cfg) -> Controller:
+    from safe_rmm.control.nmpc import NonlinearMpcCbf
+
+    return NonlinearMpcCbf(cfg.vehicle, cfg.mpc, cfg.barrier)
+
+
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "simple": lambda cfg: LaneKeepingController(),
+    "robust_mpc": _robust_mpc,
+    "mpc": _mpc,
+    "nonlinear_mpc": _nonlinear_mpc,
 }
 
 

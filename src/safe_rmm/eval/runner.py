@@ -46,7 +46,7 @@ def default_probe(cfg):
         from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
     except ImportError:
         return None
-    bc = BarrierConfig()
+    bc = getattr(cfg, "barrier", None) or BarrierConfig()
     return lambda env: true_min_barrier(env.world, bc)
 
 

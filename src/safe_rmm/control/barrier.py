@@ -1,0 +1,268 @@
+"""The speed-dependent ellipse barrier (paper Eq. safety), its Lie derivatives and robust forms.
+
+For ego state ``x_i = (x, y, psi, v)`` and another vehicle's position ``p_j``, in the frame of the
+ego's *lane direction* ``theta`` at the current tick (long = along the lane, lat = to its left):
+
+    r = R(-theta) (p_i - p_j)                      # (r_long, r_lat) [m]
+    b = r_long^2 / (a s)^2 + r_lat^2 / (b s)^2 - 1,   s = v_scale + v0  [m/s]
+
+where ``v_scale`` is the ego speed ``v`` (paper) -- or, for the *rear* vehicle of a lane change,
+the follower's own speed (it is the follower's headway that must be kept, and the ego must not be
+able to "satisfy" it by braking in front of a faster car).
+
+Why ``b >= 0`` implies disjoint true rectangles (half sizes ``l = length/2``, ``w = width/2``):
+if the ego's heading is within ``ego_heading_max`` of ``theta`` and the other's within
+``other_heading_max``, each body lies inside its axis-aligned box in the frame, of half extents
+``hx(alpha) = max_{|a|<=alpha} l|cos a| + w|sin a|`` and ``hy(alpha) = max l|sin a| + w|cos a|``.
+Overlapping bodies have overlapping boxes, so ``|r_long| <= X = hx_i + hx_j`` and
+``|r_lat| <= Y = hy_i + hy_j``. :meth:`CaseParams.coverage` checks that the smallest ellipse
+(``v = 0``: semi-axes ``a v0``, ``b v0``) strictly contains the box ``[-X, X] x [-Y, Y]``
+(``X^2/(a v0)^2 + Y^2/(b v0)^2 < 1``); larger speeds only enlarge the ellipse, so ``b >= 0``
+excludes overlap at every speed. Defaults: same lane (i) and crossing (iii) allow any heading of
+the other vehicle (turning lanes, crossing traffic); the target lane of a lane change (ii) assumes
+both within 0.3 rad of the lane. A validator rejects parameters that break this.
+
+Robustness: the measurement is ``z_hat = z + w``, ``|w|_inf <= eps`` on (x, y, vx, vy). With a
+constant-velocity prediction the true other position at time ``t`` lies, per frame axis, in an
+interval ``[lo, hi]`` (see :mod:`safe_rmm.control.neighbours`). Since ``b`` is separable and
+monotone in each ``|r_c|``, its minimum over the box is exact at the point of the interval
+nearest to the ego ("vertex" mode: the worst vertex, clipped where the interval straddles the
+ego); "lipschitz" mode subtracts a gradient bound times the half-width instead.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field, field_validator, model_validator
+
+from safe_rmm.config import Frozen
+from safe_rmm.env.noise import NoiseConfig
+
+PRECEDING, LANE_FRONT, LANE_REAR, CROSSING = 0, 1, 2, 3
+CASE_NAMES = ("preceding", "lane_change_front", "lane_change_rear", "crossing")
+VERTEX, LIPSCHITZ = 0, 1
+
+
+def _half_extents(alpha: float, half_l: float, half_w: float) -> tuple[float, float]:
+    """Largest frame half extents (long, lat) of a body whose heading is within ``alpha``."""
+    diag = float(np.hypot(half_l, half_w))
+    hx = diag if alpha >= np.arctan2(half_w, half_l) else (
+        half_l * np.cos(alpha) + half_w * np.sin(alpha))
+    hy = diag if alpha >= np.arctan2(half_l, half_w) else (
+        half_l * np.sin(alpha) + half_w * np.cos(alpha))
+    return float(hx), float(hy)
+
+
+class CaseParams(Frozen):
+    """Ellipse weights of one neighbour case; semi-axes ``a (v + v0)``, ``b (v + v0)`` [m]."""
+
+    a: float = Field(gt=0, description="longitudinal weight [s] (time headway)")
+    b: float = Field(gt=0, description="lateral weight [s]")
+    v0: float = Field(gt=0, description="speed offset [m/s]; a*v0, b*v0 = standstill axes [m]")
+    ego_heading_max: float = Field(0.3, ge=0, le=np.pi / 2,
+                                   description="assumed |ego heading - lane heading| [rad]")
+    other_heading_max: float = Field(np.pi / 2, ge=0, le=np.pi / 2,
+                                     description="assumed |other heading - lane heading| [rad]")
+
+    def coverage(self, length: float = 4.5, width: float = 1.8) -> float:
+        """``X^2/(a v0)^2 + Y^2/(b v0)^2``: < 1 iff b >= 0 excludes overlap (module doc)."""
+        hxi, hyi = _half_extents(self.ego_heading_max, length / 2, width / 2)
+        hxj, hyj = _half_extents(self.other_heading_max, length / 2, width / 2)
+        return ((hxi + hxj) / (self.a * self.v0)) ** 2 + ((hyi + hyj) / (self.b * self.v0)) ** 2
+
+
+class BarrierConfig(Frozen):
+    """Barrier shapes, robustness and neighbour selection of the MPC-CBF controllers."""
+
+    preceding: CaseParams = Field(CaseParams(a=1.0, b=1.2, v0=6.0),
+                                  description="case i: nearest ahead in the ego lane corridor")
+    lane_change: CaseParams = Field(CaseParams(a=1.0, b=0.4, v0=10.0, other_heading_max=0.3),
+                                    description="case ii: front and rear in the target lane")
+    crossing: CaseParams = Field(CaseParams(a=1.4, b=1.2, v0=5.0),
+                                 description="case iii: crossing / merging lanes")
+    epsilon: tuple[float, float, float, float] = Field(
+        (NoiseConfig().bound("err_t"),) * 4,
+        description="robust bound on the perception error of (x, y [m], vx, vy [m/s])")
+    robust: Literal["vertex", "lipschitz"] = Field("vertex", description="worst-case form")
+    gamma: float = Field(0.25, gt=0, le=1, description="DT-CBF rate: b+ >= (1 - gamma) b")
+    max_neighbours: int = Field(3, ge=1, le=8, description="constrained vehicles per CAV")
+    ahead_range: float = Field(60.0, gt=0, description="case i/ii front look-ahead [m]")
+    rear_range: float = Field(30.0, gt=0, description="case ii rear look-back [m]")
+    cross_range: float = Field(80.0, gt=0, description="case iii: distance to a conflict [m]")
+    clearance: float = Field(1.0, ge=0, description="past a conflict point by (L+W)/2 + this [m]")
+    commit_margin: float = Field(1.0, ge=0, description="extra stopping distance [m]")
+    cav_priority: bool = Field(True, description="crossing CAVs: lower index goes first")
+    no_reverse: bool = Field(True, description="same-direction vehicles never move backward")
+    recovery: bool = Field(True, description="if b < 0 already, require b not to decrease")
+    length: float = Field(4.5, gt=0, description="body length the coverage is checked for [m]")
+    width: float = Field(1.8, gt=0, description="body width the coverage is checked for [m]")
+
+    @field_validator("epsilon", mode="before")
+    @classmethod
+    def _scalar_eps(cls, v):
+        return (float(v),) * 4 if isinstance(v, int | float) else v
+
+    @model_validator(mode="after")
+    def _check(self) -> BarrierConfig:
+        if any(e < 0 for e in self.epsilon):
+            raise ValueError("epsilon must be non-negative")
+        for name in ("preceding", "lane_change", "crossing"):
+            c = getattr(self, name).coverage(self.length, self.width)
+            if c >= 1.0:
+                raise ValueError(f"{name}: ellipse at v=0 does not cover the bodies "
+                                 f"(X^2/(a v0)^2 + Y^2/(b v0)^2 = {c:.3f} >= 1)")
+        return self
+
+    def case(self, kind: int) -> CaseParams:
+        return (self.preceding, self.lane_change, self.lane_change, self.crossing)[kind]
+
+    @property
+    def mode(self) -> int:
+        return VERTEX if self.robust == "vertex" else LIPSCHITZ
+
+
+def to_frame(dx: np.ndarray, dy: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """World offsets -> (long, lat) in the frame of heading ``theta``."""
+    c, s = np.cos(theta), np.sin(theta)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def ellipse(x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParams,
+            v_scale: np.ndarray | None = None) -> np.ndarray:
+    """Barrier value; ``x_i`` (..., 4), ``p_j`` (..., 2) -> (...). ``v_scale`` default ``v_i``."""
+    rl, rt = to_frame(x_i[..., 0] - p_j[..., 0], x_i[..., 1] - p_j[..., 1], theta)
+    s = (x_i[..., 3] if v_scale is None else v_scale) + case.v0
+    return rl**2 / (case.a * s) ** 2 + rt**2 / (case.b * s) ** 2 - 1.0
+
+
+def ellipse_grad(x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParams
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(db/dx_i (..., 4), db/dp_j (..., 2)) of the ego-scaled ellipse."""
+    c, s_ = np.cos(theta), np.sin(theta)
+    rl, rt = to_frame(x_i[..., 0] - p_j[..., 0], x_i[..., 1] - p_j[..., 1], theta)
+    s = x_i[..., 3] + case.v0
+    gl, gt = 2 * rl / (case.a * s) ** 2, 2 * rt / (case.b * s) ** 2
+    gx, gy = c * gl - s_ * gt, s_ * gl + c * gt
+    bval = rl**2 / (case.a * s) ** 2 + rt**2 / (case.b * s) ** 2 - 1.0
+    dxi = np.stack([gx, gy, np.zeros_like(gx), -2.0 * (bval + 1.0) / s], axis=-1)
+    return dxi, -dxi[..., :2]
+
+
+def lie_derivatives(x_i: np.ndarray, p_j: np.ndarray, v_j: np.ndarray, theta: float,
+                    case: CaseParams, wheelbase: float) -> tuple[np.ndarray, np.ndarray]:
+    """``L_f b`` (...) with the other's drift ``v_j`` (..., 2), and ``L_g b`` (..., 2).
+
+    ``L_f b = db/dx_i . f(x_i) + db/dp_j . v_j``; ``L_g b = db/dx_i . g(x_i)`` = (-2(b+1)/s, 0):
+    steering has relative degree 2, braking always increases b-dot.
+    """
+    dxi, dpj = ellipse_grad(x_i, p_j, theta, case)
+    v, psi = x_i[..., 3], x_i[..., 2]
+    lf = dxi[..., 0] * v * np.cos(psi) + dxi[..., 1] * v * np.sin(psi)
+    lf = lf + (dpj * v_j).sum(-1)
+    lg = np.stack([dxi[..., 3], dxi[..., 2] * v / wheelbase], axis=-1)
+    return lf, lg
+
+
+@njit(cache=True)
+def worst_barrier(rl, rt, v, lo_l, hi_l, lo_t, hi_t, a, b, v0, fixed_scale, mode):
+    """Worst-case barrier over frame intervals and its gradient in (r_long, r_lat, v).
+
+    Args:
+        rl, rt: ego position in the frame [m]; v: ego speed [m/s].
+        lo_*, hi_*: interval of the other's frame position per axis [m].
+        fixed_scale: the speed used in the scale if >= 0 (rear case), else the ego speed.
+        mode: VERTEX (exact nearest point) or LIPSCHITZ (centre value minus gradient bound).
+
+    Returns:
+        (b_min, d/d rl, d/d rt, d/d v).
+    """
+    s = (fixed_scale if fixed_scale >= 0.0 else max(v, 0.0)) + v0
+    ia, ib = 1.0 / (a * s) ** 2, 1.0 / (b * s) ** 2
+    if mode == VERTEX:
+        dl = max(lo_l - rl, rl - hi_l, 0.0)  # distance from the interval
+        dt = max(lo_t - rt, rt - hi_t, 0.0)
+        sl = -1.0 if lo_l - rl >= rl - hi_l else 1.0  # d dl / d rl when dl > 0
+        st = -1.0 if lo_t - rt >= rt - hi_t else 1.0
+        q = dl * dl * ia + dt * dt * ib
+        gl, gt = 2.0 * dl * sl * ia, 2.0 * dt * st * ib
+    else:
+        cl, ct = rl - 0.5 * (lo_l + hi_l), rt - 0.5 * (lo_t + hi_t)
+        hl, ht = 0.5 * (hi_l - lo_l), 0.5 * (hi_t - lo_t)
+        q = (cl * cl - 2.0 * (abs(cl) + hl) * hl) * ia + (ct * ct - 2.0 * (abs(ct) + ht) * ht) * ib
+        gl = (2.0 * cl - 2.0 * np.sign(cl) * hl) * ia
+        gt = (2.0 * ct - 2.0 * np.sign(ct) * ht) * ib
+    gv = -2.0 * q / s if (fixed_scale < 0.0 and v > 0.0) else 0.0
+    return q - 1.0, gl, gt, gv
+
+
+def _min_bilinear(d_hat, e_p, vr_hat, e_v, kappa):
+    """Exact min of ``2 d vr + kappa d^2`` over ``|d - d_hat| <= e_p``, ``|vr - vr_hat| <= e_v``.
+
+    For fixed d the term is linear in vr (worst ``vr_hat - sign(d) e_v``); what remains is
+    piecewise quadratic in d with a kink at 0: compare the ends, 0 and the stationary points.
+    """
+    lo, hi = d_hat - e_p, d_hat + e_p
+    cands = [lo, hi]
+    if lo < 0.0 < hi:
+        cands.append(0.0)
+    if kappa > 0:
+        for root in ((e_v - vr_hat) / kappa, -(vr_hat + e_v) / kappa):
+            if lo < root < hi:
+                cands.append(root)
+    d = np.array(cands)
+    return float(np.min(2 * d * vr_hat - 2 * np.abs(d) * e_v + kappa * d * d))
+
+
+def robust_cbf_condition(x_i: np.ndarray, u: np.ndarray, z_hat: np.ndarray, eps, theta: float,
+                         case: CaseParams, k: float, mode: str = "vertex") -> float:
+    """``min over |w|_inf <= eps`` of ``L_f b + L_g b u + k b`` at the true state ``z_hat - w``.
+
+    The continuous-time robust CBF condition (paper Eq. robust_trust_cbf_condition) for one ego
+    state ``x_i`` (4,), input ``u`` (2,), measurement ``z_hat`` = (x, y, vx, vy) and class-K
+    gain ``k`` [1/s]. Separable per frame axis; exact (vertex and stationary points) for a box
+    aligned with the frame, conservative (enclosing box) otherwise; ``lipschitz`` subtracts the
+    gradient bound instead.
+    """
+    c, s_ = abs(np.cos(theta)), abs(np.sin(theta))
+    ep = (c * eps[0] + s_ * eps[1], s_ * eps[0] + c * eps[1])
+    ev = (c * eps[2] + s_ * eps[3], s_ * eps[2] + c * eps[3])
+    rl, rt = to_frame(x_i[0] - z_hat[0], x_i[1] - z_hat[1], theta)
+    vi = (x_i[3] * np.cos(x_i[2]), x_i[3] * np.sin(x_i[2]))
+    vil, vit = to_frame(vi[0], vi[1], theta)
+    vjl, vjt = to_frame(z_hat[2], z_hat[3], theta)
+    s = x_i[3] + case.v0
+    kappa = k - 2.0 * u[0] / s
+    total = -k
+    for d_hat, vr_hat, e_p, e_v, w in ((rl, vil - vjl, ep[0], ev[0], case.a),
+                                       (rt, vit - vjt, ep[1], ev[1], case.b)):
+        scale = 1.0 / (w * s) ** 2
+        if mode == "vertex":
+            total += scale * _min_bilinear(d_hat, e_p, vr_hat, e_v, kappa)
+        else:
+            grad_d = 2 * (abs(vr_hat) + e_v) + 2 * abs(kappa) * (abs(d_hat) + e_p)
+            grad_v = 2 * (abs(d_hat) + e_p)
+            centre = 2 * d_hat * vr_hat + kappa * d_hat**2
+            total += scale * (centre - grad_d * e_p - grad_v * e_v)
+    return float(total)
+
+
+def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
+    """Smallest true barrier over all CAVs and the vehicles they are constrained against.
+
+    Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
+    TRUE state with zero error; a CAV counts as changing lanes while ``|d| > 0.5`` m. Crashed
+    CAVs are skipped. Returns ``inf`` when no CAV has a constrained neighbour.
+    """
+    from safe_rmm.control.neighbours import select_from_world
+
+    cfg = cfg or BarrierConfig()
+    best = np.inf
+    for k, i in enumerate(world.cav_idx):
+        sel = select_from_world(world, k, cfg)
+        if world.crashed[i] or not sel.neighbours:
+            continue
+        best = min(best, float(sel.worst_values(world.state[i, :4], (0.0,) * 4).min()))
+    return float(best)

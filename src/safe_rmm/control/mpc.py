@@ -1,0 +1,202 @@
+"""Robust MPC with discrete-time CBF and soft CLFs, solved as sparse QPs with OSQP (paper IV-B).
+
+Each tick, for every CAV: select the constrained neighbours from the perceived states
+(:mod:`~safe_rmm.control.neighbours`), freeze the problem (:func:`~safe_rmm.control.mpc_model.
+prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times linearise into
+the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once, updated) and
+solve. A result counts only if OSQP reports a clean ``solved``, the linearised constraints hold
+and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. If a lane change is
+under way and its problem fails, the change is held for this tick (path at the current lateral
+offset, target-lane cases dropped, the corridor still spanning both lanes; status
+``lane_change_held``). Otherwise the fallback applies: full braking in lane (``a_min``,
+pure-pursuit steering along the lane at the current offset), flagged ``fallback=True``
+(penalised by the reward's p^MPC term), and the next tick is linearised around braking.
+
+Construct as ``RobustMpcCbf(vehicle, MpcConfig(...), BarrierConfig(...))``;
+``MpcConfig(robust=False)`` gives the non-robust ``mpc`` (epsilon = 0).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
+from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare, shift_inputs
+from safe_rmm.control.mpc_qp import QpSolver
+from safe_rmm.control.neighbours import Selection, committed_lanes, select
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.tracking import pursuit_steer
+
+
+def fallback_command(scene: Scene, k: int) -> np.ndarray:
+    """(a_min, pursuit steering along the lane at the current lateral offset) for CAV ``k``.
+
+    Holding the offset (rather than following a lane change's path) never steers a braking
+    vehicle into a neighbour.
+    """
+    road, vc, ref = scene.road, scene.vehicle, scene.refs[k]
+    x, y, psi, v = scene.ego[k, :4]
+    phi = pursuit_steer(x, y, psi, v, ref.lane, float(scene.ego_s[k]), float(scene.ego_d[k]),
+                        road.pts, road.cum, road.offsets, vc.wheelbase, vc.steer_max)
+    return np.array([vc.a_min, phi])
+
+
+def held_reference(ref: Reference, d: float) -> Reference:
+    """``ref`` with the lane change paused: the path keeps the current offset ``d``."""
+    return Reference(ref.lane, ref.a_ref, ref.v_ref, d, 1e9, 1.0)
+
+
+class MpcCbfBase(Controller):
+    """Shared per-tick loop of the QP and NLP controllers: selection, warm start, fallback."""
+
+    name = "mpc_cbf"
+
+    def __init__(self, vehicle: VehicleConfig | None = None, cfg: MpcConfig | None = None,
+                 barrier: BarrierConfig | None = None) -> None:
+        self.vehicle = vehicle or VehicleConfig()
+        self.cfg = cfg or MpcConfig()
+        self.barrier = barrier or BarrierConfig()
+        self.plans: list[np.ndarray | None] = []
+        self.last_tick: float | None = None
+
+    def reset(self, n_agents: int, seed: int | None = None) -> None:
+        self.plans = [None] * n_agents
+        self.last_tick = None
+
+    def selections(self, scene: Scene, only: int | None = None, changing: bool | None = None):
+        """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
+        commit bits; ``changing`` overrides whether a lane change is under way."""
+        bc, vc = self.barrier, scene.vehicle
+        commits = {int(i): committed_lanes(scene.road, int(scene.ego_lane[k]),
+                                           float(scene.ego_s[k]), float(scene.ego[k, 3]), bc, vc)
+                   for k, i in enumerate(scene.ego_index)}
+        if not self.cfg.robust:
+            bc = bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
+        out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
+                      float(scene.ego_d[k]),
+                      self.changing(scene, k) if changing is None else changing,
+                      scene.others[k], scene.kind, scene.road, bc, vc, commits)
+               for k, i in enumerate(scene.ego_index) if only is None or k == only]
+        return out[0] if only is not None else out
+
+    @staticmethod
+    def changing(scene: Scene, k: int, offset: float = 0.5) -> bool:
+        """A lane change is under way (planner) or the CAV is still off its lane centre."""
+        return scene.refs[k].d0 != 0.0 or abs(float(scene.ego_d[k])) > offset
+
+    def nominal(self, k: int, scene: Scene, ref: Reference) -> np.ndarray:
+        """Previous plan of CAV ``k`` shifted to now, or holding the current input."""
+        n = self.cfg.horizon
+        plan = self.plans[k] if k < len(self.plans) else None
+        if plan is None:
+            return np.tile([min(ref.a_ref, 0.0), scene.ego[k, 5]], (n, 1))
+        return shift_inputs(plan, self.tick / self.cfg.dt)
+
+    def control(self, scene: Scene) -> list[ControlResult]:
+        if len(self.plans) != len(scene.refs):
+            self.reset(len(scene.refs))
+        self.tick = 0.05 if self.last_tick is None else max(scene.time - self.last_tick, 0.0)
+        self.last_tick = scene.time
+        t0 = time.perf_counter()
+        sels = self.selections(scene)
+        t_sel = (time.perf_counter() - t0) / max(len(sels), 1)
+        out = []
+        for k, sel in enumerate(sels):
+            t1 = time.perf_counter()
+            ref = scene.refs[k]
+            pd, status, us, extra = self.attempt(k, scene, ref, sel)
+            if us is None and self.changing(scene, k):  # an unsafe lane change waits
+                ref = held_reference(ref, float(scene.ego_d[k]))
+                held = self.selections(scene, k, changing=False)
+                pd, st2, us, extra = self.attempt(k, scene, ref, held)
+                status = "lane_change_held" if us is not None else status
+            elapsed = time.perf_counter() - t1 + t_sel
+            out.append(self.result(k, scene, pd, status, us, extra, elapsed))
+        return out
+
+    def attempt(self, k: int, scene: Scene, ref: Reference, sel: Selection):
+        """Prepare and solve CAV ``k``'s problem for ``ref``: (data, status, plan, extra)."""
+        pd = prepare(scene.ego[k], ref, sel, self.nominal(k, scene, ref), scene.road, self.cfg,
+                     self.barrier, scene.vehicle, self.slots())
+        status, us, extra = self.solve(k, pd)
+        if us is not None:
+            res, _ = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
+                                      self.barrier.gamma)
+            if pd.active.any() and res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
+                status, us = "nonlinear_cbf_violated", None
+        return pd, status, us, extra
+
+    def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:
+        """Accept the plan ``us`` or apply the fallback; fill the info record."""
+        n_con = int(pd.active.sum())
+        min_b = float("nan")
+        if us is not None and n_con:
+            _, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
+                                      self.barrier.gamma)
+            min_b = float(val[pd.active].min())
+        if us is None:
+            u = fallback_command(scene, k)
+            self.plans[k] = np.tile(u, (self.cfg.horizon, 1))
+            fb = True
+        else:
+            u, fb = us[0].copy(), False
+            self.plans[k] = us
+        info = {"status": status, "fallback": fb, "solve_time": elapsed,
+                "active_constraints": extra.get("active", 0), "min_predicted_b": min_b,
+                "n_constrained": n_con}
+        return ControlResult(u, status=status, fallback=fb, solve_time=elapsed, info=info)
+
+    def slots(self) -> int:
+        return self.barrier.max_neighbours
+
+    def solve(self, k: int, pd: ProblemData):
+        """Return (status, inputs (N, 2) or None, extra dict)."""
+        raise NotImplementedError
+
+
+class RobustMpcCbf(MpcCbfBase):
+    """QP-based robust MPC-CBF-CLF (OSQP, fixed sparsity, warm-started SQP)."""
+
+    name = "robust_mpc"
+
+    def __init__(self, vehicle: VehicleConfig | None = None, cfg: MpcConfig | None = None,
+                 barrier: BarrierConfig | None = None) -> None:
+        super().__init__(vehicle, cfg, barrier)
+        self.solvers: list[QpSolver] = []
+        v = self.vehicle
+        self.cst = np.array([self.cfg.dt, v.wheelbase, self.barrier.gamma, v.a_min, v.a_max,
+                             v.steer_rate_max])
+        self.w = QpSolver.weights(self.cfg, v)
+
+    def reset(self, n_agents: int, seed: int | None = None) -> None:
+        super().reset(n_agents, seed)
+        while len(self.solvers) < n_agents:
+            self.solvers.append(QpSolver(self.cfg.horizon, self.slots(), self.cfg))
+
+    def solve(self, k: int, pd: ProblemData):
+        if (pd.shift[pd.active] <= -1.0 + 1e-9).any():
+            return "barrier_violated", None, {}  # box covers the ego: no direction improves b
+        qp = self.solvers[k]
+        qp.warm(pd)
+        status, extra = "unsolved", {}
+        for _ in range(self.cfg.sqp_iters):
+            qp.load(pd, self.cst, self.w)
+            status, ok, z, resid = qp.solve()
+            if not ok:
+                return status, None, extra
+            if resid > 10 * self.cfg.osqp_eps * (1 + np.abs(qp.lo[np.abs(qp.lo) < 1e29]).max()):
+                return "linear_residual", None, extra
+            xs, us = qp.split(z)
+            extra = {"active": qp.active_cbf(z)}
+            pd.ubar = us.copy()
+            pd.xbar = _rollout(pd, us, self.cfg, self.vehicle)
+        return status, us.copy(), extra
+
+
+def _rollout(pd: ProblemData, us: np.ndarray, cfg: MpcConfig, vehicle: VehicleConfig):
+    from safe_rmm.control.mpc_model import rollout
+
+    return rollout(pd.x0, us, cfg.dt, vehicle.wheelbase)

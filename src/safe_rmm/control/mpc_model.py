@@ -1,0 +1,251 @@
+"""What both MPC-CBF controllers share: config, discretised bicycle, the per-tick problem data.
+
+The prediction model is :func:`safe_rmm.sim.dynamics.bicycle_xdot` with the input held over a
+stage of ``dt``, integrated like the truth model (constant acceleration, midpoint heading):
+``D = v dt + a dt^2 / 2``, ``psi+ = psi + D phi / L``, ``p+ = p + D (cos, sin)(psi + D phi/(2L))``,
+``v+ = v + a dt``. Positions are relative to the ego's position at the tick.
+
+:func:`prepare` freezes everything that does not depend on the decision for this tick: the
+neighbour intervals (robust CV predictions), the reference points on the lane along the nominal
+trajectory (previous plan, shifted), the reference speed profile, the pursuit headings and the
+speed-dependent steering bound. The QP (SQP iterations) and the NLP then solve the same problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from safe_rmm.config import Frozen
+from safe_rmm.control.barrier import BarrierConfig, worst_barrier
+from safe_rmm.control.base import Reference
+from safe_rmm.control.neighbours import Selection
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road, lane_point, project_points
+
+
+class MpcConfig(Frozen):
+    """Horizon, weights (on normalised quantities), CLF rates and solver settings."""
+
+    horizon: int = Field(10, ge=1, le=40, description="N stages (N = 1: the authors' one step)")
+    dt: float = Field(0.1, gt=0, description="stage length [s]")
+    sqp_iters: int = Field(1, ge=1, le=10, description="linearise-and-solve iterations per tick")
+    robust: bool = Field(True, description="False: epsilon = 0 (the non-robust 'mpc')")
+    w_accel: float = Field(1.0, ge=0, description="((a - a_ref) / a_max)^2")
+    w_steer: float = Field(0.05, ge=0, description="(phi / steer_max)^2")
+    w_daccel: float = Field(0.2, ge=0, description="(delta a / a_max)^2 per stage")
+    w_dsteer: float = Field(2.0, ge=0, description="(delta phi / steer_max)^2 per stage")
+    w_lat: float = Field(1.0, ge=0, description="((d - d_ref) / lat_scale)^2")
+    lat_scale: float = Field(0.5, gt=0, description="lateral error normaliser [m]")
+    w_terminal: float = Field(3.0, ge=0, description="multiplier of the last stage's w_lat")
+    w_clf_v: float = Field(0.05, ge=0, description="(e_v / clf_v_scale)^2, speed CLF slack")
+    w_clf_psi: float = Field(1.0, ge=0, description="(e_psi / clf_psi_scale)^2, heading CLF slack")
+    clf_v_scale: float = Field(10.0, gt=0, description="[m^2/s^3]")
+    clf_psi_scale: float = Field(0.5, gt=0, description="[rad^2/s]")
+    clf_rate_v: float = Field(1.0, gt=0, description="speed CLF rate eta_v [1/s]")
+    clf_rate_psi: float = Field(3.0, gt=0, description="heading CLF rate eta_psi [1/s]")
+    w_vcap: float = Field(100.0, ge=0, description="quadratic weight of v above v_ref [s^2/m^2]")
+    w_vcap_lin: float = Field(10.0, ge=0, description="linear weight of v above v_ref [s/m]")
+    lat_accel_max: float = Field(10.0, gt=0, description="|phi| <= a_lat L / v^2 [m/s^2]")
+    decel_ref: float = Field(3.0, gt=0, description="reference deceleration above v_ref")
+    osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")
+    osqp_max_iter: int = Field(400, ge=10, description="OSQP iteration limit")
+    osqp_rho: float = Field(1.0, gt=0, description="OSQP initial rho")
+    osqp_scaling: int = Field(10, ge=0, description="OSQP Ruiz scaling iterations")
+    osqp_rho_interval: int = Field(0, ge=0, description="OSQP adaptive rho interval (0: auto)")
+    cbf_tol: float = Field(0.02, ge=0, description="allowed violation of the nonlinear DT-CBF")
+    ipopt_max_iter: int = Field(200, ge=5, description="IPOPT iteration limit (nmpc)")
+
+
+@njit(cache=True)
+def step(x, u, dt, wb):
+    """One stage of the discretised bicycle; ``x`` (4,), ``u`` (2,) -> (4,)."""
+    v, a, phi = x[3], u[0], u[1]
+    dist = v * dt + 0.5 * a * dt * dt
+    m = x[2] + 0.5 * dist * phi / wb
+    return np.array([x[0] + dist * np.cos(m), x[1] + dist * np.sin(m),
+                     x[2] + dist * phi / wb, v + a * dt])
+
+
+@njit(cache=True)
+def step_jac(x, u, dt, wb):
+    """Jacobians (A (4, 4), B (4, 2)) of :func:`step`."""
+    v, a, phi = x[3], u[0], u[1]
+    dist = v * dt + 0.5 * a * dt * dt
+    m = x[2] + 0.5 * dist * phi / wb
+    c, s = np.cos(m), np.sin(m)
+    A, B = np.eye(4), np.zeros((4, 2))
+    dm_dd = 0.5 * phi / wb  # dm / d dist
+    for row in range(2):
+        f, df = (c, -s) if row == 0 else (s, c)
+        A[row, 2] = dist * df
+        A[row, 3] = dt * (f + dist * df * dm_dd)
+        B[row, 0] = 0.5 * dt * dt * (f + dist * df * dm_dd)
+        B[row, 1] = dist * df * 0.5 * dist / wb
+    A[2, 3] = dt * phi / wb
+    B[2, 0] = 0.5 * dt * dt * phi / wb
+    B[2, 1] = dist / wb
+    B[3, 0] = dt
+    return A, B
+
+
+@njit(cache=True)
+def rollout(x0, us, dt, wb):
+    """States (N + 1, 4) from ``x0`` under inputs ``us`` (N, 2)."""
+    xs = np.empty((us.shape[0] + 1, 4))
+    xs[0] = x0
+    for k in range(us.shape[0]):
+        xs[k + 1] = step(xs[k], us[k], dt, wb)
+    return xs
+
+
+@njit(cache=True)
+def cbf_values(xs, cth, sth, iv, par):
+    """Worst-case barrier (m, N + 1) and its gradient (m, N + 1, 4) along states ``xs``.
+
+    ``iv`` (m, N + 1, 4) frame intervals, ``par`` (m, 5) = (a, b, v0, fixed_scale, mode).
+    """
+    m, n1 = iv.shape[0], xs.shape[0]
+    val, grad = np.zeros((m, n1)), np.zeros((m, n1, 4))
+    for j in range(m):
+        for k in range(n1):
+            rl = cth * xs[k, 0] + sth * xs[k, 1]
+            rt = -sth * xs[k, 0] + cth * xs[k, 1]
+            b, gl, gt, gv = worst_barrier(rl, rt, xs[k, 3], iv[j, k, 0], iv[j, k, 1],
+                                          iv[j, k, 2], iv[j, k, 3], par[j, 0], par[j, 1],
+                                          par[j, 2], par[j, 3], int(par[j, 4]))
+            val[j, k] = b
+            grad[j, k, 0] = cth * gl - sth * gt
+            grad[j, k, 1] = sth * gl + cth * gt
+            grad[j, k, 3] = gv
+    return val, grad
+
+
+@njit(cache=True)
+def _smooth_d(s, d0, s0, length):
+    u = min(max((s - s0) / length, 0.0), 1.0)
+    return d0 * (1.0 - u * u * (3.0 - 2.0 * u))
+
+
+@njit(cache=True)
+def stage_refs(xs, ox, oy, lane, d0, s0, length, pts, cum, offsets, lane_pts, lane_cum):
+    """Reference along nominal states ``xs`` (N + 1, 4) (relative to (ox, oy)).
+
+    Returns (N + 1, 6): centre point (cx, cy) relative to the origin, unit normal (nx, ny),
+    d_ref at the projection, pursuit heading toward (s + look, d_ref(s + look)).
+    """
+    n1 = xs.shape[0]
+    xy = np.empty((n1, 2))
+    xy[:, 0], xy[:, 1] = xs[:, 0] + ox, xs[:, 1] + oy
+    sp, _, _ = project_points(xy, lane_pts, lane_cum)
+    out = np.empty((n1, 6))
+    for k in range(n1):
+        cx, cy, h = lane_point(lane, sp[k], 0.0, pts, cum, offsets)
+        out[k, 0], out[k, 1] = cx - ox, cy - oy
+        out[k, 2], out[k, 3] = -np.sin(h), np.cos(h)
+        out[k, 4] = _smooth_d(sp[k], d0, s0, length)
+        look = max(6.0, 0.9 * xs[k, 3])
+        sl = sp[k] + look
+        tx, ty, _ = lane_point(lane, sl, _smooth_d(sl, d0, s0, length), pts, cum, offsets)
+        hd = np.arctan2(ty - xy[k, 1], tx - xy[k, 0])
+        out[k, 5] = xs[k, 2] + np.arctan2(np.sin(hd - xs[k, 2]), np.cos(hd - xs[k, 2]))
+    return out
+
+
+@dataclass
+class ProblemData:
+    """Everything one tick's MPC problem needs (shapes with N stages and m neighbour slots).
+
+    x0 (4,) relative initial state; u_cur (2,) actual (a, phi); ubar (N, 2) nominal inputs;
+    xbar (N + 1, 4) nominal states; refs (N + 1, 6) from :func:`stage_refs`; vref (N + 1,)
+    reference speeds, aref (N,) reference accelerations, vcap [m/s]; phimax (N,) steering bound;
+    iv (m, N + 1, 4) frame intervals; par (m, 5) ellipse parameters; active (m,) slot in use;
+    cth, sth frame rotation; shift (m,) recovery level min(0, b_0); bounds of a.
+    """
+
+    x0: np.ndarray
+    u_cur: np.ndarray
+    ubar: np.ndarray
+    xbar: np.ndarray
+    refs: np.ndarray
+    vref: np.ndarray
+    aref: np.ndarray
+    vcap: float
+    phimax: np.ndarray
+    iv: np.ndarray
+    par: np.ndarray
+    active: np.ndarray
+    cth: float
+    sth: float
+    shift: np.ndarray
+    a_min: float
+    a_max: float
+    selection: Selection | None = None
+
+    def nonlinear_cbf(self, us: np.ndarray, dt: float, wb: float, gamma: float):
+        """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""
+        xs = rollout(self.x0, us, dt, wb)
+        val, _ = cbf_values(xs, self.cth, self.sth, self.iv, self.par)
+        res = val[:, 1:] - (1 - gamma) * val[:, :-1] - gamma * self.shift[:, None]
+        return np.where(self.active[:, None], res, np.inf), np.where(self.active[:, None], val,
+                                                                      np.inf)
+
+
+def speed_profile(v0: float, ref: Reference, n: int, dt: float, a_ref: float, decel: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Reference speeds (n + 1,) from ``v0`` at ``a_ref`` toward ``v_ref``, and their rates (n,)."""
+    v = np.empty(n + 1)
+    v[0] = v0
+    for k in range(n):
+        up = min(ref.v_ref, v[k] + a_ref * dt) if v[k] <= ref.v_ref else v[k]
+        v[k + 1] = max(up, v[k] - decel * dt) if v[k] > ref.v_ref else up
+    return v, np.diff(v) / dt
+
+
+def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, road: Road,
+            cfg: MpcConfig, bcfg: BarrierConfig, vehicle: VehicleConfig, m: int) -> ProblemData:
+    """Freeze one tick's problem for one CAV (``ego`` (6,) exact state) with ``m`` slots."""
+    n, wb = cfg.horizon, vehicle.wheelbase
+    x0 = np.array([0.0, 0.0, ego[2], ego[3]])
+    ubar = ubar.copy()
+    ubar[:, 0] = np.clip(ubar[:, 0], vehicle.a_min, vehicle.a_max)
+    xbar = rollout(x0, ubar, cfg.dt, wb)
+    if xbar[:, 3].min() < 0:  # keep the nominal physical: stop instead of reversing
+        for k in range(n):
+            ubar[k, 0] = max(ubar[k, 0], -xbar[k, 3] / cfg.dt)
+            xbar[k + 1] = step(xbar[k], ubar[k], cfg.dt, wb)
+    lane = road.lanes[ref.lane]
+    refs = stage_refs(xbar, ego[0], ego[1], ref.lane, ref.d0, ref.s0, ref.length, road.pts,
+                      road.cum, road.offsets, lane.points, lane.cum_s)
+    a_ref = vehicle.a_max if sel.hurry else ref.a_ref
+    vref, aref = speed_profile(ego[3], ref, n, cfg.dt, a_ref, cfg.decel_ref)
+    phimax = np.minimum(vehicle.steer_max,
+                        cfg.lat_accel_max * wb / np.maximum(xbar[:n, 3], 1.0) ** 2)
+    eps = bcfg.epsilon if cfg.robust else (0.0, 0.0, 0.0, 0.0)
+    nb = sel.neighbours[:m]
+    times = np.arange(n + 1) * cfg.dt
+    iv = np.zeros((m, n + 1, 4))
+    iv[:, :, 1] = iv[:, :, 3] = 1e3  # dummy slots: a far-away interval
+    iv[:, :, 0] = iv[:, :, 2] = 1e3 - 1.0
+    par = np.tile(np.array([1.0, 1.0, 1.0, -1.0, float(bcfg.mode)]), (m, 1))
+    active = np.zeros(m, dtype=bool)
+    if nb:
+        iv[: len(nb)] = sel.intervals(times, eps, bcfg.no_reverse)  # origin = ego
+        for j, nbj in enumerate(nb):
+            par[j, :4] = nbj.params.a, nbj.params.b, nbj.params.v0, nbj.fixed_speed
+        active[: len(nb)] = True
+    cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
+    b0, _ = cbf_values(x0[None, :], cth, sth, iv[:, :1], par)
+    shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)
+    return ProblemData(x0, np.array([ego[4], ego[5]]), ubar, xbar, refs, vref, aref,
+                       float(ref.v_ref), phimax, iv, par, active, cth, sth, shift,
+                       vehicle.a_min, vehicle.a_max, sel)
+
+
+def shift_inputs(us: np.ndarray, frac: float) -> np.ndarray:
+    """Previous plan (N, 2) advanced by ``frac`` of a stage (linear interpolation)."""
+    nxt = np.vstack([us[1:], us[-1:]])
+    return (1.0 - frac) * us + frac * nxt

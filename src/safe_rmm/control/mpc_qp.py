@@ -1,0 +1,260 @@
+"""The sparse QP of one SQP iteration of the MPC-CBF, with a fixed sparsity pattern for OSQP.
+
+Variables ``z`` (n = 9N + 4): states X_0..X_N (4 each, relative positions), inputs U_0..U_{N-1}
+(a, phi), speed-CLF slacks e_v (N), heading-CLF slacks e_psi (N), speed-cap slacks sigma (N).
+
+Rows (4 + 12N + mN), in order: initial state (4); linearised dynamics (4N); input bounds (2N);
+steering rate (N); v_{k+1} >= 0 (N); v_{k+1} - sigma_k <= v_ref (N); sigma >= 0 (N); speed CLF
+``2 (v - v_r)(a - a_r) + eta_v (v - v_r)^2 <= e_v`` (N); heading CLF
+``2 (psi - psi_r) v phi / L + eta_psi (psi - psi_r)^2 <= e_psi`` (N); the hard DT-CBF
+``b(X_{k+1}) - (1 - gamma) b(X_k) >= gamma shift`` for each neighbour slot (mN), all linearised
+around the nominal trajectory. An unused slot keeps its entries at zero and infinite bounds.
+
+Cost: ``((a - a_r)/a_max)^2``, ``(phi/phi_max)^2``, input increments, the lateral error
+``n_k . (p_k - c_k) - d_ref,k`` over the lane's normal, CLF slacks, and the speed-cap slack.
+:func:`fill` writes dense matrices with numba and gathers them into the CSC data arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+from numba import njit
+from scipy import sparse
+
+from safe_rmm.control.mpc_model import MpcConfig, ProblemData, cbf_values, step, step_jac
+
+INF = 1e30
+CBF_ROW_NORM = 30.0
+
+
+def sizes(n: int, m: int) -> tuple[int, int]:
+    """(variables, rows) for horizon ``n`` and ``m`` neighbour slots."""
+    return 9 * n + 4, 4 + 12 * n + m * n
+
+
+def pattern(n: int, m: int) -> tuple[list, list]:
+    """Structural nonzeros (row, col) of A and of the upper triangle of P."""
+    nx = 4 * (n + 1)
+    iu, iev, iep, isg = (lambda k, j: nx + 2 * k + j), (lambda k: nx + 2 * n + k), (
+        lambda k: nx + 3 * n + k), (lambda k: nx + 4 * n + k)
+    a = [(i, i) for i in range(4)]
+    xcols = ((0, 2, 3), (1, 2, 3), (2, 3), (3,))
+    for k in range(n):
+        for i in range(4):
+            r = 4 + 4 * k + i
+            a += [(r, 4 * (k + 1) + i)] + [(r, 4 * k + c) for c in xcols[i]]
+            a += [(r, iu(k, j)) for j in ((0, 1) if i < 3 else (0,))]
+        a += [(4 + 4 * n + 2 * k, iu(k, 0)), (4 + 4 * n + 2 * k + 1, iu(k, 1))]
+        a += [(4 + 6 * n + k, iu(k, 1))] + ([(4 + 6 * n + k, iu(k - 1, 1))] if k else [])
+        a += [(4 + 7 * n + k, 4 * (k + 1) + 3)]
+        a += [(4 + 8 * n + k, 4 * (k + 1) + 3), (4 + 8 * n + k, isg(k)), (4 + 9 * n + k, isg(k))]
+        a += [(4 + 10 * n + k, 4 * k + 3), (4 + 10 * n + k, iu(k, 0)), (4 + 10 * n + k, iev(k))]
+        a += [(4 + 11 * n + k, 4 * k + c) for c in (2, 3)]
+        a += [(4 + 11 * n + k, iu(k, 1)), (4 + 11 * n + k, iep(k))]
+        for j in range(m):
+            r = 4 + 12 * n + j * n + k
+            a += [(r, 4 * (k + 1) + c) for c in (0, 1, 3)] + [(r, 4 * k + c) for c in (0, 1, 3)]
+    p = [(i, i) for i in range(9 * n + 4)]
+    p += [(4 * k, 4 * k + 1) for k in range(1, n + 1)]
+    p += [(iu(k - 1, j), iu(k, j)) for k in range(1, n) for j in range(2)]
+    return a, p
+
+
+def _csc(entries: list, shape: tuple[int, int], fill: float):
+    """CSC matrix of placeholders; returns (matrix, rows, cols) in CSC data order."""
+    rows, cols = np.array(entries, dtype=np.int64).T
+    order = np.lexsort((rows, cols))
+    rows, cols = rows[order], cols[order]
+    vals = np.where(rows == cols, 1.0, fill)
+    indptr = np.searchsorted(cols, np.arange(shape[1] + 1)).astype(np.int64)
+    return sparse.csc_matrix((vals, rows, indptr), shape=shape), rows, cols
+
+
+@njit(cache=True)
+def fill(d_a, d_p, q, lo, hi, n, m, x0, u_cur, ubar, xbar, refs, vref, aref, vcap, phimax,
+         iv, par, active, cth, sth, shift, cst, w):
+    """Write the QP of one linearisation into dense ``d_a`` (rows, n_var), ``d_p`` (upper).
+
+    ``cst`` = (dt, wheelbase, gamma, a_min, a_max, steer_rate_max); ``w`` = the weights of
+    :meth:`QpSolver.weights`.
+    """
+    dt, wb, gam, a_min, a_max, rate = cst[0], cst[1], cst[2], cst[3], cst[4], cst[5]
+    nx = 4 * (n + 1)
+    d_a[:, :] = 0.0
+    d_p[:, :] = 0.0
+    q[:] = 0.0
+    for i in range(4):
+        d_a[i, i] = 1.0
+        lo[i] = hi[i] = x0[i]
+    for k in range(n):
+        ak, bk = step_jac(xbar[k], ubar[k], dt, wb)
+        c = step(xbar[k], ubar[k], dt, wb) - ak @ xbar[k] - bk @ ubar[k]
+        for i in range(4):
+            r = 4 + 4 * k + i
+            d_a[r, 4 * (k + 1) + i] = 1.0
+            for jj in range(4):
+                d_a[r, 4 * k + jj] -= ak[i, jj]
+            for jj in range(2):
+                d_a[r, nx + 2 * k + jj] = -bk[i, jj]
+            lo[r] = hi[r] = c[i]
+        ia, ip = nx + 2 * k, nx + 2 * k + 1
+        iev, iep, isg = nx + 2 * n + k, nx + 3 * n + k, nx + 4 * n + k
+        r = 4 + 4 * n + 2 * k
+        d_a[r, ia] = 1.0
+        lo[r], hi[r] = a_min, a_max
+        d_a[r + 1, ip] = 1.0
+        lo[r + 1], hi[r + 1] = -phimax[k], phimax[k]
+        r = 4 + 6 * n + k
+        d_a[r, ip] = 1.0
+        if k == 0:
+            lo[r] = min(u_cur[1] - rate * dt, phimax[0])
+            hi[r] = max(u_cur[1] + rate * dt, -phimax[0])
+        else:
+            d_a[r, ip - 2] = -1.0
+            lo[r], hi[r] = -rate * dt, rate * dt
+        iv1 = 4 * (k + 1) + 3
+        d_a[4 + 7 * n + k, iv1] = 1.0
+        lo[4 + 7 * n + k], hi[4 + 7 * n + k] = 0.0, INF
+        d_a[4 + 8 * n + k, iv1] = 1.0
+        d_a[4 + 8 * n + k, isg] = -1.0
+        lo[4 + 8 * n + k], hi[4 + 8 * n + k] = -INF, vcap
+        d_a[4 + 9 * n + k, isg] = 1.0
+        lo[4 + 9 * n + k], hi[4 + 9 * n + k] = 0.0, INF
+        # speed CLF, linearised in (v_k, a_k)
+        ev, ea = xbar[k, 3] - vref[k], ubar[k, 0] - aref[k]
+        dv, da = 2.0 * ea + 2.0 * w[8] * ev, 2.0 * ev
+        r = 4 + 10 * n + k
+        d_a[r, 4 * k + 3], d_a[r, ia], d_a[r, iev] = dv, da, -1.0
+        lo[r] = -INF
+        hi[r] = -(2.0 * ev * ea + w[8] * ev * ev) + dv * xbar[k, 3] + da * ubar[k, 0]
+        # heading CLF, linearised in (psi_k, v_k, phi_k)
+        ep, vk, pk = xbar[k, 2] - refs[k, 5], xbar[k, 3], ubar[k, 1]
+        dpsi, dvv, dphi = 2 * vk * pk / wb + 2 * w[9] * ep, 2 * ep * pk / wb, 2 * ep * vk / wb
+        r = 4 + 11 * n + k
+        d_a[r, 4 * k + 2], d_a[r, 4 * k + 3], d_a[r, ip], d_a[r, iep] = dpsi, dvv, dphi, -1.0
+        lo[r] = -INF
+        hi[r] = -(2 * ep * vk * pk / wb + w[9] * ep * ep) + dpsi * xbar[k, 2] + dvv * vk + dphi * pk
+        # cost: inputs, increments, slacks
+        d_p[ia, ia] += 2 * w[0]
+        q[ia] -= 2 * w[0] * aref[k]
+        d_p[ip, ip] += 2 * w[1]
+        for idx, wd, prev in ((ia, w[2], u_cur[0]), (ip, w[3], u_cur[1])):
+            d_p[idx, idx] += 2 * wd
+            if k == 0:
+                q[idx] -= 2 * wd * prev
+            else:
+                d_p[idx - 2, idx - 2] += 2 * wd
+                d_p[idx - 2, idx] -= 2 * wd
+        d_p[iev, iev] += 2 * w[6]
+        d_p[iep, iep] += 2 * w[7]
+        d_p[isg, isg] += 2 * w[10]
+        q[isg] += w[11]
+    for k in range(1, n + 1):  # lateral error along the lane normal
+        wl = w[4] * (w[5] if k == n else 1.0)
+        nxk, nyk = refs[k, 2], refs[k, 3]
+        r0 = nxk * refs[k, 0] + nyk * refs[k, 1] + refs[k, 4]
+        d_p[4 * k, 4 * k] += 2 * wl * nxk * nxk
+        d_p[4 * k + 1, 4 * k + 1] += 2 * wl * nyk * nyk
+        d_p[4 * k, 4 * k + 1] += 2 * wl * nxk * nyk
+        q[4 * k] -= 2 * wl * r0 * nxk
+        q[4 * k + 1] -= 2 * wl * r0 * nyk
+    for i in range(d_p.shape[0]):
+        d_p[i, i] += 1e-6
+    val, grad = cbf_values(xbar, cth, sth, iv, par)
+    for j in range(m):
+        for k in range(n):
+            r = 4 + 12 * n + j * n + k
+            if not active[j]:
+                lo[r], hi[r] = -INF, INF
+                continue
+            rhs = -val[j, k + 1] + (1 - gam) * val[j, k] + gam * shift[j]
+            nrm = 1e-9
+            for c in (0, 1, 3):
+                nrm = max(nrm, abs(grad[j, k + 1, c]), abs((1 - gam) * grad[j, k, c]))
+            scale = CBF_ROW_NORM / nrm  # row equilibration: OSQP converges far faster
+            for c in (0, 1, 3):
+                d_a[r, 4 * (k + 1) + c] = scale * grad[j, k + 1, c]
+                d_a[r, 4 * k + c] = -scale * (1 - gam) * grad[j, k, c]
+                rhs += grad[j, k + 1, c] * xbar[k + 1, c] - (1 - gam) * grad[j, k, c] * xbar[k, c]
+            lo[r], hi[r] = scale * rhs, INF
+
+
+@njit(cache=True)
+def gather(dense, rows, cols, out):
+    for t in range(rows.shape[0]):
+        out[t] = dense[rows[t], cols[t]]
+
+
+class QpSolver:
+    """One OSQP problem for horizon ``n`` and ``m`` slots, built once, then only updated."""
+
+    def __init__(self, n: int, m: int, cfg: MpcConfig) -> None:
+        self.n, self.m, self.cfg = n, m, cfg
+        self.nv, self.nr = sizes(n, m)
+        a_ent, p_ent = pattern(n, m)
+        a_mat, self.a_rows, self.a_cols = _csc(a_ent, (self.nr, self.nv), 1.0)
+        p_mat, self.p_rows, self.p_cols = _csc(p_ent, (self.nv, self.nv), 1e-3)
+        self.d_a, self.d_p = np.zeros((self.nr, self.nv)), np.zeros((self.nv, self.nv))
+        self.q, self.lo, self.hi = np.zeros(self.nv), np.zeros(self.nr), np.zeros(self.nr)
+        self.ax, self.px = np.zeros(len(self.a_rows)), np.zeros(len(self.p_rows))
+        self.prob = osqp.OSQP()
+        self.prob.setup(p_mat, self.q, a_mat, -np.ones(self.nr), np.ones(self.nr), verbose=False,
+                        eps_abs=cfg.osqp_eps, eps_rel=cfg.osqp_eps, max_iter=cfg.osqp_max_iter,
+                        polishing=False, warm_starting=True, check_termination=10,
+                        eps_prim_inf=cfg.osqp_eps, eps_dual_inf=cfg.osqp_eps,
+                        rho=cfg.osqp_rho, scaling=cfg.osqp_scaling,
+                        adaptive_rho_interval=cfg.osqp_rho_interval)
+        self.cbf_rows = slice(4 + 12 * n, self.nr)
+
+    @staticmethod
+    def weights(cfg: MpcConfig, vehicle) -> np.ndarray:
+        return np.array([
+            cfg.w_accel / vehicle.a_max**2, cfg.w_steer / vehicle.steer_max**2,
+            cfg.w_daccel / vehicle.a_max**2, cfg.w_dsteer / vehicle.steer_max**2,
+            cfg.w_lat / cfg.lat_scale**2, cfg.w_terminal, cfg.w_clf_v / cfg.clf_v_scale**2,
+            cfg.w_clf_psi / cfg.clf_psi_scale**2, cfg.clf_rate_v, cfg.clf_rate_psi,
+            cfg.w_vcap, cfg.w_vcap_lin])
+
+    def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
+        """Linearise around ``pd.xbar``/``pd.ubar`` and push the data into OSQP."""
+        fill(self.d_a, self.d_p, self.q, self.lo, self.hi, self.n, self.m, pd.x0, pd.u_cur,
+             pd.ubar, pd.xbar, pd.refs, pd.vref, pd.aref, pd.vcap, pd.phimax, pd.iv, pd.par,
+             pd.active, pd.cth, pd.sth, pd.shift, cst, w)
+        gather(self.d_a, self.a_rows, self.a_cols, self.ax)
+        gather(self.d_p, self.p_rows, self.p_cols, self.px)
+        self.prob.update(q=self.q, l=self.lo, u=self.hi, Px=self.px, Ax=self.ax)
+
+    def warm(self, pd: ProblemData) -> None:
+        """Primal warm start from the nominal trajectory (slacks zero)."""
+        z = np.zeros(self.nv)
+        z[: 4 * (self.n + 1)] = pd.xbar.ravel()
+        z[4 * (self.n + 1): 4 * (self.n + 1) + 2 * self.n] = pd.ubar.ravel()
+        self.prob.warm_start(x=z)
+
+    def solve(self):
+        """Solve; returns (status string, solved cleanly, z, cbf linear residual)."""
+        res = self.prob.solve(raise_error=False)
+        ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        z = res.x
+        resid = 0.0
+        if ok:
+            az = self._a_times(z)
+            resid = float(np.max(np.maximum(self.lo - az, az - self.hi)))
+        return res.info.status, ok, z, resid
+
+    def _a_times(self, z: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.nr)
+        np.add.at(out, self.a_rows, self.ax * z[self.a_cols])
+        return out
+
+    def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
+        nx = 4 * (self.n + 1)
+        return z[:nx].reshape(-1, 4), z[nx: nx + 2 * self.n].reshape(-1, 2)
+
+    def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
+        """Number of CBF rows at their bound."""
+        az = self._a_times(z)[self.cbf_rows]
+        lo = self.lo[self.cbf_rows]
+        return int(np.sum((lo > -INF / 2) & (az - lo < tol * (1 + np.abs(lo)))))

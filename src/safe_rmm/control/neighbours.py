@@ -1,0 +1,259 @@
+"""Which vehicles a CAV is constrained against (paper cases i-iii), from PERCEIVED states only.
+
+For one CAV with exact own state and the perceived (x, y, vx, vy) of the others, with error
+bound ``eps`` on each component:
+
+* (i) ``PRECEDING``: ahead (perceived arc length on the ego lane) within ``ahead_range``, not
+  robustly oncoming, and whose error box can reach the ego's corridor (the ego's lane widened by
+  half a body, stretched to the ego's own lateral position during a lane change). Candidates
+  beyond the nearest one that is *surely* in the corridor are shielded by it and dropped.
+  Its barrier is evaluated for the in-path hypothesis: lateral offset 0 (the authors'
+  ``y_j := y_i``) and longitudinal distance at least the contact distance ``l cos(alpha) + w``
+  now (closer, the bodies would already overlap), then the constant-velocity tube.
+* (ii) ``LANE_FRONT`` / ``LANE_REAR`` while a lane change is under way (``Reference.d0 != 0``):
+  the vehicles ahead / behind (``rear_range``) that can be in the target lane.
+* (iii) ``CROSSING``: vehicles whose box is consistent with a lane that crosses or merges with
+  the ego's lane (position within the lane, velocity not robustly against it), where neither
+  has passed the conflict point (robustly for the other). If the ego can no longer stop before
+  its yield line (``s_c - a v0 - eps``) it is *committed*: the constraint is dropped and the ego
+  hurries through. Between CAVs (``cav_priority``), the lower world index goes first unless the
+  other CAV reports (V2V, a one-bit message, not a perceived state) that it is committed.
+
+At most ``max_neighbours`` are kept, the smallest worst-case barrier first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from safe_rmm.control.barrier import (
+    CROSSING,
+    LANE_FRONT,
+    LANE_REAR,
+    PRECEDING,
+    VERTEX,
+    BarrierConfig,
+    CaseParams,
+    worst_barrier,
+)
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.world import CAV
+
+
+@dataclass
+class Neighbour:
+    """One constrained vehicle: world ``index``, ``case``, its ellipse, perceived ``z`` (4,)."""
+
+    index: int
+    case: int
+    params: CaseParams
+    z: np.ndarray
+    fixed_speed: float = -1.0  # >= 0: scale by this speed (rear case), else by the ego speed
+
+
+@dataclass
+class Selection:
+    """The constrained vehicles of one CAV, with the barrier frame of this tick.
+
+    ``theta`` is the ego lane's heading at the ego [rad], ``origin`` the ego position (2,) [m];
+    ``hurry`` is True when the ego is committed to cross ahead of someone.
+    """
+
+    theta: float
+    origin: np.ndarray
+    neighbours: list[Neighbour] = field(default_factory=list)
+    hurry: bool = False
+    contact: float = 3.05  # smallest non-overlapping centre distance in the ego's path [m]
+
+    def frame(self, xy: np.ndarray) -> np.ndarray:
+        """World points (..., 2) -> frame coordinates (..., 2) relative to ``origin``."""
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        d = np.asarray(xy) - self.origin
+        return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
+
+    def intervals(self, times: np.ndarray, eps, no_reverse: bool = True) -> np.ndarray:
+        """(m, len(times), 4) frame intervals (lo_l, hi_l, lo_t, hi_t) of each neighbour [m].
+
+        Constant-velocity prediction of the box ``z_hat +- eps``: position half-widths ``E_p`` and
+        velocity half-widths ``E_v`` mapped to the frame (exact for an axis-aligned frame, the
+        enclosing box otherwise); vehicles travelling the ego's way never move backward.
+        """
+        c, s = abs(np.cos(self.theta)), abs(np.sin(self.theta))
+        ep = np.array([c * eps[0] + s * eps[1], s * eps[0] + c * eps[1]])
+        ev = np.array([c * eps[2] + s * eps[3], s * eps[2] + c * eps[3]])
+        out = np.empty((len(self.neighbours), len(times), 4))
+        t = np.asarray(times)[:, None]
+        for n, nb in enumerate(self.neighbours):
+            q = self.frame(nb.z[:2])
+            qv = self.frame(nb.z[2:] + self.origin)  # rotation only
+            vlo, vhi = qv - ev, qv + ev
+            if no_reverse and nb.case != CROSSING:
+                vlo[0], vhi[0] = max(vlo[0], 0.0), max(vhi[0], 0.0)
+            plo, phi = q - ep, q + ep
+            if nb.case == PRECEDING:  # in-path hypothesis: not overlapping now, lateral 0
+                plo[0] = max(plo[0], self.contact)
+                phi[0] = max(phi[0], plo[0])
+                plo[1], phi[1], vlo[1], vhi[1] = -1e9, 1e9, 0.0, 0.0
+            lo, hi = plo + t * vlo, phi + t * vhi
+            out[n] = np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], -1)
+        return out
+
+    def worst_values(self, x_i: np.ndarray, eps, mode: int = VERTEX) -> np.ndarray:
+        """(m,) worst-case barrier of each neighbour at ego state ``x_i`` (4,) now."""
+        r = self.frame(x_i[:2])
+        iv = self.intervals(np.zeros(1), eps)[:, 0]
+        return np.array([
+            worst_barrier(r[0], r[1], x_i[3], *iv[n], nb.params.a, nb.params.b, nb.params.v0,
+                          nb.fixed_speed, mode)[0] for n, nb in enumerate(self.neighbours)])
+
+
+_CONFLICTS: dict[tuple[int, int], tuple] = {}
+
+
+def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float], ...]:
+    """Cached ``road.conflicts_of(lane)`` (roads are immutable)."""
+    key = (id(road), lane)
+    hit = _CONFLICTS.get(key)
+    if hit is None or hit[0] is not road:
+        hit = _CONFLICTS[key] = (road, tuple(road.conflicts_of(lane)))
+    return hit[1]
+
+
+def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
+    """Distance [m] to stop from ``v`` at full braking after the actuator lag and ``delay``."""
+    return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
+
+
+def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfig,
+                    vehicle: VehicleConfig) -> frozenset[int]:
+    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to."""
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    yield_dist = cfg.crossing.a * cfg.crossing.v0 + max(cfg.epsilon[:2])
+    reach = s + stop_distance(v, vehicle) + cfg.commit_margin
+    return frozenset(o for o, s_e, _ in _conflicts(road, lane)
+                     if s <= s_e + clr and reach > s_e - yield_dist)
+
+
+def _box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Half-widths of an (x, y) box of half-widths (e0, e1) along / across headings ``h``."""
+    c, s = np.abs(np.cos(h)), np.abs(np.sin(h))
+    return c * e0 + s * e1, s * e0 + c * e1
+
+
+def _project(road: Road, lane: int, z: np.ndarray, eps):
+    """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
+    ln = road.lanes[lane]
+    s, d, h = project_points(np.ascontiguousarray(z[:, :2]), ln.points, ln.cum_s)
+    es, ed = _box_along(h, eps[0], eps[1])
+    ev, _ = _box_along(h, eps[2], eps[3])
+    return s, d, es, ed, np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3], ev
+
+
+def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, changing: bool,
+           others: np.ndarray, kind: np.ndarray, road: Road, cfg: BarrierConfig,
+           vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None
+           ) -> Selection:
+    """Constrained vehicles of one CAV (module doc).
+
+    Args:
+        ego: (>=4,) exact own state (x, y, psi, v); ego_index: its world index.
+        lane, s_i, d_i: its lane and Frenet coordinates; changing: a lane change is under way.
+        others: (n, 4) perceived (x, y, vx, vy) of every vehicle (own row ignored).
+        kind: (n,) CAV / HDV; commits: world index of a CAV -> lanes it is committed to.
+    """
+    eps, w_lane = cfg.epsilon, road.lanes[lane].width
+    sel = Selection(float(road.lanes[lane].heading(s_i)), np.asarray(ego[:2], dtype=float))
+    sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
+    s, d, es, ed, vt, ev = _project(road, lane, others, eps)
+    ds = s - s_i
+    mine = np.arange(len(others)) == ego_index
+    along = (vt + ev >= 0.0) & ~mine  # could travel the ego's way
+    half = 0.5 * (w_lane + cfg.width)
+    lo_c, hi_c = min(0.0, d_i) - half, max(0.0, d_i) + half
+    can_corr = (d + ed > lo_c) & (d - ed < hi_c) & along
+    can_tgt = (np.abs(d) - ed < half) & along
+    sure = (d - ed > -half) & (d + ed < half)
+    case = np.full(len(others), -1)
+    ahead = (ds > 0.0) & (ds < cfg.ahead_range)
+    case[ahead & can_corr] = PRECEDING
+    if changing:
+        case[ahead & can_tgt] = LANE_FRONT
+        rear = (ds <= 0.0) & (ds > -cfg.rear_range) & can_tgt
+        case[rear] = LANE_REAR
+        _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
+    _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
+    hurry = _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle,
+                      commits or {})
+    sel.hurry = hurry
+    for j in np.nonzero(case >= 0)[0]:
+        fixed = -1.0
+        if case[j] == LANE_REAR:
+            fixed = float(np.hypot(abs(others[j, 2]) + eps[2], abs(others[j, 3]) + eps[3]))
+        sel.neighbours.append(Neighbour(int(j), int(case[j]), cfg.case(int(case[j])),
+                                        np.asarray(others[j, :4], dtype=float), fixed))
+    if len(sel.neighbours) > cfg.max_neighbours:
+        order = np.argsort(sel.worst_values(np.asarray(ego[:4], float), eps, cfg.mode))
+        sel.neighbours = [sel.neighbours[n] for n in order[: cfg.max_neighbours]]
+    return sel
+
+
+def _shield(case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign: float,
+            length: float) -> None:
+    """Drop candidates hidden behind the nearest vehicle surely in the band (``sign`` side)."""
+    if not sure.any():
+        return
+    nearest = np.min(sign * ds[sure])
+    far = (sign * ds > nearest + length) & (case >= 0)
+    if only >= 0:
+        far &= case == only
+    else:
+        far &= case != LANE_REAR
+    case[far] = -1
+
+
+def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits) -> bool:
+    """Mark case (iii) vehicles in ``case`` in place; returns True if the ego should hurry."""
+    conflicts = _conflicts(road, lane)
+    if not conflicts:
+        return False
+    eps = cfg.epsilon
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    mine = committed_lanes(road, lane, s_i, float(ego[3]), cfg, vehicle)
+    free = (case < 0) & (np.arange(len(others)) != ego_index)
+    hurry = False
+    for other in sorted({c[0] for c in conflicts}):
+        if not free.any():
+            break
+        s, d, es, ed, vt, ev = _project(road, other, others, eps)
+        w = road.lanes[other].width
+        on = free & (np.abs(d) - ed < 0.5 * w) & (vt + ev >= 0.0)
+        for o, s_e, s_o in conflicts:
+            if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
+                continue
+            live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
+            for j in np.nonzero(live)[0]:
+                if other in mine:
+                    hurry = True
+                    continue
+                if (cfg.cav_priority and kind[j] == CAV and j > ego_index
+                        and lane not in commits.get(int(j), frozenset())):
+                    continue  # the ego goes first; CAV j yields
+                case[j] = CROSSING
+                free[j] = False
+    return hurry
+
+
+def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
+    """Selection for CAV ``k`` from the TRUE state with zero error (for evaluation)."""
+    cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
+    truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
+    i = int(world.cav_idx[k])
+    commits = {int(j): committed_lanes(world.road, int(world.lane[j]), float(world.s[j]),
+                                       float(world.state[j, 3]), cfg0, world.vehicle)
+               for j in world.cav_idx}
+    return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
+                  abs(world.d[i]) > 0.5, truth, world.kind, world.road, cfg0, world.vehicle,
+                  commits)

@@ -1,0 +1,210 @@
+"""RULE baseline: sequencing decisions by hand, worst case versus nominal, MOBIL, masks, and a
+closed-loop comparison with keep_lane_max on the intersection (simple controller)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import safe_rmm
+from safe_rmm.baselines.rule import (
+    Conflict,
+    RuleConfig,
+    RulePolicy,
+    choose,
+    ego_profiles,
+    reach_time,
+    slacks,
+)
+from safe_rmm.baselines.scripted import KeepLaneMax
+from safe_rmm.control.actions import CHANGE_LANE_LEFT, FIRST_LEVEL, KEEP_LANE_MAX
+
+CLEAR = 0.5 * (4.5 + 1.8) + 1.0  # default body (length + width) / 2 + clearance = 4.15 m
+A_MAX, A_MIN = 3.924, -5.886
+LEVELS = [A_MAX, 0.8 * A_MAX, 0.6 * A_MAX, 0.4 * A_MAX, 0.2 * A_MAX, 0.0]  # KLM, KL_4 .. KL_0
+
+
+def profiles(s0=0.0, v0=10.0, a_refs=LEVELS, cap=15.0):
+    return ego_profiles(s0, v0, a_refs, np.array([0.0, 1e4]), np.array([cap, cap]), 1.5,
+                        A_MIN, A_MAX, 10.0, 0.1)
+
+
+def test_reach_time_closed_forms():
+    assert reach_time(20.0, 10.0, 0.0, 15.0) == pytest.approx(2.0)
+    assert reach_time(-1.0, 0.0, 0.0, 15.0) == 0.0
+    assert reach_time(5.0, 0.0, 0.0, 15.0) == np.inf
+    assert reach_time(16.0, 0.0, 2.0, 100.0) == pytest.approx(4.0)  # 16 = 2 t^2 / 2
+    assert reach_time(8.0, 0.0, 4.0, 4.0) == pytest.approx(1.0 + 6.0 / 4.0)  # 2 m ramp + cruise
+
+
+def test_slacks_by_hand_at_constant_speed():
+    """Ego holds 10 m/s 30 m before the point: it clears it at (30 + 4.15) / 10 = 3.415 s."""
+    t, s, v = profiles(a_refs=[0.0])
+    cfg = RuleConfig()
+    hdv = Conflict(30.0, dist=100.0, speed=10.0, eps_s=5.5, eps_v=5.5)
+    first, second = slacks(t, s, v, hdv, cfg, CLEAR)
+    # earliest HDV: 94.5 m away at 15.5 m/s; it enters the headway 4.15 + 1.2*15.5 + 6.74 m
+    head = CLEAR + 1.2 * 15.5 + 6.74
+    assert first[0] == pytest.approx((94.5 - head) / 15.5 - 3.415, abs=1e-6)
+    assert first[0] > 0  # the ego goes first
+    # latest HDV: 105.5 m away at 4.5 m/s clears after (105.5 + 4.15) / 4.5 s; the ego reaches
+    # its own headway line (s + 1.2 * 10 = 30 - 4.15 - 6.74) at 0.711 s: far too early
+    assert second[0] == pytest.approx((30 - CLEAR - 6.74 - 12.0) / 10 - 109.65 / 4.5, abs=1e-6)
+
+
+def test_ego_goes_first_when_far_ahead():
+    t, s, v = profiles(s0=0.0, v0=10.0)
+    far = Conflict(30.0, dist=100.0, speed=10.0, eps_s=5.5, eps_v=5.5)
+    assert choose(t, s, v, [far], RuleConfig(), CLEAR, committed=False) == 0  # KEEP_LANE_MAX
+
+
+def test_ego_yields_when_worst_case_hdv_arrives_within_headway():
+    """HDV 20 m before the point: its earliest version is already inside its headway, so the
+    ego cannot go first; 80 m before the point, the ego can arrive after its latest version
+    (24.5 m + 4.15 m at 4.5 m/s: 6.37 s) has cleared, holding or gently accelerating."""
+    t, s, v = profiles(s0=0.0, v0=5.0)
+    near = Conflict(80.0, dist=20.0, speed=10.0, eps_s=4.5, eps_v=5.5)
+    first, second = slacks(t, s, v, near, RuleConfig(), CLEAR)
+    assert (first < 0).all()
+    assert second[0] < 0 and second[-1] > 0  # KLM arrives too early, KL_0 after it cleared
+    row = choose(t, s, v, [near], RuleConfig(), CLEAR, committed=False)
+    assert row > 0 and second[row] >= 0 and (second[:row] < 0).all()  # fastest safe yield
+    # nothing works when the point is close: hold (KL_0), or hurry if it can no longer stop
+    t, s, v = profiles(s0=60.0, v0=10.0)
+    assert choose(t, s, v, [near], RuleConfig(nominal_fallback=False), CLEAR, False) == 5
+    assert choose(t, s, v, [near], RuleConfig(nominal_fallback=False), CLEAR, True) == 0
+
+
+def test_worst_case_is_more_conservative_than_nominal():
+    t, s, v = profiles(s0=0.0, v0=10.0)
+    c = Conflict(30.0, dist=60.0, speed=10.0, eps_s=5.5, eps_v=5.5)
+    robust = RuleConfig(nominal_fallback=False)
+    nominal = RuleConfig(epsilon=0.0, epsilon_speed=0.0, nominal_fallback=False)
+    c0 = Conflict(30.0, dist=60.0, speed=10.0)
+    assert choose(t, s, v, [c0], nominal, CLEAR, False) == 0  # nominally it goes first
+    assert choose(t, s, v, [c], robust, CLEAR, False) > 0  # not against the worst case
+    rng = np.random.default_rng(0)
+    strict = RuleConfig(nominal_fallback=False)
+    for _ in range(300):  # the worst-case choice is never faster than the nominal one
+        t, s, v = profiles(s0=0.0, v0=rng.uniform(0, 15))
+        cs = [Conflict(rng.uniform(10, 80), rng.uniform(-5, 120), rng.uniform(0, 15),
+                       rng.choice([0.0, A_MAX]), 15.0, bool(rng.random() < 0.8))
+              for _ in range(rng.integers(1, 4))]
+        worst = [Conflict(**{**c.__dict__, "eps_s": 5.5, "eps_v": 5.5}) for c in cs]
+        assert choose(t, s, v, worst, strict, CLEAR, False) >= choose(t, s, v, cs, strict,
+                                                                      CLEAR, False)
+
+
+# ------------------------------------------------------------------ the policy on hand-made scenes
+def scene(scenario: str, vehicles, mask=None):
+    """A stand-in env: ``vehicles`` = [(lane, s, v, kind)], CAVs first, perceived exactly."""
+    env = safe_rmm.make_env(scenario, seed=0)
+    road = env.layout.road
+    state = np.zeros((len(vehicles), 6))
+    for j, (lane, s, v, _) in enumerate(vehicles):
+        ln = road.lanes[lane]
+        state[j, :2], state[j, 2], state[j, 3] = ln.position(s), ln.heading(s), v
+    kind = np.array([k for *_, k in vehicles])
+    cav_idx = np.flatnonzero(kind == 0)
+    truth = np.c_[state[:, :2], state[:, 3] * np.cos(state[:, 2]),
+                  state[:, 3] * np.sin(state[:, 2])]
+    world = SimpleNamespace(state=state, kind=kind, cav_idx=cav_idx,
+                            lane=np.array([v[0] for v in vehicles]),
+                            s=np.array([v[1] for v in vehicles], dtype=float))
+    fake = SimpleNamespace(world=world, perceived=np.repeat(truth[None], len(cav_idx), 0),
+                           layout=env.layout, cfg=env.cfg,
+                           possible_agents=[f"cav_{k}" for k in range(len(cav_idx))])
+    mask = np.ones(8, dtype=np.int8) if mask is None else np.asarray(mask, dtype=np.int8)
+    return RulePolicy(fake), {a: {"action_mask": mask} for a in fake.possible_agents}
+
+
+S0_STRAIGHT, E0_STRAIGHT = 0, 4  # they cross at s = 93.75 on S0 and 90.25 on E0
+
+
+def test_policy_goes_first_or_yields_to_a_red_light_runner():
+    far = [(S0_STRAIGHT, 60.0, 10.0, 0), (E0_STRAIGHT, 0.0, 10.0, 1)]
+    pol, obs = scene("intersection", far)
+    assert pol.act(obs) == {"cav_0": KEEP_LANE_MAX}
+    near = [(S0_STRAIGHT, 60.0, 10.0, 0), (E0_STRAIGHT, 60.0, 10.0, 1)]
+    pol, obs = scene("intersection", near)
+    assert pol.act(obs)["cav_0"] >= FIRST_LEVEL  # yields with a throttle level
+    gone = [(S0_STRAIGHT, 60.0, 10.0, 0), (E0_STRAIGHT, 110.0, 10.0, 1)]  # HDV past the point
+    pol, obs = scene("intersection", gone)
+    assert pol.act(obs) == {"cav_0": KEEP_LANE_MAX}
+
+
+def test_mobil_takes_the_free_faster_lane():
+    # lane 1 blocked by a slow HDV ahead; lane 0 blocked alongside; lane 2 (left) free
+    vehicles = [(1, 100.0, 12.0, 0), (1, 118.0, 6.0, 1), (0, 100.0, 8.0, 1)]
+    pol, obs = scene("highway", vehicles)
+    assert pol.act(obs) == {"cav_0": CHANGE_LANE_LEFT}
+    # masked: lane changes unavailable -> a throttle level (the slow leader caps it)
+    no_change = [1, 0, 0, 1, 1, 1, 1, 1]
+    pol, obs = scene("highway", vehicles, no_change)
+    assert pol.act(obs)["cav_0"] >= FIRST_LEVEL
+    # a fast HDV close behind in the left lane: no safe gap, so no change to the left
+    blocked = vehicles + [(2, 92.0, 15.0, 1)]
+    pol, obs = scene("highway", blocked)
+    assert pol.act(obs)["cav_0"] != CHANGE_LANE_LEFT
+    # free road: keep the lane at full throttle
+    pol, obs = scene("highway", [(1, 100.0, 12.0, 0), (0, 160.0, 8.0, 1)])
+    assert pol.act(obs) == {"cav_0": KEEP_LANE_MAX}
+
+
+def test_only_allowed_actions_are_returned():
+    rng = np.random.default_rng(1)
+    env = safe_rmm.make_env("highway", seed=3)
+    obs, _ = env.reset(seed=3)
+    pol = RulePolicy(env)
+    for _ in range(30):
+        for ob in obs.values():
+            mask = (rng.random(8) < 0.4).astype(np.int8)
+            mask[rng.integers(8)] = 1
+            ob["action_mask"] = mask
+        acts = pol.act(obs)
+        assert all(obs[a]["action_mask"][u] for a, u in acts.items())
+        obs, *_ = env.step(acts)
+        if not env.agents:
+            break
+
+
+# ------------------------------------------------------------------------------ closed loop
+def cav_collisions(policy_of, seeds, controller=None) -> tuple[int, int]:
+    """(collision onsets involving a CAV, episodes with one) over ``seeds``."""
+    total = episodes = 0
+    for seed in seeds:
+        env = safe_rmm.make_env("intersection", seed=seed,
+                                controller=controller() if controller else None)
+        obs, _ = env.reset(seed=seed)
+        policy = policy_of(env)
+        policy.reset(seed)
+        while env.agents:
+            acts = policy.act(obs)
+            assert all(obs[a]["action_mask"][u] for a, u in acts.items())
+            obs, *_ = env.step(acts)
+        cav = set(env.world.cav_idx.tolist())
+        n = sum(1 for c in env.world.collisions if c.i in cav or c.j in cav)
+        total, episodes = total + n, episodes + (n > 0)
+    return total, episodes
+
+
+def test_rule_collides_far_less_than_keep_lane_max_on_the_intersection():
+    """Measured (30 seeds, simple controller): keep_lane_max 46 onsets in 25 episodes, RULE 26
+    in 18. The throttle levels cannot brake (KL_0 holds the speed) and the simple controller
+    ignores other vehicles, so yielding means holding the speed: many conflicts set up by the
+    scenario cannot be avoided at this level; the MPC-CBF does the braking."""
+    klm, klm_eps = cav_collisions(lambda env: KeepLaneMax(), range(30))
+    rule, rule_eps = cav_collisions(RulePolicy, range(30))
+    print(f"\nCAV collisions over 30 seeds: keep_lane_max {klm} ({klm_eps} episodes), "
+          f"RULE {rule} ({rule_eps} episodes)")
+    assert klm >= 20  # the scenario really contains conflicts
+    assert rule <= 0.75 * klm
+
+
+@pytest.mark.slow
+def test_rule_with_robust_mpc_has_no_collisions():
+    mpc = pytest.importorskip("safe_rmm.control.mpc")
+    rule, _ = cav_collisions(RulePolicy, range(5), controller=mpc.RobustMpcCbf)
+    assert rule == 0

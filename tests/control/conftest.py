@@ -1,0 +1,91 @@
+"""Closed-loop helpers for controller tests: one CAV and a few other vehicles in the real World.
+
+``ClosedLoop(...)`` builds a :class:`~safe_rmm.sim.world.World` (truth model with actuator lag
+and physics substeps) on a straight highway or the default intersection, and steps it with a
+controller exactly as the environment does (perceived = truth + an optional error function).
+Property-based tests can draw the initial conditions and the error, then check
+``loop.run(...)`` results (``min_true_b``, ``collisions``, ``fallbacks``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+from safe_rmm.control.base import Controller, Reference, Scene
+from safe_rmm.scenarios import highway, intersection
+from safe_rmm.sim.drivers import IDM, RUNNER, STOP_GO, DriverConfig, HdvDrivers, StopGo
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.world import CAV, HDV, World
+
+BEHAVIOURS = {"idm": IDM, "runner": RUNNER, "stop_go": STOP_GO}
+
+
+def highway_road(n_lanes: int = 3):
+    return highway.build_road(highway.HighwayConfig(n_lanes=n_lanes))
+
+
+def intersection_road():
+    return intersection.build_road(intersection.IntersectionConfig())
+
+
+class ClosedLoop:
+    """One CAV (world index 0) and others, controlled at 0.05 s ticks.
+
+    Args:
+        road: the road; ``ego`` = (lane, s, v) of the CAV; ``others``: list of
+            (lane, s, v, behaviour) with behaviour in ``idm`` / ``runner`` / ``stop_go``.
+        stop_go: script of the stop-and-go vehicle (t_brake, decel, v_stop, hold, reaccel).
+        a_ref, v_ref: the CAV's reference; error: ``f(t, truth (n, 4)) -> error (n, 4)``.
+    """
+
+    def __init__(self, road, ego, others, a_ref: float = 3.924, v_ref: float = 20.0,
+                 stop_go=(1.0, 6.0, 0.5, 1.5, 2.0), error: Callable | None = None,
+                 vehicle: VehicleConfig | None = None) -> None:
+        self.road, self.vehicle = road, vehicle or VehicleConfig()
+        lanes = [ego[0]] + [o[0] for o in others]
+        state = np.zeros((len(lanes), 6))
+        for k, (ln, s, v) in enumerate([ego[:3]] + [o[:3] for o in others]):
+            lane = road.lanes[ln]
+            state[k, :2], state[k, 2], state[k, 3] = lane.position(s), lane.heading(s), v
+        kind = np.array([CAV] + [HDV] * len(others))
+        beh = np.array([BEHAVIOURS[o[3]] for o in others], dtype=np.int64)
+        drivers = HdvDrivers(np.arange(1, len(lanes)), beh, np.array([o[2] for o in others]),
+                             StopGo(*stop_go), DriverConfig())
+        self.world = World(road, self.vehicle, state, kind, np.array(lanes), drivers, 0.01,
+                           road.lanes[0].width)
+        self.ref = Reference(int(ego[0]), a_ref, v_ref)
+        self.error = error
+
+    def scene(self) -> Scene:
+        w = self.world
+        truth = np.concatenate([w.state[:, :2], w.velocity()], axis=1)
+        err = np.zeros_like(truth) if self.error is None else self.error(w.time, truth)
+        err[0] = 0.0
+        idx = w.cav_idx
+        return Scene(w.state[idx].copy(), idx, w.lane[idx], w.s[idx], w.d[idx],
+                     (truth + err)[None], w.kind, w.length, w.width, [self.ref], w.road,
+                     w.time, self.vehicle)
+
+    def run(self, controller: Controller, seconds: float, barrier: BarrierConfig | None = None
+            ) -> dict:
+        """Simulate; returns min true barrier, collisions, fallback count and statuses."""
+        controller.reset(1)
+        min_b, fallbacks, statuses = np.inf, 0, []
+        for _ in range(int(round(seconds / 0.05))):
+            res = controller.control(self.scene())[0]
+            fallbacks += res.fallback
+            statuses.append(res.status)
+            self.world.step(res.u[None], 0.05)
+            min_b = min(min_b, true_min_barrier(self.world, barrier))
+        return {"min_true_b": min_b, "collisions": list(self.world.collisions),
+                "fallbacks": fallbacks, "statuses": statuses}
+
+
+@pytest.fixture
+def closed_loop():
+    """Factory fixture: ``closed_loop(road, ego, others, **kw) -> ClosedLoop``."""
+    return ClosedLoop
