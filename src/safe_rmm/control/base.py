@@ -4,6 +4,12 @@ Every control tick the environment hands a controller one :class:`Scene` (what t
 their own exact states, the perceived states of everyone else, the references from the planner)
 and gets one :class:`ControlResult` per CAV back. The truth of other vehicles never reaches a
 controller.
+
+A controller whose law is stateless, per CAV, and blind to other vehicles (the lane-keeping
+controller) may also offer a :class:`FastLaw`: the environment then runs the whole decision period
+(planner, law, truth model) in one numba call instead of calling :meth:`Controller.control` per
+tick. Every other controller (MPC-CBF, PID, shield) keeps the default ``fast_law() -> None`` and is
+called per tick through the generic path.
 """
 
 from __future__ import annotations
@@ -82,6 +88,19 @@ class ControlResult:
     info: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class FastLaw:
+    """A controller law the fused closed loop (:mod:`safe_rmm.control.closed_loop`) can run.
+
+    ``code`` names the numba law (e.g. :data:`safe_rmm.control.simple.LANE_KEEPING`) and
+    ``params`` (p,) float64 are its parameters. The law must give exactly what
+    :meth:`Controller.control` gives, never fall back, and ignore the other vehicles.
+    """
+
+    code: int
+    params: np.ndarray
+
+
 class Controller:
     """Interface of every low-level controller."""
 
@@ -93,3 +112,7 @@ class Controller:
     def control(self, scene: Scene) -> list[ControlResult]:
         """One command per CAV for the current tick."""
         raise NotImplementedError
+
+    def fast_law(self) -> FastLaw | None:
+        """The optional fused fast path (see :class:`FastLaw`); None: use :meth:`control`."""
+        return None

@@ -5,11 +5,16 @@ A lane change re-targets the CAV's lane at once and makes the reference path ble
 ``max(lc_min_length, v * lc_duration)`` metres. It completes when the vehicle is within
 ``lc_done_offset`` of the new centre line, or times out after ``lc_timeout`` seconds. While one
 runs, further lane changes are masked; the throttle actions still set the reference acceleration.
+
+The planner state is a struct of arrays over the CAVs; the per-tick work (speed caps, offsets,
+lane-change completion, action masks) is done by the numba kernels below for all CAVs at once, and
+the fused closed loop (:mod:`safe_rmm.control.closed_loop`) calls the same kernels.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
@@ -20,6 +25,9 @@ from safe_rmm.control.actions import (
     reference_accel,
 )
 from safe_rmm.control.base import Reference
+from safe_rmm.control.lanes import LaneTable, lane_table, max_curvature
+
+REF_HORIZON = 25.0  # [m] ahead of the CAV over which the curve speed cap looks
 
 
 class PlannerConfig(Frozen):
@@ -39,33 +47,103 @@ def curve_speed(lane, s: float, horizon: float, a_lat: float) -> float:
     return float(np.sqrt(a_lat / k)) if k > 1e-6 else float("inf")
 
 
+@njit(cache=True)
+def speed_cap(lane, s, a_lat, speed_limit, kappa_s, kappa, kappa_off):
+    """Reference speed [m/s] on ``lane`` at ``s``: the limit, capped by :func:`curve_speed`."""
+    k = max_curvature(lane, s - 2.0, s + REF_HORIZON, kappa_s, kappa, kappa_off)
+    cap = np.sqrt(a_lat / k) if k > 1e-6 else np.inf
+    return min(speed_limit[lane], cap)
+
+
+@njit(cache=True)
+def blend_offset(s, d0, s0, length):
+    """:meth:`Reference.d_ref` for one ``s`` [m]: ``d0 * (1 - smoothstep((s - s0) / length))``."""
+    u = min(max((s - s0) / length, 0.0), 1.0)
+    return d0 * (1.0 - u * u * (3.0 - 2.0 * u))
+
+
+@njit(cache=True)
+def plan(k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kappa_s, kappa,
+         kappa_off):
+    """Reference of CAV ``k`` (world index ``i``): (v_ref, d0, s0, length) of its path."""
+    v_ref = speed_cap(lane[i], s[i], a_lat, speed_limit, kappa_s, kappa, kappa_off)
+    if changing[k]:
+        return v_ref, lc_d0[k], lc_s0[k], lc_len[k]
+    return v_ref, 0.0, 0.0, 1.0
+
+
+@njit(cache=True)
+def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, cav_idx, s, d, time, done_offset,
+                        timeout):
+    """Clear ``changing[k]`` (in place) where CAV k reached its new centre line or timed out."""
+    for k in range(cav_idx.shape[0]):
+        if not changing[k]:
+            continue
+        i = cav_idx[k]
+        done = abs(d[i]) < done_offset and s[i] > lc_s0[k] + 0.5 * lc_len[k]
+        if done or time - lc_t0[k] >= timeout:
+            changing[k] = False
+
+
+@njit(cache=True)
+def action_masks(out, cav_idx, lane, s, changing, crashed, left, right, change_lo, change_hi):
+    """Fill ``out`` (n_cav, n_actions) int8: 1 where an action is available to CAV k."""
+    out[:] = 1
+    for k in range(cav_idx.shape[0]):
+        i = cav_idx[k]
+        ln = lane[i]
+        free = change_lo[ln] <= s[i] <= change_hi[ln] and not changing[k] and not crashed[i]
+        out[k, CHANGE_LANE_LEFT] = free and left[ln] >= 0
+        out[k, CHANGE_LANE_RIGHT] = free and right[ln] >= 0
+
 
 class Planner:
-    """Per-episode planner state for ``n`` CAVs (lane changes in progress)."""
+    """Per-episode planner state for ``n`` CAVs (index ``k``, world index ``world.cav_idx[k]``).
+
+    Attributes:
+        action: (n,) current action of each CAV; a_ref: (n,) its reference acceleration [m/s^2].
+        changing: (n,) lane change in progress; lc_t0 [s], lc_d0 [m], lc_s0 [m], lc_len [m]:
+            (n,) start time, initial offset, start arc length and length of the last change.
+    """
 
     def __init__(self, cfg: PlannerConfig, a_max: float, n: int) -> None:
         self.cfg, self.a_max = cfg, a_max
         self.n_actions = n_actions(cfg.throttle_levels)
         self.action = np.zeros(n, dtype=np.int64)
+        self.a_ref = np.full(n, reference_accel(0, cfg.throttle_levels, a_max))
         self.changing = np.zeros(n, dtype=bool)
         self.lc_t0 = np.zeros(n)
         self.lc_d0 = np.zeros(n)
         self.lc_s0 = np.zeros(n)
         self.lc_len = np.ones(n)
+        self._a_ref_of = [reference_accel(a, cfg.throttle_levels, a_max)
+                          for a in range(self.n_actions)]
+        self._table: LaneTable | None = None
+
+    def table(self, world) -> LaneTable:
+        """The packed lane facts of ``world.road`` (one road per episode)."""
+        if self._table is None:
+            self._table = lane_table(world.road)
+        return self._table
+
+    def masks(self, world) -> np.ndarray:
+        """(n, n_actions) int8 availability of each action for every CAV (a fresh array)."""
+        t = self.table(world)
+        out = np.empty((len(self.action), self.n_actions), dtype=np.int8)
+        action_masks(out, world.cav_idx, world.lane, world.s, self.changing, world.crashed,
+                     t.left, t.right, t.change_lo, t.change_hi)
+        return out
 
     def mask(self, world, k: int) -> np.ndarray:
         """(n_actions,) int8 availability of each action for CAV ``k``."""
-        i = world.cav_idx[k]
-        lane = world.road.lanes[world.lane[i]]
-        m = np.ones(self.n_actions, dtype=np.int8)
-        in_zone = lane.change_range[0] <= world.s[i] <= lane.change_range[1]
-        free = in_zone and not self.changing[k] and not world.crashed[i]
-        m[CHANGE_LANE_LEFT] = free and lane.left >= 0
-        m[CHANGE_LANE_RIGHT] = free and lane.right >= 0
-        return m
+        return self.masks(world)[k].copy()
 
     def set_action(self, world, k: int, action: int) -> None:
         """Apply CAV ``k``'s new action (a masked lane change is treated as keep-lane)."""
+        if 0 <= action < self.n_actions:
+            self.a_ref[k] = self._a_ref_of[action]
+        else:  # raises for an unknown action (negative ones count as KEEP_LANE_MAX)
+            self.a_ref[k] = reference_accel(int(action), self.cfg.throttle_levels, self.a_max)
         self.action[k] = action
         if action not in (CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT) or not self.mask(world, k)[action]:
             return
@@ -80,21 +158,21 @@ class Planner:
 
     def update(self, world) -> None:
         """Finish lane changes that reached the new centre line or timed out."""
-        for k in np.nonzero(self.changing)[0]:
-            i = world.cav_idx[k]
-            near = abs(world.d[i]) < self.cfg.lc_done_offset
-            done = near and world.s[i] > self.lc_s0[k] + 0.5 * self.lc_len[k]
-            if done or world.time - self.lc_t0[k] >= self.cfg.lc_timeout:
-                self.changing[k] = False
+        finish_lane_changes(self.changing, self.lc_t0, self.lc_s0, self.lc_len, world.cav_idx,
+                            world.s, world.d, world.time, self.cfg.lc_done_offset,
+                            self.cfg.lc_timeout)
 
     def reference(self, world, k: int) -> Reference:
         """z(x_k, a_k): the reference of CAV ``k`` under its current action."""
-        i = world.cav_idx[k]
-        lane = world.road.lanes[world.lane[i]]
-        a_ref = reference_accel(int(self.action[k]), self.cfg.throttle_levels, self.a_max)
-        v_ref = min(lane.speed_limit,
-                    curve_speed(lane, world.s[i], 25.0, self.cfg.lat_accel_max))
+        t = self.table(world)
+        v_ref, d0, s0, length = plan(k, world.cav_idx[k], world.lane, world.s, self.changing,
+                                     self.lc_d0, self.lc_s0, self.lc_len, self.cfg.lat_accel_max,
+                                     t.speed_limit, t.kappa_s, t.kappa, t.kappa_off)
+        lane = int(world.lane[world.cav_idx[k]])
         if self.changing[k]:
-            return Reference(int(world.lane[i]), a_ref, v_ref, float(self.lc_d0[k]),
-                             float(self.lc_s0[k]), float(self.lc_len[k]))
-        return Reference(int(world.lane[i]), a_ref, v_ref)
+            return Reference(lane, float(self.a_ref[k]), v_ref, d0, s0, length)
+        return Reference(lane, float(self.a_ref[k]), v_ref)
+
+    def references(self, world) -> list[Reference]:
+        """z(x, a) of every CAV, index-aligned with ``world.cav_idx``."""
+        return [self.reference(world, k) for k in range(len(self.action))]

@@ -47,20 +47,19 @@ def lane_leaders(state, lanes, s, lengths, widths, pts, cum, offsets, lane_width
     n = state.shape[0]
     leader = -np.ones(n, dtype=np.int64)
     gap = np.full(n, horizon)
-    xy = np.empty((1, 2))
+    xy = np.ascontiguousarray(state[:, :2])
     for i in range(n):
         a, b = offsets[lanes[i]], offsets[lanes[i] + 1]
+        sj, dj, hj = project_points(xy, pts[a:b], cum[a:b])  # everyone on i's lane, at once
         for j in range(n):
             if j == i:
                 continue
-            xy[0, 0], xy[0, 1] = state[j, 0], state[j, 1]
-            sj, dj, hj = project_points(xy, pts[a:b], cum[a:b])
-            ds = sj[0] - s[i]
+            ds = sj[j] - s[i]
             if ds <= 0.0 or ds > horizon + lengths[j]:
                 continue
-            if abs(dj[0]) >= 0.5 * (lane_width + widths[j]):
+            if abs(dj[j]) >= 0.5 * (lane_width + widths[j]):
                 continue
-            if np.cos(state[j, 2] - hj[0]) < -0.2:
+            if np.cos(state[j, 2] - hj[j]) < -0.2:
                 continue  # oncoming traffic is not a leader
             g = ds - 0.5 * (lengths[i] + lengths[j])
             if g < gap[i]:

@@ -5,6 +5,10 @@ every vehicle's command goes through the truth model at each physics substep, an
 checks all pairs for overlap. A collision is recorded once at its onset (pair, time, relative
 speed); the vehicles involved stay where they are and brake to a stop. Nothing is ever removed or
 moved by hand.
+
+The numba kernel :func:`tick` is that control tick for given commands (crash braking, substeps,
+collision checks, then the lane geometry); ``World.step`` calls it once per tick, and the fused
+closed loop (:mod:`safe_rmm.control.closed_loop`) calls the same kernel inside its own loop.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from safe_rmm.sim.road import Road, project_on_lanes
 from safe_rmm.sim.tracking import lane_leaders
 
 CAV, HDV = 0, 1
+LEADER_HORIZON = 100.0  # [m] look-ahead of the lane-leader search
 X, Y, PSI, V, ACC, PHI = range(6)
 
 
@@ -35,21 +40,20 @@ class Collision:
 
 
 @njit(cache=True)
-def advance(state, cmds, params, dt, n_sub, length, width, touching, t0):
-    """Integrate ``n_sub`` substeps of ``dt`` in place; returns collision onsets (k, 4).
+def advance_into(state, cmds, params, dt, n_sub, length, width, touching, t0, events, k):
+    """Integrate ``n_sub`` substeps of ``dt`` in place, appending collision onsets to ``events``.
 
     Args:
         state: (n, 6) true states (x, y, psi, v, a, phi), modified in place.
         cmds: (n, 2) commands (a, phi), held over the substeps.
         touching: (n, n) bool, pairs overlapping after the previous substep, updated in place.
         t0: simulation time at the start [s].
+        events: (m, 4) buffer of rows (i, j, time, relative speed); onsets go to rows k, k+1, ...
 
     Returns:
-        (k, 4) rows (i, j, time, relative speed) for pairs that started to overlap.
+        The row after the last onset written.
     """
     n = state.shape[0]
-    events = np.empty((n * n * n_sub, 4))
-    k = 0
     for step in range(n_sub):
         for i in range(n):
             truth_substep(state, i, cmds[i, 0], cmds[i, 1], params, dt)
@@ -65,7 +69,59 @@ def advance(state, cmds, params, dt, n_sub, length, width, touching, t0):
                     events[k, 3] = np.hypot(dvx, dvy)
                     k += 1
                 touching[i, j] = hit
+    return k
+
+
+@njit(cache=True)
+def advance(state, cmds, params, dt, n_sub, length, width, touching, t0):
+    """:func:`advance_into` with a fresh buffer; returns the collision onsets (k, 4)."""
+    n = state.shape[0]
+    events = np.empty((n * n * n_sub, 4))
+    k = advance_into(state, cmds, params, dt, n_sub, length, width, touching, t0, events, 0)
     return events[:k]
+
+
+@njit(cache=True)
+def kinematics(state):
+    """(n, 4) position and Cartesian velocity (x, y, vx, vy) [m, m/s] of states (n, >=4)."""
+    out = np.empty((state.shape[0], 4))
+    for j in range(state.shape[0]):
+        out[j, 0], out[j, 1] = state[j, 0], state[j, 1]
+        out[j, 2] = state[j, 3] * np.cos(state[j, 2])
+        out[j, 3] = state[j, 3] * np.sin(state[j, 2])
+    return out
+
+
+@njit(cache=True)
+def geometry(state, lane, length, width, pts, cum, offsets, lane_width):
+    """Frenet (s, d, lane heading) of each vehicle on its lane, and lane leaders (leader, gap)."""
+    s, d, heading = project_on_lanes(state[:, :2], lane, pts, cum, offsets)
+    leader, gap = lane_leaders(state, lane, s, length, width, pts, cum, offsets, lane_width,
+                               LEADER_HORIZON)
+    return s, d, heading, leader, gap
+
+
+@njit(cache=True)
+def tick(state, lane, cmds, crashed, touching, length, width, params, a_min, t0, duration, n_sub,
+         pts, cum, offsets, lane_width, events, k):
+    """One control tick of ``duration`` [s] from time ``t0`` with the commands ``cmds`` (n, 2).
+
+    Crashed vehicles brake to a stop (their rows of ``cmds`` are overwritten); the truth model
+    runs ``n_sub`` substeps with a collision check after each; onsets go to ``events`` from row
+    ``k`` on and mark both vehicles in ``crashed``. Returns (next row, s, d, lane heading, leader,
+    gap) with the geometry of the new state.
+    """
+    for i in range(state.shape[0]):
+        if crashed[i]:
+            cmds[i, 0], cmds[i, 1] = a_min, 0.0
+    k_end = advance_into(state, cmds, params, duration / n_sub, n_sub, length, width, touching,
+                         t0, events, k)
+    for e in range(k, k_end):
+        crashed[int(events[e, 0])] = True
+        crashed[int(events[e, 1])] = True
+    s, d, heading, leader, gap = geometry(state, lane, length, width, pts, cum, offsets,
+                                          lane_width)
+    return k_end, s, d, heading, leader, gap
 
 
 class World:
@@ -78,6 +134,9 @@ class World:
         leader, gap: (n,) nearest vehicle ahead in the lane corridor (-1: none) and its gap [m].
         crashed: (n,) vehicles that have collided (they brake to a stop and stay).
         collisions: every collision onset so far.
+
+    ``state``, ``lane``, ``crashed`` and ``touching`` are updated in place; the geometry arrays
+    (``s``, ``d``, ``lane_heading``, ``leader``, ``gap``) are replaced by fresh ones each tick.
     """
 
     def __init__(self, road: Road, vehicle: VehicleConfig, state: np.ndarray, kind: np.ndarray,
@@ -97,6 +156,10 @@ class World:
         self.touching = np.zeros((n, n), dtype=np.bool_)
         self.cav_idx = np.nonzero(self.kind == CAV)[0]
         self.hdv_idx = np.nonzero(self.kind == HDV)[0]
+        self.cav_pos = np.full(n, -1, dtype=np.int64)  # world index -> CAV index (-1: HDV)
+        self.cav_pos[self.cav_idx] = np.arange(len(self.cav_idx))
+        self._cmds = np.zeros((n, 2))
+        self._events = np.empty((0, 4))
         self.update_geometry()
 
     @property
@@ -105,38 +168,53 @@ class World:
 
     def velocity(self) -> np.ndarray:
         """(n, 2) Cartesian velocity [m/s]."""
-        v, psi = self.state[:, V], self.state[:, PSI]
-        return np.stack([v * np.cos(psi), v * np.sin(psi)], axis=1)
+        return kinematics(self.state)[:, 2:].copy()
+
+    def truth(self) -> np.ndarray:
+        """(n, 4) true (x, y, vx, vy) [m, m/s]: what perception starts from."""
+        return kinematics(self.state)
 
     def update_geometry(self) -> None:
         """Recompute Frenet coordinates on each vehicle's lane, and lane leaders."""
         road = self.road
-        self.s, self.d, self.lane_heading = project_on_lanes(
-            self.state[:, :2], self.lane, road.pts, road.cum, road.offsets)
-        self.leader, self.gap = lane_leaders(self.state, self.lane, self.s, self.length,
-                                             self.width, road.pts, road.cum, road.offsets,
-                                             self.lane_width, 100.0)
+        self.s, self.d, self.lane_heading, self.leader, self.gap = geometry(
+            self.state, self.lane, self.length, self.width, road.pts, road.cum, road.offsets,
+            self.lane_width)
 
     def set_lane(self, i: int, lane: int) -> None:
         """Re-assign vehicle ``i`` to ``lane`` (a lane change); Frenet values follow at once."""
         self.lane[i] = lane
         self.update_geometry()
 
+    def n_substeps(self, duration: float) -> int:
+        """Physics substeps in ``duration`` [s] (each at most ``substep``)."""
+        return max(1, int(round(duration / self.substep)))
+
+    def event_buffer(self, ticks: int, n_sub: int) -> np.ndarray:
+        """A reusable (rows, 4) buffer big enough for ``ticks`` ticks of ``n_sub`` substeps."""
+        rows = ticks * n_sub * self.n * self.n
+        if self._events.shape[0] < rows:
+            self._events = np.empty((rows, 4))
+        return self._events
+
+    def add_collisions(self, events: np.ndarray) -> list[Collision]:
+        """Record the onsets ``events`` (rows, 4) a kernel found; returns them as records."""
+        new = [Collision(int(r[0]), int(r[1]), float(r[2]), float(r[3])) for r in events]
+        self.collisions.extend(new)
+        return new
+
     def step(self, cav_commands: np.ndarray, duration: float) -> list[Collision]:
         """Advance ``duration`` [s] with CAV commands (n_cav, 2) held; returns new collisions."""
-        cmds = np.zeros((self.n, 2))
+        cmds = self._cmds
+        cmds[:] = 0.0
         cmds[self.cav_idx] = cav_commands
         if len(self.hdv_idx):
             cmds[self.hdv_idx] = self.drivers.commands(self)
-        cmds[self.crashed, 0] = self.vehicle.a_min
-        cmds[self.crashed, 1] = 0.0
-        n_sub = max(1, int(round(duration / self.substep)))
-        rows = advance(self.state, cmds, self.params, duration / n_sub, n_sub, self.length,
-                       self.width, self.touching, self.time)
+        n_sub = self.n_substeps(duration)
+        events, road = self.event_buffer(1, n_sub), self.road
+        k, self.s, self.d, self.lane_heading, self.leader, self.gap = tick(
+            self.state, self.lane, cmds, self.crashed, self.touching, self.length, self.width,
+            self.params, self.vehicle.a_min, self.time, duration, n_sub, road.pts, road.cum,
+            road.offsets, self.lane_width, events, 0)
         self.time += duration
-        new = [Collision(int(r[0]), int(r[1]), float(r[2]), float(r[3])) for r in rows]
-        for c in new:
-            self.crashed[[c.i, c.j]] = True
-        self.collisions.extend(new)
-        self.update_geometry()
-        return new
+        return self.add_collisions(events[:k])

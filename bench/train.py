@@ -1,0 +1,88 @@
+"""Training speed per method: environment steps per second, updates per second, and the
+projected time of the paper's 200 episodes, measured with the real trainer in one run.
+
+    .venv/bin/python bench/train.py --episodes 8 --json results/bench/train.json
+
+Each method trains ``--episodes`` episodes on each scenario with the default workers; the time
+of the first update batch (process start-up, numba/torch warm-up) is reported separately and
+excluded from the rates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from safe_rmm.eval.training import method_config, train
+from safe_rmm.methods import LEARNED
+from safe_rmm.provenance import versions
+
+
+def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
+    """Train ``episodes`` episodes of ``method`` on ``scenario`` and time it."""
+    from safe_rmm.marl import trainer
+
+    cfg = method_config(method, scenario, sets=[f"train.episodes={episodes}",
+                                                f"train.workers={workers}",
+                                                f"train.checkpoint_every={episodes}"])
+    per_update = cfg.train.episodes_per_update
+    marks: list[tuple[float, float]] = []  # (time before update, update seconds)
+    original = trainer.Learner.update
+
+    def timed(self, results, episode):
+        t0 = time.perf_counter()
+        out = original(self, results, episode)
+        marks.append((t0, time.perf_counter() - t0, sum(r.stats["steps"] for r in results)))
+        return out
+
+    trainer.Learner.update = timed
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            train(method, cfg, 0, Path(tmp) / "run", progress=False)
+            total = time.perf_counter() - start
+    finally:
+        trainer.Learner.update = original
+    warm = marks[0][0] + marks[0][1] - start  # start-up + first batch + first update
+    rest = marks[1:]
+    wall = marks[-1][0] + marks[-1][1] - (marks[0][0] + marks[0][1]) if rest else float("nan")
+    steps = sum(m[2] for m in rest)
+    upd = sum(m[1] for m in rest)
+    eps_per_s = len(rest) * per_update / wall if rest else float("nan")
+    return {"method": method, "scenario": scenario, "episodes": episodes, "workers": workers,
+            "startup_s": warm, "total_s": total, "agent_steps_per_s": steps / wall,
+            "updates_per_s": len(rest) / upd if upd else float("nan"),
+            "update_share": upd / wall, "episodes_per_s": eps_per_s,
+            "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--methods", nargs="*", default=list(LEARNED))
+    ap.add_argument("--scenarios", nargs="*", default=["intersection", "highway"])
+    ap.add_argument("--json", default="results/bench/train.json")
+    args = ap.parse_args()
+    rows = [measure(m, s, args.episodes, args.workers) for m in args.methods
+            for s in args.scenarios]
+    head = f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}{'200 ep [s]':>12}"
+    print(head + "\n" + "-" * len(head))
+    for r in rows:
+        print(f"{r['method']:<10}{r['scenario']:<14}{r['agent_steps_per_s']:>9.0f}"
+              f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
+              f"{r['projected_200_episodes_s']:>12.0f}")
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"cases": rows, "target_200_episodes_s": 300,
+                               "machine": {"platform": platform.platform()},
+                               "versions": versions()}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,70 @@
+"""The fused fast path (FastLaw -> control.closed_loop.run_decision) against the generic path
+(Controller.control + World.step per tick): same trajectories, observations, rewards and infos,
+bit for bit, for every scenario and noise model, with random masked actions (lane changes too)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import safe_rmm
+from safe_rmm.control.simple import LaneKeepingController
+
+SCENARIOS = ("intersection", "highway")
+MODELS = ("none", "rand", "err_t", "err_v")
+
+
+def _rollout(scenario: str, noise: str, fused: bool, episodes: int = 3, **kw) -> list:
+    env = safe_rmm.make_env(scenario, noise=noise, seed=11, **kw)
+    env.fused = fused
+    rng = np.random.default_rng(5)
+    out = []
+    for _ in range(episodes):
+        obs, infos = env.reset()
+        out.append((obs, infos))
+        while env.agents:
+            acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+            obs, rew, term, trunc, infos = env.step(acts)
+            out.append((obs, rew, term, trunc, infos, env.world.state.copy(), env.state(),
+                        env.world.s.copy(), env.world.leader.copy(), env.world.time,
+                        [(c.i, c.j, c.time, c.rel_speed) for c in env.world.collisions],
+                        [r.u.tolist() for r in env.last_results]))
+    return out
+
+
+def _same(a, b, path="") -> None:
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for k in a:
+            _same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{path}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape, path
+        assert a.tobytes() == b.tobytes(), path
+    else:
+        assert type(a) is type(b) and a == b, (path, a, b)
+
+
+@pytest.mark.parametrize("noise", MODELS)
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_fused_equals_generic(scenario, noise):
+    _same(_rollout(scenario, noise, True), _rollout(scenario, noise, False))
+
+
+def test_fused_path_is_used_and_can_be_refused():
+    assert LaneKeepingController().fast_law() is not None
+
+    class Custom(LaneKeepingController):  # overriding control() must disable the fast path
+        def control(self, scene):
+            return super().control(scene)
+
+    assert Custom().fast_law() is None
+
+
+def test_mobil_falls_back_to_the_generic_path():
+    # MOBIL runs in Python between ticks, so the fused loop must not be used; results still agree
+    _same(_rollout("highway", "rand", True, drivers={"mobil": True}),
+          _rollout("highway", "rand", False, drivers={"mobil": True}))
