@@ -14,6 +14,7 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
@@ -53,22 +54,42 @@ def observe(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
         is_hdv: (n,) 1.0 for HDVs.
         ego_extra: (n_cav, 12) the ego features, already normalised.
     """
-    n_cav, n, _ = perceived.shape
-    rel = perceived - ego[:, None, :]
-    dist = np.hypot(rel[..., 0], rel[..., 1])
-    dist[np.arange(n_cav), ego_index] = np.inf
-    dist[dist > cfg.sense_range] = np.inf
-    k = cfg.n_neighbours
-    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
-    out = np.zeros((n_cav, n_features(cfg)), dtype=np.float32)
-    out[:, :N_EGO] = ego_extra
-    rows = np.arange(n_cav)[:, None]
-    present = np.isfinite(dist[rows, order])
-    block = np.zeros((n_cav, order.shape[1], PER_OTHER))
-    block[..., 0] = present
-    block[..., 1:3] = rel[rows, order, :2] / cfg.pos_scale
-    block[..., 3:5] = rel[rows, order, 2:] / cfg.vel_scale
-    block[..., 5] = is_hdv[order]
-    block *= present[..., None]
-    out[:, N_EGO : N_EGO + PER_OTHER * order.shape[1]] = block.reshape(n_cav, -1)
+    return _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, cfg.n_neighbours,
+                           cfg.pos_scale, cfg.vel_scale, cfg.sense_range, N_EGO, PER_OTHER)
+
+
+@njit(cache=True)
+def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, vel_scale, sense,
+                    n_ego, per):
+    """Kernel of :func:`observe`: stable insertion sort by perceived distance, then the k
+    nearest as relative features (absent slots zero)."""
+    n_cav, n = perceived.shape[0], perceived.shape[1]
+    kk = min(k, n)
+    out = np.zeros((n_cav, n_ego + per * k), dtype=np.float32)
+    dist = np.empty(n)
+    order = np.empty(n, dtype=np.int64)
+    for c in range(n_cav):
+        for j in range(n_ego):
+            out[c, j] = ego_extra[c, j]
+        for j in range(n):
+            dj = np.hypot(perceived[c, j, 0] - ego[c, 0], perceived[c, j, 1] - ego[c, 1])
+            if j == ego_index[c] or dj > sense:
+                dj = np.inf
+            dist[j] = dj
+            # stable insertion sort by distance
+            q = j
+            while q > 0 and dist[order[q - 1]] > dj:
+                order[q] = order[q - 1]
+                q -= 1
+            order[q] = j
+        for r in range(kk):
+            j = order[r]
+            pres = 1.0 if np.isfinite(dist[j]) else 0.0
+            base = n_ego + per * r
+            out[c, base] = pres
+            out[c, base + 1] = (perceived[c, j, 0] - ego[c, 0]) / pos_scale * pres
+            out[c, base + 2] = (perceived[c, j, 1] - ego[c, 1]) / pos_scale * pres
+            out[c, base + 3] = (perceived[c, j, 2] - ego[c, 2]) / vel_scale * pres
+            out[c, base + 4] = (perceived[c, j, 3] - ego[c, 3]) / vel_scale * pres
+            out[c, base + 5] = is_hdv[j] * pres
     return out

@@ -47,4 +47,4 @@ def own_terms(cfg: RewardConfig, speed_frac: np.ndarray, progress_gain: np.ndarr
 def mix(cfg: RewardConfig, own: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Apply the mu weights: each agent gets its own share plus the team mean, per term."""
     w = cfg.own_weight
-    return {k: w * v + (1.0 - w) * v.mean() for k, v in own.items()}
+    return {k: w * v + (1.0 - w) * (v.sum() / v.size) for k, v in own.items()}

@@ -8,7 +8,7 @@ import numpy as np
 
 from safe_rmm.config import ConfigError
 from safe_rmm.sim.collision import overlap_matrix
-from safe_rmm.sim.road import Road
+from safe_rmm.sim.road import Road, lane_point
 
 
 @dataclass(frozen=True)
@@ -50,10 +50,8 @@ def place(road: Road, lanes: list[int], s: list[float], v: list[float]) -> np.nd
     """States (n, 6) of vehicles on the centres of ``lanes`` at arc lengths ``s``, speeds ``v``."""
     out = np.zeros((len(lanes), 6))
     for k, (ln, sk, vk) in enumerate(zip(lanes, s, v, strict=True)):
-        lane = road.lanes[ln]
-        out[k, :2] = lane.position(sk)
-        out[k, 2] = lane.heading(sk)
-        out[k, 3] = vk
+        x, y, h = lane_point(int(ln), float(sk), 0.0, road.pts, road.cum, road.offsets)
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = x, y, h, vk
     return out
 
 
