@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", required=True, help="output directory")
+    e.add_argument("--workers", type=int, default=1, help="evaluation processes")
     e.add_argument("--no-progress", action="store_true")
     _common(e)
 
@@ -80,36 +81,36 @@ def _config(args, scenario: str):
 
 
 def cmd_render(args) -> None:
+    from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.eval.render import render_episode
-    from safe_rmm.eval.runner import scripted
 
     cfg = _config(args, args.scenario)
-    path = render_episode(cfg, args.noise, scripted(args.policy), args.controller, args.seed,
-                          args.out)
+    path = render_episode(cfg, args.noise, PolicySpec("scripted", args.policy), args.controller,
+                          args.seed, args.out)
     print(f"wrote {path}")
 
 
 def _evaluation_target(args):
     """(config, policy factory, controller, labels) for the evaluate command."""
-    from safe_rmm.eval.runner import rule_policy, scripted
+    from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.methods import get_method
 
     if args.run:
         from safe_rmm.eval.training import load_run
         from safe_rmm.settings import load_config
 
-        method, run_cfg, policy = load_run(args.run)
+        method, run_cfg, _ = load_run(args.run)
         cfg = load_config(run_cfg.scenario.name, args.config, args.set,
                           base=run_cfg.model_dump(mode="json"))
         labels = {"policy": "learned", "method": method, "run": str(args.run)}
-        return cfg, (lambda env: policy), get_method(method).controller, labels
+        return cfg, PolicySpec("learned", run=str(args.run)), get_method(method).controller, labels
     cfg = _config(args, args.scenario)
     if args.method:
         m = get_method(args.method)
         if m.learned:
             raise ConfigError(f"--method {m.name} is learned: evaluate it with --run RUN_DIR")
-        return cfg, rule_policy, m.controller, {"policy": "rule", "method": m.name}
-    return cfg, scripted(args.policy), args.controller, {"policy": args.policy}
+        return cfg, PolicySpec("rule"), m.controller, {"policy": "rule", "method": m.name}
+    return cfg, PolicySpec("scripted", args.policy), args.controller, {"policy": args.policy}
 
 
 def cmd_evaluate(args) -> None:
@@ -119,7 +120,7 @@ def cmd_evaluate(args) -> None:
     cfg, policy_fn, controller, labels = _evaluation_target(args)
     noises = list(NOISE_MODELS) if args.noise == "all" else [args.noise]
     cells = evaluate(cfg, noises, policy_fn, controller, args.episodes, args.seed, labels,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, workers=args.workers)
     path = write_results(args.out, cells, cfg)
     print(format_table(cells))
     print(f"wrote {path}")
@@ -141,17 +142,19 @@ def cmd_train(args) -> None:
 
 def cmd_demo(args) -> None:
     from safe_rmm.eval.evaluate import format_table
+    from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.eval.render import render_episode
-    from safe_rmm.eval.runner import evaluate, scripted, write_results
+    from safe_rmm.eval.runner import evaluate, write_results
 
     out = Path(args.out)
     cells = []
     for scenario in ("intersection", "highway"):
         cfg = _config(args, scenario)
-        gif = render_episode(cfg, "rand", scripted("keep_lane_max"), "simple", 0,
+        klm = PolicySpec("scripted", "keep_lane_max")
+        gif = render_episode(cfg, "rand", klm, "simple", 0,
                              out / f"{scenario}_seed0.gif")
         print(f"wrote {gif}")
-        cells += evaluate(cfg, ["none"], scripted("keep_lane_max"), "simple", args.episodes, 0,
+        cells += evaluate(cfg, ["none"], klm, "simple", args.episodes, 0,
                           {"policy": "keep_lane_max"})
         write_results(out / scenario, cells[-1:], cfg)
     print("\nFull-throttle CAVs that ignore everyone (simple controller, noise none):")

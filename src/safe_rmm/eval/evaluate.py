@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from tqdm import tqdm
 
-from safe_rmm.eval.episode import EpisodeRecord, run_episode
+from safe_rmm.eval.episode import EpisodeRecord
 
 NOISE_MODELS = ("none", "rand", "err_v", "err_t")
 
@@ -30,18 +29,6 @@ def summarise(records: list[EpisodeRecord], **labels) -> dict:
         "episode_seeds": [r.seed for r in records],
         "records": [r.to_dict() for r in records],
     }
-
-
-def evaluate_cell(make_env, policy_fn, seeds: list[int], labels: dict, barrier_probe=None,
-                  progress: bool = True) -> dict:
-    """Run ``policy_fn(env)`` in a fresh env from ``make_env()`` on every seed; return the cell."""
-    env = make_env()
-    policy = policy_fn(env)
-    records = []
-    desc = " ".join(str(v) for v in labels.values())
-    for s in tqdm(seeds, desc=desc, disable=not progress, leave=False):
-        records.append(run_episode(env, policy, s, barrier_probe))
-    return summarise(records, **labels)
 
 
 def format_table(cells: list[dict]) -> str:

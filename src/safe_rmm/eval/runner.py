@@ -5,49 +5,28 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from safe_rmm.baselines.scripted import SCRIPTED
 from safe_rmm.eval.envspec import EnvSpec
-from safe_rmm.eval.evaluate import episode_seeds, evaluate_cell
+from safe_rmm.eval.evaluate import episode_seeds, summarise
+from safe_rmm.eval.policies import PolicySpec
+from safe_rmm.eval.pool import run_tasks
 from safe_rmm.provenance import versions
 
 
-def scripted(name: str):
-    """Policy factory of a scripted policy."""
-    return lambda env: SCRIPTED[name]()
-
-
-def rule_policy(env):
-    from safe_rmm.baselines.rule import RuleConfig, RulePolicy
-
-    return RulePolicy(env, RuleConfig())
-
-
-def evaluate(cfg, noises: list[str], policy_fn, controller: str, episodes: int, seed: int,
-             labels: dict, progress: bool = True, barrier_probe=None) -> list[dict]:
+def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episodes: int,
+             seed: int, labels: dict, progress: bool = True, workers: int = 1) -> list[dict]:
     """One cell per noise model; the same episode seeds for every noise, policy and controller.
 
-    ``policy_fn(env)`` builds the policy; ``labels`` (policy, method, ...) go into each cell.
+    ``labels`` (policy, method, ...) go into each cell; episodes run on ``workers`` processes.
     """
     seeds = episode_seeds(seed, episodes)
-    if barrier_probe is None:
-        barrier_probe = default_probe(cfg)
+    tasks = [(EnvSpec(cfg, noise, controller), policy, s) for noise in noises for s in seeds]
+    records = run_tasks(tasks, workers, progress, desc=f"{cfg.scenario.name} {controller}")
     cells = []
-    for noise in noises:
+    for k, noise in enumerate(noises):
         cell_labels = {"scenario": cfg.scenario.name, "noise": noise, **labels,
                        "controller": controller, "backend": "builtin"}
-        cells.append(evaluate_cell(EnvSpec(cfg, noise, controller), policy_fn, seeds,
-                                   cell_labels, barrier_probe, progress))
+        cells.append(summarise(records[k * episodes : (k + 1) * episodes], **cell_labels))
     return cells
-
-
-def default_probe(cfg):
-    """The true-barrier probe of the control package, when it is available."""
-    try:
-        from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
-    except ImportError:
-        return None
-    bc = getattr(cfg, "barrier", None) or BarrierConfig()
-    return lambda env: true_min_barrier(env.world, bc)
 
 
 def write_results(out_dir, cells: list[dict], cfg) -> Path:

@@ -1,0 +1,29 @@
+"""Picklable high-level policy factories (so evaluation can run in worker processes)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """``kind`` is ``scripted`` (``name`` from SCRIPTED), ``rule``, or ``learned`` (``run``)."""
+
+    kind: str
+    name: str = ""
+    run: str | None = None
+
+    def __call__(self, env):
+        if self.kind == "scripted":
+            from safe_rmm.baselines.scripted import SCRIPTED
+
+            return SCRIPTED[self.name]()
+        if self.kind == "rule":
+            from safe_rmm.baselines.rule import RuleConfig, RulePolicy
+
+            return RulePolicy(env, RuleConfig())
+        if self.kind == "learned":
+            from safe_rmm.eval.training import load_run
+
+            return load_run(self.run)[2]
+        raise ValueError(f"unknown policy kind {self.kind!r}")

@@ -1,0 +1,60 @@
+"""Evaluation episodes in a local process pool (or in-process for one worker).
+
+A task is (EnvSpec, PolicySpec, seed); each worker keeps one environment and policy per
+(spec, policy) pair, so results do not depend on which worker played which episode.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import pickle
+
+from tqdm import tqdm
+
+from safe_rmm.eval.episode import EpisodeRecord, run_episode
+
+_CACHE: dict = {}
+
+
+def _probe(cfg):
+    from safe_rmm.control.barrier import true_min_barrier
+
+    return lambda env: true_min_barrier(env.world, cfg.barrier)
+
+
+def play(env_spec, policy_spec, seed: int) -> EpisodeRecord:
+    """One evaluation episode (cached env and policy per process)."""
+    key = pickle.dumps((env_spec, policy_spec))
+    if key not in _CACHE:
+        env = env_spec()
+        _CACHE[key] = (env, policy_spec(env), _probe(env_spec.cfg))
+    env, policy, probe = _CACHE[key]
+    return run_episode(env, policy, seed, probe)
+
+
+def _init() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str = "eval"
+              ) -> list[EpisodeRecord]:
+    """Play every (env_spec, policy_spec, seed) task; results in task order."""
+    bar = tqdm(total=len(tasks), desc=desc, disable=not progress, leave=False)
+    try:
+        if workers <= 1:
+            out = []
+            for t in tasks:
+                out.append(play(*t))
+                bar.update()
+            return out
+        ctx = mp.get_context("spawn")
+        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init) as pool:
+            futures = [pool.submit(play, *t) for t in tasks]
+            for _ in cf.as_completed(futures):
+                bar.update()
+            return [f.result() for f in futures]
+    finally:
+        bar.close()
