@@ -181,6 +181,7 @@ SECTION_CHANGES = {
     "vehicle": {"a_max": 3.0}, "drivers": {"idm_b": 2.5}, "planner": {"lc_timeout": 5.0},
     "observation": {"n_neighbours": 3}, "reward": {"own_weight": 0.5},
     "train": {"lr_actor": 1e-4}, "mpc": {"horizon": 5}, "barrier": {"gamma": 0.3},
+    "pid": {"kp": 1.2}, "shield": {"tau": 0.5},
 }
 
 

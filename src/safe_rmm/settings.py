@@ -16,7 +16,9 @@ from pydantic import Field, model_validator
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc_model import MpcConfig
+from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig
+from safe_rmm.control.shield import ShieldConfig
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import ObservationConfig
 from safe_rmm.env.reward import RewardConfig
@@ -60,6 +62,8 @@ class Config(Frozen):
     planner: PlannerConfig = PlannerConfig()
     mpc: MpcConfig = MpcConfig()
     barrier: BarrierConfig = BarrierConfig()
+    pid: PidConfig = PidConfig()
+    shield: ShieldConfig = ShieldConfig()
     observation: ObservationConfig = ObservationConfig()
     reward: RewardConfig = RewardConfig()
     train: TrainConfig = TrainConfig()

@@ -27,11 +27,25 @@ def _nonlinear_mpc(cfg) -> Controller:
     return NonlinearMpcCbf(cfg.vehicle, cfg.mpc, cfg.barrier)
 
 
+def _pid(cfg) -> Controller:
+    from safe_rmm.control.pid import PidController
+
+    return PidController(cfg.pid)
+
+
+def _pid_shield(cfg) -> Controller:
+    from safe_rmm.control.shield import ShieldedPid
+
+    return ShieldedPid(cfg.shield, cfg.pid)
+
+
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "simple": lambda cfg: LaneKeepingController(),
     "robust_mpc": _robust_mpc,
     "mpc": _mpc,
     "nonlinear_mpc": _nonlinear_mpc,
+    "pid": _pid,
+    "pid_shield": _pid_shield,
 }
 
 
