@@ -113,6 +113,12 @@ class Controller:
         """One command per CAV for the current tick."""
         raise NotImplementedError
 
+    def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
+        """The high-level actions CAV ``k`` may take, given the planner's ``base_mask``
+        (n_actions,) int8. Override to remove actions the controller cannot execute safely
+        (MCP's shield does); the default keeps the planner's mask."""
+        return base_mask
+
     def fast_law(self) -> FastLaw | None:
         """The optional fused fast path (see :class:`FastLaw`); None: use :meth:`control`."""
         return None

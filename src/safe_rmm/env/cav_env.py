@@ -285,6 +285,10 @@ class CavEnv(ParallelEnv):
         feats = obs_mod.observe(self.cfg.observation, self.truth[idx], idx, self.perceived,
                                 self._is_hdv, ego)
         masks = self.planner.masks(self.world)
+        if type(self.controller).action_mask is not Controller.action_mask:
+            scene = self._scene()  # the controller restricts the actions (MCP's shield)
+            masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
+                     for k, m in enumerate(masks)]
         return {a: {"observation": feats[k], "action_mask": masks[k]}
                 for k, a in enumerate(self.possible_agents) if not self.done[k]}
 
