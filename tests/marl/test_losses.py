@@ -128,4 +128,4 @@ def test_robust_update_runs_and_changes_q():
     mb = _batch()
     stats = learner._minibatch(mb, kappa=0.5, eps=2.0, gen=torch.Generator().manual_seed(0))
     assert {"q_loss", "reg", "policy_loss", "value_loss"} <= set(stats)
-    assert any(not torch.equal(a, b) for a, b in zip(before, learner.q.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(before, learner.q.parameters(), strict=True))
