@@ -1,0 +1,89 @@
+"""Forward invariance of the robust CBF in the real simulator (truth model, lag, substeps).
+
+Random initial states with true barrier b >= delta, a leader that behaves within the modelled
+bounds (IDM, or a hard stop-and-go brake), and perception noise with ||w||_inf <= epsilon (fresh
+random draws each tick, or held at a vertex of the box): the true barrier must stay >= 0 under
+``RobustMpcCbf``, or else the fallback was flagged and the CAV stopped without a collision. The
+negative control runs the same search on the non-robust MPC and must find a violation.
+"""
+
+import numpy as np
+from conftest import ClosedLoop, highway_road
+from hypothesis import HealthCheck, find, given, settings
+from hypothesis import strategies as st
+
+from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+from safe_rmm.control.mpc import RobustMpcCbf
+from safe_rmm.control.mpc_model import MpcConfig
+
+BARRIER = BarrierConfig()
+EPS = np.array(BARRIER.epsilon)
+DELTA = 0.05
+ROAD = highway_road(3)
+
+case = st.fixed_dictionaries({
+    "v_ego": st.floats(4.0, 16.0), "v_lead": st.floats(0.0, 12.0),
+    "gap": st.floats(15.0, 60.0), "behaviour": st.sampled_from(["idm", "stop_go"]),
+    "t_brake": st.floats(0.3, 3.0), "lead_lane": st.sampled_from([1, 1, 0, 2]),
+    "noise": st.sampled_from(["random", "vertex"]), "noise_seed": st.integers(0, 2**31),
+    "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
+})
+
+
+def _error(c):
+    rng = np.random.default_rng(c["noise_seed"])
+    signs = np.array(c["signs"])
+
+    def err(t, truth):
+        if c["noise"] == "vertex":
+            return np.tile(signs * EPS, (len(truth), 1))
+        return rng.uniform(-1.0, 1.0, truth.shape) * EPS
+    return err
+
+
+def _loop(c) -> ClosedLoop:
+    ego = (1, 60.0, c["v_ego"])
+    lead = (c["lead_lane"], 60.0 + c["gap"], c["v_lead"], c["behaviour"])
+    return ClosedLoop(ROAD, ego, [lead], stop_go=(c["t_brake"], 6.0, 0.5, 1.5, 2.0),
+                      error=_error(c))
+
+
+def _outcome(c, robust: bool) -> tuple[dict, float] | None:
+    loop = _loop(c)
+    b0 = true_min_barrier(loop.world, BARRIER)
+    if not b0 >= DELTA:
+        return None  # start outside the safe set (or no constrained neighbour)
+    ctrl = RobustMpcCbf(loop.vehicle, MpcConfig(robust=robust), BARRIER)
+    out = loop.run(ctrl, 6.0, BARRIER)
+    return out, float(loop.world.state[0, 3])
+
+
+def _violated(res) -> bool:
+    out, v_end = res
+    if out["collisions"]:
+        return True
+    if out["min_true_b"] >= 0.0:
+        return False
+    return not (out["fallbacks"] > 0 and v_end < 0.5)
+
+
+@settings(max_examples=20, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(case)
+def test_robust_mpc_keeps_the_true_barrier_nonnegative(c):
+    res = _outcome(c, robust=True)
+    if res is None:
+        return
+    out, v_end = res
+    assert not out["collisions"], (c, out["collisions"])
+    assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
+
+
+def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
+    def violated(c):
+        res = _outcome(c, robust=False)
+        return res is not None and _violated(res)
+
+    found = find(case, violated, settings=settings(max_examples=200, deadline=None,
+                                                   derandomize=True, database=None))
+    assert violated(found)
