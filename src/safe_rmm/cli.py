@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="render a seeded episode per scenario; collision summary")
     d.add_argument("--out", default="results/demo")
     d.add_argument("--episodes", type=int, default=50)
+    d.add_argument("--mpc-episodes", type=int, default=10,
+                   help="episodes of the same policy over the robust MPC-CBF")
+    d.add_argument("--workers", type=int, default=2)
     _common(d)
     return parser
 
@@ -155,11 +158,14 @@ def cmd_demo(args) -> None:
                              out / f"{scenario}_seed0.gif")
         print(f"wrote {gif}")
         cells += evaluate(cfg, ["none"], klm, "simple", args.episodes, 0,
-                          {"policy": "keep_lane_max"})
-        write_results(out / scenario, cells[-1:], cfg)
-    print("\nFull-throttle CAVs that ignore everyone (simple controller, noise none):")
+                          {"policy": "keep_lane_max"}, workers=args.workers)
+        cells += evaluate(cfg, ["rand"], klm, "robust_mpc", args.mpc_episodes, 0,
+                          {"policy": "keep_lane_max"}, workers=args.workers)
+        write_results(out / scenario, cells[-2:], cfg)
+    print("\nFull-throttle CAVs: ignoring everyone (simple controller, no noise), and over the")
+    print("robust MPC-CBF with random perception errors of up to 3 m and 3 m/s (rand):")
     print(format_table(cells))
-    for c in cells:
+    for c in cells[::2]:
         share = c["collision_episodes"] / c["episodes"]
         print(f"  {c['scenario']}: {share:.0%} of episodes end in a collision")
 
