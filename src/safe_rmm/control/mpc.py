@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare, shift_inputs
 from safe_rmm.control.mpc_qp import QpSolver
@@ -108,7 +108,8 @@ class MpcCbfBase(Controller):
             t1 = time.perf_counter()
             ref = scene.refs[k]
             pd, status, us, extra = self.attempt(k, scene, ref, sel)
-            if us is None and self.changing(scene, k):  # an unsafe lane change waits
+            unsafe = us is None or self.target_lane_unsafe(scene, k, sel)
+            if unsafe and self.changing(scene, k):  # an unsafe lane change waits
                 ref = held_reference(ref, float(scene.ego_d[k]))
                 held = self.selections(scene, k, changing=False)
                 pd, st2, us, extra = self.attempt(k, scene, ref, held)
@@ -116,6 +117,19 @@ class MpcCbfBase(Controller):
             elapsed = time.perf_counter() - t1 + t_sel
             out.append(self.result(k, scene, pd, status, us, extra, elapsed))
         return out
+
+    def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection) -> bool:
+        """True when a target-lane vehicle is already inside its (worst-case) ellipse now.
+
+        The DT-CBF only asks a negative barrier to recover, which lets a lane change start
+        beside a vehicle; such a change must wait until the gap is safe.
+        """
+        lc = [n for n, nb in enumerate(sel.neighbours) if nb.case in (LANE_FRONT, LANE_REAR)]
+        if not lc:
+            return False
+        vals = sel.worst_values(np.asarray(scene.ego[k, :4], float), self.barrier.epsilon,
+                                self.barrier.mode)
+        return bool(vals[lc].min() < 0.0)
 
     def attempt(self, k: int, scene: Scene, ref: Reference, sel: Selection):
         """Prepare and solve CAV ``k``'s problem for ``ref``: (data, status, plan, extra)."""

@@ -38,6 +38,7 @@ class PlannerConfig(Frozen):
     lc_min_length: float = Field(15.0, gt=0, description="minimum lane-change length [m]")
     lc_timeout: float = Field(4.0, gt=0, description="lane change gives up after this [s]")
     lc_done_offset: float = Field(0.3, gt=0, description="|d| that completes a change [m]")
+    lc_start_offset: float = Field(0.5, gt=0, description="|d| below which a change may start")
     lat_accel_max: float = Field(3.0, gt=0, description="curve speed cap sqrt(a_lat / kappa)")
 
 
@@ -86,13 +87,20 @@ def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, cav_idx, s, d, time, don
 
 
 @njit(cache=True)
-def action_masks(out, cav_idx, lane, s, changing, crashed, left, right, change_lo, change_hi):
-    """Fill ``out`` (n_cav, n_actions) int8: 1 where an action is available to CAV k."""
+def action_masks(out, cav_idx, lane, s, d, changing, crashed, left, right, change_lo, change_hi,
+                 start_offset):
+    """Fill ``out`` (n_cav, n_actions) int8: 1 where an action is available to CAV k.
+
+    A lane change may start only inside the lane's change zone, when none is under way, and
+    when the vehicle is within ``start_offset`` [m] of its lane's centre line (a change that
+    timed out half-way must settle before the next one).
+    """
     out[:] = 1
     for k in range(cav_idx.shape[0]):
         i = cav_idx[k]
         ln = lane[i]
-        free = change_lo[ln] <= s[i] <= change_hi[ln] and not changing[k] and not crashed[i]
+        free = (change_lo[ln] <= s[i] <= change_hi[ln] and not changing[k] and not crashed[i]
+                and abs(d[i]) <= start_offset)
         out[k, CHANGE_LANE_LEFT] = free and left[ln] >= 0
         out[k, CHANGE_LANE_RIGHT] = free and right[ln] >= 0
 
@@ -130,8 +138,9 @@ class Planner:
         """(n, n_actions) int8 availability of each action for every CAV (a fresh array)."""
         t = self.table(world)
         out = np.empty((len(self.action), self.n_actions), dtype=np.int8)
-        action_masks(out, world.cav_idx, world.lane, world.s, self.changing, world.crashed,
-                     t.left, t.right, t.change_lo, t.change_hi)
+        action_masks(out, world.cav_idx, world.lane, world.s, world.d, self.changing,
+                     world.crashed, t.left, t.right, t.change_lo, t.change_hi,
+                     self.cfg.lc_start_offset)
         return out
 
     def mask(self, world, k: int) -> np.ndarray:
