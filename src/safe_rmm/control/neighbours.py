@@ -15,8 +15,8 @@ bound ``eps`` on each component:
 * (iii) ``CROSSING``: vehicles whose box is consistent with a lane that crosses or merges with
   the ego's lane (position within the lane, velocity not robustly against it), where neither
   has passed the conflict point (robustly for the other). If the ego can no longer stop before
-  its yield line (``s_c - a v0 - eps``) it is *committed*: the constraint is dropped and the ego
-  hurries through. Between CAVs (``cav_priority``), the lower world index goes first unless the
+  the conflict zone it is *committed*: the constraint is dropped and the ego hurries through.
+  Between CAVs (``cav_priority``), the lower world index goes first unless the
   other CAV reports (V2V, a one-bit message, not a perceived state) that it is committed.
 
 At most ``max_neighbours`` are kept, the smallest worst-case barrier first.
@@ -129,12 +129,16 @@ def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> floa
 
 def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfig,
                     vehicle: VehicleConfig) -> frozenset[int]:
-    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to."""
+    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
+
+    Committed means that even full braking cannot stop the body before the conflict zone
+    (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
+    fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
+    """
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    yield_dist = cfg.crossing.a * cfg.crossing.v0 + max(cfg.epsilon[:2])
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
     return frozenset(o for o, s_e, _ in _conflicts(road, lane)
-                     if s <= s_e + clr and reach > s_e - yield_dist)
+                     if s <= s_e + clr and reach > s_e - clr)
 
 
 def _box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
