@@ -159,7 +159,8 @@ class CavEnv(ParallelEnv):
         if seed is not None:
             self._root = np.random.SeedSequence(seed)
         self.episode_seed = self._root.spawn(1)[0]
-        spawn_ss, driver_ss, noise_ss, ctrl_ss = self.episode_seed.spawn(4)
+        # the second stream is reserved for stochastic HDV behaviour (unused by today's drivers)
+        spawn_ss, _drivers_ss, noise_ss, ctrl_ss = self.episode_seed.spawn(4)
         cfg = self.cfg
         sp = self.scenario.spawn(cfg.scenario, self.layout, np.random.default_rng(spawn_ss),
                                  cfg.vehicle)
@@ -172,7 +173,6 @@ class CavEnv(ParallelEnv):
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
         self.noise.reset(np.random.default_rng(noise_ss), world.cav_idx, world.n)
         self.controller.reset(n_cav, int(ctrl_ss.generate_state(1)[0]))
-        self.driver_rng = np.random.default_rng(driver_ss)
         self.agents = list(self.possible_agents)
         self.done = np.zeros(n_cav, dtype=bool)
         self.arrived = np.zeros(n_cav, dtype=bool)
