@@ -186,9 +186,11 @@ class RobustMpcCbf(MpcCbfBase):
         self.w = QpSolver.weights(self.cfg, v)
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
+        """Fresh OSQP workspaces: a warm start (primal, dual, rho) carried over from another
+        episode would make an episode depend on what was played before it."""
         super().reset(n_agents, seed)
-        while len(self.solvers) < n_agents:
-            self.solvers.append(QpSolver(self.cfg.horizon, self.slots(), self.cfg))
+        self.solvers = [QpSolver(self.cfg.horizon, self.slots(), self.cfg)
+                        for _ in range(n_agents)]
 
     def solve(self, k: int, pd: ProblemData):
         if (pd.shift[pd.active] <= -1.0 + 1e-9).any():

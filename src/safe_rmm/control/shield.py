@@ -133,6 +133,11 @@ class CbfShield:
         self.qp = _Qp(self.cfg.max_rows, self.cfg)
         self.last: dict = {}
 
+    def reset(self) -> None:
+        """A fresh OSQP workspace, so no warm start crosses from one episode to the next."""
+        self.qp = _Qp(self.cfg.max_rows, self.cfg)
+        self.last = {}
+
     def certify(self, scene: Scene, k: int, command, lane: int | None = None,
                 a_floor: float | None = None) -> tuple[np.ndarray, bool]:
         """Filter ``command`` (a, phi) of CAV ``k`` for reference ``lane`` (default: its own),
@@ -318,6 +323,7 @@ class ShieldedPid(Controller):
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
         self.pid.reset(n_agents, seed)
+        self.shield.reset()
 
     def control(self, scene: Scene) -> list[ControlResult]:
         out = []
