@@ -1,0 +1,221 @@
+"""Figures of a reproduction: training curves (paper Figs. 5-6) and the noise comparison.
+
+Drawn with matplotlib's object API on an Agg canvas (no pyplot, no display, no global backend
+switch), so they are safe in worker processes and headless machines.
+
+* :func:`training_curves`: discounted efficiency return per training episode of every learned
+  method, smoothed by a trailing moving average (``window`` episodes) per run, then the mean
+  over training seeds with a min-max (or +-std) band.
+* :func:`training_figures`: one such figure per scenario, ``training_<scenario>.png``.
+* :func:`noise_comparison`: grouped bars of collision episodes and efficiency return per noise
+  model and method, one column of panels per scenario, with 95 % intervals.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from safe_rmm.eval.stats import aggregate_cells
+from safe_rmm.eval.tables import METHOD_ORDER, NOISE_MD, NOISE_ORDER, SCENARIO_ORDER, method_name
+
+COLOURS = {"safe_rmm": "#2ca02c", "safe_mm": "#1f77b4", "mcp": "#ff7f0e", "mp": "#d62728",
+           "rule": "#9467bd"}
+_EXTRA = ("#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+NOISE_LABEL = {"none": "None", "rand": "$e^{rand}$", "err_v": r"$ERR^{V}$", "err_t": r"$ERR^{T}$"}
+
+
+def colour(method: str, k: int = 0) -> str:
+    return COLOURS.get(method, _EXTRA[k % len(_EXTRA)])
+
+
+def load_log(run) -> list[dict]:
+    """Rows of a run's ``log.jsonl`` (``run``: the run folder or the file), blank lines skipped."""
+    path = Path(run)
+    if path.is_dir():
+        path = path / "log.jsonl"
+    with open(path) as fh:
+        return [json.loads(line) for line in fh if line.strip()]
+
+
+def episode_series(run, metric: str = "efficiency_return") -> np.ndarray:
+    """(episodes,) values of ``metric`` by episode (NaN where absent) of one run.
+
+    ``run``: a run folder / log file, a list of log rows (dicts with ``episode``), or a list of
+    numbers (one per episode). A run without a log gives an empty series.
+    """
+    if isinstance(run, str | Path):
+        try:
+            rows = load_log(run)
+        except FileNotFoundError:
+            return np.zeros(0)
+    else:
+        rows = list(run)
+    if rows and not isinstance(rows[0], Mapping):
+        return np.asarray(rows, dtype=float)
+    eps = [int(r.get("episode", k)) for k, r in enumerate(rows)]
+    out = np.full(max(eps, default=-1) + 1, np.nan)
+    for e, r in zip(eps, rows, strict=True):
+        v = r.get(metric)
+        out[e] = np.nan if v is None else float(v)
+    return out
+
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over the last ``window`` values (fewer at the start), ignoring NaNs."""
+    x = np.asarray(x, dtype=float)
+    if window <= 1 or x.size == 0:
+        return x.copy()
+    ok = np.isfinite(x)
+    csum = np.concatenate([[0.0], np.cumsum(np.where(ok, x, 0.0))])
+    cnt = np.concatenate([[0], np.cumsum(ok)])
+    hi = np.arange(1, x.size + 1)
+    lo = np.maximum(hi - window, 0)
+    n = cnt[hi] - cnt[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (csum[hi] - csum[lo]) / n, np.nan)
+
+
+def curve_band(series: Sequence[np.ndarray], window: int = 10, band: str = "minmax"
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, lo, hi) over runs of the smoothed series, NaN-padded to the longest run."""
+    n = max((len(s) for s in series), default=0)
+    mat = np.full((len(series), n), np.nan)
+    for k, s in enumerate(series):
+        mat[k, : len(s)] = moving_average(s, window)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns -> NaN, as wanted
+        mean = np.nanmean(mat, axis=0)
+        if band == "minmax":
+            lo, hi = np.nanmin(mat, axis=0), np.nanmax(mat, axis=0)
+        elif band == "std":
+            sd = np.nanstd(mat, axis=0)
+            lo, hi = mean - sd, mean + sd
+        else:
+            raise ValueError(f"band: unknown {band!r}; choose 'minmax' or 'std'")
+    return mean, lo, hi
+
+
+def _save(fig: Figure, out_path) -> Path:
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(out, dpi=120)
+    return out
+
+
+def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
+                    band: str = "minmax", metric: str = "efficiency_return",
+                    title: str | None = None) -> Path:
+    """Plot training curves of every method in ``runs`` to the PNG ``out_path``.
+
+    Args:
+        runs: method -> its training runs (one per training seed), each a run folder with a
+            ``log.jsonl``, a list of its rows, or a list of per-episode values.
+        window: moving-average window [episodes]; band: ``"minmax"`` or ``"std"`` over seeds.
+        metric: the log field plotted (default the discounted efficiency return).
+    """
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.add_subplot()
+    methods = [m for m in METHOD_ORDER if m in runs] + [m for m in runs if m not in METHOD_ORDER]
+    for k, m in enumerate(methods):
+        series = [episode_series(r, metric) for r in runs[m]]
+        if not series or not any(np.isfinite(s).any() for s in series):
+            continue
+        mean, lo, hi = curve_band(series, window, band)
+        ep = np.arange(len(mean))
+        c = colour(m, k)
+        label = method_name(m) + (f" ({len(series)} seeds)" if len(series) > 1 else "")
+        ax.plot(ep, mean, color=c, lw=1.6, label=label)
+        if len(series) > 1:
+            ax.fill_between(ep, lo, hi, color=c, alpha=0.2, lw=0)
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("discounted efficiency return" if metric == "efficiency_return" else metric)
+    spread = "min-max" if band == "minmax" else "±1 std"
+    ax.set_title(f"{title or 'Training'} ({window}-episode moving average, band: {spread} "
+                 "over training seeds)", fontsize=9)
+    ax.grid(alpha=0.3)
+    if ax.lines:
+        ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out_path)
+
+
+def training_figures(runs_by_scenario: Mapping[str, Mapping[str, Sequence]], out_dir,
+                     **kwargs) -> list[Path]:
+    """``out_dir/training_<scenario>.png`` per scenario (``kwargs`` go to training_curves)."""
+    title = kwargs.pop("title", None)
+    return [training_curves(runs, Path(out_dir) / f"training_{sc}.png",
+                            title=title or f"Training in {sc.capitalize()}", **kwargs)
+            for sc, runs in runs_by_scenario.items()]
+
+
+def noise_comparison(cells: Sequence[dict], out_path, seed: int = 0) -> Path:
+    """Grouped bars per scenario: collision episodes (top) and efficiency return (bottom).
+
+    One group per noise model, one bar per method; error bars are the 95 % intervals of
+    :mod:`safe_rmm.eval.stats` (Clopper-Pearson of the pooled collision rate times the
+    episodes per seed; bootstrap of the return). Missing cells leave a gap marked "n/a".
+    """
+    sums = {(s.scenario, s.noise, s.method): s for s in aggregate_cells(cells, seed=seed)}
+    keys = list(sums)
+    scen = [s for s in SCENARIO_ORDER if any(k[0] == s for k in keys)] + sorted(
+        {k[0] for k in keys} - set(SCENARIO_ORDER))
+    noises = [n for n in NOISE_ORDER if any(k[1] == n for k in keys)] + sorted(
+        {k[1] for k in keys} - set(NOISE_ORDER))
+    methods = [m for m in METHOD_ORDER if any(k[2] == m for k in keys)] + sorted(
+        {k[2] for k in keys} - set(METHOD_ORDER))
+    ncol = max(len(scen), 1)
+    fig = Figure(figsize=(4.8 * ncol, 6.0))
+    axes = fig.subplots(2, ncol, squeeze=False)
+    width = 0.8 / max(len(methods), 1)
+    x = np.arange(len(noises))
+    for c, sc in enumerate(scen):
+        for k, m in enumerate(methods):
+            pos = x - 0.4 + width * (k + 0.5)
+            got = [sums.get((sc, nz, m)) for nz in noises]
+            coll, cerr, ret, rerr = _bars(got)
+            kw = {"color": colour(m, k), "width": width, "label": method_name(m)}
+            axes[0, c].bar(pos, coll, yerr=cerr, capsize=2, **kw)
+            axes[1, c].bar(pos, ret, yerr=rerr, capsize=2, **kw)
+            for p, s in zip(pos, got, strict=True):
+                if s is None:
+                    for ax in axes[:, c]:
+                        ax.text(p, 0, "n/a", rotation=90, ha="center", va="bottom", fontsize=6)
+        axes[0, c].set_title(sc.capitalize())
+        for ax in axes[:, c]:
+            ax.set_xticks(x, [NOISE_LABEL.get(n, NOISE_MD.get(n, n)) for n in noises])
+            ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].set_ylabel("collision episodes")
+    axes[1, 0].set_ylabel("mean discounted efficiency return")
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    if methods:
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper center", ncol=len(methods), fontsize=8)
+    return _save(fig, out_path)
+
+
+def _bars(got):
+    """(collisions, their error (2, n), returns, their error (2, n)) of summaries or None."""
+    coll, ret = np.full(len(got), np.nan), np.full(len(got), np.nan)
+    cerr, rerr = np.zeros((2, len(got))), np.zeros((2, len(got)))
+    for j, s in enumerate(got):
+        if s is None:
+            continue
+        coll[j] = s.mean("collision_episodes")
+        per = s.episodes / max(s.n_seeds, 1)
+        lo, hi = s.collision_ci
+        if not math.isnan(lo):
+            cerr[:, j] = (max(coll[j] - lo * per, 0.0), max(hi * per - coll[j], 0.0))
+        ret[j] = s.mean("efficiency_return_mean")
+        lo, hi = s.return_ci
+        if not math.isnan(lo):
+            rerr[:, j] = (max(ret[j] - lo, 0.0), max(hi - ret[j], 0.0))
+    return coll, cerr, ret, rerr

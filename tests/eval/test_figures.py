@@ -1,0 +1,80 @@
+"""Figures write non-empty PNGs from fixture logs and cells; smoothing and bands are right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from safe_rmm.eval.figures import (
+    curve_band,
+    episode_series,
+    load_log,
+    moving_average,
+    noise_comparison,
+    training_curves,
+    training_figures,
+)
+
+from .cells import write_log
+
+
+def _png(path) -> tuple[int, int]:
+    assert path.exists() and path.stat().st_size > 2000
+    with Image.open(path) as img:
+        assert img.format == "PNG"
+        arr = np.asarray(img.convert("RGB"))
+    assert arr.std() > 5  # something is drawn, not a blank canvas
+    return arr.shape[:2]
+
+
+def test_moving_average_matches_a_loop():
+    x = np.array([1.0, 3.0, np.nan, 5.0, 7.0, 9.0])
+    w = 3
+    ref = []
+    for k in range(len(x)):
+        win = x[max(0, k - w + 1) : k + 1]
+        ref.append(np.nanmean(win))
+    assert moving_average(x, w) == pytest.approx(np.array(ref))
+    assert moving_average(x[:2], 1) == pytest.approx(x[:2])
+
+
+def test_curve_band_over_seeds():
+    runs = [np.array([0.0, 1.0, 2.0]), np.array([2.0, 3.0]), np.array([1.0, 2.0, 3.0, 4.0])]
+    mean, lo, hi = curve_band(runs, window=1)
+    assert mean == pytest.approx([1.0, 2.0, 2.5, 4.0])
+    assert lo == pytest.approx([0.0, 1.0, 2.0, 4.0]) and hi == pytest.approx([2.0, 3.0, 3.0, 4.0])
+    m2, lo2, hi2 = curve_band(runs, window=1, band="std")
+    assert hi2 - m2 == pytest.approx([np.std([0, 2, 1]), np.std([1, 3, 2]), 0.5, 0.0])
+    with pytest.raises(ValueError):
+        curve_band(runs, band="iqr")
+
+
+def test_training_curves_from_run_folders_and_lists(tmp_path):
+    runs = {}
+    for m, slope in (("safe_rmm", 0.02), ("safe_mm", 0.018), ("mcp", 0.01), ("mp", 0.015)):
+        runs[m] = []
+        for s in range(3):
+            d = tmp_path / "runs" / f"{m}_{s}"
+            write_log(d, 40 + 5 * s, slope, s)  # runs of unequal length
+            runs[m].append(d)
+    rows = load_log(runs["mp"][0])
+    assert len(rows) == 40 and rows[3]["episode"] == 3
+    assert episode_series(rows) == pytest.approx([r["efficiency_return"] for r in rows])
+    out = training_curves(runs, tmp_path / "figures" / "training_intersection.png", window=5)
+    h, w = _png(out)
+    assert w > h > 100
+    # loaded per-episode lists (rows or plain numbers), a single seed, band = std
+    lists = {"safe_rmm": [load_log(runs["safe_rmm"][0])], "safe_mm": [[0.1 * k for k in range(30)]],
+             "mp": [tmp_path / "no_such_run"]}  # a run without a log is skipped
+    assert episode_series(tmp_path / "no_such_run").size == 0
+    paths = training_figures({"highway": lists, "intersection": runs}, tmp_path / "figs",
+                             band="std")
+    assert [p.name for p in paths] == ["training_highway.png", "training_intersection.png"]
+    for p in paths:
+        _png(p)
+
+
+def test_noise_comparison(single_seed_cells, multi_seed_cells, tmp_path):
+    _png(noise_comparison(single_seed_cells, tmp_path / "noise.png"))  # with missing cells
+    _png(noise_comparison(multi_seed_cells, tmp_path / "noise_seeds.png"))

@@ -1,0 +1,161 @@
+"""Safety ellipses in rendered frames, and the conflict-episode GIF."""
+
+from __future__ import annotations
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from safe_rmm.control.barrier import BarrierConfig, ellipse, worst_barrier
+from safe_rmm.env.render import (
+    ELL_C,
+    ROBUST_C,
+    _view,
+    cav_ellipses,
+    ellipse_points,
+    render_frame,
+)
+from safe_rmm.eval import episodes as ep_mod
+from safe_rmm.eval.envspec import EnvSpec
+from safe_rmm.eval.episodes import (
+    ConflictProbe,
+    _default_label,
+    conflict_episode,
+    min_cav_distance,
+    pick_conflict_seed,
+    render_conflict_episode,
+)
+from safe_rmm.eval.policies import PolicySpec
+from safe_rmm.eval.render import render_episode
+from safe_rmm.settings import load_config
+
+FULL = PolicySpec("scripted", "keep_lane_max")
+
+
+def _mask(frame: np.ndarray, colour) -> np.ndarray:
+    return np.all(frame == np.array(colour, dtype=np.uint8), axis=-1)
+
+
+@pytest.fixture(scope="module")
+def highway_env():
+    env = EnvSpec(load_config("highway"), "none", "simple")()
+    env.reset(seed=0)
+    return env
+
+
+def test_ellipse_points_are_the_barrier_zero_level_set():
+    case = BarrierConfig().crossing
+    centre, theta, v = np.array([3.0, -2.0]), 0.7, 8.0
+    s = v + case.v0
+    pts = ellipse_points(centre, theta, case.a * s, case.b * s)
+    ego = np.array([centre[0], centre[1], theta, v])
+    assert ellipse(np.broadcast_to(ego, (len(pts), 4)), pts, theta, case) == pytest.approx(
+        0.0, abs=1e-9)
+    # the inflated curve: the worst case over the epsilon box around each point is b = 0
+    box = (1.5, 0.8)
+    c, s_ = np.cos(theta), np.sin(theta)
+    for q in ellipse_points(centre, theta, case.a * s, case.b * s, inflate=box, n=37):
+        dx, dy = q - centre
+        ql, qt = c * dx + s_ * dy, -s_ * dx + c * dy  # other's frame position, ego at origin
+        b, *_ = worst_barrier(0.0, 0.0, v, ql - box[0], ql + box[0], qt - box[1], qt + box[1],
+                              case.a, case.b, case.v0, -1.0, 0)
+        assert b == pytest.approx(0.0, abs=1e-9)
+
+
+def test_cav_ellipses_use_the_lane_frame_and_ego_speed(highway_env):
+    env = highway_env
+    world = env.world
+    bc = env.cfg.barrier
+    for k, i in enumerate(world.cav_idx):
+        theta, axes, box = cav_ellipses(env, k)
+        lane = world.road.lanes[int(world.lane[i])]
+        assert theta == pytest.approx(float(lane.heading(world.s[i])))
+        v = world.state[i, 3]
+        allowed = {(p.a * (v + p.v0), p.b * (v + p.v0)) for p in
+                   (bc.preceding, bc.lane_change, bc.crossing)}
+        assert all(any(np.allclose(ax, a) for a in allowed) for ax in axes) and axes
+        assert box == (0.0, 0.0)  # the simple controller is not robust
+        assert cav_ellipses(env, k, robust=True)[2][0] > 0
+
+
+def test_frame_shows_ellipses_around_the_cavs(highway_env):
+    env = highway_env
+    on, off = render_frame(env), render_frame(env, ellipses=False)
+    assert _mask(off, ELL_C).sum() == 0
+    ring = _mask(on, ELL_C)
+    assert ring.sum() > 50
+    assert _mask(on, ROBUST_C).sum() == 0
+    assert _mask(render_frame(env, robust=True), ROBUST_C).sum() > 50
+    # the ellipse passes through its ends along the lane, ahead of and behind each CAV
+    xmin, xmax, ymin, ymax = _view(env)
+    scale = on.shape[1] / (xmax - xmin)
+    world = env.world
+    hits = 0
+    for k, i in enumerate(world.cav_idx):
+        theta, axes, _ = cav_ellipses(env, k)
+        for sign in (1.0, -1.0):
+            x = world.state[i, 0] + sign * axes[0][0] * np.cos(theta)
+            y = world.state[i, 1] + sign * axes[0][0] * np.sin(theta)
+            col, row = int((x - xmin) * scale), int((ymax - y) * scale)
+            if 2 <= row < on.shape[0] - 2 and 2 <= col < on.shape[1] - 2:
+                hits += bool(ring[row - 2 : row + 3, col - 2 : col + 3].any())
+    assert hits >= 2
+
+
+def test_robust_controller_frames_show_the_inflated_set():
+    env = EnvSpec(load_config("intersection"), "rand", "robust_mpc")()
+    env.reset(seed=1)
+    frame = env.render()  # the env's own render: ellipses on by default
+    assert _mask(frame, ELL_C).sum() > 50 and _mask(frame, ROBUST_C).sum() > 50
+
+
+def test_min_cav_distance(highway_env):
+    world = highway_env.world
+    xy = world.state[:, :2]
+    ref = min(np.hypot(*(xy[i] - xy[j])) for i in world.cav_idx for j in range(world.n)
+              if j != i)
+    assert min_cav_distance(highway_env) == pytest.approx(ref)
+
+
+def test_pick_prefers_hdv_collisions_then_collisions_then_closeness(monkeypatch):
+    probes = [ConflictProbe(5, False, 0.5), ConflictProbe(6, True, 1.0, False),
+              ConflictProbe(7, True, 2.0, True), ConflictProbe(8, True, 0.1, True)]
+    monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: probes)
+    assert pick_conflict_seed(None, "none", [5, 6, 7, 8]).seed == 7
+    monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: probes[:2])
+    assert pick_conflict_seed(None, "none", [5, 6]).seed == 6
+    monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: [
+        ConflictProbe(1, False, 4.0), ConflictProbe(2, False, 3.0), ConflictProbe(3, False, 3.0)])
+    assert pick_conflict_seed(None, "none", [1, 2, 3]).seed == 2
+    with pytest.raises(ValueError):
+        pick_conflict_seed(None, "none", [])
+
+
+def test_conflict_episode_gif_for_a_tiny_episode(tmp_path):
+    cfg = load_config("highway", sets=["scenario.episode_time=1.0"])
+    out = tmp_path / "episodes" / "mp_highway.gif"
+    res = conflict_episode(cfg, FULL, "simple", [0, 1, 2], out)
+    assert res.path == out and out.stat().st_size > 1000
+    assert res.seed in (0, 1, 2) and res.probe.seed == res.seed
+    frames = iio.imread(out)
+    assert frames.shape[0] == res.record.steps + 1 == 6
+    assert frames[0].std() > 0
+    path = render_conflict_episode(cfg, FULL, "simple", [0, 1, 2], tmp_path / "again.gif",
+                                   noise="none", label="MP")
+    assert path.exists()
+    assert pick_conflict_seed(cfg, "err_v", [0, 1, 2]).seed == res.seed  # deterministic
+    assert _default_label(out) == "MP" and _default_label(tmp_path / "safe_mm_x.gif") == "Safe-MM"
+    assert _default_label(tmp_path / "other.gif") == "other"
+
+
+def test_render_episode_flag_and_env_render_restored(tmp_path):
+    cfg = load_config("highway", sets=["scenario.episode_time=0.6"])
+    out = render_episode(cfg, "none", FULL, "simple", 0, tmp_path / "plain.gif", ellipses=False)
+    frames = iio.imread(out)
+    assert frames.shape[0] == 4
+    env = EnvSpec(cfg, "none", "simple")()
+    from safe_rmm.eval.render import play_frames
+
+    env.reset(seed=0)
+    play_frames(env, FULL(env), 0, ellipses=False)
+    assert "render" not in vars(env)  # the instance override is removed again
