@@ -36,7 +36,8 @@ os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
 
 
 def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | None = None,
-             config=None, config_file: str | None = None, sets=(), **overrides):
+             backend: str | None = None, config=None, config_file: str | None = None, sets=(),
+             **overrides):
     """Build the PettingZoo ``ParallelEnv`` of ``scenario`` (SPEC 3).
 
     Args:
@@ -45,6 +46,8 @@ def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | Non
             ``noise`` section fields, with the model name under ``"model"`` (default none).
         controller: a :class:`safe_rmm.control.base.Controller` (default: lane keeping).
         seed: seed of the first episode.
+        backend: ``"builtin"`` (default) or ``"sumo"``: HDVs driven by Eclipse SUMO
+            (:mod:`safe_rmm.sumo`; needs the ``sumo`` extra); overrides ``env.backend``.
         config: a ready :class:`safe_rmm.settings.Config` (then no other overrides apply).
         config_file, sets: a TOML file and ``"section.field=value"`` overrides.
         **overrides: a section name with a dict (``scenario={"n_lanes": 4}``) or a bare field
@@ -57,8 +60,13 @@ def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | Non
         noise = dict(noise)
         model = noise.pop("model", "none")
         overrides["noise"], noise = noise, model
+    if backend is not None:
+        overrides["env"] = {**overrides.get("env", {}), "backend": backend}
     if config is None:
         config = load_config(scenario, config_file, sets, flat_overrides(overrides))
     elif config.scenario.name != scenario:
         raise ValueError(f"config is for {config.scenario.name!r}, not {scenario!r}")
+    elif backend is not None:
+        config = load_config(scenario, overrides={"env": {"backend": backend}},
+                             base=config.model_dump(mode="json"))
     return CavEnv(config, noise=noise, controller=controller, seed=seed)

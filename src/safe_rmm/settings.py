@@ -9,7 +9,7 @@ naming the field.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -27,15 +27,20 @@ from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig
 from safe_rmm.sim.drivers import DriverConfig
 from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sumo.config import SumoConfig
 
 
 class EnvConfig(Frozen):
-    """Time scales of the hierarchy (SPEC 1) and the efficiency discount."""
+    """Time scales of the hierarchy (SPEC 1), the efficiency discount and the simulator."""
 
     decision_period: float = Field(0.2, gt=0, description="policy decision period [s]")
     control_period: float = Field(0.05, gt=0, description="controller tick [s]")
     substep: float = Field(0.01, gt=0, le=0.01, description="physics substep [s] (<= 0.01)")
     gamma: float = Field(0.99, gt=0, le=1, description="discount of the efficiency return")
+    backend: Literal["builtin", "sumo"] = Field(
+        "builtin", description="simulator of the HDVs: builtin, or sumo (co-simulation with "
+        "Eclipse SUMO, safe_rmm.sumo); CAVs always follow our truth model")
+    sumo: SumoConfig = Field(SumoConfig(), description="options of the sumo backend")
 
     @model_validator(mode="after")
     def _check(self) -> EnvConfig:

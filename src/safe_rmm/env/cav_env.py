@@ -159,15 +159,22 @@ class CavEnv(ParallelEnv):
         if seed is not None:
             self._root = np.random.SeedSequence(seed)
         self.episode_seed = self._root.spawn(1)[0]
-        # the second stream is reserved for stochastic HDV behaviour (unused by today's drivers)
-        spawn_ss, _drivers_ss, noise_ss, ctrl_ss = self.episode_seed.spawn(4)
+        # the second stream is reserved for stochastic HDV behaviour (SUMO's seed in the sumo
+        # backend; unused by today's built-in drivers)
+        spawn_ss, drivers_ss, noise_ss, ctrl_ss = self.episode_seed.spawn(4)
         cfg = self.cfg
         sp = self.scenario.spawn(cfg.scenario, self.layout, np.random.default_rng(spawn_ss),
                                  cfg.vehicle)
         hdv = np.nonzero(sp.kind == HDV)[0]
-        drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers)
-        self.world = world = World(self.layout.road, cfg.vehicle, sp.state, sp.kind, sp.lane,
-                                   drivers, cfg.env.substep, self.layout.road.lanes[0].width)
+        if cfg.env.backend == "sumo":  # HDVs driven by SUMO (safe_rmm.sumo); not fusable
+            from safe_rmm.sumo.backend import SumoWorld
+
+            world = SumoWorld.spawn(self.layout, cfg, sp, int(drivers_ss.generate_state(1)[0]))
+        else:
+            drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers)
+            world = World(self.layout.road, cfg.vehicle, sp.state, sp.kind, sp.lane, drivers,
+                          cfg.env.substep, self.layout.road.lanes[0].width)
+        self.world = world
         self.spawn = sp
         n_cav = len(self.possible_agents)
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
@@ -333,4 +340,6 @@ class CavEnv(ParallelEnv):
         return render_frame(self)
 
     def close(self) -> None:
-        pass
+        close = getattr(self.world, "close", None)  # the SUMO backend ends its simulation
+        if close is not None:
+            close()
