@@ -23,6 +23,16 @@ def _scenario(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", choices=("intersection", "highway"), default="intersection")
 
 
+def _backend(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=("builtin", "sumo"),
+                   help="simulator of the HDVs (sets env.backend; default builtin, or the run's)")
+
+
+def _backend_sets(args) -> list[str]:
+    """``args.set`` plus ``env.backend`` from ``--backend`` (when given)."""
+    return [*args.set, f"env.backend={args.backend}"] if args.backend else list(args.set)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.registry import CONTROLLERS
@@ -54,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--workers", type=int, default=1, help="evaluation processes")
     e.add_argument("--no-progress", action="store_true")
+    _backend(e)
     _common(e)
 
     t = sub.add_parser("train", help="train a learned method into a run folder")
@@ -65,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     t.add_argument("--no-progress", action="store_true")
+    _backend(t)
     _common(t)
 
     d = sub.add_parser("demo", help="render a seeded episode per scenario; collision summary")
@@ -120,6 +132,7 @@ def cmd_evaluate(args) -> None:
     from safe_rmm.eval.evaluate import NOISE_MODELS, format_table
     from safe_rmm.eval.runner import evaluate, write_results
 
+    args.set = _backend_sets(args)
     cfg, policy_fn, controller, labels = _evaluation_target(args)
     noises = list(NOISE_MODELS) if args.noise == "all" else [args.noise]
     cells = evaluate(cfg, noises, policy_fn, controller, args.episodes, args.seed, labels,
@@ -132,7 +145,7 @@ def cmd_evaluate(args) -> None:
 def cmd_train(args) -> None:
     from safe_rmm.eval.training import method_config, train
 
-    sets = list(args.set)
+    sets = _backend_sets(args)
     if args.episodes is not None:
         sets.append(f"train.episodes={args.episodes}")
     if args.workers is not None:

@@ -24,7 +24,7 @@ def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episod
     cells = []
     for k, noise in enumerate(noises):
         cell_labels = {"scenario": cfg.scenario.name, "noise": noise, **labels,
-                       "controller": controller, "backend": "builtin"}
+                       "controller": controller, "backend": cfg.env.backend}
         cells.append(summarise(records[k * episodes : (k + 1) * episodes], **cell_labels))
     return cells
 
