@@ -25,6 +25,9 @@ import numpy as np
 from safe_rmm.sumo.network import Route
 
 _STATE = {"started": False, "owner": None}  # libsumo's one simulation in this process
+# moveToXY keepRoute bits: exact position (2), and mapped onto the vehicle's route (+1), which is
+# also ten times faster than a search of the whole network at the intersection
+EXACT_ANYWHERE, EXACT_ON_ROUTE = 2, 3
 
 
 class SumoVehicleLost(RuntimeError):
@@ -106,7 +109,7 @@ class SumoSession:
         veh.add(vid, route.id, typeID=vtype, depart="now", departLane=str(route.lane_index),
                 departSpeed=f"{max(speed, 0.0)}")
         veh.moveToXY(vid, route.edges[0], route.lane_index, float(front[0]), float(front[1]),
-                     float(front[2]), 2)
+                     float(front[2]), EXACT_ON_ROUTE)
         self.ids.append(vid)
 
     def observe(self, ids: list[str]) -> None:
@@ -123,13 +126,17 @@ class SumoSession:
 
     def move(self, ids: list[str], poses: np.ndarray) -> None:
         """Put vehicles ``ids`` at ``poses`` (m, 4: front x, y [m], compass angle [deg], speed
-        [m/s]) at the next step: ``moveToXY`` (anywhere: keepRoute=2) and ``setSpeed`` (taken as
-        it is in speed mode 0)."""
+        [m/s]) at the next step: ``moveToXY`` to the exact position, mapped onto the vehicle's
+        route (keepRoute=3; anywhere in the network, keepRoute=2, when that fails), and
+        ``setSpeed`` (taken as it is in speed mode 0)."""
         veh = self.vehicle
         for k, vid in enumerate(ids):
-            x, y, angle, v = poses[k]
-            veh.moveToXY(vid, "", -1, float(x), float(y), float(angle), 2)
-            veh.setSpeed(vid, float(v))
+            x, y, angle, v = (float(p) for p in poses[k])
+            try:
+                veh.moveToXY(vid, "", -1, x, y, angle, EXACT_ON_ROUTE)
+            except self.ls.TraCIException:  # more than 100 m from its route
+                veh.moveToXY(vid, "", -1, x, y, angle, EXACT_ANYWHERE)
+            veh.setSpeed(vid, v)
 
     def step(self) -> None:
         """One SUMO step; raises :class:`SumoVehicleLost` when a vehicle left the simulation."""
