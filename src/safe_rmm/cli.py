@@ -1,4 +1,4 @@
-"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``train``, ``demo``.
+"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``train``, ``reproduce``, ``demo``.
 
 Every command accepts ``--config FILE`` (TOML) and any number of ``--set section.field=value``
 overrides, validated exactly like the defaults.
@@ -79,6 +79,25 @@ def build_parser() -> argparse.ArgumentParser:
     _backend(t)
     _common(t)
 
+    p = sub.add_parser("reproduce", help="train and evaluate every method: the paper's Table I")
+    p.add_argument("--out", required=True, help="output directory (resumed if it exists)")
+    p.add_argument("--quick", action="store_true", help="a small budget (minutes)")
+    p.add_argument("--seeds", type=int, help="training seeds per method (default 1)")
+    p.add_argument("--train-episodes", type=int, help="episodes per training run "
+                   "(default 200, --quick 16)")
+    p.add_argument("--episodes", type=int, help="evaluation episodes per cell "
+                   "(default 50, --quick 10)")
+    p.add_argument("--workers", type=int, default=2, help="local processes (or Ray CPUs)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto, local or host:port")
+    p.add_argument("--scenario", choices=("intersection", "highway"), action="append",
+                   help="only these scenarios (repeatable; default both)")
+    p.add_argument("--method", choices=sorted(METHODS), action="append",
+                   help="only these methods (repeatable; default all five)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.add_argument("--no-gifs", action="store_true", help="skip the rendered episodes")
+    p.add_argument("--no-progress", action="store_true")
+    _common(p)
+
     d = sub.add_parser("demo", help="render a seeded episode per scenario; collision summary")
     d.add_argument("--out", default="results/demo")
     d.add_argument("--episodes", type=int, default=50)
@@ -156,6 +175,36 @@ def cmd_train(args) -> None:
     print(f"trained {args.method} on {args.scenario}: {out}")
 
 
+def cmd_reproduce(args) -> None:
+    from dataclasses import replace
+
+    from safe_rmm.eval.reproduce import METHOD_ORDER, PAPER, QUICK, Plan, reproduce
+    from safe_rmm.settings import SCENARIO_NAMES
+
+    budget = QUICK if args.quick else PAPER
+    for field, value in (("seeds", args.seeds), ("train_episodes", args.train_episodes),
+                         ("eval_episodes", args.episodes)):
+        if value is not None:
+            if value < 1:
+                raise ConfigError(f"--{field.replace('_', '-')}: must be >= 1, got {value}")
+            budget = replace(budget, **{field: value})
+    scenarios = args.scenario or SCENARIO_NAMES
+    methods = args.method or METHOD_ORDER
+    plan = Plan(Path(args.out), budget,
+                scenarios=tuple(s for s in SCENARIO_NAMES if s in scenarios),
+                methods=tuple(m for m in METHOD_ORDER if m in methods),
+                workers=args.workers, ray=args.ray, eval_seed=args.seed,
+                config_file=args.config, sets=tuple(args.set), progress=not args.no_progress,
+                gifs=not args.no_gifs)
+    summary = reproduce(plan)
+    print((plan.out / "table.md").read_text())
+    for path in summary["outputs"]:
+        print(f"wrote {path}")
+    timer = summary["timing"]
+    phases = ", ".join(f"{k} {v:.0f} s" for k, v in timer.wall.items())
+    print(f"time: {timer.total:.0f} s ({phases}); details in {timer.path}")
+
+
 def cmd_demo(args) -> None:
     from safe_rmm.eval.evaluate import format_table
     from safe_rmm.eval.policies import PolicySpec
@@ -184,7 +233,7 @@ def cmd_demo(args) -> None:
 
 
 COMMANDS = {"render": cmd_render, "evaluate": cmd_evaluate, "train": cmd_train,
-            "demo": cmd_demo}
+            "reproduce": cmd_reproduce, "demo": cmd_demo}
 
 
 def main(argv: list[str] | None = None) -> int:

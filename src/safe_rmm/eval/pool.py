@@ -1,7 +1,8 @@
-"""Evaluation episodes in a local process pool (or in-process for one worker).
+"""Evaluation episodes in a local process pool (or in-process for one worker), or on Ray.
 
 A task is (EnvSpec, PolicySpec, seed); each worker keeps one environment and policy per
-(spec, policy) pair, so results do not depend on which worker played which episode.
+(spec, policy) pair, so results do not depend on which worker played which episode (nor on
+whether it ran locally or on a Ray cluster).
 """
 
 from __future__ import annotations
@@ -39,11 +40,17 @@ def _init() -> None:
     torch.set_num_threads(1)
 
 
-def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str = "eval"
-              ) -> list[EpisodeRecord]:
-    """Play every (env_spec, policy_spec, seed) task; results in task order."""
+def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str = "eval",
+              ray_address: str | None = None) -> list[EpisodeRecord]:
+    """Play every (env_spec, policy_spec, seed) task; results in task order.
+
+    ``ray_address`` (``"auto"``, ``"local"`` or host:port) sends the tasks to Ray instead of
+    the local pool; ``"local"`` starts a private Ray instance with ``workers`` CPUs.
+    """
     bar = tqdm(total=len(tasks), desc=desc, disable=not progress, leave=False)
     try:
+        if ray_address:
+            return _run_ray(tasks, workers, ray_address, bar)
         if workers <= 1:
             out = []
             for t in tasks:
@@ -58,3 +65,22 @@ def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str
             return [f.result() for f in futures]
     finally:
         bar.close()
+
+
+def _run_ray(tasks: list[tuple], workers: int, address: str, bar) -> list[EpisodeRecord]:
+    """The tasks as Ray remote calls of :func:`play` (one CPU each)."""
+    from safe_rmm.marl.ray_executor import connect
+
+    ray = connect(address, workers)
+    remote = ray.remote(num_cpus=1)(_ray_play)
+    futures = [remote.remote(*t) for t in tasks]
+    pending = list(futures)
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        bar.update(len(done))
+    return ray.get(futures)
+
+
+def _ray_play(env_spec, policy_spec, seed: int) -> EpisodeRecord:
+    _init()
+    return play(env_spec, policy_spec, seed)

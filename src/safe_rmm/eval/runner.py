@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 from safe_rmm.eval.envspec import EnvSpec
@@ -12,21 +13,57 @@ from safe_rmm.eval.pool import run_tasks
 from safe_rmm.provenance import versions
 
 
+@dataclass(frozen=True)
+class Job:
+    """One evaluation: ``policy`` over ``controller`` with ``cfg``, one cell per noise model,
+    on the episode seeds of ``seed`` (identical for every job); ``labels`` go into each cell."""
+
+    cfg: object
+    noises: tuple[str, ...]
+    policy: PolicySpec
+    controller: str
+    episodes: int
+    seed: int
+    labels: dict
+
+    def tasks(self) -> list[tuple]:
+        seeds = episode_seeds(self.seed, self.episodes)
+        return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s)
+                for noise in self.noises for s in seeds]
+
+    def cells(self, records: list) -> list[dict]:
+        out, n = [], self.episodes
+        for k, noise in enumerate(self.noises):
+            labels = {"scenario": self.cfg.scenario.name, "noise": noise, **self.labels,
+                      "controller": self.controller, "backend": self.cfg.env.backend}
+            out.append(summarise(records[k * n : (k + 1) * n], **labels))
+        return out
+
+
+def run_jobs(jobs: list[Job], workers: int = 1, progress: bool = True,
+             ray_address: str | None = None, desc: str = "eval") -> list[list[dict]]:
+    """Every job's cells, all episodes in one pool (or on Ray) so the workers stay busy."""
+    tasks = [job.tasks() for job in jobs]
+    flat = [t for ts in tasks for t in ts]
+    records = run_tasks(flat, workers, progress, desc=desc, ray_address=ray_address)
+    out, at = [], 0
+    for job, ts in zip(jobs, tasks, strict=True):
+        out.append(job.cells(records[at : at + len(ts)]))
+        at += len(ts)
+    return out
+
+
 def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episodes: int,
-             seed: int, labels: dict, progress: bool = True, workers: int = 1) -> list[dict]:
+             seed: int, labels: dict, progress: bool = True, workers: int = 1,
+             ray_address: str | None = None) -> list[dict]:
     """One cell per noise model; the same episode seeds for every noise, policy and controller.
 
-    ``labels`` (policy, method, ...) go into each cell; episodes run on ``workers`` processes.
+    ``labels`` (policy, method, ...) go into each cell; episodes run on ``workers`` processes,
+    or on the Ray cluster at ``ray_address`` (same records either way).
     """
-    seeds = episode_seeds(seed, episodes)
-    tasks = [(EnvSpec(cfg, noise, controller), policy, s) for noise in noises for s in seeds]
-    records = run_tasks(tasks, workers, progress, desc=f"{cfg.scenario.name} {controller}")
-    cells = []
-    for k, noise in enumerate(noises):
-        cell_labels = {"scenario": cfg.scenario.name, "noise": noise, **labels,
-                       "controller": controller, "backend": cfg.env.backend}
-        cells.append(summarise(records[k * episodes : (k + 1) * episodes], **cell_labels))
-    return cells
+    job = Job(cfg, tuple(noises), policy, controller, episodes, seed, labels)
+    return run_jobs([job], workers, progress, ray_address,
+                    desc=f"{cfg.scenario.name} {controller}")[0]
 
 
 def write_results(out_dir, cells: list[dict], cfg) -> Path:

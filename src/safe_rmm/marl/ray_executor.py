@@ -17,6 +17,18 @@ def _ray():
     return ray
 
 
+def connect(address: str, workers: int):
+    """The ``ray`` module, initialised on ``address`` (``"local"``: a private instance with
+    ``workers`` CPUs) unless this process is already connected."""
+    ray = _ray()
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    return ray
+
+
 class RayExecutor(Executor):
     """``workers`` Ray actors on the cluster at ``address`` (``"auto"``, ``"local"`` or host:port).
 
@@ -24,12 +36,7 @@ class RayExecutor(Executor):
     """
 
     def __init__(self, env_fn, actor_shape, workers: int, address: str = "auto") -> None:
-        ray = _ray()
-        if not ray.is_initialized():
-            if address == "local":
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        ray = connect(address, workers)
         remote = ray.remote(num_cpus=1)(_RolloutWorker)
         self.ray = ray
         self.workers = [remote.remote(env_fn, actor_shape) for _ in range(workers)]

@@ -1,0 +1,305 @@
+"""``safe-rmm reproduce``: the paper's Table I in one command (SPEC 8).
+
+Trains every learned method on every scenario (noise-free, ``seeds`` training seeds), then
+evaluates all five methods under every noise model on the same episode seeds, and writes the
+tables, figures and rendered episodes. Everything lands under ``out``:
+
+    runs/<scenario>/<method>/seed<k>/      training runs (resumable, see marl/run.py)
+    cells/<scenario>/<method>[_seed<k>].json  evaluated cells of one (method, training seed)
+    results.json, table*.{md,csv,tex}, figures/, episodes/, timing.json, reproduce.json
+
+Each finished piece is kept, so an interrupted ``reproduce`` continues where it stopped: a
+training run resumes from its last good checkpoint, and the evaluations of each scenario that
+finished are read back.
+A cell file records the fingerprint of what produced it (run, config, budget) and is redone
+when that changes.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from safe_rmm.eval.evaluate import NOISE_MODELS
+from safe_rmm.eval.policies import PolicySpec
+from safe_rmm.eval.runner import Job, run_jobs, write_results
+from safe_rmm.eval.training import fingerprint, load_run, method_config, train
+from safe_rmm.methods import get_method
+from safe_rmm.settings import SCENARIO_NAMES, load_config
+
+METHOD_ORDER = ("safe_rmm", "safe_mm", "mcp", "mp", "rule")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much to train and evaluate: episodes per training run, evaluation episodes per cell,
+    number of training seeds."""
+
+    train_episodes: int
+    eval_episodes: int
+    seeds: int = 1
+
+
+PAPER = Budget(train_episodes=200, eval_episodes=50)
+QUICK = Budget(train_episodes=16, eval_episodes=10)
+
+
+@dataclass
+class Plan:
+    """One ``reproduce`` invocation (see :func:`reproduce`)."""
+
+    out: Path
+    budget: Budget
+    scenarios: tuple[str, ...] = SCENARIO_NAMES
+    methods: tuple[str, ...] = METHOD_ORDER
+    workers: int = 2
+    ray: str | None = None
+    eval_seed: int = 0
+    config_file: str | None = None
+    sets: tuple[str, ...] = ()
+    progress: bool = True
+    gifs: bool = True
+
+
+class Timer:
+    """Wall-clock seconds: per phase (``wall``: train, evaluate, outputs; they add up to the
+    command's time) and per piece of work (``parts``: one training run, one scenario's
+    evaluation; runs in parallel overlap). Saved to ``timing.json`` after each addition and
+    accumulated over resumed invocations."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        saved = json.loads(path.read_text()) if path.exists() else {}
+        self.wall: dict[str, float] = saved.get("wall", {})
+        self.parts: dict[str, float] = saved.get("parts", {})
+
+    def add(self, name: str, seconds: float) -> None:
+        self.parts[name] = self.parts.get(name, 0.0) + seconds
+        self._save()
+
+    def phase(self, name: str, seconds: float) -> None:
+        self.wall[name] = self.wall.get(name, 0.0) + seconds
+        self._save()
+
+    @property
+    def total(self) -> float:
+        return sum(self.wall.values())
+
+    def _save(self) -> None:
+        self.path.write_text(json.dumps(
+            {"wall": self.wall, "total_s": self.total, "parts": self.parts}, indent=1))
+
+
+def run_dir(plan: Plan, scenario: str, method: str, seed: int) -> Path:
+    return plan.out / "runs" / scenario / method / f"seed{seed}"
+
+
+def _train_sets(plan: Plan, workers: int) -> list[str]:
+    sets = list(plan.sets) + [f"train.episodes={plan.budget.train_episodes}",
+                              f"train.workers={workers}"]
+    if plan.ray:
+        sets.append(f"train.ray_address={plan.ray}")
+    return sets
+
+
+def _finished(folder: Path, episodes: int) -> bool:
+    log = folder / "log.jsonl"
+    return log.exists() and sum(1 for _ in log.open()) >= episodes and any(
+        (folder / "checkpoints").glob("*.json"))
+
+
+def _train_one(plan: Plan, scenario: str, method: str, seed: int, workers: int,
+               progress: bool) -> tuple[str, float]:
+    """Train (resuming) one run; returns its timing key and wall seconds."""
+    import torch
+
+    torch.set_num_threads(1)
+    folder = run_dir(plan, scenario, method, seed)
+    cfg = method_config(method, scenario, plan.config_file, _train_sets(plan, workers))
+    t0 = time.perf_counter()
+    train(method, cfg, seed, folder, resume=True, progress=progress)
+    return f"train/{scenario}/{method}", time.perf_counter() - t0
+
+
+def train_all(plan: Plan, timer: Timer) -> dict[str, dict[str, list[Path]]]:
+    """Train (or resume, or skip when finished) every learned method; scenario -> method ->
+    run folders, one per training seed.
+
+    Locally the runs themselves go in parallel, ``plan.workers`` at a time, each with in-process
+    rollouts (no per-run worker start-up; results do not depend on the executor). On Ray, runs
+    go one after the other, each spreading its rollouts over the cluster.
+    """
+    runs: dict[str, dict[str, list[Path]]] = {}
+    todo = []
+    for scenario in plan.scenarios:
+        for method in plan.methods:
+            if not get_method(method).learned:
+                continue
+            for seed in range(plan.budget.seeds):
+                folder = run_dir(plan, scenario, method, seed)
+                runs.setdefault(scenario, {}).setdefault(method, []).append(folder)
+                if not _finished(folder, plan.budget.train_episodes):
+                    todo.append((scenario, method, seed))
+    if plan.ray or plan.workers <= 1 or len(todo) <= 1:
+        for job in todo:
+            print(f"train {job[1]} on {job[0]}, seed {job[2]}", flush=True)
+            timer.add(*_train_one(plan, *job, plan.workers, plan.progress))
+        return runs
+    ctx = mp.get_context("spawn")
+    bar = tqdm(total=len(todo), desc="train runs", disable=not plan.progress)
+    with cf.ProcessPoolExecutor(plan.workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_train_one, plan, *job, 1, False) for job in todo]
+        for fut in cf.as_completed(futures):
+            timer.add(*fut.result())
+            bar.update()
+    bar.close()
+    return runs
+
+
+def _targets(plan: Plan, scenario: str, method: str, runs: dict):
+    """(name, config, policy, labels) of each evaluation of ``method`` on ``scenario``."""
+    m = get_method(method)
+    if not m.learned:
+        cfg = load_config(scenario, plan.config_file, plan.sets)
+        yield method, cfg, PolicySpec("rule"), {"policy": "rule", "method": method}
+        return
+    for seed, folder in enumerate(runs[scenario][method]):
+        _, run_cfg, _ = load_run(folder)
+        cfg = load_config(scenario, plan.config_file, plan.sets,
+                          base=run_cfg.model_dump(mode="json"))
+        labels = {"policy": "learned", "method": method, "train_seed": seed, "run": str(folder)}
+        yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
+
+
+def _cell_key(plan: Plan, cfg, labels: dict) -> str:
+    blob = json.dumps({"labels": labels, "config": cfg.model_dump(mode="json"),
+                       "episodes": plan.budget.eval_episodes, "seed": plan.eval_seed,
+                       "run": _run_identity(labels.get("run"))}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _run_identity(folder: str | None) -> str | None:
+    """The run's fingerprint and newest checkpoint, so retraining invalidates its cells."""
+    if folder is None:
+        return None
+    record = json.loads((Path(folder) / "config.json").read_text())
+    newest = sorted(p.name for p in (Path(folder) / "checkpoints").glob("*.json"))[-1:]
+    from safe_rmm.config import validate
+    from safe_rmm.settings import Config
+
+    cfg = validate(Config, record["config"])
+    return f"{fingerprint(record['method'], record['seed'], cfg)}:{newest}"
+
+
+def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
+    """Every method x scenario x noise cell, reading back the ones already done; the rest of a
+    scenario's evaluations share one process pool (or Ray)."""
+    cells: list[dict] = []
+    for scenario in plan.scenarios:
+        pending: list[tuple[Path, str, Job]] = []
+        for method in plan.methods:
+            for name, cfg, policy, labels in _targets(plan, scenario, method, runs):
+                path = plan.out / "cells" / scenario / f"{name}.json"
+                key = _cell_key(plan, cfg, labels)
+                saved = json.loads(path.read_text()) if path.exists() else {}
+                if saved.get("key") == key:
+                    cells += saved["cells"]
+                    continue
+                pending.append((path, key, Job(cfg, NOISE_MODELS, policy,
+                                               get_method(method).controller,
+                                               plan.budget.eval_episodes, plan.eval_seed,
+                                               labels)))
+        if not pending:
+            continue
+        t0 = time.perf_counter()
+        got = run_jobs([job for *_, job in pending], plan.workers, plan.progress, plan.ray,
+                       desc=f"evaluate {scenario}")
+        timer.add(f"evaluate/{scenario}", time.perf_counter() - t0)
+        for (path, key, _), job_cells in zip(pending, got, strict=True):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"key": key, "cells": job_cells}))
+            tmp.replace(path)
+            cells += job_cells
+    return cells
+
+
+def reproduce(plan: Plan) -> dict:
+    """Train, evaluate and write every output of ``plan``; returns a summary dict with the
+    output paths and the time spent per phase."""
+    plan.out.mkdir(parents=True, exist_ok=True)
+    _write_manifest(plan)
+    timer = Timer(plan.out / "timing.json")
+    t0 = time.perf_counter()
+    runs = train_all(plan, timer)
+    t1 = time.perf_counter()
+    timer.phase("train", t1 - t0)
+    cells = evaluate_all(plan, runs, timer)
+    t2 = time.perf_counter()
+    timer.phase("evaluate", t2 - t1)
+    cfg = load_config(plan.scenarios[0], plan.config_file, plan.sets)
+    results = write_results(plan.out, cells, cfg)
+    written = write_outputs(plan, cells, runs)
+    timer.phase("outputs", time.perf_counter() - t2)
+    return {"results": results, "outputs": written, "timing": timer}
+
+
+def _write_manifest(plan: Plan) -> None:
+    """``reproduce.json``: the budget, selection, overrides, versions and git commit."""
+    from dataclasses import asdict
+
+    from safe_rmm.provenance import git_commit, versions
+
+    record = {"budget": asdict(plan.budget), "scenarios": list(plan.scenarios),
+              "methods": list(plan.methods), "eval_seed": plan.eval_seed,
+              "config_file": plan.config_file, "sets": list(plan.sets), "ray": plan.ray,
+              "workers": plan.workers, "versions": versions(), "git_commit": git_commit()}
+    (plan.out / "reproduce.json").write_text(json.dumps(record, indent=1))
+
+
+def write_outputs(plan: Plan, cells: list[dict], runs: dict) -> list[Path]:
+    """Tables, figures and (optionally) one rendered conflict episode per method/scenario."""
+    from safe_rmm.eval.figures import noise_comparison, training_figures
+    from safe_rmm.eval.tables import write_tables
+
+    written = list(write_tables(cells, plan.out))
+    fig = plan.out / "figures"
+    written += training_figures(runs, fig)
+    written.append(noise_comparison(cells, fig / "noise_comparison.png"))
+    if plan.gifs:
+        written += render_episodes(plan, runs)
+    return written
+
+
+def render_episodes(plan: Plan, runs: dict, noise: str = "err_v") -> list[Path]:
+    """``episodes/<method>_<scenario>.gif``: per scenario, one conflict episode (the seed where
+    full-throttle CAVs that ignore everyone collide; :mod:`safe_rmm.eval.episodes`) played by
+    every method, under ``noise``."""
+    from safe_rmm.eval.episodes import conflict_episode, pick_conflict_seed
+    from safe_rmm.eval.evaluate import episode_seeds
+
+    out = []
+    seeds = episode_seeds(plan.eval_seed, plan.budget.eval_episodes)
+    for scenario in plan.scenarios:
+        todo = [m for m in plan.methods
+                if not (plan.out / "episodes" / f"{m}_{scenario}.gif").exists()]
+        out += [plan.out / "episodes" / f"{m}_{scenario}.gif" for m in plan.methods
+                if m not in todo]
+        if not todo:
+            continue
+        seed = pick_conflict_seed(load_config(scenario, plan.config_file, plan.sets), noise,
+                                  seeds).seed
+        for method in todo:
+            _, cfg, policy, _ = next(_targets(plan, scenario, method, runs))
+            path = plan.out / "episodes" / f"{method}_{scenario}.gif"
+            got = conflict_episode(cfg, policy, get_method(method).controller, [seed], path,
+                                   noise=noise, label=f"{method} | {scenario} | {noise}")
+            out.append(got.path)
+    return out
