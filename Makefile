@@ -27,7 +27,7 @@ lock: $(UV)
 	$(UV) pip compile --quiet --python-version 3.11 --extra test --extra bench --extra ray pyproject.toml -o requirements.lock
 
 demo: venv
-	$(VENV)/bin/safe-rmm demo --out results/demo
+	$(VENV)/bin/safe-rmm reproduce --quick --out results/demo
 
 test: venv
 	$(PY) -m pytest
