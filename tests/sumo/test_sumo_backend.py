@@ -9,6 +9,7 @@ from pettingzoo.test import parallel_api_test
 
 import safe_rmm
 from safe_rmm.control.actions import FIRST_LEVEL, KEEP_LANE_MAX
+from safe_rmm.control.closed_loop import can_fuse
 from safe_rmm.sim.drivers import RUNNER, STOP_GO
 from safe_rmm.sumo.backend import SumoWorld
 from safe_rmm.sumo.bridge import SumoVehicleLost
@@ -46,8 +47,10 @@ def test_backend_starts_like_the_builtin(scenario):
     assert _same(obs_s, obs_b)  # same spawn, same observation
     assert np.array_equal(sumo.state(), builtin.state())
     assert set(libsumo.vehicle.getIDList()) == set(sumo.world.ids)
+    assert not can_fuse(sumo.world) and can_fuse(builtin.world)  # SUMO: the generic path
     sumo.step(dict.fromkeys(sumo.agents, KEEP_LANE_MAX))
     assert sumo.sim_time == pytest.approx(sumo.decision_period)
+    assert sumo.render().ndim == 3
     sumo.close()
 
 
@@ -152,3 +155,25 @@ def test_parallel_api(scenario):
     env = safe_rmm.make_env(scenario, noise="rand", seed=0, backend="sumo")
     parallel_api_test(env, num_cycles=60)
     env.close()
+
+
+def test_sumo_lane_changes_with_mobil_update_our_lanes():
+    # drivers.mobil switches SUMO's lane-change model on: an HDV behind the stop-and-go vehicle
+    # changes lane, smoothly, and our world follows it onto the new lane
+    env = safe_rmm.make_env("highway", seed=0, backend="sumo", mobil=True, n_lanes=2, n_hdvs=4,
+                            hdv_spawn_range=(45, 100), n_cavs=1, cav_spawn_range=(0, 0),
+                            stop_go_time_range=(0.5, 1.0))
+    env.reset(seed=3)
+    world = env.world
+    lanes0 = world.lane[world.hdv_idx].copy()
+    ys = []
+    while env.agents:
+        env.step({"cav_0": HOLD})
+        ys.append(world.state[world.hdv_idx, 1].copy())
+    changed = world.lane[world.hdv_idx] != lanes0
+    assert changed.sum() == 1 and not world.collisions
+    y = np.array(ys)[:, changed][:, 0]
+    lane_width = env.cfg.scenario.lane_width
+    assert np.isclose(y[-1], world.lane[world.hdv_idx][changed][0] * lane_width)
+    assert np.abs(np.diff(y)).max() < 0.4  # a lateral move over seconds, not a jump
+    assert abs(world.d[world.hdv_idx][changed][0]) < 1e-6
