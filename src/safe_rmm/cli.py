@@ -96,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
     p.add_argument("--no-gifs", action="store_true", help="skip the rendered episodes")
     p.add_argument("--no-progress", action="store_true")
+    _backend(p)
     _common(p)
 
     d = sub.add_parser("demo", help="render a seeded episode per scenario; collision summary")
@@ -194,7 +195,8 @@ def cmd_reproduce(args) -> None:
                 scenarios=tuple(s for s in SCENARIO_NAMES if s in scenarios),
                 methods=tuple(m for m in METHOD_ORDER if m in methods),
                 workers=args.workers, ray=args.ray, eval_seed=args.seed,
-                config_file=args.config, sets=tuple(args.set), progress=not args.no_progress,
+                config_file=args.config, sets=tuple(_backend_sets(args)),
+                progress=not args.no_progress,
                 gifs=not args.no_gifs)
     summary = reproduce(plan)
     print((plan.out / "table.md").read_text())
