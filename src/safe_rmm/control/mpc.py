@@ -6,7 +6,8 @@ prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times
 the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once, updated) and
 solve. A result counts only if OSQP reports a clean ``solved``, the linearised constraints hold
 and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. If a lane change is
-under way and its problem fails, the change is held for this tick (path at the current lateral
+under way and its problem fails (or, without solving it, a target-lane vehicle is already inside
+its worst-case ellipse), the change is held for this tick (path at the current lateral
 offset, target-lane cases dropped, the corridor still spanning both lanes; status
 ``lane_change_held``). Otherwise the fallback applies: full braking in lane (``a_min``,
 pure-pursuit steering along the lane at the current offset), flagged ``fallback=True``
@@ -24,7 +25,7 @@ import numpy as np
 
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
-from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare, shift_inputs
+from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare, rollout, shift_inputs
 from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.neighbours import Selection, committed_lanes, select
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -66,13 +67,20 @@ class MpcCbfBase(Controller):
         self.plans = [None] * n_agents
         self.last_tick = None
 
-    def selections(self, scene: Scene, only: int | None = None, changing: bool | None = None):
-        """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
-        commit bits; ``changing`` overrides whether a lane change is under way."""
+    def commits(self, scene: Scene) -> dict[int, frozenset[int]]:
+        """World index of every CAV -> the lanes it is committed to cross (its V2V bit)."""
         bc, vc = self.barrier, scene.vehicle
-        commits = {int(i): committed_lanes(scene.road, int(scene.ego_lane[k]),
-                                           float(scene.ego_s[k]), float(scene.ego[k, 3]), bc, vc)
-                   for k, i in enumerate(scene.ego_index)}
+        return {int(i): committed_lanes(scene.road, int(scene.ego_lane[k]), float(scene.ego_s[k]),
+                                        float(scene.ego[k, 3]), bc, vc)
+                for k, i in enumerate(scene.ego_index)}
+
+    def selections(self, scene: Scene, only: int | None = None, changing: bool | None = None,
+                   commits: dict[int, frozenset[int]] | None = None):
+        """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
+        commit bits (computed here unless given); ``changing`` overrides whether a lane change
+        is under way."""
+        bc, vc = self.barrier, scene.vehicle
+        commits = self.commits(scene) if commits is None else commits
         if not self.cfg.robust:
             bc = bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
         out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
@@ -101,17 +109,21 @@ class MpcCbfBase(Controller):
         self.tick = 0.05 if self.last_tick is None else max(scene.time - self.last_tick, 0.0)
         self.last_tick = scene.time
         t0 = time.perf_counter()
-        sels = self.selections(scene)
+        commits = self.commits(scene)
+        sels = self.selections(scene, commits=commits)
         t_sel = (time.perf_counter() - t0) / max(len(sels), 1)
         out = []
         for k, sel in enumerate(sels):
             t1 = time.perf_counter()
             ref = scene.refs[k]
-            pd, status, us, extra = self.attempt(k, scene, ref, sel)
-            unsafe = us is None or self.target_lane_unsafe(scene, k, sel)
-            if unsafe and self.changing(scene, k):  # an unsafe lane change waits
+            changing = self.changing(scene, k)
+            if changing and self.target_lane_unsafe(scene, k, sel):
+                pd, status, us, extra = None, "target_lane_unsafe", None, {}  # no need to solve
+            else:
+                pd, status, us, extra = self.attempt(k, scene, ref, sel)
+            if us is None and changing:  # an unsafe lane change waits
                 ref = held_reference(ref, float(scene.ego_d[k]))
-                held = self.selections(scene, k, changing=False)
+                held = self.selections(scene, k, changing=False, commits=commits)
                 pd, st2, us, extra = self.attempt(k, scene, ref, held)
                 status = "lane_change_held" if us is not None else status
             elapsed = time.perf_counter() - t1 + t_sel
@@ -132,25 +144,24 @@ class MpcCbfBase(Controller):
         return bool(vals[lc].min() < 0.0)
 
     def attempt(self, k: int, scene: Scene, ref: Reference, sel: Selection):
-        """Prepare and solve CAV ``k``'s problem for ``ref``: (data, status, plan, extra)."""
+        """Prepare and solve CAV ``k``'s problem for ``ref``: (data, status, plan, extra);
+        ``extra["min_b"]`` is the smallest predicted nonlinear barrier of an accepted plan."""
         pd = prepare(scene.ego[k], ref, sel, self.nominal(k, scene, ref), scene.road, self.cfg,
                      self.barrier, scene.vehicle, self.slots())
         status, us, extra = self.solve(k, pd)
-        if us is not None:
-            res, _ = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
-                                      self.barrier.gamma)
-            if pd.active.any() and res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
+        if us is not None and pd.active.any():
+            res, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
+                                        self.barrier.gamma)
+            if res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
                 status, us = "nonlinear_cbf_violated", None
+            else:
+                extra["min_b"] = float(val[pd.active].min())
         return pd, status, us, extra
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:
         """Accept the plan ``us`` or apply the fallback; fill the info record."""
         n_con = int(pd.active.sum())
-        min_b = float("nan")
-        if us is not None and n_con:
-            _, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
-                                      self.barrier.gamma)
-            min_b = float(val[pd.active].min())
+        min_b = extra.get("min_b", float("nan")) if us is not None else float("nan")
         if us is None:
             u = fallback_command(scene, k)
             self.plans[k] = np.tile(u, (self.cfg.horizon, 1))
@@ -200,19 +211,14 @@ class RobustMpcCbf(MpcCbfBase):
         status, extra = "unsolved", {}
         for _ in range(self.cfg.sqp_iters):
             qp.load(pd, self.cst, self.w)
+            tol = qp.residual_tol()
             status, ok, z, resid = qp.solve()
             if not ok:
                 return status, None, extra
-            if resid > 10 * self.cfg.osqp_eps * (1 + np.abs(qp.lo[np.abs(qp.lo) < 1e29]).max()):
+            if resid > tol:
                 return "linear_residual", None, extra
             xs, us = qp.split(z)
             extra = {"active": qp.active_cbf(z)}
             pd.ubar = us.copy()
-            pd.xbar = _rollout(pd, us, self.cfg, self.vehicle)
+            pd.xbar = rollout(pd.x0, us, self.cfg.dt, self.vehicle.wheelbase)
         return status, us.copy(), extra
-
-
-def _rollout(pd: ProblemData, us: np.ndarray, cfg: MpcConfig, vehicle: VehicleConfig):
-    from safe_rmm.control.mpc_model import rollout
-
-    return rollout(pd.x0, us, cfg.dt, vehicle.wheelbase)

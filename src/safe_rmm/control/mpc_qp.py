@@ -12,10 +12,14 @@ around the nominal trajectory. An unused slot keeps its entries at zero and infi
 
 Cost: ``((a - a_r)/a_max)^2``, ``(phi/phi_max)^2``, input increments, the lateral error
 ``n_k . (p_k - c_k) - d_ref,k`` over the lane's normal, CLF slacks, and the speed-cap slack.
-:func:`fill` writes dense matrices with numba and gathers them into the CSC data arrays.
+:func:`fill` writes dense matrices with numba and gathers them into the CSC data arrays; the
+OSQP workspace is driven through its compiled solver object (osqp >= 1.0), which skips the Python
+wrapper's per-call copies and clipping (``INF`` is OSQP's infinity).
 """
 
 from __future__ import annotations
+
+from functools import cache
 
 import numpy as np
 import osqp
@@ -24,7 +28,7 @@ from scipy import sparse
 
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData, cbf_values, step, step_jac
 
-INF = 1e30
+INF = 1e30  # == OSQP_INFTY
 CBF_ROW_NORM = 30.0
 
 
@@ -186,25 +190,61 @@ def gather(dense, rows, cols, out):
         out[t] = dense[rows[t], cols[t]]
 
 
+@njit(cache=True)
+def a_times(ax, rows, cols, z, out):
+    """``out = A z`` for A given by its CSC data ``ax`` at (``rows``, ``cols``)."""
+    out[:] = 0.0
+    for t in range(rows.shape[0]):
+        out[rows[t]] += ax[t] * z[cols[t]]
+
+
+@njit(cache=True)
+def max_violation(az, lo, hi):
+    """Largest violation of ``lo <= az <= hi`` (<= 0 when all rows hold)."""
+    worst = -INF
+    for r in range(az.shape[0]):
+        worst = max(worst, lo[r] - az[r], az[r] - hi[r])
+    return worst
+
+
+@njit(cache=True)
+def largest_bound(lo):
+    """max |lo_r| over the finite lower bounds (the scale of the residual tolerance)."""
+    out = 0.0
+    for r in range(lo.shape[0]):
+        if abs(lo[r]) < INF / 10:
+            out = max(out, abs(lo[r]))
+    return out
+
+
+@cache
+def _templates(n: int, m: int):
+    """CSC placeholders of A and P and their (rows, cols) data orders, built once per size."""
+    nv, nr = sizes(n, m)
+    a_ent, p_ent = pattern(n, m)
+    return _csc(a_ent, (nr, nv), 1.0), _csc(p_ent, (nv, nv), 1e-3)
+
+
 class QpSolver:
     """One OSQP problem for horizon ``n`` and ``m`` slots, built once, then only updated."""
 
     def __init__(self, n: int, m: int, cfg: MpcConfig) -> None:
         self.n, self.m, self.cfg = n, m, cfg
         self.nv, self.nr = sizes(n, m)
-        a_ent, p_ent = pattern(n, m)
-        a_mat, self.a_rows, self.a_cols = _csc(a_ent, (self.nr, self.nv), 1.0)
-        p_mat, self.p_rows, self.p_cols = _csc(p_ent, (self.nv, self.nv), 1e-3)
+        (a_mat, self.a_rows, self.a_cols), (p_mat, self.p_rows, self.p_cols) = _templates(n, m)
         self.d_a, self.d_p = np.zeros((self.nr, self.nv)), np.zeros((self.nv, self.nv))
         self.q, self.lo, self.hi = np.zeros(self.nv), np.zeros(self.nr), np.zeros(self.nr)
         self.ax, self.px = np.zeros(len(self.a_rows)), np.zeros(len(self.p_rows))
+        self.az = np.zeros(self.nr)
         self.prob = osqp.OSQP()
-        self.prob.setup(p_mat, self.q, a_mat, -np.ones(self.nr), np.ones(self.nr), verbose=False,
-                        eps_abs=cfg.osqp_eps, eps_rel=cfg.osqp_eps, max_iter=cfg.osqp_max_iter,
-                        polishing=False, warm_starting=True, check_termination=10,
-                        eps_prim_inf=cfg.osqp_eps, eps_dual_inf=cfg.osqp_eps,
-                        rho=cfg.osqp_rho, scaling=cfg.osqp_scaling,
-                        adaptive_rho_interval=cfg.osqp_rho_interval)
+        self.prob.setup(p_mat.copy(), self.q, a_mat.copy(), -np.ones(self.nr), np.ones(self.nr),
+                        verbose=False, eps_abs=cfg.osqp_eps, eps_rel=cfg.osqp_eps,
+                        max_iter=cfg.osqp_max_iter, polishing=False, warm_starting=True,
+                        check_termination=cfg.osqp_check_every, eps_prim_inf=cfg.osqp_eps,
+                        eps_dual_inf=cfg.osqp_eps, rho=cfg.osqp_rho, scaling=cfg.osqp_scaling,
+                        adaptive_rho_interval=cfg.osqp_rho_interval,
+                        adaptive_rho_tolerance=cfg.osqp_rho_tolerance)
+        self.solver = self.prob._solver  # the compiled workspace behind the Python wrapper
         self.cbf_rows = slice(4 + 12 * n, self.nr)
 
     @staticmethod
@@ -223,30 +263,31 @@ class QpSolver:
              pd.active, pd.cth, pd.sth, pd.shift, cst, w)
         gather(self.d_a, self.a_rows, self.a_cols, self.ax)
         gather(self.d_p, self.p_rows, self.p_cols, self.px)
-        self.prob.update(q=self.q, l=self.lo, u=self.hi, Px=self.px, Ax=self.ax)
+        self.solver.update_data_vec(q=self.q, l=self.lo, u=self.hi)
+        self.solver.update_data_mat(P_x=self.px, P_i=None, A_x=self.ax, A_i=None)
 
     def warm(self, pd: ProblemData) -> None:
-        """Primal warm start from the nominal trajectory (slacks zero)."""
+        """Primal warm start from the nominal trajectory (slacks zero); the dual is OSQP's last."""
         z = np.zeros(self.nv)
         z[: 4 * (self.n + 1)] = pd.xbar.ravel()
         z[4 * (self.n + 1): 4 * (self.n + 1) + 2 * self.n] = pd.ubar.ravel()
-        self.prob.warm_start(x=z)
+        self.solver.warm_start(z, None)
+
+    def residual_tol(self) -> float:
+        """Largest row violation a solution of the loaded QP may have to be accepted."""
+        return 10.0 * self.cfg.osqp_eps * (1.0 + largest_bound(self.lo))
 
     def solve(self):
-        """Solve; returns (status string, solved cleanly, z, cbf linear residual)."""
-        res = self.prob.solve(raise_error=False)
-        ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        z = res.x
+        """Solve; returns (status string, solved cleanly, z, largest row violation)."""
+        self.solver.solve()
+        info = self.solver.info
+        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        z = self.solver.solution.x
         resid = 0.0
         if ok:
-            az = self._a_times(z)
-            resid = float(np.max(np.maximum(self.lo - az, az - self.hi)))
-        return res.info.status, ok, z, resid
-
-    def _a_times(self, z: np.ndarray) -> np.ndarray:
-        out = np.zeros(self.nr)
-        np.add.at(out, self.a_rows, self.ax * z[self.a_cols])
-        return out
+            a_times(self.ax, self.a_rows, self.a_cols, z, self.az)
+            resid = max_violation(self.az, self.lo, self.hi)
+        return info.status, ok, z, resid
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
@@ -254,7 +295,7 @@ class QpSolver:
         return z[:nx].reshape(-1, 4), z[nx: nx + 2 * self.n].reshape(-1, 2)
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
-        """Number of CBF rows at their bound."""
-        az = self._a_times(z)[self.cbf_rows]
+        """Number of CBF rows at their bound (``z`` the last solution)."""
+        az = self.az[self.cbf_rows]
         lo = self.lo[self.cbf_rows]
         return int(np.sum((lo > -INF / 2) & (az - lo < tol * (1 + np.abs(lo)))))
