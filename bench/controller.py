@@ -5,11 +5,22 @@ States are recorded from real closed-loop episodes (``safe_rmm.make_env(scenario
 controller=RobustMpcCbf(), seed=k)``, highway and intersection, keep-lane-max and random
 actions, rand noise). Each controller then replays the recorded scenes in order (so its warm
 start is realistic). The time per CAV per tick is the controller's own ``solve_time``:
-selection share, problem preparation, linearisation, OSQP update + solve (or IPOPT), checks.
-A case (controller, horizon, neighbours = m) collects the solves where exactly m neighbours
-were constrained (the slot count is m too). Single core. Prints a table, writes JSON::
+selection share, problem preparation, linearisation, OSQP update + solve (or IPOPT), checks,
+and the held retry of an unsafe lane change. A case (controller, horizon, neighbours = m)
+collects the solves where exactly m neighbours were constrained (the slot count is m too).
+Single core. Prints a table, writes JSON::
 
     .venv/bin/python bench/controller.py --json results/bench/controller.json
+
+Before/after in the same run: ``--baseline SRC`` (a ``src`` folder of another tree, see
+``bench/ab.py``) replays the same scenes (``--scenes``, recorded once) with the default
+``RobustMpcCbf()`` (N = 10, 3 slots) of the baseline and of this tree in fresh processes,
+alternating ``--repeats`` times, and reports per scenario the median / p90 / p99 time per
+CAV-tick (all ticks, and those with 3 constrained neighbours) by the wall clock and by the
+thread's CPU clock (the tail of the wall clock is mostly other processes on a loaded machine),
+the CPU time per CAV-tick and the fallback rate::
+
+    .venv/bin/python bench/controller.py --baseline /tmp/base/src --json results/bench/mpc_ab.json
 """
 
 from __future__ import annotations
@@ -18,7 +29,9 @@ import argparse
 import copy
 import json
 import os
+import pickle
 import sys
+import time
 from pathlib import Path
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
@@ -26,18 +39,20 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
 
 import numpy as np  # noqa: E402
 
-import safe_rmm  # noqa: E402
-from safe_rmm.baselines.scripted import SCRIPTED  # noqa: E402
-from safe_rmm.control.barrier import BarrierConfig  # noqa: E402
-from safe_rmm.control.mpc import RobustMpcCbf  # noqa: E402
-from safe_rmm.control.mpc_model import MpcConfig  # noqa: E402
-from safe_rmm.control.nmpc import NonlinearMpcCbf  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ab import ROOT, alternate, pin_one_core  # noqa: E402
+
+SCENARIOS = ("highway", "intersection")
 
 
-def record(episodes: int) -> list:
-    """Scenes of closed-loop episodes (each a list of per-tick Scene copies)."""
+def record(episodes: int) -> list[tuple[str, str, list]]:
+    """(scenario, policy, per-tick Scene copies) of closed-loop episodes."""
+    import safe_rmm
+    from safe_rmm.baselines.scripted import SCRIPTED
+    from safe_rmm.control.mpc import RobustMpcCbf
+
     runs = []
-    for scenario in ("highway", "intersection"):
+    for scenario in SCENARIOS:
         for policy in ("keep_lane_max", "random"):
             ctrl = RobustMpcCbf()
             env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=0)
@@ -51,30 +66,98 @@ def record(episodes: int) -> list:
                 pol.reset(seed)
                 while env.agents:
                     obs, *_ = env.step(pol.act(obs))
-                runs.append(scenes)
+                runs.append((scenario, policy, scenes))
     return runs
 
 
-def replay(ctrl, runs: list, limit: int | None = None) -> list[tuple[float, bool, int]]:
-    """(solve_time [s], fallback, n_constrained) of every CAV-tick of ``runs``."""
+def replay(ctrl, runs: list, limit: int | None = None) -> list[tuple[float, bool, int, str]]:
+    """(solve_time [s], fallback, n_constrained, scenario) of every CAV-tick of ``runs``."""
     out = []
-    for scenes in runs:
+    for scenario, _, scenes in runs:
         ctrl.reset(len(scenes[0].refs))
         for scene in scenes:
             for r in ctrl.control(scene):
-                out.append((r.solve_time, r.fallback, r.info["n_constrained"]))
+                out.append((r.solve_time, r.fallback, r.info["n_constrained"], scenario))
             if limit is not None and len(out) >= limit:
                 return out
     return out
 
 
+def stats(times_s, fallbacks=None) -> dict:
+    t = np.asarray(times_s, dtype=float) * 1e3
+    if not len(t):
+        return {"n": 0}
+    out = {"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
+           "p99_ms": float(np.percentile(t, 99)), "n": int(len(t))}
+    if fallbacks is not None:
+        out["fallback_rate"] = float(np.mean(fallbacks))
+    return out
+
+
 def summarise(name: str, horizon: int, m: int, rows: list) -> dict:
     sel = [r for r in rows if r[2] == m]
-    t = np.array([r[0] for r in sel]) * 1e3
+    s = stats([r[0] for r in sel], [r[1] for r in sel])
     return {"controller": name, "horizon": horizon, "neighbours": m,
-            "median_ms": float(np.median(t)) if len(t) else None,
-            "p99_ms": float(np.percentile(t, 99)) if len(t) else None,
-            "fallback_rate": float(np.mean([r[1] for r in sel])) if sel else None, "n": len(sel)}
+            "median_ms": s.get("median_ms"), "p90_ms": s.get("p90_ms"), "p99_ms": s.get("p99_ms"),
+            "fallback_rate": s.get("fallback_rate"), "n": s["n"]}
+
+
+def load_or_record(path: Path | None, episodes: int) -> list:
+    if path is not None and path.exists():
+        return pickle.loads(path.read_bytes())
+    runs = record(episodes)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(pickle.dumps(runs))
+    return runs
+
+
+def worker(out: Path, scenes: Path) -> None:
+    """Timed replays of the default RobustMpcCbf over the recorded scenes (A/B mode): once
+    with the controller's own wall-clock ``solve_time``, once with that clock swapped for the
+    thread's CPU clock (same code path; robust to other processes on a loaded machine)."""
+    import types
+
+    import safe_rmm.control.mpc as mpc_module
+    from safe_rmm.control.mpc import RobustMpcCbf
+
+    pin_one_core()
+    runs = pickle.loads(scenes.read_bytes())
+    ctrl = RobustMpcCbf()
+    replay(ctrl, runs[:1], limit=200)  # JIT and caches
+    c0, w0 = time.process_time(), time.perf_counter()
+    rows = replay(ctrl, runs)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    mpc_module.time = types.SimpleNamespace(perf_counter=time.thread_time)
+    cpu_rows = replay(ctrl, runs)
+    out.write_text(json.dumps({"rows": rows, "cpu_rows": cpu_rows, "cpu_s": cpu, "wall_s": wall}))
+
+
+def ab_report(results: dict[str, list[dict]]) -> dict:
+    """Per version and clock: per scenario (all ticks, 3 neighbours) stats over all rounds."""
+    report = {}
+    for name, rounds in results.items():
+        n_rows = sum(len(r["rows"]) for r in rounds)
+        entry = {"cpu_ms_per_tick": 1e3 * sum(r["cpu_s"] for r in rounds) / n_rows,
+                 "rounds_cpu_ms_per_tick": [1e3 * r["cpu_s"] / len(r["rows"]) for r in rounds]}
+        for clock, key in (("wall", "rows"), ("cpu", "cpu_rows")):
+            rows = [r for res in rounds for r in res[key]]
+            for sc in SCENARIOS + ("all",):
+                mine = [r for r in rows if sc in ("all", r[3])]
+                entry[f"{clock}/{sc}"] = stats([r[0] for r in mine], [r[1] for r in mine])
+                three = [r for r in mine if r[2] == 3]
+                entry[f"{clock}/{sc}_3nb"] = stats([r[0] for r in three], [r[1] for r in three])
+        report[name] = entry
+    print(f"{'version':10s} {'clock/case':24s} {'median ms':>10s} {'p90 ms':>8s} {'p99 ms':>8s} "
+          f"{'fallback':>9s} {'n':>7s}")
+    for name, entry in report.items():
+        for key, s in entry.items():
+            if isinstance(s, dict) and s.get("n"):
+                print(f"{name:10s} {key:24s} {s['median_ms']:10.3f} {s['p90_ms']:8.3f} "
+                      f"{s['p99_ms']:8.3f} {s['fallback_rate']:9.4f} {s['n']:7d}")
+        print(f"{name:10s} CPU per CAV-tick {entry['cpu_ms_per_tick']:.3f} ms "
+              f"(rounds {', '.join(f'{x:.3f}' for x in entry['rounds_cpu_ms_per_tick'])})")
+    return report
 
 
 def main(argv=None) -> int:
@@ -82,10 +165,36 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--episodes", type=int, default=2, help="episodes per scenario x policy")
     ap.add_argument("--nlp-ticks", type=int, default=600, help="CAV-ticks replayed by IPOPT")
+    ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
+    ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
+    ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
+    ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    runs = record(args.episodes)
+    if args.worker:
+        worker(args.worker, args.scenes)
+        return 0
+    pin_one_core()
+    if args.baseline:
+        scenes = args.scenes or Path("/tmp/safe_rmm_bench_scenes.pkl")
+        load_or_record(scenes, args.episodes)
+        trees = {"baseline": args.baseline.resolve(), "this": ROOT / "src"}
+        res = alternate(Path(__file__), ["--scenes", str(scenes)], trees, args.repeats)
+        out = ab_report(res)
+        out["trees"] = {k: str(v) for k, v in trees.items()}
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(out, indent=2))
+        return 0
+    return full(args)
+
+
+def full(args) -> int:
+    from safe_rmm.control.barrier import BarrierConfig
+    from safe_rmm.control.mpc import RobustMpcCbf
+    from safe_rmm.control.mpc_model import MpcConfig
+    from safe_rmm.control.nmpc import NonlinearMpcCbf
+
+    runs = load_or_record(args.scenes, args.episodes)
     cases = []
     for horizon in (1, 5, 10):
         for m in (1, 2, 3):
@@ -96,14 +205,14 @@ def main(argv=None) -> int:
     nlp = NonlinearMpcCbf(cfg=MpcConfig(horizon=10))
     rows = replay(nlp, runs[::2], limit=args.nlp_ticks)
     cases += [summarise("nonlinear_mpc", 10, m, rows) for m in (1, 2, 3)]
-    print(f"{'controller':15s} {'N':>3s} {'nb':>3s} {'median ms':>10s} {'p99 ms':>9s} "
-          f"{'fallback':>9s} {'n':>6s}")
+    print(f"{'controller':15s} {'N':>3s} {'nb':>3s} {'median ms':>10s} {'p90 ms':>8s} "
+          f"{'p99 ms':>9s} {'fallback':>9s} {'n':>6s}")
     for c in cases:
-        med = f"{c['median_ms']:.3f}" if c["n"] else "-"
-        p99 = f"{c['p99_ms']:.3f}" if c["n"] else "-"
-        fb = f"{c['fallback_rate']:.3f}" if c["n"] else "-"
-        print(f"{c['controller']:15s} {c['horizon']:3d} {c['neighbours']:3d} {med:>10s} "
-              f"{p99:>9s} {fb:>9s} {c['n']:6d}")
+        v = {k: f"{c[k]:.3f}" if c["n"] else "-"
+             for k in ("median_ms", "p90_ms", "p99_ms", "fallback_rate")}
+        print(f"{c['controller']:15s} {c['horizon']:3d} {c['neighbours']:3d} "
+              f"{v['median_ms']:>10s} {v['p90_ms']:>8s} {v['p99_ms']:>9s} "
+              f"{v['fallback_rate']:>9s} {c['n']:6d}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"cases": cases, "python": sys.version.split()[0]},
