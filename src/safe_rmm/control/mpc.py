@@ -117,37 +117,48 @@ class MpcCbfBase(Controller):
             t1 = time.perf_counter()
             ref = scene.refs[k]
             changing = self.changing(scene, k)
-            if changing and self.target_lane_unsafe(scene, k, sel):
-                pd, status, us, extra = None, "target_lane_unsafe", None, {}  # no need to solve
+            pd = self.problem(k, scene, ref, sel)
+            if changing and self.target_lane_unsafe(scene, k, sel, pd):
+                status, us, extra = "target_lane_unsafe", None, {}  # no need to solve it
             else:
-                pd, status, us, extra = self.attempt(k, scene, ref, sel)
+                status, us, extra = self.checked_solve(k, scene, pd)
             if us is None and changing:  # an unsafe lane change waits
                 ref = held_reference(ref, float(scene.ego_d[k]))
                 held = self.selections(scene, k, changing=False, commits=commits)
-                pd, st2, us, extra = self.attempt(k, scene, ref, held)
+                pd = self.problem(k, scene, ref, held)
+                st2, us, extra = self.checked_solve(k, scene, pd)
                 status = "lane_change_held" if us is not None else status
             elapsed = time.perf_counter() - t1 + t_sel
             out.append(self.result(k, scene, pd, status, us, extra, elapsed))
         return out
 
-    def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection) -> bool:
+    def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection,
+                           pd: ProblemData | None = None) -> bool:
         """True when a target-lane vehicle is already inside its (worst-case) ellipse now.
 
         The DT-CBF only asks a negative barrier to recover, which lets a lane change start
-        beside a vehicle; such a change must wait until the gap is safe.
+        beside a vehicle; such a change must wait until the gap is safe. The worst case is
+        always over the robust box (also for the non-robust controller); ``pd`` (prepared from
+        ``sel`` with that box) provides the values without recomputing them.
         """
         lc = [n for n, nb in enumerate(sel.neighbours) if nb.case in (LANE_FRONT, LANE_REAR)]
         if not lc:
             return False
-        vals = sel.worst_values(np.asarray(scene.ego[k, :4], float), self.barrier.epsilon,
-                                self.barrier.mode)
+        if pd is not None and self.cfg.robust and pd.b0 is not None:
+            vals = pd.b0
+        else:
+            vals = sel.worst_values(np.asarray(scene.ego[k, :4], float), self.barrier.epsilon,
+                                    self.barrier.mode)
         return bool(vals[lc].min() < 0.0)
 
-    def attempt(self, k: int, scene: Scene, ref: Reference, sel: Selection):
-        """Prepare and solve CAV ``k``'s problem for ``ref``: (data, status, plan, extra);
-        ``extra["min_b"]`` is the smallest predicted nonlinear barrier of an accepted plan."""
-        pd = prepare(scene.ego[k], ref, sel, self.nominal(k, scene, ref), scene.road, self.cfg,
-                     self.barrier, scene.vehicle, self.slots())
+    def problem(self, k: int, scene: Scene, ref: Reference, sel: Selection) -> ProblemData:
+        """CAV ``k``'s problem for ``ref`` and the neighbours ``sel``, frozen for this tick."""
+        return prepare(scene.ego[k], ref, sel, self.nominal(k, scene, ref), scene.road,
+                       self.cfg, self.barrier, scene.vehicle, self.slots())
+
+    def checked_solve(self, k: int, scene: Scene, pd: ProblemData):
+        """Solve ``pd`` and check the plan's nonlinear first-stage DT-CBF: (status, plan,
+        extra); ``extra["min_b"]`` is the smallest predicted barrier of an accepted plan."""
         status, us, extra = self.solve(k, pd)
         if us is not None and pd.active.any():
             res, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
@@ -156,7 +167,7 @@ class MpcCbfBase(Controller):
                 status, us = "nonlinear_cbf_violated", None
             else:
                 extra["min_b"] = float(val[pd.active].min())
-        return pd, status, us, extra
+        return status, us, extra
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:
         """Accept the plan ``us`` or apply the fallback; fill the info record."""

@@ -167,7 +167,8 @@ class ProblemData:
     xbar (N + 1, 4) nominal states; refs (N + 1, 6) from :func:`stage_refs`; vref (N + 1,)
     reference speeds, aref (N,) reference accelerations, vcap [m/s]; phimax (N,) steering bound;
     iv (m, N + 1, 4) frame intervals; par (m, 5) ellipse parameters; active (m,) slot in use;
-    cth, sth frame rotation; shift (m,) recovery level min(0, b_0); bounds of a.
+    cth, sth frame rotation; b0 (m,) worst-case barrier now; shift (m,) recovery level
+    min(0, b_0); bounds of a.
     """
 
     x0: np.ndarray
@@ -188,6 +189,7 @@ class ProblemData:
     a_min: float
     a_max: float
     selection: Selection | None = None
+    b0: np.ndarray | None = None
 
     def nonlinear_cbf(self, us: np.ndarray, dt: float, wb: float, gamma: float):
         """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""
@@ -269,7 +271,7 @@ def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, r
     shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)
     return ProblemData(x0, np.array([ego[4], ego[5]]), ubar, xbar, refs, vref, aref,
                        float(ref.v_ref), phimax, iv, par, active, cth, sth, shift,
-                       vehicle.a_min, vehicle.a_max, sel)
+                       vehicle.a_min, vehicle.a_max, sel, b0[:, 0])
 
 
 def shift_inputs(us: np.ndarray, frac: float) -> np.ndarray:
