@@ -138,11 +138,11 @@ def test_set_items_apply(scenario):
 
 def test_toml_file(tmp_path):
     path = _write_toml(tmp_path / "run.toml", {
-        "scenario.name": "highway", "scenario.n_lanes": 4, "scenario.hdv_speed_range": [8, 11],
+        "scenario.name": "highway", "scenario.n_lanes": 5, "scenario.hdv_speed_range": [8, 11],
         "env.decision_period": 0.1, "reward.own_weight": 0.5})
     cfg = load_config(config_file=path)
     assert cfg.scenario.name == "highway"
-    assert cfg.scenario.n_lanes == 4
+    assert cfg.scenario.n_lanes == 5
     assert cfg.scenario.hdv_speed_range == (8.0, 11.0)
     assert cfg.env.decision_period == 0.1
     assert cfg.reward.own_weight == 0.5
@@ -167,9 +167,9 @@ def test_precedence_file_overrides_sets(tmp_path):
 
 
 def test_make_env_bare_and_section_overrides():
-    env = safe_rmm.make_env("highway", n_lanes=4, decision_period=0.1,
+    env = safe_rmm.make_env("highway", n_lanes=5, decision_period=0.1,
                             observation={"n_neighbours": 2})
-    assert env.cfg.scenario.n_lanes == 4
+    assert env.cfg.scenario.n_lanes == 5
     assert env.cfg.env.decision_period == 0.1
     assert env.cfg.observation.n_neighbours == 2
     assert flat_overrides({"n_lanes": 4, "substep": 0.005}) == {

@@ -23,7 +23,8 @@ class HighwayConfig(Frozen):
     """Parameters of the highway scenario (lengths in m, speeds in m/s, times in s)."""
 
     name: Literal["highway"] = "highway"
-    n_lanes: int = Field(3, ge=1, le=6)
+    n_lanes: int = Field(4, ge=1, le=6, description="lanes: one more than the HDVs, so that a "
+                         "lane is free at the start and lane choice matters (SPEC: >= 3)")
     lane_width: float = Field(3.75, ge=2.5, le=5.0)
     length: float = Field(600.0, ge=100.0, description="road length [m]")
     n_cavs: int = Field(3, ge=1, le=8)
