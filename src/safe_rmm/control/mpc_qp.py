@@ -217,6 +217,16 @@ def largest_bound(lo):
     return out
 
 
+@njit(cache=True)
+def count_active(az, lo, first, tol):
+    """Rows ``first..`` with a finite lower bound that ``az`` meets within ``tol``."""
+    out = 0
+    for r in range(first, az.shape[0]):
+        if lo[r] > -INF / 2 and az[r] - lo[r] < tol * (1.0 + abs(lo[r])):
+            out += 1
+    return out
+
+
 @cache
 def _templates(n: int, m: int):
     """CSC placeholders of A and P and their (rows, cols) data orders, built once per size."""
@@ -296,6 +306,4 @@ class QpSolver:
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
         """Number of CBF rows at their bound (``z`` the last solution)."""
-        az = self.az[self.cbf_rows]
-        lo = self.lo[self.cbf_rows]
-        return int(np.sum((lo > -INF / 2) & (az - lo < tol * (1 + np.abs(lo)))))
+        return count_active(self.az, self.lo, self.cbf_rows.start, tol)
