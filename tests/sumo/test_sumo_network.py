@@ -44,7 +44,7 @@ def _setup(tmp_path, scenario: str, **sets):
                                                  withPrograms=True)
 
 
-@pytest.mark.parametrize("scenario,sets", [("highway", {}), ("highway", {"scenario.n_lanes": 4}),
+@pytest.mark.parametrize("scenario,sets", [("highway", {}), ("highway", {"scenario.n_lanes": 2}),
                                            ("intersection", {}),
                                            ("intersection", {"scenario.lanes_per_direction": 3})])
 def test_lanes_follow_our_centre_lines(tmp_path, scenario, sets):
@@ -78,8 +78,8 @@ def test_network_is_cached_by_config(tmp_path):
     build_network.cache_clear()
     again = build_network(cfg.scenario, cfg.env.sumo.exit_extension, str(tmp_path))
     assert again.net_file == net.net_file and again.net_file.stat().st_mtime_ns == stamp
-    other = build_network(cfg.scenario.model_copy(update={"n_lanes": 4}),
-                          cfg.env.sumo.exit_extension, str(tmp_path))
+    wider = load_config("highway", sets=[f"scenario.n_lanes={cfg.scenario.n_lanes + 1}"])
+    other = build_network(wider.scenario, cfg.env.sumo.exit_extension, str(tmp_path))
     assert other.net_file != net.net_file
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         [net.net_file.parent.name, other.net_file.parent.name])

@@ -69,8 +69,9 @@ class SumoWorld(World):
         session = SumoSession(opts, cfg.env.control_period)
         session.start()
         hdv = np.nonzero(sp.kind == HDV)[0]
-        ids = [f"hdv{list(hdv).index(i)}" if sp.kind[i] == HDV else f"cav{i}"
-               for i in range(len(sp.kind))]
+        ids = [f"cav{i}" for i in range(len(sp.kind))]  # CAVs first: cav0 .. cav{n_cav-1}
+        for k, i in enumerate(hdv):
+            ids[i] = f"hdv{k}"
         front = sumo_poses(sp.state, np.arange(len(ids)), np.full(len(ids), cfg.vehicle.length))
         for i, vid in enumerate(ids):
             hdv_i = sp.kind[i] == HDV

@@ -13,7 +13,7 @@ vehicle inserted is still there, raising :class:`SumoVehicleLost` otherwise.
 
 Clock: vehicles are inserted (``moveToXY`` on a pending vehicle places it exactly, bypassing
 SUMO's insertion checks) and realised by one SUMO step, so SUMO's clock runs one step (one control
-tick) ahead of the world's: the world's time t is SUMO's t + step_length.
+tick) ahead of the world's: at world time t, SUMO's time is t + step_length.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ class SumoVehicleLost(RuntimeError):
 
 
 def _libsumo():
+    import sumo  # noqa: F401, I001  (sets SUMO_HOME before libsumo loads)
     import libsumo
-    import sumo  # noqa: F401  (sets SUMO_HOME for libsumo)
 
     return libsumo
 
