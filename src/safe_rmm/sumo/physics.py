@@ -12,6 +12,9 @@ SUMO steps once per control tick; our physics substeps run inside it. Over one t
    (v0 + v1) / 2 * dt, so this is exact for straight motion), linear heading.
 4. :func:`check_path` runs our separating-axis check on every substep's true states, recording
    collision onsets exactly as ``safe_rmm.sim.world.advance_into`` does.
+
+:func:`sumo_poses` and :func:`hdv_rows` convert between our rows and SUMO's front-bumper,
+compass-degree poses (:mod:`safe_rmm.sumo.coords`).
 """
 
 from __future__ import annotations
