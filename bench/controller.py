@@ -31,6 +31,7 @@ import json
 import os
 import pickle
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -175,7 +176,9 @@ def main(argv=None) -> int:
         return 0
     pin_one_core()
     if args.baseline:
-        scenes = args.scenes or Path("/tmp/safe_rmm_bench_scenes.pkl")
+        scenes = args.scenes
+        if scenes is None:  # record afresh, never reuse a stale file
+            scenes = Path(tempfile.mkdtemp()) / "scenes.pkl"
         load_or_record(scenes, args.episodes)
         trees = {"baseline": args.baseline.resolve(), "this": ROOT / "src"}
         res = alternate(Path(__file__), ["--scenes", str(scenes)], trees, args.repeats)
