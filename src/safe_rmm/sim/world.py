@@ -57,18 +57,29 @@ def advance_into(state, cmds, params, dt, n_sub, length, width, touching, t0, ev
     for step in range(n_sub):
         for i in range(n):
             truth_substep(state, i, cmds[i, 0], cmds[i, 1], params, dt)
-        t = t0 + (step + 1) * dt
-        for i in range(n):
-            for j in range(i + 1, n):
-                hit = rect_overlap(state[i, 0], state[i, 1], state[i, 2], length[i], width[i],
-                                   state[j, 0], state[j, 1], state[j, 2], length[j], width[j])
-                if hit and not touching[i, j]:
-                    dvx = state[i, 3] * np.cos(state[i, 2]) - state[j, 3] * np.cos(state[j, 2])
-                    dvy = state[i, 3] * np.sin(state[i, 2]) - state[j, 3] * np.sin(state[j, 2])
-                    events[k, 0], events[k, 1], events[k, 2] = i, j, t
-                    events[k, 3] = np.hypot(dvx, dvy)
-                    k += 1
-                touching[i, j] = hit
+        k = record_onsets(state, length, width, touching, t0 + (step + 1) * dt, events, k)
+    return k
+
+
+@njit(cache=True)
+def record_onsets(state, length, width, touching, t, events, k):
+    """Collision onsets among the bodies of ``state`` (n, >=4: x, y, psi, v) at time ``t``.
+
+    A pair overlapping now but not in ``touching`` (n, n; updated in place) is an onset, written
+    to row ``k`` of ``events`` as (i, j, time, relative speed). Returns the next free row.
+    """
+    n = state.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            hit = rect_overlap(state[i, 0], state[i, 1], state[i, 2], length[i], width[i],
+                               state[j, 0], state[j, 1], state[j, 2], length[j], width[j])
+            if hit and not touching[i, j]:
+                dvx = state[i, 3] * np.cos(state[i, 2]) - state[j, 3] * np.cos(state[j, 2])
+                dvy = state[i, 3] * np.sin(state[i, 2]) - state[j, 3] * np.sin(state[j, 2])
+                events[k, 0], events[k, 1], events[k, 2] = i, j, t
+                events[k, 3] = np.hypot(dvx, dvy)
+                k += 1
+            touching[i, j] = hit
     return k
 
 

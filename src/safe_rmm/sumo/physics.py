@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.dynamics import truth_substep
+from safe_rmm.sim.world import record_onsets
 from safe_rmm.sumo.coords import from_sumo, to_sumo, unwrap_near
 
 
@@ -70,21 +70,8 @@ def check_path(path, length, width, touching, t0, dt, events, k):
     place); onsets go to rows k, k+1, ... of ``events`` as (i, j, time, relative speed).
     Returns the row after the last onset.
     """
-    n = path.shape[1]
     for s in range(path.shape[0]):
-        st = path[s]
-        t = t0 + (s + 1) * dt
-        for i in range(n):
-            for j in range(i + 1, n):
-                hit = rect_overlap(st[i, 0], st[i, 1], st[i, 2], length[i], width[i],
-                                   st[j, 0], st[j, 1], st[j, 2], length[j], width[j])
-                if hit and not touching[i, j]:
-                    dvx = st[i, 3] * np.cos(st[i, 2]) - st[j, 3] * np.cos(st[j, 2])
-                    dvy = st[i, 3] * np.sin(st[i, 2]) - st[j, 3] * np.sin(st[j, 2])
-                    events[k, 0], events[k, 1], events[k, 2] = i, j, t
-                    events[k, 3] = np.hypot(dvx, dvy)
-                    k += 1
-                touching[i, j] = hit
+        k = record_onsets(path[s], length, width, touching, t0 + (s + 1) * dt, events, k)
     return k
 
 
