@@ -25,14 +25,15 @@ import sys
 import time
 import warnings
 from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ[_var] = "1"  # single core: must be set before numpy / numba are imported
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
+from ab import dist_version, pin_one_core  # noqa: E402
 
 OURS = ("intersection", "highway")
 PEER = ("intersection-v0", "highway-fast-v0")
@@ -41,11 +42,6 @@ N_CONTROLLED = 3
 KEEP_LANE_MAX = 0  # our action index
 IDLE = 1  # highway-env DiscreteMetaAction index
 TARGET_RATIO = 100
-
-
-def _pin_one_core() -> None:
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 
 def _timed(
@@ -128,20 +124,13 @@ def bench_peer(env_id: str, budget: float) -> dict[str, float]:
     return out
 
 
-def _version(dist: str) -> str | None:
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return None
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall budget per case")
     parser.add_argument("--json", type=Path, default=Path("results/bench/sim.json"))
     parser.add_argument("--only", choices=("ours", "peer", "both"), default="both")
     args = parser.parse_args(argv)
-    _pin_one_core()
+    pin_one_core()
 
     result: dict[str, Any] = {"ours": {}, "peer": {}}
     cases = [("ours", s, bench_ours) for s in OURS] + [("peer", p, bench_peer) for p in PEER]
@@ -165,8 +154,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     result["versions"] = {
         "numpy": np.__version__,
-        "highway_env": _version("highway-env"),
-        "safe_rmm": _version("safe-rmm"),
+        "highway_env": dist_version("highway-env"),
+        "safe_rmm": dist_version("safe-rmm"),
     }
 
     print(f"{'case':<24}{'sim-s / wall-s':>16}{'decisions / s':>16}{'episodes':>10}")

@@ -25,21 +25,18 @@ import os
 import platform
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ[_var] = "1"  # single core: must be set before numpy / numba are imported
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ab import dist_version, pin_one_core  # noqa: E402
+
 SCENARIOS = ("intersection", "highway")
 CONTROLLERS = ("simple", "robust_mpc")
 KEEP_LANE_MAX = 0
-
-
-def _pin_one_core() -> None:
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 
 def _env(scenario: str, controller: str, case: str):
@@ -77,13 +74,6 @@ def bench_case(scenario: str, controller: str, case: str, budget: float) -> dict
             "collision_episodes": collided, "sim_s": sim, "wall_s": wall}
 
 
-def _version(dist: str) -> str | None:
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return None
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall budget per case")
@@ -91,7 +81,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--scenario", choices=SCENARIOS, action="append")
     parser.add_argument("--controller", choices=CONTROLLERS, action="append")
     args = parser.parse_args(argv)
-    _pin_one_core()
+    pin_one_core()
 
     result: dict[str, Any] = {"cases": {}, "ratios": {}}
     for scenario in args.scenario or SCENARIOS:
@@ -109,7 +99,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 for c in cases if c != "sumo"}
     result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
                          "cpu_count": os.cpu_count(), "cores_used": 1}
-    result["versions"] = {d: _version(d) for d in ("safe-rmm", "eclipse-sumo", "libsumo",
+    result["versions"] = {d: dist_version(d) for d in ("safe-rmm", "eclipse-sumo", "libsumo",
                                                    "numpy", "numba")}
 
     print(f"{'case':<40}{'sim-s / wall-s':>16}{'decisions / s':>16}{'episodes':>10}")
