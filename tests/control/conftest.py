@@ -16,6 +16,7 @@ import pytest
 
 from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
 from safe_rmm.control.base import Controller, Reference, Scene
+from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.scenarios import highway, intersection
 from safe_rmm.sim.drivers import IDM, RUNNER, STOP_GO, DriverConfig, HdvDrivers, StopGo
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -68,7 +69,7 @@ class ClosedLoop:
         idx = w.cav_idx
         return Scene(w.state[idx].copy(), idx, w.lane[idx], w.s[idx], w.d[idx],
                      (truth + err)[None], w.kind, w.length, w.width, [self.ref], w.road,
-                     w.time, self.vehicle)
+                     w.time, self.vehicle, lane_reports(w))
 
     def run(self, controller: Controller, seconds: float, barrier: BarrierConfig | None = None
             ) -> dict:

@@ -22,6 +22,7 @@ def _lane_change_scenes(ticks: int = 40):
     loop = ClosedLoop(highway_road(), (1, 30.0, 12.0),
                       [(0, 26.0, 12.0, "idm"), (0, 45.0, 9.0, "idm"), (1, 52.0, 8.0, "idm")])
     lane_w = loop.road.lanes[0].width
+    loop.world.set_lane(0, 0)  # the planner re-targets the lane at once (d = +lane_w)
     ctrl = RobustMpcCbf()
     ctrl.reset(1)
     out = []

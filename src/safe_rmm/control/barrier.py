@@ -95,6 +95,18 @@ class BarrierConfig(Frozen):
     clearance: float = Field(1.0, ge=0, description="past a conflict point by (L+W)/2 + this [m]")
     commit_margin: float = Field(1.0, ge=0, description="extra stopping distance [m]")
     cav_priority: bool = Field(True, description="crossing CAVs: lower index goes first")
+    lane_reports: Literal["none", "cav", "all"] = Field(
+        "all", description="whose lane reports narrow the lateral error box: nobody, CAVs "
+        "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see control.lane_reports")
+    merge_yield: bool = Field(True, description="case iii merges: go first only with a safe gap")
+    merge_accel: float = Field(2.0, gt=0, description="ego acceleration assumed after a merge "
+                               "[m/s^2]")
+    merge_lat_accel: float = Field(3.0, gt=0, description="curve speed cap assumed for the "
+                                   "ego up to the merge, sqrt(a_lat / kappa) [m/s^2]")
+    merge_horizon: float = Field(4.0, gt=0, description="gap checked until this long after the "
+                                 "ego clears the merge point [s]")
+    merge_headway: float = Field(0.3, ge=0, description="time headway of the follower on top of "
+                                 "the contact length and clearance [s]")
     no_reverse: bool = Field(True, description="same-direction vehicles never move backward")
     recovery: bool = Field(True, description="if b < 0 already, require b not to decrease")
     length: float = Field(4.5, gt=0, description="body length the coverage is checked for [m]")
@@ -254,7 +266,8 @@ def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
 
     Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
     TRUE state with zero error; a CAV counts as changing lanes while ``|d| > 0.5`` m. Crashed
-    CAVs are skipped. Returns ``inf`` when no CAV has a constrained neighbour.
+    CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
+    constrained vehicle.
     """
     from safe_rmm.control.neighbours import select_from_world
 
@@ -262,6 +275,7 @@ def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
     best = np.inf
     for k, i in enumerate(world.cav_idx):
         sel = select_from_world(world, k, cfg)
+        sel.neighbours = [nb for nb in sel.neighbours if not nb.virtual]
         if world.crashed[i] or not sel.neighbours:
             continue
         best = min(best, float(sel.worst_values(world.state[i, :4], (0.0,) * 4).min()))

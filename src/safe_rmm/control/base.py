@@ -56,6 +56,9 @@ class Scene:
         kind: (n,) 0 CAV, 1 HDV; length, width: (n,) body sizes [m].
         refs: one :class:`Reference` per CAV.
         road: the road; time: simulation time [s]; vehicle: physical parameters.
+        lane_reports: (n, n_lanes) V2V/V2I lane reports (band half-widths [m], 0: not there;
+            :mod:`safe_rmm.control.lane_reports`), given when the controller asks for them
+            (:attr:`Controller.wants_lane_reports`), else None.
     """
 
     ego: np.ndarray
@@ -71,6 +74,7 @@ class Scene:
     road: Road
     time: float
     vehicle: VehicleConfig
+    lane_reports: np.ndarray | None = None
 
 
 @dataclass
@@ -105,6 +109,7 @@ class Controller:
     """Interface of every low-level controller."""
 
     name = "controller"
+    wants_lane_reports = False  # True: the environment fills Scene.lane_reports
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
         """Forget any warm-start or integrator state (called at every episode start)."""

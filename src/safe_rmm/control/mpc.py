@@ -60,6 +60,7 @@ class MpcCbfBase(Controller):
         self.vehicle = vehicle or VehicleConfig()
         self.cfg = cfg or MpcConfig()
         self.barrier = barrier or BarrierConfig()
+        self.wants_lane_reports = self.barrier.lane_reports != "none"
         self.plans: list[np.ndarray | None] = []
         self.last_tick: float | None = None
 
@@ -86,7 +87,8 @@ class MpcCbfBase(Controller):
         out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
                       float(scene.ego_d[k]),
                       self.changing(scene, k) if changing is None else changing,
-                      scene.others[k], scene.kind, scene.road, bc, vc, commits)
+                      scene.others[k], scene.kind, scene.road, bc, vc, commits,
+                      scene.lane_reports)
                for k, i in enumerate(scene.ego_index) if only is None or k == only]
         return out[0] if only is not None else out
 

@@ -16,10 +16,21 @@ bound ``eps`` on each component:
   the ego's lane (position within the lane, velocity not robustly against it), where neither
   has passed the conflict point (robustly for the other). If the ego can no longer stop before
   the conflict zone it is *committed*: the constraint is dropped and the ego hurries through.
+  A *merge* is different: after it the other follows on the shared lane, and an HDV that does
+  not react (a red-light runner) rear-ends an ego that merged too close in front. So before it
+  commits, the ego may merge ahead of an HDV only if :func:`merge_gap_ok` (the worst-case
+  arrival of the HDV, the ego at a pessimistic speed profile) leaves a safe gap; otherwise a
+  virtual stop (an exact, standing point on the ego lane, ``index = -1``) makes it stop before
+  the merge zone until the HDV has gone through.
   Between CAVs (``cav_priority``), the lower world index goes first unless the
   other CAV reports (V2V, a one-bit message, not a perceived state) that it is committed.
 
 At most ``max_neighbours`` are kept, the smallest worst-case barrier first.
+
+Lane reports (:mod:`safe_rmm.control.lane_reports`, ``BarrierConfig.lane_reports``): where a
+vehicle's lanes are reported, its lateral offset interval is the intersection of the perceived
+box with the band of those lanes (:func:`_clip_to_reports`), and case (iii) takes it on exactly
+the lanes it is reported on. The error box stays as it is along the lane and for the velocity.
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from safe_rmm.control.barrier import (
     CROSSING,
@@ -38,6 +50,7 @@ from safe_rmm.control.barrier import (
     CaseParams,
     worst_barrier,
 )
+from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
@@ -52,6 +65,12 @@ class Neighbour:
     params: CaseParams
     z: np.ndarray
     fixed_speed: float = -1.0  # >= 0: scale by this speed (rear case), else by the ego speed
+    exact: bool = False  # a map point (virtual stop): no perception error
+
+    @property
+    def virtual(self) -> bool:
+        """True for a virtual stop (not a vehicle)."""
+        return self.index < 0
 
 
 @dataclass
@@ -89,10 +108,11 @@ class Selection:
         for n, nb in enumerate(self.neighbours):
             q = self.frame(nb.z[:2])
             qv = self.frame(nb.z[2:] + self.origin)  # rotation only
-            vlo, vhi = qv - ev, qv + ev
+            e_p, e_v = (0.0, 0.0) if nb.exact else (ep, ev)
+            vlo, vhi = qv - e_v, qv + e_v
             if no_reverse and nb.case != CROSSING:
                 vlo[0], vhi[0] = max(vlo[0], 0.0), max(vhi[0], 0.0)
-            plo, phi = q - ep, q + ep
+            plo, phi = q - e_p, q + e_p
             if nb.case == PRECEDING:  # in-path hypothesis: not overlapping now, lateral 0
                 plo[0] = max(plo[0], self.contact)
                 phi[0] = max(phi[0], plo[0])
@@ -113,13 +133,36 @@ class Selection:
 _CONFLICTS: dict[tuple[int, int], tuple] = {}
 
 
-def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float], ...]:
-    """Cached ``road.conflicts_of(lane)`` (roads are immutable)."""
+def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], ...]:
+    """Cached conflicts of ``lane`` (roads are immutable).
+
+    Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
+    crossing; for a merge it is the last arc length on this lane whose centre is at least
+    ``MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
+    """
     key = (id(road), lane)
     hit = _CONFLICTS.get(key)
     if hit is None or hit[0] is not road:
-        hit = _CONFLICTS[key] = (road, tuple(road.conflicts_of(lane)))
+        out = []
+        for c in road.conflicts:
+            if lane in (c.lane_a, c.lane_b):
+                mine = c.lane_a == lane
+                o, s_e, s_o = (c.lane_b, c.s_a, c.s_b) if mine else (c.lane_a, c.s_b, c.s_a)
+                wait = _merge_wait(road, lane, o, s_e) if c.kind == "merge" else np.nan
+                out.append((o, s_e, s_o, wait))
+        hit = _CONFLICTS[key] = (road, tuple(out))
     return hit[1]
+
+
+MERGE_APART = 4.85  # [m] centre distance beyond which two 4.5 x 1.8 m bodies cannot touch
+
+
+def _merge_wait(road: Road, lane: int, other: int, s_merge: float, step: float = 0.25) -> float:
+    """Last s before ``s_merge`` on ``lane`` at least ``MERGE_APART`` from ``other``'s centre."""
+    s = np.arange(s_merge, max(s_merge - 60.0, 0.0), -step)
+    _, d = road.lanes[other].to_frenet(road.lanes[lane].position(s))
+    apart = np.nonzero(np.abs(d) >= MERGE_APART)[0]
+    return float(s[apart[0]]) if len(apart) else 0.0
 
 
 def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
@@ -137,8 +180,38 @@ def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfi
     """
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
-    return frozenset(o for o, s_e, _ in _conflicts(road, lane)
+    return frozenset(o for o, s_e, _, _w in _conflicts(road, lane)
                      if s <= s_e + clr and reach > s_e - clr)
+
+
+@njit(cache=True)
+def merge_gap_ok(gap_e, v_e, v_curve, v_limit, accel, gap_j, v_j, need, clear, horizon,
+                 dt=0.05):
+    """True if the ego can merge ahead of another vehicle and stay clear of it.
+
+    Positions are arc lengths relative to the merge point on the shared lane [m]: the ego at
+    ``gap_e`` (negative before the merge) with speed ``v_e``, the other at ``gap_j`` with its
+    worst-case (fastest) speed ``v_j``, kept constant (it does not react). The ego's pessimistic
+    profile: it accelerates at ``accel`` but is capped at ``v_curve`` until ``clear`` metres past
+    the merge point, then at ``v_limit``. The gap ``x_e - x_j`` must stay >= ``need`` [m] at
+    every time the other is within ``need`` of the merge point or past it, for ``horizon``
+    seconds after the ego has cleared.
+    """
+    x_e, v, x_j, t, t_clear = gap_e, min(v_e, v_curve), gap_j, 0.0, -1.0
+    while t_clear < 0.0 or t < t_clear + horizon:
+        if x_j > -need and x_e - x_j < need:
+            return False
+        if t_clear < 0.0 and x_e >= clear:
+            t_clear = t
+        cap = v_curve if x_e < clear else v_limit
+        v_next = min(v + accel * dt, cap)
+        x_e += 0.5 * (v + v_next) * dt
+        v = v_next
+        x_j += v_j * dt
+        t += dt
+        if t > 60.0:  # the ego never clears (standing still): it cannot go first
+            return False
+    return True
 
 
 def _box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -158,8 +231,8 @@ def _project(road: Road, lane: int, z: np.ndarray, eps):
 
 def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, changing: bool,
            others: np.ndarray, kind: np.ndarray, road: Road, cfg: BarrierConfig,
-           vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None
-           ) -> Selection:
+           vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None,
+           reports: np.ndarray | None = None) -> Selection:
     """Constrained vehicles of one CAV (module doc).
 
     Args:
@@ -167,11 +240,16 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         lane, s_i, d_i: its lane and Frenet coordinates; changing: a lane change is under way.
         others: (n, 4) perceived (x, y, vx, vy) of every vehicle (own row ignored).
         kind: (n,) CAV / HDV; commits: world index of a CAV -> lanes it is committed to.
+        reports: (n, n_lanes) lane-report band half-widths [m] (0: not on that lane), or None
+            (used per ``cfg.lane_reports``).
     """
     eps, w_lane = cfg.epsilon, road.lanes[lane].width
     sel = Selection(float(road.lanes[lane].heading(s_i)), np.asarray(ego[:2], dtype=float))
     sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
     s, d, es, ed, vt, ev = _project(road, lane, others, eps)
+    used = _reported(reports, kind, cfg)
+    if used is not None:
+        d, ed = _clip_to_reports(road, lane, others, reports, used, d, ed, eps)
     ds = s - s_i
     mine = np.arange(len(others)) == ego_index
     along = (vt + ev >= 0.0) & ~mine  # could travel the ego's way
@@ -189,18 +267,20 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         case[rear] = LANE_REAR
         _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
     _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
-    hurry = _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle,
-                      commits or {})
-    sel.hurry = hurry
+    sel.hurry, stop = _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg,
+                                vehicle, commits or {}, reports, used)
     for j in np.nonzero(case >= 0)[0]:
         fixed = -1.0
         if case[j] == LANE_REAR:
             fixed = float(np.hypot(abs(others[j, 2]) + eps[2], abs(others[j, 3]) + eps[3]))
         sel.neighbours.append(Neighbour(int(j), int(case[j]), cfg.case(int(case[j])),
                                         np.asarray(others[j, :4], dtype=float), fixed))
-    if len(sel.neighbours) > cfg.max_neighbours:
+    keep = cfg.max_neighbours - (stop < np.inf)
+    if len(sel.neighbours) > keep:
         order = np.argsort(sel.worst_values(np.asarray(ego[:4], float), eps, cfg.mode))
-        sel.neighbours = [sel.neighbours[n] for n in order[: cfg.max_neighbours]]
+        sel.neighbours = [sel.neighbours[n] for n in order[:keep]]
+    if stop < np.inf:
+        sel.neighbours.insert(0, _virtual_stop(road, lane, stop, cfg))
     return sel
 
 
@@ -218,23 +298,69 @@ def _shield(case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign:
     case[far] = -1
 
 
-def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits) -> bool:
-    """Mark case (iii) vehicles in ``case`` in place; returns True if the ego should hurry."""
+def _reported(reports: np.ndarray | None, kind: np.ndarray, cfg: BarrierConfig
+              ) -> np.ndarray | None:
+    """(n,) bool: whose lane reports are used (``cfg.lane_reports``), or None for nobody."""
+    if reports is None or cfg.lane_reports == "none":
+        return None
+    who = np.ones(len(kind), dtype=bool) if cfg.lane_reports == "all" else kind == CAV
+    return who & (reports > 0.0).any(axis=1)
+
+
+def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
+                     used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps, step: float = 1.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Perceived offsets ``d`` +- ``ed`` on ``lane`` (n,) intersected with the reported bands.
+
+    For each reported lane L of vehicle j, the centre line of L is sampled every ``step`` m
+    within the error radius of j's perceived position projected on L and projected on the ego
+    lane; the band is that offset range widened by the report's half-width. An empty
+    intersection (a report inconsistent with the perception) keeps the perceived interval.
+    """
+    radius = float(np.hypot(eps[0], eps[1]))
+    lo, hi = d - ed, d + ed
+    ego_ln = road.lanes[lane]
+    for j in np.nonzero(used)[0]:
+        b_lo, b_hi = np.inf, -np.inf
+        for other in np.nonzero(reports[j])[0]:
+            ln = road.lanes[other]
+            s_j = project_points(np.ascontiguousarray(others[j : j + 1, :2]), ln.points,
+                                 ln.cum_s)[0][0]
+            ss = np.clip(np.arange(s_j - radius, s_j + radius + step, step), 0.0, ln.length)
+            _, dd, _ = project_points(ln.position(ss), ego_ln.points, ego_ln.cum_s)
+            half = float(reports[j, other])
+            b_lo, b_hi = min(b_lo, float(dd.min()) - half), max(b_hi, float(dd.max()) + half)
+        new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)
+        if new_lo <= new_hi:
+            lo[j], hi[j] = new_lo, new_hi
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
+              reports=None, used=None) -> tuple[bool, float]:
+    """Mark case (iii) vehicles in ``case`` in place.
+
+    Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
+    the ego lane it must stop before (a merge it may not go first at), or ``inf``.
+    """
     conflicts = _conflicts(road, lane)
     if not conflicts:
-        return False
+        return False, np.inf
     eps = cfg.epsilon
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
     mine = committed_lanes(road, lane, s_i, float(ego[3]), cfg, vehicle)
     free = (case < 0) & (np.arange(len(others)) != ego_index)
-    hurry = False
+    hurry, stop = False, np.inf
     for other in sorted({c[0] for c in conflicts}):
         if not free.any():
             break
         s, d, es, ed, vt, ev = _project(road, other, others, eps)
         w = road.lanes[other].width
-        on = free & (np.abs(d) - ed < 0.5 * w) & (vt + ev >= 0.0)
-        for o, s_e, s_o in conflicts:
+        on = np.abs(d) - ed < 0.5 * w
+        if used is not None:
+            on = np.where(used, reports[:, other] > 0.0, on)
+        on &= free & (vt + ev >= 0.0)
+        for o, s_e, s_o, wait in conflicts:
             if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
@@ -247,11 +373,37 @@ def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle,
                     continue  # the ego goes first; CAV j yields
                 case[j] = CROSSING
                 free[j] = False
-    return hurry
+                if (wait == wait and cfg.merge_yield and kind[j] != CAV and s_i < s_e
+                        and not _merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
+                                                s[j] + es[j] - s_o, vt[j] + ev[j], cfg, clr)):
+                    stop = min(stop, wait)
+    return hurry, stop
+
+
+def _merge_ahead_ok(road, lane, s_i, v_i, s_e, gap_j, v_j, cfg, clr) -> bool:
+    """:func:`merge_gap_ok` for the ego at (s_i, v_i) on ``lane`` merging at ``s_e``."""
+    ln = road.lanes[lane]
+    k = ln.max_curvature(s_i - 2.0, s_e + clr)
+    v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    need = cfg.length + cfg.clearance + cfg.merge_headway * max(v_j, 0.0)
+    return bool(merge_gap_ok(s_i - s_e, v_i, v_curve, ln.speed_limit, cfg.merge_accel, gap_j,
+                             max(v_j, 0.0), need, clr, cfg.merge_horizon))
+
+
+def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Neighbour:
+    """A standing, exact point on ``lane`` that holds the ego centre behind arc length ``stop``.
+
+    The preceding ellipse keeps the ego at least ``a v0`` behind a standing point, so the point
+    sits that far past ``stop``.
+    """
+    p = cfg.preceding
+    xy = road.lanes[lane].position(stop + p.a * p.v0)
+    return Neighbour(-1, PRECEDING, p, np.array([xy[0], xy[1], 0.0, 0.0]), exact=True)
 
 
 def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
-    """Selection for CAV ``k`` from the TRUE state with zero error (for evaluation)."""
+    """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
+    as the controller gets (for evaluation)."""
     cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
     truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
     i = int(world.cav_idx[k])
@@ -260,4 +412,4 @@ def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
                for j in world.cav_idx}
     return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
                   abs(world.d[i]) > 0.5, truth, world.kind, world.road, cfg0, world.vehicle,
-                  commits)
+                  commits, lane_reports(world) if cfg.lane_reports != "none" else None)

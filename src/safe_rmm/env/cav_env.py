@@ -26,6 +26,7 @@ from pettingzoo import ParallelEnv
 
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
 from safe_rmm.control.closed_loop import can_fuse, run_fused
+from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -273,9 +274,11 @@ class CavEnv(ParallelEnv):
     def _scene(self) -> Scene:
         world = self.world
         idx = world.cav_idx
+        reports = lane_reports(world) if self.controller.wants_lane_reports else None
         return Scene(world.state[idx], idx, world.lane[idx], world.s[idx], world.d[idx],
                      self.perceived, world.kind, world.length, world.width,
-                     self.planner.references(world), world.road, world.time, self.cfg.vehicle)
+                     self.planner.references(world), world.road, world.time, self.cfg.vehicle,
+                     reports)
 
     def _ego(self) -> tuple[np.ndarray, np.ndarray]:
         """(n_cav,) route progress and (n_cav, N_EGO) exact ego features."""

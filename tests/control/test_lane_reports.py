@@ -1,0 +1,100 @@
+"""Lane reports (V2V, V2I map-matching) and how they narrow the robust selection."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from safe_rmm.control.barrier import PRECEDING, BarrierConfig
+from safe_rmm.control.lane_reports import CENTRED, lane_reports
+from safe_rmm.control.neighbours import _clip_to_reports, _project, select
+from safe_rmm.sim.dynamics import VehicleConfig
+from tests.control.conftest import ClosedLoop, highway_road, intersection_road
+
+VC = VehicleConfig()
+
+
+def test_hdv_on_a_shared_approach_matches_every_movement():
+    road, _ = intersection_road()
+    names = {ln.name: ln.id for ln in road.lanes}
+    loop = ClosedLoop(road, (names["S1-straight"], 20.0, 5.0),
+                      [(names["W0-straight"], 30.0, 10.0, "runner"),
+                       (names["W0-straight"], 120.0, 10.0, "runner")])
+    rep = lane_reports(loop.world)
+    on = {road.lanes[k].name for k in np.nonzero(rep[1])[0]}
+    assert on == {"W0-straight", "W0-left"}  # the turn is not known on the approach
+    past = {road.lanes[k].name for k in np.nonzero(rep[2])[0]}
+    assert past == {"W0-straight", "N0-left"}  # past the junction: the exit both lanes share
+    assert {road.lanes[k].name for k in np.nonzero(rep[0])[0]} == {"S1-straight"}  # CAV
+
+
+def test_cav_changing_lanes_reports_both_lanes():
+    road = highway_road()
+    loop = ClosedLoop(road, (1, 50.0, 10.0), [(0, 80.0, 8.0, "idm")])
+    w = loop.world
+    w.set_lane(0, 2)  # a change to the left: the CAV is now 3.75 m right of lane 2's centre
+    rep = lane_reports(w)
+    assert w.d[0] < -1.0
+    assert set(np.nonzero(rep[0])[0]) == {1, 2}
+    assert rep[0, 1] == rep[0, 2] == 0.5 * 3.75 + 0.25  # whole lanes while off-centre
+    assert set(np.nonzero(rep[1])[0]) == {0} and rep[1, 0] == CENTRED
+
+
+def _highway(others, cfg):
+    """``others``: (x, y_perceived, vx, vy, y_true) each; reports from the true y."""
+    road = highway_road()
+    z = np.array([[0.0, 3.75, 10.0, 0.0]] + [list(o[:4]) for o in others], dtype=float)
+    ego = np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0])
+    kind = np.array([0] + [1] * len(others))
+    reports = np.zeros((len(z), len(road.lanes)))
+    for j, y in enumerate([3.75] + [o[4] for o in others]):
+        reports[j, int(round(y / 3.75))] = CENTRED
+    return select(ego, 0, 1, 50.0, 0.0, False, z, kind, road, cfg, VC, None, reports)
+
+
+def test_reports_remove_the_lateral_ambiguity_of_the_error_box():
+    # an HDV in lane 0, perceived 5 m towards the ego lane (err within eps = 5.5)
+    others = [(15.0, 0.0 + 5.0, 8.0, 0.0, 0.0)]
+    blind = _highway(others, BarrierConfig(lane_reports="none"))
+    told = _highway(others, BarrierConfig(lane_reports="all"))
+    cav_only = _highway(others, BarrierConfig(lane_reports="cav"))
+    assert [(n.index, n.case) for n in blind.neighbours] == [(1, PRECEDING)]
+    assert told.neighbours == []
+    assert [(n.index, n.case) for n in cav_only.neighbours] == [(1, PRECEDING)]  # an HDV
+
+
+def test_a_reported_vehicle_in_the_ego_lane_stays_constrained():
+    others = [(15.0, 3.75 - 5.0, 8.0, 0.0)]  # truly in lane 1, perceived near lane 0
+    road = highway_road()
+    z = np.array([[0.0, 3.75, 10.0, 0.0]] + [list(o) for o in others], dtype=float)
+    reports = np.zeros((2, len(road.lanes)))
+    reports[:, 1] = CENTRED
+    sel = select(np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0]), 0, 1, 50.0, 0.0, False, z,
+                 np.array([0, 1]), road, BarrierConfig(), VC, None, reports)
+    assert [(n.index, n.case) for n in sel.neighbours] == [(1, PRECEDING)]
+
+
+@settings(max_examples=200, deadline=None)
+@given(lane=st.integers(0, 15), s=st.floats(0.0, 150.0), d=st.floats(-2.0, 2.0),
+       w=st.tuples(*[st.floats(-5.5, 5.5)] * 2), ego_lane=st.integers(0, 15),
+       ego_s=st.floats(0.0, 150.0))
+def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
+    """Sound: a vehicle truly on its reported lane, perceived within eps, keeps its true
+    offset on the ego lane inside the clipped interval (intersection: curved lanes)."""
+    road, _ = intersection_road()
+    ln = road.lanes[lane]
+    s = min(s, ln.length)
+    truth = ln.position(s, d)
+    eps = (5.5, 5.5, 5.5, 5.5)
+    z = np.array([[*(truth + np.array(w)), 0.0, 0.0]])
+    reports = np.zeros((1, len(road.lanes)))
+    reports[0, lane] = max(abs(d), 1e-3)
+    s_p, d_p, _, ed, _, _ = _project(road, ego_lane, z, eps)
+    dc, ec = _clip_to_reports(road, ego_lane, z, reports, np.array([True]), d_p.copy(),
+                              ed.copy(), eps)
+    _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
+    in_box = d_p[0] - ed[0] - 1e-9 <= d_true[0] <= d_p[0] + ed[0] + 1e-9
+    if in_box:  # (the enclosing box of a rotated frame may not hold the projection)
+        assert dc[0] - ec[0] - 1e-6 <= d_true[0] <= dc[0] + ec[0] + 1e-6
+    assert ec[0] <= ed[0] + 1e-12
