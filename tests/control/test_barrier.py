@@ -200,3 +200,16 @@ def test_true_min_barrier_on_a_world():
     assert b == pytest.approx(expect, rel=1e-6)
     loop = ClosedLoop(highway_road(), (1, 20.0, 10.0), [(0, 40.0, 8.0, "idm")])
     assert true_min_barrier(loop.world) == np.inf  # other lane: not constrained
+
+
+def test_held_lane_change_constrains_the_lane_the_ego_is_in():
+    """A change the controller holds at the old centre (world lane already the new one, d = w):
+    the corridor is where the ego is, not the new lane alongside it."""
+    cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
+    # ego physically in lane 1 (y = 3.75), re-targeted to lane 0 (y = 0): d = +3.75 on lane 0
+    sc = _highway_scene([(3.0, 0.0, 8, 0), (20.0, 3.75, 8, 0)], lane=0, d=3.75)
+    held = sorted((n.index, n.case) for n in _select(sc, cfg0).neighbours)
+    assert held == [(2, PRECEDING)]  # the car beside it in lane 0 is not in its path
+    moving = _highway_scene([(3.0, 0.0, 8, 0), (20.0, 3.75, 8, 0)], lane=0, changing=True,
+                            d=3.75)
+    assert (1, LANE_FRONT) in [(n.index, n.case) for n in _select(moving, cfg0).neighbours]

@@ -265,7 +265,8 @@ def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
     """Smallest true barrier over all CAVs and the vehicles they are constrained against.
 
     Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
-    TRUE state with zero error; a CAV counts as changing lanes while ``|d| > 0.5`` m. Crashed
+    TRUE state with zero error; a CAV counts as changing lanes while it is off both lane
+    centres (``0.5 < |d| < w - 0.5`` m; a held change is not one). Crashed
     CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
     constrained vehicle.
     """

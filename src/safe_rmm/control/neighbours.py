@@ -5,7 +5,8 @@ bound ``eps`` on each component:
 
 * (i) ``PRECEDING``: ahead (perceived arc length on the ego lane) within ``ahead_range``, not
   robustly oncoming, and whose error box can reach the ego's corridor (the ego's lane widened by
-  half a body, stretched to the ego's own lateral position during a lane change). Candidates
+  half a body, stretched to the ego's own lateral position during a lane change; a lane band
+  around the ego where it is while a change is held). Candidates
   beyond the nearest one that is *surely* in the corridor are shielded by it and dropped.
   Its barrier is evaluated for the in-path hypothesis: lateral offset 0 (the authors'
   ``y_j := y_i``) and longitudinal distance at least the contact distance ``l cos(alpha) + w``
@@ -254,7 +255,10 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
     mine = np.arange(len(others)) == ego_index
     along = (vt + ev >= 0.0) & ~mine  # could travel the ego's way
     half = 0.5 * (w_lane + cfg.width)
-    lo_c, hi_c = min(0.0, d_i) - half, max(0.0, d_i) + half
+    if changing or abs(d_i) <= 0.5:  # the lane and the ego (a change: from it to the lane)
+        lo_c, hi_c = min(0.0, d_i) - half, max(0.0, d_i) + half
+    else:  # a change held off the new lane: the band where the ego is
+        lo_c, hi_c = d_i - half, d_i + half
     can_corr = (d + ed > lo_c) & (d - ed < hi_c) & along
     can_tgt = (np.abs(d) - ed < half) & along
     sure = (d - ed > -half) & (d + ed < half)
@@ -403,7 +407,11 @@ def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Nei
 
 def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
     """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
-    as the controller gets (for evaluation)."""
+    as the controller gets (for evaluation).
+
+    The CAV counts as changing lanes while it is off both lane centres (``0.5 < |d| < w -
+    0.5``): a change that the controller holds at the old centre is not one.
+    """
     cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
     truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
     i = int(world.cav_idx[k])
@@ -411,5 +419,6 @@ def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
                                        float(world.state[j, 3]), cfg0, world.vehicle)
                for j in world.cav_idx}
     return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
-                  abs(world.d[i]) > 0.5, truth, world.kind, world.road, cfg0, world.vehicle,
+                  0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
+                  truth, world.kind, world.road, cfg0, world.vehicle,
                   commits, lane_reports(world) if cfg.lane_reports != "none" else None)
