@@ -9,7 +9,7 @@ from pydantic import ValidationError
 import safe_rmm
 from safe_rmm.config import ConfigError
 from safe_rmm.scenarios import SCENARIOS, Layout, Spawn
-from safe_rmm.scenarios.base import arrival_time
+from safe_rmm.scenarios.base import arrival_time, check_headway
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig, lane_moves
 from safe_rmm.sim.collision import overlap_matrix
@@ -362,3 +362,31 @@ def test_collision_share_100_seeds(name):
     share = cav_collision_share(name, range(100))
     print(f"{name}: CAV collision share with KEEP_LANE_MAX over 100 seeds = {share:.3f}")
     assert share >= 0.3
+
+
+def test_intersection_followers_start_a_headway_behind():
+    """Regression: two CAVs spawned 7.2 m apart on one approach (S1-right behind S1-straight,
+    8.8 and 6.5 m/s) could not brake apart once the front one braked for a runner."""
+    cfg = IntersectionConfig()
+    scen = SCENARIOS["intersection"]
+    layout = scen.layout(cfg)
+    road, index = layout.road, layout.index
+    approach = {v: k[:2] for k, v in index.items()}
+    pairs = 0
+    for seed in range(300):
+        sp = spawn(scen, cfg, layout, seed)
+        s = [float(road.lanes[ln].to_frenet(xy)[0])
+             for ln, xy in zip(sp.lane, sp.state[:, :2], strict=True)]
+        for a in range(len(s)):
+            for b in range(len(s)):
+                if a != b and approach[int(sp.lane[a])] == approach[int(sp.lane[b])] \
+                        and s[a] < s[b]:
+                    pairs += 1
+                    need = VC.length + cfg.spawn_margin + cfg.spawn_headway * sp.state[a, 3]
+                    assert s[b] - s[a] >= need - 1e-9
+    assert pairs > 50  # shared approaches do occur
+
+
+def test_check_headway_rejects_a_close_follower():
+    assert check_headway(["a", "a", "b"], [10.0, 30.0, 12.0], [8.0, 8.0, 8.0], 4.5, 1.0, 1.0)
+    assert not check_headway(["a", "a"], [10.0, 20.0], [8.0, 8.0], 4.5, 1.0, 1.0)

@@ -67,6 +67,23 @@ def check_clear(state: np.ndarray, length: float, width: float, margin: float,
     return not hit.any()
 
 
+def check_headway(group: list, s: list, v: list, length: float, margin: float,
+                  headway: float) -> bool:
+    """True when every follower on a shared path starts far enough behind its leader.
+
+    ``group[k]`` names the path vehicle k starts on (vehicles with equal groups share it),
+    ``s``, ``v`` their arc lengths [m] and speeds [m/s]. A follower must be at least
+    ``length + margin + headway * v_follower`` behind its leader (centre to centre), so that no
+    spawn starts already inside a time-headway conflict it may be unable to brake out of.
+    """
+    for g in set(group):
+        ks = sorted((k for k in range(len(group)) if group[k] == g), key=lambda k: s[k])
+        for rear, front in zip(ks[:-1], ks[1:], strict=True):
+            if s[front] - s[rear] < length + margin + headway * v[rear]:
+                return False
+    return True
+
+
 def sample_until(fn, rng: np.random.Generator, tries: int, field_name: str, why: str):
     """Call ``fn(rng)`` until it returns non-None; after ``tries`` raise a ConfigError."""
     for _ in range(tries):

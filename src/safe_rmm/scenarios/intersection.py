@@ -18,7 +18,15 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.scenarios.base import Signal, Spawn, arrival_time, check_clear, place, sample_until
+from safe_rmm.scenarios.base import (
+    Signal,
+    Spawn,
+    arrival_time,
+    check_clear,
+    check_headway,
+    place,
+    sample_until,
+)
 from safe_rmm.sim.drivers import RUNNER
 from safe_rmm.sim.road import Lane, Road, find_conflicts
 
@@ -50,6 +58,9 @@ class IntersectionConfig(Frozen):
     destination_after_box: float = Field(20.0, ge=0, description="goal past the box exit [m]")
     episode_time: float = Field(12.0, gt=0)
     spawn_margin: float = Field(1.0, ge=0, description="clearance between spawned bodies [m]")
+    spawn_headway: float = Field(
+        1.0, ge=0, description="a follower on the same approach lane starts at least this "
+        "time x its speed behind its leader, on top of the body and the margin [s]")
 
     @model_validator(mode="after")
     def _check(self) -> IntersectionConfig:
@@ -141,6 +152,7 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
           length: float, width: float, a_max: float) -> Spawn:
     """Sample one episode's initial conditions (no overlaps; runners timed to conflict)."""
 
+    approach = {lane: (arm, i) for (arm, i, _), lane in index.items()}
     usable = [i for i in range(cfg.lanes_per_direction)
               if any(m in cfg.cav_moves for m in lane_moves(cfg, i))]
 
@@ -177,6 +189,9 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
             targets.append(c)
         state = place(road, lanes, s, v)
         if not check_clear(state, length, width, cfg.spawn_margin, cfg.lane_width):
+            return None
+        if not check_headway([approach[ln] for ln in lanes], s, v, length, cfg.spawn_margin,
+                             cfg.spawn_headway):
             return None
         n_h = cfg.n_hdvs
         return Spawn(state, np.array([0] * cfg.n_cavs + [1] * n_h), np.array(lanes),
