@@ -11,6 +11,7 @@ from safe_rmm.env.observation import (
     N_EGO,
     PER_OTHER,
     ObservationConfig,
+    ego_features,
     n_features,
     noise_scale,
     observe,
@@ -255,3 +256,41 @@ def test_observe_excludes_self_and_orders_by_distance():
         want = np.sort(np.hypot(*(truth[others, :2] - truth[ego_index[k], :2]).T))
         np.testing.assert_allclose(d, want, rtol=1e-5)
         assert slots[:3, 5].sum() == is_hdv[others].sum()
+
+
+# ------------------------------------------------------------------------------------ agent_view
+@pytest.mark.parametrize("noise", MODELS)
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_agent_view_equals_its_parts(scenario, noise):
+    """The env's one-call kernel gives exactly what its parts give one by one: truth, perceived
+    = truth + error, observe(), the planner's masks and the errors on the others."""
+    env = safe_rmm.make_env(scenario, noise=noise, seed=6)
+    obs, infos = env.reset()
+    rng = np.random.default_rng(6)
+    while True:
+        world = env.world
+        idx = world.cav_idx
+        truth = world.truth()
+        perceived = truth[None] + env.error
+        np.testing.assert_array_equal(env.truth, truth)
+        np.testing.assert_array_equal(env.perceived, perceived)
+        masks = env.planner.masks(world)
+        cfg = env.cfg
+        ego = ego_features(world.state, world.s, world.d, world.lane, idx, env.spawn.start_s,
+                           env.spawn.dest_s, env.planner.changing, env.lanes.speed_limit,
+                           env._stop_s, env.layout.signal is not None, world.lane_width,
+                           cfg.observation.pos_scale, cfg.observation.vel_scale,
+                           cfg.vehicle.a_max, world.time / cfg.scenario.episode_time)
+        np.testing.assert_array_equal(env.progress, ego[:, 0])
+        feats = observe(cfg.observation, truth[idx], idx, perceived,
+                        (world.kind == HDV).astype(float), ego)
+        for k, a in enumerate(env.possible_agents):
+            if a in obs:
+                assert obs[a]["observation"].tobytes() == feats[k].tobytes()
+                assert obs[a]["action_mask"].tobytes() == masks[k].tobytes()
+                others = np.delete(env.error[k], idx[k], axis=0)
+                assert infos[a]["perception_error"].tobytes() == others.tobytes()
+        if not env.agents:
+            break
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, _, _, _, infos = env.step(acts)

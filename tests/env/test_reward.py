@@ -11,7 +11,15 @@ import pytest
 import safe_rmm
 from safe_rmm.control.base import Controller
 from safe_rmm.control.simple import LaneKeepingController
-from safe_rmm.env.reward import TERMS, RewardConfig, mix, own_terms
+from safe_rmm.env.reward import (
+    TERMS,
+    RewardConfig,
+    mix,
+    numpy_sum,
+    own_terms,
+    step_terms,
+    weights,
+)
 
 SCENARIOS = ("intersection", "highway")
 
@@ -62,6 +70,55 @@ def test_own_terms_follow_the_weights():
     np.testing.assert_allclose(own["destination"], 2.0 * gain + 1.5 * arrived)
     np.testing.assert_allclose(own["collision"], -7.0 * hits)
     np.testing.assert_allclose(own["mpc"], -0.25 * fallback)
+
+
+def _bits(a):
+    return np.ascontiguousarray(a, dtype=np.float64).tobytes()
+
+
+def test_numpy_sum_is_numpys_sum_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for n in range(1, 129):
+        for _ in range(40):
+            v = rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8, n)
+            v[rng.random(n) < 0.3] = -0.0  # signed zeros must come out as numpy's
+            assert _bits(numpy_sum(v)) == _bits(v.sum()), n
+        assert _bits(numpy_sum(np.full(n, -0.0))) == _bits(np.full(n, -0.0).sum())
+
+
+def test_step_terms_kernel_equals_own_terms_then_mix():
+    """The env's one-call kernel gives the numbers of the dict functions, bit for bit."""
+    rng = np.random.default_rng(1)
+    for trial in range(300):
+        m = int(rng.integers(1, 9))
+        cfg = RewardConfig(w_velocity=rng.uniform(0, 1), w_destination=rng.uniform(0, 5),
+                           arrival_bonus=rng.uniform(0, 2), collision_penalty=rng.uniform(0, 20),
+                           mpc_penalty=rng.uniform(0, 1),
+                           own_weight=float(rng.choice([0.0, 0.8, 1.0, rng.uniform()])))
+        n, ticks = m + 3, int(rng.integers(1, 6))
+        cav_idx = rng.permutation(n)[:m]
+        lane = rng.integers(0, 4, n)
+        limit = rng.uniform(5, 25, 4)
+        last = rng.uniform(0, 1, m)
+        progress = np.where(rng.random(m) < 0.3, 1.0, np.minimum(last + rng.uniform(-.1, .2, m),
+                                                                  1.0))
+        done = rng.random(m) < 0.3
+        speed_sum = rng.uniform(0, 20 * ticks, m)
+        hits = rng.integers(0, 3, m).astype(float) * (rng.random(m) < 0.3)
+        fallback = rng.integers(0, ticks + 1, m) / ticks * (trial % 2)
+        arrived = np.zeros(m, dtype=bool)
+        got = step_terms(progress, last, done, arrived, speed_sum, ticks, limit, lane, cav_idx,
+                         hits, fallback, weights(cfg))
+        # the reference: the per-step inputs as the env defined them, then the dict functions
+        live = ~done
+        speed = np.where(live, speed_sum / ticks / limit[lane[cav_idx]], 0.0)
+        gain = np.where(live, np.maximum(progress - last, 0.0), 0.0)
+        new = np.where(live & (progress >= 1.0), 1.0, 0.0)
+        want = mix(cfg, own_terms(cfg, speed, gain, new, np.where(live, hits, 0.0),
+                                  np.where(live, fallback, 0.0)))
+        for t, name in enumerate(TERMS):
+            assert _bits(got[:, t]) == _bits(want[name]), (trial, name)
+        np.testing.assert_array_equal(arrived, new == 1.0)
 
 
 # ------------------------------------------------------------------------------ in the env

@@ -21,7 +21,6 @@ import functools
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
 from pettingzoo import ParallelEnv
 
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
@@ -31,7 +30,8 @@ from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.noise import make_noise
-from safe_rmm.env.reward import TERMS, mix, own_terms
+from safe_rmm.env.observation import agent_view
+from safe_rmm.env.reward import TERMS, step_terms, weights
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers
@@ -46,59 +46,6 @@ _FAST_INFO = {"status": _DEFAULT.status, "fallback": _DEFAULT.fallback,
 @functools.lru_cache(maxsize=16)
 def _layout(scenario_cfg) -> Layout:
     return SCENARIOS[scenario_cfg.name].layout(scenario_cfg)
-
-
-@njit(cache=True)
-def _others(error, cav_idx):
-    """(n_cav, n - 1, 4): each CAV's error on every vehicle but itself, in world order."""
-    m, n = error.shape[0], error.shape[1]
-    out = np.empty((m, n - 1, 4))
-    for k in range(m):
-        out[k, : cav_idx[k]] = error[k, : cav_idx[k]]
-        out[k, cav_idx[k] :] = error[k, cav_idx[k] + 1 :]
-    return out
-
-
-@njit(cache=True)
-def _own_inputs(progress, last, done, arrived, speed_sum, ticks, speed_limit, lane, cav_idx,
-                hits, fallback):
-    """Inputs of :func:`~safe_rmm.env.reward.own_terms` over one step, (5, n_cav), zero for CAVs
-    already done: v / v_limit, progress gain, new arrival (1.0; also set in ``arrived``),
-    collision onsets, fallback share."""
-    out = np.zeros((5, progress.shape[0]))
-    for k in range(progress.shape[0]):
-        if done[k]:
-            continue
-        out[0, k] = speed_sum[k] / ticks / speed_limit[lane[cav_idx[k]]]
-        out[1, k] = max(progress[k] - last[k], 0.0)
-        if progress[k] >= 1.0:
-            out[2, k] = 1.0
-            arrived[k] = True
-        out[3, k], out[4, k] = hits[k], fallback[k]
-    return out
-
-
-@njit(cache=True)
-def _ego(state, s, d, lane, cav_idx, start_s, dest_s, changing, speed_limit, stop_s, has_signal,
-         lane_width, pos_scale, vel_scale, a_max, time_frac):
-    """The exact ego features (n_cav, N_EGO) (see :mod:`safe_rmm.env.observation` for their order
-    and scales); column 0 is the route progress in [0, 1]."""
-    m = cav_idx.shape[0]
-    out = np.empty((m, obs_mod.N_EGO))
-    for k in range(m):
-        i, ln = cav_idx[k], lane[cav_idx[k]]
-        v, cos, sin = state[i, 3], np.cos(state[i, 2]), np.sin(state[i, 2])
-        out[k, 0] = min(max((s[i] - start_s[k]) / (dest_s[k] - start_s[k]), 0.0), 1.0)
-        out[k, 1] = (dest_s[k] - s[i]) / 100.0
-        out[k, 2] = v / speed_limit[ln]
-        out[k, 3], out[k, 4] = v * cos / vel_scale, v * sin / vel_scale
-        out[k, 5] = state[i, 4] / a_max
-        out[k, 6], out[k, 7] = cos, sin
-        out[k, 8] = d[i] / lane_width
-        out[k, 9] = 1.0 if changing[k] else 0.0
-        out[k, 10] = max(stop_s[ln] - s[i], 0.0) / pos_scale if has_signal else 0.0
-        out[k, 11] = time_frac
-    return out
 
 
 class CavEnv(ParallelEnv):
@@ -140,6 +87,7 @@ class CavEnv(ParallelEnv):
         self.lanes = lane_table(self.layout.road)
         stops = self.layout.signal.stop_s if self.layout.signal is not None else {}
         self._stop_s = np.array([stops.get(i, 0.0) for i in range(len(self.layout.road.lanes))])
+        self._weights = weights(cfg.reward)
         self._root = np.random.SeedSequence(seed)
         self.world: World | None = None
 
@@ -185,11 +133,9 @@ class CavEnv(ParallelEnv):
         self.arrived = np.zeros(n_cav, dtype=bool)
         self._is_hdv = (world.kind == HDV).astype(float)
         self.steps = 0
-        self._perceive(self.noise.error(world.time))
+        self.error = self.noise.error(world.time)
         self.last_results = []
-        self.progress, ego = self._ego()
-        obs = self._observations(ego)
-        errors = _others(self.error, world.cav_idx)
+        obs, errors = self._observe()
         return obs, {a: {"perception_error": errors[k]} for k, a in enumerate(self.agents)}
 
     # ------------------------------------------------------------------- step
@@ -229,37 +175,33 @@ class CavEnv(ParallelEnv):
         speed_sum, hits, u, times = run_fused(self.world, self.planner, law,
                                               env_cfg.ticks_per_decision, env_cfg.control_period)
         for t in times:  # the noise stream advances once per tick, as in the generic path
-            error = self.noise.error(t)
-        self._perceive(error)
+            self.error = self.noise.error(t)
         self._fast_u, self._results = u, None  # ControlResults are built only when asked for
         return np.zeros(len(u)), speed_sum, hits
 
     def _finish_step(self, fallback, speed_sum, hits):
-        cfg, world = self.cfg, self.world
-        last = self.progress
-        self.progress, ego = self._ego()
-        own = _own_inputs(self.progress, last, self.done, self.arrived, speed_sum,
-                          cfg.env.ticks_per_decision, self.lanes.speed_limit, world.lane,
-                          world.cav_idx, hits, fallback)
-        terms = mix(cfg.reward, own_terms(cfg.reward, *own))
-        per_agent = list(zip(*(terms[t].tolist() for t in TERMS), strict=True))
+        """Observations from the last perceived state, rewards from the truth, then the done
+        flags; ``fallback``, ``speed_sum``, ``hits`` (n_cav,) summarise the step's ticks."""
+        cfg, world, last = self.cfg, self.world, self.progress
+        obs, errors = self._observe()
+        terms = step_terms(self.progress, last, self.done, self.arrived, speed_sum,
+                           cfg.env.ticks_per_decision, self.lanes.speed_limit, world.lane,
+                           world.cav_idx, hits, fallback, self._weights).tolist()
         crashed = world.crashed[world.cav_idx].tolist()
         arrived, progress = self.arrived.tolist(), self.progress.tolist()
         timeout = world.time >= cfg.scenario.episode_time - 1e-9
-        obs = self._observations(ego)
-        errors = _others(self.error, world.cav_idx)
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         for k, agent in enumerate(self.possible_agents):
             if self.done[k]:
                 continue
-            rewards[agent] = float(sum(per_agent[k]))
-            terminations[agent] = crashed[k] or arrived[k]
-            truncations[agent] = timeout and not terminations[agent]
-            infos[agent] = {"reward_terms": dict(zip(TERMS, per_agent[k], strict=True)),
+            rewards[agent] = float(sum(terms[k]))
+            terminations[agent] = term = crashed[k] or arrived[k]
+            truncations[agent] = timeout and not term
+            infos[agent] = {"reward_terms": dict(zip(TERMS, terms[k], strict=True)),
                             "perception_error": errors[k], "controller": self._ctrl_info(k),
                             "crashed": crashed[k], "arrived": arrived[k],
                             "progress": progress[k]}
-            if terminations[agent] or timeout:
+            if term or timeout:
                 self.done[k] = True
         self.agents = [a for k, a in enumerate(self.possible_agents) if not self.done[k]]
         return obs, rewards, terminations, truncations, infos
@@ -277,27 +219,27 @@ class CavEnv(ParallelEnv):
                      self.perceived, world.kind, world.length, world.width,
                      self.planner.references(world), world.road, world.time, self.cfg.vehicle)
 
-    def _ego(self) -> tuple[np.ndarray, np.ndarray]:
-        """(n_cav,) route progress and (n_cav, N_EGO) exact ego features."""
-        world, cfg = self.world, self.cfg
-        ego = _ego(world.state, world.s, world.d, world.lane, world.cav_idx, self.spawn.start_s,
-                   self.spawn.dest_s, self.planner.changing, self.lanes.speed_limit,
-                   self._stop_s, self.layout.signal is not None, world.lane_width,
-                   cfg.observation.pos_scale, cfg.observation.vel_scale, cfg.vehicle.a_max,
-                   world.time / cfg.scenario.episode_time)
-        return ego[:, 0].copy(), ego
-
-    def _observations(self, ego: np.ndarray) -> dict:
-        idx = self.world.cav_idx
-        feats = obs_mod.observe(self.cfg.observation, self.truth[idx], idx, self.perceived,
-                                self._is_hdv, ego)
-        masks = self.planner.masks(self.world)
+    def _observe(self) -> tuple[dict, np.ndarray]:
+        """Perceive the world with ``self.error`` (sets ``truth``, ``perceived`` and
+        ``progress``) and build the observations of the CAVs not done; returns them and the
+        perception errors (n_cav, n - 1, 4) of every CAV."""
+        world, cfg, lt = self.world, self.cfg, self.lanes
+        ocfg = cfg.observation
+        self.truth, self.perceived, self.progress, feats, masks, errors = agent_view(
+            world.state, self.error, world.s, world.d, world.lane, world.crashed, world.cav_idx,
+            self._is_hdv, self.spawn.start_s, self.spawn.dest_s, self.planner.changing,
+            lt.speed_limit, self._stop_s, self.layout.signal is not None, world.lane_width,
+            cfg.vehicle.a_max, world.time / cfg.scenario.episode_time, ocfg.n_neighbours,
+            ocfg.pos_scale, ocfg.vel_scale, ocfg.sense_range, lt.left, lt.right, lt.change_lo,
+            lt.change_hi, cfg.planner.lc_start_offset, self.n_actions)
         if type(self.controller).action_mask is not Controller.action_mask:
-            scene = self._scene()  # the controller restricts the actions (MCP's shield)
+            # the controller restricts the actions (MCP's shield)
+            scene = self._scene()
             masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
                      for k, m in enumerate(masks)]
-        return {a: {"observation": feats[k], "action_mask": masks[k]}
-                for k, a in enumerate(self.possible_agents) if not self.done[k]}
+        obs = {a: {"observation": feats[k], "action_mask": masks[k]}
+               for k, a in enumerate(self.possible_agents) if not self.done[k]}
+        return obs, errors
 
     @property
     def last_results(self) -> list[ControlResult]:

@@ -9,6 +9,10 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
   presence, dx / pos_scale, dy / pos_scale, dvx / v_scale, dvy / v_scale, is_hdv — relative to the
   ego in the world frame, so an error box of half-width e on (x, y, vx, vy) is exactly a box of
   half-width ``e * noise_scale`` on these features. Absent slots are zero.
+
+:func:`agent_view` builds everything a CAV is handed at once (perceived state, ego features,
+observation, action mask, perception error) in one numba call; :func:`observe` is its
+observation part on its own.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
+from safe_rmm.control.planner import action_masks
+from safe_rmm.sim.world import kinematics
 
 N_EGO = 12
 PER_OTHER = 6
@@ -93,3 +99,76 @@ def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, 
             out[c, base + 4] = (perceived[c, j, 3] - ego[c, 3]) / vel_scale * pres
             out[c, base + 5] = is_hdv[j] * pres
     return out
+
+
+@njit(cache=True)
+def ego_features(state, s, d, lane, cav_idx, start_s, dest_s, changing, speed_limit, stop_s,
+                 has_signal, lane_width, pos_scale, vel_scale, a_max, time_frac):
+    """The exact ego features (n_cav, N_EGO) in the order of the module docstring; column 0 is
+    the route progress in [0, 1]. ``state`` (n, 6), ``s``, ``d``, ``lane`` (n,) are the world's;
+    ``start_s``, ``dest_s`` (n_cav,) [m]; ``speed_limit``, ``stop_s`` (n_lanes,)."""
+    m = cav_idx.shape[0]
+    out = np.empty((m, N_EGO))
+    for k in range(m):
+        i, ln = cav_idx[k], lane[cav_idx[k]]
+        v, cos, sin = state[i, 3], np.cos(state[i, 2]), np.sin(state[i, 2])
+        out[k, 0] = min(max((s[i] - start_s[k]) / (dest_s[k] - start_s[k]), 0.0), 1.0)
+        out[k, 1] = (dest_s[k] - s[i]) / 100.0
+        out[k, 2] = v / speed_limit[ln]
+        out[k, 3], out[k, 4] = v * cos / vel_scale, v * sin / vel_scale
+        out[k, 5] = state[i, 4] / a_max
+        out[k, 6], out[k, 7] = cos, sin
+        out[k, 8] = d[i] / lane_width
+        out[k, 9] = 1.0 if changing[k] else 0.0
+        out[k, 10] = max(stop_s[ln] - s[i], 0.0) / pos_scale if has_signal else 0.0
+        out[k, 11] = time_frac
+    return out
+
+
+@njit(cache=True)
+def others_error(error, cav_idx):
+    """(n_cav, n - 1, 4): each CAV's error (n_cav, n, 4) on every vehicle but itself, in world
+    order (``infos[agent]["perception_error"]``)."""
+    m, n = error.shape[0], error.shape[1]
+    out = np.empty((m, n - 1, 4))
+    for k in range(m):
+        out[k, : cav_idx[k]] = error[k, : cav_idx[k]]
+        out[k, cav_idx[k] :] = error[k, cav_idx[k] + 1 :]
+    return out
+
+
+@njit(cache=True)
+def agent_view(state, error, s, d, lane, crashed, cav_idx, is_hdv, start_s, dest_s, changing,
+               speed_limit, stop_s, has_signal, lane_width, a_max, time_frac, n_neighbours,
+               pos_scale, vel_scale, sense_range, left, right, change_lo, change_hi,
+               start_offset, n_actions):
+    """Perceive and observe: what every CAV is handed after a decision period.
+
+    ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the lane facts
+    (``speed_limit``, ``stop_s``, ``left``, ``right``, ``change_lo``, ``change_hi``) are
+    (n_lanes,) arrays; the remaining arguments are those of :func:`ego_features`,
+    :func:`observe` and :func:`~safe_rmm.control.planner.action_masks`.
+
+    Returns:
+        truth (n, 4) true (x, y, vx, vy); perceived (n_cav, n, 4) = truth + error; progress
+        (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav, n_actions)
+        int8; others (n_cav, n - 1, 4) the perception error on the other vehicles.
+    """
+    truth = kinematics(state)
+    m, n = error.shape[0], error.shape[1]
+    perceived = np.empty((m, n, 4))
+    for k in range(m):
+        for j in range(n):
+            for c in range(4):
+                perceived[k, j, c] = truth[j, c] + error[k, j, c]
+    ego = ego_features(state, s, d, lane, cav_idx, start_s, dest_s, changing, speed_limit,
+                       stop_s, has_signal, lane_width, pos_scale, vel_scale, a_max, time_frac)
+    ego_truth = np.empty((m, 4))
+    for k in range(m):
+        ego_truth[k] = truth[cav_idx[k]]
+    features = _observe_kernel(ego_truth, cav_idx, perceived, is_hdv, ego, n_neighbours,
+                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER)
+    masks = np.empty((m, n_actions), dtype=np.int8)
+    action_masks(masks, cav_idx, lane, s, d, changing, crashed, left, right, change_lo,
+                 change_hi, start_offset)
+    return truth, perceived, ego[:, 0].copy(), features, masks, others_error(error, cav_idx)
