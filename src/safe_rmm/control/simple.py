@@ -29,7 +29,7 @@ class SimpleConfig(Frozen):
     speed_gain: float = Field(1.5, gt=0, description="pull toward v_ref [1/s]")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lane_keeping(x, y, psi, v, lane, s, a_ref, v_ref, d0, s0, lc_len, speed_gain, a_min, a_max,
                  wheelbase, steer_max, pts, cum, offsets):
     """Command (a [m/s^2], phi [rad]) of one CAV at (x, y [m], psi [rad], v [m/s]).

@@ -13,15 +13,13 @@ from numba import njit
 
 @njit(cache=True)
 def _corners(x, y, psi, length, width):
+    """The four corners of a rectangle, front-left first and then clockwise when seen with the
+    front up, as a tuple of (x, y) pairs [m] (no allocation)."""
     c, s = np.cos(psi), np.sin(psi)
     hl, hw = 0.5 * length, 0.5 * width
-    out = np.empty((4, 2))
-    signs = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
-    for k in range(4):
-        sl, sw = signs[k]
-        out[k, 0] = x + sl * hl * c - sw * hw * s
-        out[k, 1] = y + sl * hl * s + sw * hw * c
-    return out
+    lc, ls, wc, ws = hl * c, hl * s, hw * c, hw * s
+    return ((x + lc - ws, y + ls + wc), (x + lc + ws, y + ls - wc),
+            (x - lc + ws, y - ls - wc), (x - lc - ws, y - ls + wc))
 
 
 @njit(cache=True)
@@ -42,8 +40,8 @@ def rect_overlap(xa, ya, pa, la, wa, xb, yb, pb, lb, wb):
         amin, amax = 1e300, -1e300
         bmin, bmax = 1e300, -1e300
         for m in range(4):
-            pa_ = ca[m, 0] * ax + ca[m, 1] * ay
-            pb_ = cb[m, 0] * ax + cb[m, 1] * ay
+            pa_ = ca[m][0] * ax + ca[m][1] * ay
+            pb_ = cb[m][0] * ax + cb[m][1] * ay
             amin, amax = min(amin, pa_), max(amax, pa_)
             bmin, bmax = min(bmin, pb_), max(bmax, pb_)
         if amax < bmin - 1e-9 or bmax < amin - 1e-9:

@@ -86,7 +86,7 @@ def _lag_step(value, command, lag, rate_max, lo, hi, dt):
     return new
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def truth_substep(state, i, a_cmd, phi_cmd, params, dt):
     """Advance vehicle ``i`` of ``state`` (n, 6: x, y, psi, v, a, phi) by ``dt`` in place.
 

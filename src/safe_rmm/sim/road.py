@@ -127,29 +127,56 @@ class Road:
         return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
+@njit(cache=True, inline="always")
+def nearest_segment(x, y, pts, cum, a, b):
+    """Nearest-segment projection of the point (x, y) on the polyline ``pts[a:b]`` (with its arc
+    lengths ``cum[a:b]``) -> (s, d, k): arc length and signed offset [m] of the point, and the
+    index ``k`` into ``pts`` of the segment's first vertex (NaN, NaN, -1 where no segment is
+    nearer than 1e300). Interior segments clamp the foot point; the first and last extrapolate.
+    """
+    best, s_out, d_out, k_out = 1e300, np.nan, np.nan, -1
+    for k in range(a, b - 1):
+        ex, ey = pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1]
+        seg = cum[k + 1] - cum[k]
+        rx, ry = x - pts[k, 0], y - pts[k, 1]
+        t = (rx * ex + ry * ey) / (seg * seg)
+        first, last = k == a, k == b - 2
+        tc = t
+        if (tc < 0.0 and not first) or (tc > 1.0 and not last):
+            tc = min(max(tc, 0.0), 1.0)  # interior segments: clamp; ends: extrapolate
+        px, py = rx - tc * ex, ry - tc * ey
+        dist = px * px + py * py
+        if dist < best:
+            best = dist
+            s_out = cum[k] + tc * seg
+            d_out = (ex * ry - ey * rx) / seg
+            k_out = k
+    return s_out, d_out, k_out
+
+
+@njit(cache=True)
+def segment_heading(pts, k):
+    """Direction [rad] of the segment from ``pts[k]`` to ``pts[k + 1]`` (NaN for k < 0)."""
+    if k < 0:
+        return np.nan
+    return np.arctan2(pts[k + 1, 1] - pts[k, 1], pts[k + 1, 0] - pts[k, 0])
+
+
+@njit(cache=True)
+def project_point(x, y, pts, cum, a, b):
+    """:func:`nearest_segment` with the segment's heading: (s, d, heading)."""
+    s, d, k = nearest_segment(x, y, pts, cum, a, b)
+    return s, d, segment_heading(pts, k)
+
+
 @njit(cache=True)
 def project_points(xy, pts, cum):
     """Nearest-segment projection of points (m, 2) on one polyline -> (s, d, heading), each (m,)."""
     m = xy.shape[0]
     s_out, d_out, h_out = np.empty(m), np.empty(m), np.empty(m)
     for q in range(m):
-        best = 1e300
-        for k in range(pts.shape[0] - 1):
-            ex, ey = pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1]
-            seg = cum[k + 1] - cum[k]
-            rx, ry = xy[q, 0] - pts[k, 0], xy[q, 1] - pts[k, 1]
-            t = (rx * ex + ry * ey) / (seg * seg)
-            first, last = k == 0, k == pts.shape[0] - 2
-            tc = t
-            if (tc < 0.0 and not first) or (tc > 1.0 and not last):
-                tc = min(max(tc, 0.0), 1.0)  # interior segments: clamp; ends: extrapolate
-            px, py = rx - tc * ex, ry - tc * ey
-            dist = px * px + py * py
-            if dist < best:
-                best = dist
-                s_out[q] = cum[k] + tc * seg
-                d_out[q] = (ex * ry - ey * rx) / seg
-                h_out[q] = np.arctan2(ey, ex)
+        s_out[q], d_out[q], h_out[q] = project_point(xy[q, 0], xy[q, 1], pts, cum, 0,
+                                                     pts.shape[0])
     return s_out, d_out, h_out
 
 
@@ -160,12 +187,11 @@ def project_on_lanes(xy, lane_ids, pts, cum, offsets):
     s_out, d_out, h_out = np.empty(m), np.empty(m), np.empty(m)
     for q in range(m):
         a, b = offsets[lane_ids[q]], offsets[lane_ids[q] + 1]
-        s, d, h = project_points(xy[q : q + 1], pts[a:b], cum[a:b])
-        s_out[q], d_out[q], h_out[q] = s[0], d[0], h[0]
+        s_out[q], d_out[q], h_out[q] = project_point(xy[q, 0], xy[q, 1], pts, cum, a, b)
     return s_out, d_out, h_out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lane_point(lane, s, d, pts, cum, offsets):
     """Point at (s, d) on ``lane`` of the packed road, and the lane heading there."""
     a, b = offsets[lane], offsets[lane + 1]

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.sim.road import lane_point, project_points
+from safe_rmm.sim.road import lane_point, nearest_segment, segment_heading
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pursuit_steer(x, y, psi, v, lane, s, d_ref, pts, cum, offsets, wheelbase, steer_max):
     """Steering angle [rad] that drives toward (s + lookahead, d_ref) on ``lane``.
 
@@ -47,19 +47,18 @@ def lane_leaders(state, lanes, s, lengths, widths, pts, cum, offsets, lane_width
     n = state.shape[0]
     leader = -np.ones(n, dtype=np.int64)
     gap = np.full(n, horizon)
-    xy = np.ascontiguousarray(state[:, :2])
     for i in range(n):
         a, b = offsets[lanes[i]], offsets[lanes[i] + 1]
-        sj, dj, hj = project_points(xy, pts[a:b], cum[a:b])  # everyone on i's lane, at once
         for j in range(n):
             if j == i:
                 continue
-            ds = sj[j] - s[i]
+            sj, dj, seg = nearest_segment(state[j, 0], state[j, 1], pts, cum, a, b)  # on i's lane
+            ds = sj - s[i]
             if ds <= 0.0 or ds > horizon + lengths[j]:
                 continue
-            if abs(dj[j]) >= 0.5 * (lane_width + widths[j]):
+            if abs(dj) >= 0.5 * (lane_width + widths[j]):
                 continue
-            if np.cos(state[j, 2] - hj[j]) < -0.2:
+            if np.cos(state[j, 2] - segment_heading(pts, seg)) < -0.2:
                 continue  # oncoming traffic is not a leader
             g = ds - 0.5 * (lengths[i] + lengths[j])
             if g < gap[i]:
