@@ -20,7 +20,6 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.base import FastLaw
-from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
@@ -106,11 +105,11 @@ def run_fused(world: World, planner: Planner, law: FastLaw, ticks: int, duration
     last commands u (n_cav, 2), clock after each tick (ticks,) [s]).
     """
     vc, dr, road, pc = world.vehicle, world.drivers, world.road, planner.cfg
-    lt = lane_table(road)
-    n_cav, n_sub = len(world.cav_idx), world.n_substeps(duration)
+    lt = planner.table(world)
+    n, n_cav, n_sub = len(world.kind), len(world.cav_idx), world.n_substeps(duration)
     events = world.event_buffer(ticks, n_sub)
     speed_sum, hits, u = np.zeros(n_cav), np.zeros(n_cav), np.empty((n_cav, 2))
-    geo, leader = np.empty((4, world.n)), np.empty(world.n, dtype=np.int64)
+    geo, leader = np.empty((4, n)), np.empty(n, dtype=np.int64)
     k = run_decision(
         ticks, duration, n_sub, world.time, law.code, law.params,
         world.state, world.lane, world.s, world.d, world.leader, world.gap, world.crashed,
@@ -128,7 +127,9 @@ def run_fused(world: World, planner: Planner, law: FastLaw, ticks: int, duration
     if k:
         world.add_collisions(events[:k])
     times = []
+    t = world.time
     for _ in range(ticks):
-        world.time += duration
-        times.append(world.time)
+        t += duration
+        times.append(t)
+    world.time = t
     return speed_sum, hits, u, times

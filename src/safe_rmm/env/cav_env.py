@@ -140,9 +140,9 @@ class CavEnv(ParallelEnv):
 
     # ------------------------------------------------------------------- step
     def step(self, actions: dict):
+        done = self.done.tolist()
         for k, agent in enumerate(self.possible_agents):
-            act = int(actions.get(agent, 0)) if not self.done[k] else 0
-            self.planner.set_action(self.world, k, act)
+            self.planner.set_action(self.world, k, 0 if done[k] else int(actions.get(agent, 0)))
         law = self.controller.fast_law() if self.fused else None
         if law is not None and can_fuse(self.world):
             fallback, speed_sum, hits = self._ticks_fused(law)
@@ -191,8 +191,9 @@ class CavEnv(ParallelEnv):
         arrived, progress = self.arrived.tolist(), self.progress.tolist()
         timeout = world.time >= cfg.scenario.episode_time - 1e-9
         rewards, terminations, truncations, infos = {}, {}, {}, {}
+        done = self.done.tolist()
         for k, agent in enumerate(self.possible_agents):
-            if self.done[k]:
+            if done[k]:
                 continue
             rewards[agent] = float(sum(terms[k]))
             terminations[agent] = term = crashed[k] or arrived[k]
@@ -201,9 +202,9 @@ class CavEnv(ParallelEnv):
                             "perception_error": errors[k], "controller": self._ctrl_info(k),
                             "crashed": crashed[k], "arrived": arrived[k],
                             "progress": progress[k]}
-            if term or timeout:
-                self.done[k] = True
-        self.agents = [a for k, a in enumerate(self.possible_agents) if not self.done[k]]
+            done[k] = term or timeout
+        self.done[:] = done
+        self.agents = [a for a, d in zip(self.possible_agents, done, strict=True) if not d]
         return obs, rewards, terminations, truncations, infos
 
     # ---------------------------------------------------------------- helpers
