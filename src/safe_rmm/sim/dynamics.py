@@ -86,21 +86,32 @@ def _lag_step(value, command, lag, rate_max, lo, hi, dt):
     return new
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def truth_substep(state, i, a_cmd, phi_cmd, params, dt):
     """Advance vehicle ``i`` of ``state`` (n, 6: x, y, psi, v, a, phi) by ``dt`` in place.
 
     Actuators first (lag and limits), then the bicycle with the actual (a, phi), integrated with
     constant acceleration and midpoint heading over the substep; the speed stops at 0 and at
-    ``v_max`` exactly instead of crossing them.
+    ``v_max`` exactly instead of crossing them. ``params`` (9,) is
+    :meth:`VehicleConfig.truth_params`; the arithmetic is :func:`truth_update`'s.
     """
     wb, a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max = (
         params[0], params[1], params[2], params[3], params[4],
         params[5], params[6], params[7], params[8],
     )
-    a = _lag_step(state[i, 4], a_cmd, a_lag, jerk, a_min, a_max, dt)
-    phi = _lag_step(state[i, 5], phi_cmd, s_lag, s_rate, -s_max, s_max, dt)
-    v0 = state[i, 3]
+    (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
+     state[i, 5]) = truth_update(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
+                                 state[i, 5], a_cmd, phi_cmd, wb, a_max, a_min, jerk, s_max,
+                                 s_rate, a_lag, s_lag, v_max, dt)
+
+
+@njit(cache=True)
+def truth_update(x, y, psi, v0, a_prev, phi_prev, a_cmd, phi_cmd, wb, a_max, a_min, jerk, s_max,
+                 s_rate, a_lag, s_lag, v_max, dt):
+    """:func:`truth_substep` on scalars (no arrays, so that the per-vehicle inner loop of the
+    physics carries no reference counting): the new (x, y, psi, v, a, phi)."""
+    a = _lag_step(a_prev, a_cmd, a_lag, jerk, a_min, a_max, dt)
+    phi = _lag_step(phi_prev, phi_cmd, s_lag, s_rate, -s_max, s_max, dt)
     v1 = v0 + a * dt
     tau = dt
     if v1 < 0.0:  # stops within the substep
@@ -111,10 +122,6 @@ def truth_substep(state, i, a_cmd, phi_cmd, params, dt):
         v1 = v_max
     dist = v0 * tau + 0.5 * a * tau * tau + v1 * (dt - tau)
     dpsi = dist * phi / wb
-    psi_mid = state[i, 2] + 0.5 * dpsi
-    state[i, 0] += dist * np.cos(psi_mid)
-    state[i, 1] += dist * np.sin(psi_mid)
-    state[i, 2] += dpsi
-    state[i, 3] = v1
-    state[i, 4] = a if (v1 > 0.0 or a > 0.0) else 0.0
-    state[i, 5] = phi
+    psi_mid = psi + 0.5 * dpsi
+    return (x + dist * np.cos(psi_mid), y + dist * np.sin(psi_mid), psi + dpsi, v1,
+            a if (v1 > 0.0 or a > 0.0) else 0.0, phi)

@@ -20,7 +20,7 @@ from numba import njit
 
 from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.drivers import HdvDrivers
-from safe_rmm.sim.dynamics import VehicleConfig, truth_substep
+from safe_rmm.sim.dynamics import VehicleConfig, truth_update
 from safe_rmm.sim.road import Road, project_on_lanes
 from safe_rmm.sim.tracking import lane_leaders
 
@@ -54,9 +54,17 @@ def advance_into(state, cmds, params, dt, n_sub, length, width, touching, t0, ev
         The row after the last onset written.
     """
     n = state.shape[0]
+    wb, a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max = (
+        params[0], params[1], params[2], params[3], params[4],
+        params[5], params[6], params[7], params[8],
+    )
     for step in range(n_sub):
-        for i in range(n):
-            truth_substep(state, i, cmds[i, 0], cmds[i, 1], params, dt)
+        for i in range(n):  # truth_substep(state, i, ...) on scalars
+            (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
+             state[i, 5]) = truth_update(state[i, 0], state[i, 1], state[i, 2], state[i, 3],
+                                         state[i, 4], state[i, 5], cmds[i, 0], cmds[i, 1], wb,
+                                         a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max,
+                                         dt)
         k = record_onsets(state, length, width, touching, t0 + (step + 1) * dt, events, k)
     return k
 
