@@ -97,39 +97,63 @@ def can_fuse(world: World) -> bool:
     return type(world.drivers) is HdvDrivers and not world.drivers.cfg.mobil
 
 
+class FusedLoop:
+    """:func:`run_decision` bound to one episode's ``world``, ``planner`` and ``law``.
+
+    Their arrays are updated in place all episode (only the world's geometry and clock are
+    replaced), so the arguments that stay the same objects are gathered once, here, instead of
+    at every decision period.
+    """
+
+    def __init__(self, world: World, planner: Planner, law: FastLaw) -> None:
+        self.world, self.planner, self.law, self.drivers = world, planner, law, world.drivers
+        vc, dr, road, pc = world.vehicle, world.drivers, world.road, planner.cfg
+        lt = planner.table(world)
+        self._head = (law.code, law.params, world.state, world.lane)  # before the geometry
+        self._tail = (  # after the geometry (s, d, leader, gap)
+            world.crashed, world.touching, world.length, world.width, world.params,
+            world.lane_width, world.cav_idx, world.cav_pos, world.hdv_idx, road.pts, road.cum,
+            road.offsets, vc.a_min, vc.a_max, vc.wheelbase, vc.steer_max,
+            dr.behaviour, dr.v_des, dr.lc_d0, dr.lc_t0, dr.cfg.lane_change_time, dr.sg, dr.phase,
+            dr.phase_t, dr.idm,
+            planner.a_ref, planner.changing, planner.lc_t0, planner.lc_d0, planner.lc_s0,
+            planner.lc_len, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
+            lt.speed_limit, lt.kappa_s, lt.kappa, lt.kappa_off)
+
+    def bound_to(self, world: World, planner: Planner, law: FastLaw) -> bool:
+        """Whether this loop runs exactly these objects."""
+        return (self.world is world and self.planner is planner and self.law is law
+                and self.drivers is world.drivers)
+
+    def run(self, ticks: int, duration: float):
+        """:func:`run_fused` on the bound world and planner."""
+        world = self.world
+        n, n_cav, n_sub = len(world.kind), len(world.cav_idx), world.n_substeps(duration)
+        events = world.event_buffer(ticks, n_sub)
+        speed_sum, hits, u = np.zeros(n_cav), np.zeros(n_cav), np.empty((n_cav, 2))
+        geo, leader = np.empty((4, n)), np.empty(n, dtype=np.int64)
+        k = run_decision(ticks, duration, n_sub, world.time, *self._head, world.s, world.d,
+                         world.leader, world.gap, *self._tail, events, speed_sum, hits, u, geo,
+                         leader)
+        world.s, world.d, world.lane_heading, world.gap = geo  # fresh arrays, as World.step gives
+        world.leader = leader
+        if k:
+            world.add_collisions(events[:k])
+        times = []
+        t = world.time
+        for _ in range(ticks):
+            t += duration
+            times.append(t)
+        world.time = t
+        return speed_sum, hits, u, times
+
+
 def run_fused(world: World, planner: Planner, law: FastLaw, ticks: int, duration: float):
     """Run :func:`run_decision` on ``world`` and ``planner`` and book its results back.
 
     Afterwards ``world`` holds the new geometry, collisions and clock (advanced tick by tick, as
     ``World.step`` does). Returns (speed_sum (n_cav,) [m/s summed over ticks], hits (n_cav,),
-    last commands u (n_cav, 2), clock after each tick (ticks,) [s]).
+    last commands u (n_cav, 2), clock after each tick (ticks,) [s]). A caller that runs many
+    decision periods of one episode keeps a :class:`FusedLoop` instead.
     """
-    vc, dr, road, pc = world.vehicle, world.drivers, world.road, planner.cfg
-    lt = planner.table(world)
-    n, n_cav, n_sub = len(world.kind), len(world.cav_idx), world.n_substeps(duration)
-    events = world.event_buffer(ticks, n_sub)
-    speed_sum, hits, u = np.zeros(n_cav), np.zeros(n_cav), np.empty((n_cav, 2))
-    geo, leader = np.empty((4, n)), np.empty(n, dtype=np.int64)
-    k = run_decision(
-        ticks, duration, n_sub, world.time, law.code, law.params,
-        world.state, world.lane, world.s, world.d, world.leader, world.gap, world.crashed,
-        world.touching, world.length, world.width, world.params, world.lane_width,
-        world.cav_idx, world.cav_pos, world.hdv_idx, road.pts, road.cum, road.offsets,
-        vc.a_min, vc.a_max, vc.wheelbase, vc.steer_max,
-        dr.behaviour, dr.v_des, dr.lc_d0, dr.lc_t0, dr.cfg.lane_change_time, dr.sg, dr.phase,
-        dr.phase_t, dr.idm,
-        planner.a_ref, planner.changing, planner.lc_t0, planner.lc_d0, planner.lc_s0,
-        planner.lc_len, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
-        lt.speed_limit, lt.kappa_s, lt.kappa, lt.kappa_off,
-        events, speed_sum, hits, u, geo, leader)
-    world.s, world.d, world.lane_heading, world.gap = geo  # fresh arrays, as World.step gives
-    world.leader = leader
-    if k:
-        world.add_collisions(events[:k])
-    times = []
-    t = world.time
-    for _ in range(ticks):
-        t += duration
-        times.append(t)
-    world.time = t
-    return speed_sum, hits, u, times
+    return FusedLoop(world, planner, law).run(ticks, duration)

@@ -24,7 +24,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import can_fuse, run_fused
+from safe_rmm.control.closed_loop import FusedLoop, can_fuse
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -90,6 +90,7 @@ class CavEnv(ParallelEnv):
         self._weights = weights(cfg.reward)
         self._root = np.random.SeedSequence(seed)
         self.world: World | None = None
+        self._loop: FusedLoop | None = None
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Space:
@@ -122,7 +123,7 @@ class CavEnv(ParallelEnv):
             drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers)
             world = World(self.layout.road, cfg.vehicle, sp.state, sp.kind, sp.lane, drivers,
                           cfg.env.substep, self.layout.road.lanes[0].width)
-        self.world = world
+        self.world, self._loop = world, None  # the fused loop binds to each episode's world
         self.spawn = sp
         n_cav = len(self.possible_agents)
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
@@ -171,9 +172,10 @@ class CavEnv(ParallelEnv):
 
     def _ticks_fused(self, law: FastLaw):
         """The fast path: the same ticks in one numba call (a fast law never falls back)."""
-        env_cfg = self.cfg.env
-        speed_sum, hits, u, times = run_fused(self.world, self.planner, law,
-                                              env_cfg.ticks_per_decision, env_cfg.control_period)
+        env_cfg, loop = self.cfg.env, self._loop
+        if loop is None or not loop.bound_to(self.world, self.planner, law):
+            loop = self._loop = FusedLoop(self.world, self.planner, law)
+        speed_sum, hits, u, times = loop.run(env_cfg.ticks_per_decision, env_cfg.control_period)
         for t in times:  # the noise stream advances once per tick, as in the generic path
             self.error = self.noise.error(t)
         self._fast_u, self._results = u, None  # ControlResults are built only when asked for
