@@ -18,6 +18,7 @@ from safe_rmm.env.reward import (
     numpy_sum,
     own_terms,
     step_terms,
+    term_dict,
     weights,
 )
 
@@ -84,6 +85,11 @@ def test_numpy_sum_is_numpys_sum_bit_for_bit():
             v[rng.random(n) < 0.3] = -0.0  # signed zeros must come out as numpy's
             assert _bits(numpy_sum(v)) == _bits(v.sum()), n
         assert _bits(numpy_sum(np.full(n, -0.0))) == _bits(np.full(n, -0.0).sum())
+
+
+def test_term_dict_names_the_terms_in_order():
+    assert list(term_dict([1.0, 2.0, 3.0, 4.0]).items()) == list(zip(TERMS, [1.0, 2.0, 3.0, 4.0],
+                                                                     strict=True))
 
 
 def test_step_terms_kernel_equals_own_terms_then_mix():

@@ -31,7 +31,7 @@ from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.observation import agent_view
-from safe_rmm.env.reward import TERMS, step_terms, weights
+from safe_rmm.env.reward import step_terms, term_dict, weights
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers
@@ -200,7 +200,7 @@ class CavEnv(ParallelEnv):
             rewards[agent] = float(sum(terms[k]))
             terminations[agent] = term = crashed[k] or arrived[k]
             truncations[agent] = timeout and not term
-            infos[agent] = {"reward_terms": dict(zip(TERMS, terms[k], strict=True)),
+            infos[agent] = {"reward_terms": term_dict(terms[k]),
                             "perception_error": errors[k], "controller": self._ctrl_info(k),
                             "crashed": crashed[k], "arrived": arrived[k],
                             "progress": progress[k]}
@@ -258,7 +258,7 @@ class CavEnv(ParallelEnv):
     def _ctrl_info(self, k: int) -> dict:
         """``infos[agent]["controller"]``: how the last command of CAV ``k`` was obtained."""
         if self._results is None:  # fast path: a plain ControlResult, without building it
-            return dict(_FAST_INFO)
+            return _FAST_INFO.copy()
         if not self._results:
             return {}
         res = self._results[k]

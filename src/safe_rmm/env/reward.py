@@ -54,6 +54,13 @@ def mix(cfg: RewardConfig, own: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {k: w * v + (1.0 - w) * (v.sum() / v.size) for k, v in own.items()}
 
 
+def term_dict(row: list[float]) -> dict[str, float]:
+    """``infos[agent]["reward_terms"]``: one agent's row of :func:`step_terms` by term name."""
+    velocity, destination, collision, mpc = row  # the order of TERMS
+    return {"velocity": velocity, "destination": destination, "collision": collision,
+            "mpc": mpc}
+
+
 def weights(cfg: RewardConfig) -> np.ndarray:
     """(6,) float64 packed weights for :func:`step_terms`: w_velocity, w_destination,
     arrival_bonus, collision_penalty, mpc_penalty, own_weight."""
