@@ -119,6 +119,7 @@ class FusedLoop:
             planner.a_ref, planner.changing, planner.lc_t0, planner.lc_d0, planner.lc_s0,
             planner.lc_len, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
             lt.speed_limit, lt.kappa_s, lt.kappa, lt.kappa_off)
+        self._shape = (None, None, 0, None)  # (ticks, duration) -> substeps, event buffer
 
     def bound_to(self, world: World, planner: Planner, law: FastLaw) -> bool:
         """Whether this loop runs exactly these objects."""
@@ -128,8 +129,11 @@ class FusedLoop:
     def run(self, ticks: int, duration: float):
         """:func:`run_fused` on the bound world and planner."""
         world = self.world
-        n, n_cav, n_sub = len(world.kind), len(world.cav_idx), world.n_substeps(duration)
-        events = world.event_buffer(ticks, n_sub)
+        if self._shape[:2] != (ticks, duration):
+            n_sub = world.n_substeps(duration)
+            self._shape = (ticks, duration, n_sub, world.event_buffer(ticks, n_sub))
+        n_sub, events = self._shape[2:]
+        n, n_cav = len(world.kind), len(world.cav_idx)
         speed_sum, hits, u = np.zeros(n_cav), np.zeros(n_cav), np.empty((n_cav, 2))
         geo, leader = np.empty((4, n)), np.empty(n, dtype=np.int64)
         k = run_decision(ticks, duration, n_sub, world.time, *self._head, world.s, world.d,

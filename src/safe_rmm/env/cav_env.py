@@ -30,7 +30,7 @@ from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.noise import make_noise
-from safe_rmm.env.observation import agent_view
+from safe_rmm.env.observation import agent_view, view_constants
 from safe_rmm.env.reward import step_terms, term_dict, weights
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
@@ -133,6 +133,10 @@ class CavEnv(ParallelEnv):
         self.done = np.zeros(n_cav, dtype=bool)
         self.arrived = np.zeros(n_cav, dtype=bool)
         self._is_hdv = (world.kind == HDV).astype(float)
+        self._view_constants = view_constants(
+            cfg.observation, world.cav_idx, self._is_hdv, sp.start_s, sp.dest_s, self.lanes,
+            self._stop_s, self.layout.signal is not None, world.lane_width, cfg.vehicle.a_max,
+            cfg.planner.lc_start_offset, self.n_actions)
         self.steps = 0
         self.error = self.noise.error(world.time)
         self.last_results = []
@@ -226,15 +230,11 @@ class CavEnv(ParallelEnv):
         """Perceive the world with ``self.error`` (sets ``truth``, ``perceived`` and
         ``progress``) and build the observations of the CAVs not done; returns them and the
         perception errors (n_cav, n - 1, 4) of every CAV."""
-        world, cfg, lt = self.world, self.cfg, self.lanes
-        ocfg = cfg.observation
+        world = self.world
         self.truth, self.perceived, self.progress, feats, masks, errors = agent_view(
-            world.state, self.error, world.s, world.d, world.lane, world.crashed, world.cav_idx,
-            self._is_hdv, self.spawn.start_s, self.spawn.dest_s, self.planner.changing,
-            lt.speed_limit, self._stop_s, self.layout.signal is not None, world.lane_width,
-            cfg.vehicle.a_max, world.time / cfg.scenario.episode_time, ocfg.n_neighbours,
-            ocfg.pos_scale, ocfg.vel_scale, ocfg.sense_range, lt.left, lt.right, lt.change_lo,
-            lt.change_hi, cfg.planner.lc_start_offset, self.n_actions)
+            world.state, self.error, world.s, world.d, world.lane, world.crashed,
+            self.planner.changing, world.time / self.cfg.scenario.episode_time,
+            *self._view_constants)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield)
             scene = self._scene()

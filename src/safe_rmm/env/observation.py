@@ -137,14 +137,25 @@ def others_error(error, cav_idx):
     return out
 
 
+def view_constants(cfg: ObservationConfig, cav_idx, is_hdv, start_s, dest_s, lanes, stop_s,
+                   has_signal: bool, lane_width: float, a_max: float, start_offset: float,
+                   n_actions: int) -> tuple:
+    """The arguments of :func:`agent_view` from ``cav_idx`` on, which stay the same all
+    episode; ``lanes`` is the road's :class:`~safe_rmm.control.lanes.LaneTable`."""
+    return (cav_idx, is_hdv, start_s, dest_s, lanes.speed_limit, stop_s, has_signal, lane_width,
+            a_max, cfg.n_neighbours, cfg.pos_scale, cfg.vel_scale, cfg.sense_range, lanes.left,
+            lanes.right, lanes.change_lo, lanes.change_hi, start_offset, n_actions)
+
+
 @njit(cache=True)
-def agent_view(state, error, s, d, lane, crashed, cav_idx, is_hdv, start_s, dest_s, changing,
-               speed_limit, stop_s, has_signal, lane_width, a_max, time_frac, n_neighbours,
+def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, is_hdv,
+               start_s, dest_s, speed_limit, stop_s, has_signal, lane_width, a_max, n_neighbours,
                pos_scale, vel_scale, sense_range, left, right, change_lo, change_hi,
                start_offset, n_actions):
     """Perceive and observe: what every CAV is handed after a decision period.
 
-    ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the lane facts
+    ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the arguments from
+    ``cav_idx`` on stay the same all episode (see :func:`view_constants`); the lane facts
     (``speed_limit``, ``stop_s``, ``left``, ``right``, ``change_lo``, ``change_hi``) are
     (n_lanes,) arrays; the remaining arguments are those of :func:`ego_features`,
     :func:`observe` and :func:`~safe_rmm.control.planner.action_masks`.
