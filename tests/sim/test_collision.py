@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from numba import njit
 
-from safe_rmm.sim.collision import overlap_matrix, overlaps, rect_overlap
-from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.collision import _corners, overlap_matrix, overlaps, rect_overlap
+from safe_rmm.sim.dynamics import VehicleConfig, truth_substep
 from safe_rmm.sim.world import advance
 
 L, W = 4.5, 1.8
@@ -310,3 +311,44 @@ def test_advance_agrees_with_rect_overlap():
         rows = advance(state, np.zeros((2, 2)), cfg.truth_params(), SUB, 1, np.full(2, L),
                        np.full(2, W), np.zeros((2, 2), dtype=np.bool_), 0.0)
         assert len(rows) == int(expected)
+
+
+@njit
+def _corners_reference(x, y, psi, length, width):
+    """The corners as first written, (4, 2) by a sign loop: the reference of the tuple form."""
+    c, s = np.cos(psi), np.sin(psi)
+    hl, hw = 0.5 * length, 0.5 * width
+    out = np.empty((4, 2))
+    signs = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
+    for k in range(4):
+        sl, sw = signs[k]
+        out[k, 0] = x + sl * hl * c - sw * hw * s
+        out[k, 1] = y + sl * hl * s + sw * hw * c
+    return out
+
+
+def test_corners_equal_the_reference_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        x, y, psi = rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-7, 7)
+        length, width = rng.uniform(1, 6), rng.uniform(0.5, 3)
+        got = np.array(_corners(x, y, psi, length, width))
+        assert got.tobytes() == _corners_reference(x, y, psi, length, width).tobytes()
+
+
+def test_substep_loop_equals_truth_substep_per_vehicle():
+    """advance_into runs the truth model on scalars; the per-vehicle public kernel agrees."""
+    rng = np.random.default_rng(1)
+    params = VehicleConfig().truth_params()
+    n = 5
+    state = np.column_stack([rng.uniform(0, 200, n), rng.uniform(0, 200, n),
+                             rng.uniform(-3, 3, n), rng.uniform(0, 20, n),
+                             rng.uniform(-5, 3, n), rng.uniform(-0.5, 0.5, n)])
+    cmds = np.column_stack([rng.uniform(-6, 4, n), rng.uniform(-0.7, 0.7, n)])
+    ref = state.copy()
+    sizes = np.full(n, 0.1)  # tiny bodies far apart: no collisions
+    advance(state, cmds, params, 0.01, 25, sizes, sizes, np.zeros((n, n), dtype=np.bool_), 0.0)
+    for _ in range(25):
+        for i in range(n):
+            truth_substep(ref, i, cmds[i, 0], cmds[i, 1], params, 0.01)
+    assert state.tobytes() == ref.tobytes()

@@ -8,13 +8,21 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 from scipy.spatial import cKDTree
 
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.highway import build_road as build_highway
 from safe_rmm.scenarios.intersection import ARMS, IntersectionConfig
 from safe_rmm.scenarios.intersection import build_road as build_intersection
-from safe_rmm.sim.road import Lane, Road, find_conflicts, lane_point, project_on_lanes
+from safe_rmm.sim.road import (
+    Lane,
+    Road,
+    find_conflicts,
+    lane_point,
+    project_on_lanes,
+    project_points,
+)
 
 
 def straight_lane(heading: float = 0.3, length: float = 100.0) -> Lane:
@@ -317,3 +325,43 @@ def test_road_packing():
     xmin, xmax, ymin, ymax = road.bounds(margin=0.0)
     assert xmin == pytest.approx(min(ln.points[:, 0].min() for ln in lanes))
     assert ymax == pytest.approx(max(ln.points[:, 1].max() for ln in lanes))
+
+
+@njit
+def _project_points_reference(xy, pts, cum):
+    """The array-based projection kernel as first written (heading at every improvement), kept
+    as the reference of the allocation-free :func:`nearest_segment` / :func:`project_points`."""
+    m = xy.shape[0]
+    s_out, d_out, h_out = np.empty(m), np.empty(m), np.empty(m)
+    for q in range(m):
+        best = 1e300
+        for k in range(pts.shape[0] - 1):
+            ex, ey = pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1]
+            seg = cum[k + 1] - cum[k]
+            rx, ry = xy[q, 0] - pts[k, 0], xy[q, 1] - pts[k, 1]
+            t = (rx * ex + ry * ey) / (seg * seg)
+            first, last = k == 0, k == pts.shape[0] - 2
+            tc = t
+            if (tc < 0.0 and not first) or (tc > 1.0 and not last):
+                tc = min(max(tc, 0.0), 1.0)
+            px, py = rx - tc * ex, ry - tc * ey
+            dist = px * px + py * py
+            if dist < best:
+                best = dist
+                s_out[q] = cum[k] + tc * seg
+                d_out[q] = (ex * ry - ey * rx) / seg
+                h_out[q] = np.arctan2(ey, ex)
+    return s_out, d_out, h_out
+
+
+def test_projection_kernels_equal_the_reference_bit_for_bit():
+    road, _ = build_intersection(IntersectionConfig())
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-120.0, 120.0, (400, 2))
+    for lane in road.lanes:
+        want = _project_points_reference(xy, lane.points, lane.cum_s)
+        got = project_points(xy, lane.points, lane.cum_s)
+        on_lanes = project_on_lanes(xy, np.full(len(xy), lane.id), road.pts, road.cum,
+                                    road.offsets)
+        for w, g, o in zip(want, got, on_lanes, strict=True):
+            assert w.tobytes() == g.tobytes() == o.tobytes(), lane.name
