@@ -7,7 +7,9 @@ One ``step`` is one decision period. Inside it, every control tick reads like th
     res   = controller.control(scene)       # perceived state in, command out
     world.step(commands, control_period)    # truth model, physics substeps, collisions
 
-then the observations are built from the last perceived state and the rewards from the truth.
+then the observations are built from the last perceived state and the rewards from the truth, one
+numba call each (:func:`~safe_rmm.env.observation.agent_view`,
+:func:`~safe_rmm.env.reward.step_terms`).
 
 Fast path: when the controller offers a :class:`~safe_rmm.control.base.FastLaw` (the lane-keeping
 controller does) and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one
