@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -98,3 +99,32 @@ def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
     if in_box:  # (the enclosing box of a rotated frame may not hold the projection)
         assert dc[0] - ec[0] - 1e-6 <= d_true[0] <= dc[0] + ec[0] + 1e-6
     assert ec[0] <= ed[0] + 1e-12
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_band_kernel_equals_the_numpy_form(scenario):
+    """``report_bands`` (numba) gives the plain numpy form's intervals bit for bit, on the
+    perceived scenes of real closed-loop episodes under rand noise."""
+    from safe_rmm import make_env
+    from safe_rmm.control.neighbours import _clip_to_reports_numpy, _reported
+
+    env = make_env(scenario, noise="rand")
+    cfg = BarrierConfig()
+    checked = 0
+    for seed in range(2):
+        env.reset(seed=seed)
+        while env.agents and env.world.time < 6.0:
+            w = env.world
+            rep = lane_reports(w)
+            for k, i in enumerate(w.cav_idx):
+                z = env.perceived[k]
+                used = _reported(rep, w.kind, cfg)
+                args = (w.road, int(w.lane[i]), z, rep, used)
+                _, d, _, ed, _, _ = _project(w.road, int(w.lane[i]), z, cfg.epsilon)
+                got = _clip_to_reports(*args, d.copy(), ed.copy(), cfg.epsilon)
+                ref = _clip_to_reports_numpy(*args, d.copy(), ed.copy(), cfg.epsilon)
+                np.testing.assert_array_equal(got[0], ref[0])
+                np.testing.assert_array_equal(got[1], ref[1])
+                checked += 1
+            env.step({a: 0 for a in env.agents})
+    assert checked > 100

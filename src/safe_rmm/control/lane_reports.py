@@ -81,3 +81,57 @@ def _lane_tables(road: Road) -> tuple[np.ndarray, np.ndarray]:
         widths = np.array([ln.width for ln in road.lanes], dtype=float)
         hit = _TABLES[id(road)] = (road, partner, widths)
     return hit[1], hit[2]
+
+
+@njit(cache=True)
+def _centre_point(pts, cum, s):
+    """``Lane.position(s)`` (d = 0) on one packed polyline, with the same arithmetic."""
+    n = cum.shape[0]
+    k = np.searchsorted(cum, s, side="right") - 1
+    k = min(max(k, 0), n - 2)
+    seg = cum[k + 1] - cum[k]
+    t = (s - cum[k]) / seg
+    ex, ey = pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1]
+    nx, ny = -(ey / seg), ex / seg
+    return pts[k, 0] + t * ex + 0.0 * nx, pts[k, 1] + t * ey + 0.0 * ny
+
+
+@njit(cache=True)
+def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius, step):
+    """Intersect the offset intervals ``[lo, hi]`` (n,) on ``ego_lane`` with reported bands.
+
+    For each used vehicle j and each lane L it is reported on (``reports[j, L] > 0``): the
+    centre line of L is sampled every ``step`` m within ``radius`` of j's position ``xy[j]``
+    projected on L (clipped to the lane), the samples are projected on the ego lane, and the
+    band is their offset range widened by ``reports[j, L]``. An empty intersection keeps the
+    interval. Updates ``lo``, ``hi`` in place. (Arithmetic as numpy's ``arange`` and
+    ``Lane.position``, so that results equal the plain numpy form bit for bit.)
+    """
+    ea, eb = offsets[ego_lane], offsets[ego_lane + 1]
+    one = np.empty((1, 2))
+    for j in range(xy.shape[0]):
+        if not used[j]:
+            continue
+        b_lo, b_hi = np.inf, -np.inf
+        for lane in range(reports.shape[1]):
+            half = reports[j, lane]
+            if half <= 0.0:
+                continue
+            a, b = offsets[lane], offsets[lane + 1]
+            one[0, 0], one[0, 1] = xy[j, 0], xy[j, 1]
+            s_j = project_points(one, pts[a:b], cum[a:b])[0][0]
+            start, stop = s_j - radius, s_j + radius + step
+            count = int(np.ceil((stop - start) / step))
+            delta = (start + step) - start
+            length = cum[b - 1]
+            samples = np.empty((count, 2))
+            for q in range(count):
+                s = start if q == 0 else start + q * delta
+                s = min(max(s, 0.0), length)
+                samples[q, 0], samples[q, 1] = _centre_point(pts[a:b], cum[a:b], s)
+            dd = project_points(samples, pts[ea:eb], cum[ea:eb])[1]
+            b_lo = min(b_lo, dd.min() - half)
+            b_hi = max(b_hi, dd.max() + half)
+        new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)
+        if new_lo <= new_hi:
+            lo[j], hi[j] = new_lo, new_hi

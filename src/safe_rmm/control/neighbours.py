@@ -51,7 +51,7 @@ from safe_rmm.control.barrier import (
     CaseParams,
     worst_barrier,
 )
-from safe_rmm.control.lane_reports import lane_reports
+from safe_rmm.control.lane_reports import lane_reports, report_bands
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
@@ -320,7 +320,18 @@ def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndar
     within the error radius of j's perceived position projected on L and projected on the ego
     lane; the band is that offset range widened by the report's half-width. An empty
     intersection (a report inconsistent with the perception) keeps the perceived interval.
+    (:func:`safe_rmm.control.lane_reports.report_bands`.)
     """
+    lo, hi = d - ed, d + ed
+    report_bands(np.ascontiguousarray(others[:, :2]), reports, used, lo, hi, lane, road.pts,
+                 road.cum, road.offsets, float(np.hypot(eps[0], eps[1])), step)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _clip_to_reports_numpy(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
+                           used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps,
+                           step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The plain numpy form of :func:`_clip_to_reports` (the reference of its test)."""
     radius = float(np.hypot(eps[0], eps[1]))
     lo, hi = d - ed, d + ed
     ego_ln = road.lanes[lane]
