@@ -11,6 +11,7 @@ from safe_rmm.control.barrier import PRECEDING, BarrierConfig
 from safe_rmm.control.lane_reports import CENTRED, lane_reports
 from safe_rmm.control.neighbours import _clip_to_reports, _project, select
 from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road, project_points
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
 
 VC = VehicleConfig()
@@ -106,7 +107,7 @@ def test_band_kernel_equals_the_numpy_form(scenario):
     """``report_bands`` (numba) gives the plain numpy form's intervals bit for bit, on the
     perceived scenes of real closed-loop episodes under rand noise."""
     from safe_rmm import make_env
-    from safe_rmm.control.neighbours import _clip_to_reports_numpy, _reported
+    from safe_rmm.control.neighbours import _reported
 
     env = make_env(scenario, noise="rand")
     cfg = BarrierConfig()
@@ -122,9 +123,32 @@ def test_band_kernel_equals_the_numpy_form(scenario):
                 args = (w.road, int(w.lane[i]), z, rep, used)
                 _, d, _, ed, _, _ = _project(w.road, int(w.lane[i]), z, cfg.epsilon)
                 got = _clip_to_reports(*args, d.copy(), ed.copy(), cfg.epsilon)
-                ref = _clip_to_reports_numpy(*args, d.copy(), ed.copy(), cfg.epsilon)
+                ref = _clip_numpy(*args, d.copy(), ed.copy(), cfg.epsilon)
                 np.testing.assert_array_equal(got[0], ref[0])
                 np.testing.assert_array_equal(got[1], ref[1])
                 checked += 1
             env.step({a: 0 for a in env.agents})
     assert checked > 100
+
+
+def _clip_numpy(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
+                used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps,
+                step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The plain numpy form of ``neighbours._clip_to_reports`` (its reference)."""
+    radius = float(np.hypot(eps[0], eps[1]))
+    lo, hi = d - ed, d + ed
+    ego_ln = road.lanes[lane]
+    for j in np.nonzero(used)[0]:
+        b_lo, b_hi = np.inf, -np.inf
+        for other in np.nonzero(reports[j])[0]:
+            ln = road.lanes[other]
+            s_j = project_points(np.ascontiguousarray(others[j : j + 1, :2]), ln.points,
+                                 ln.cum_s)[0][0]
+            ss = np.clip(np.arange(s_j - radius, s_j + radius + step, step), 0.0, ln.length)
+            _, dd, _ = project_points(ln.position(ss), ego_ln.points, ego_ln.cum_s)
+            half = float(reports[j, other])
+            b_lo, b_hi = min(b_lo, float(dd.min()) - half), max(b_hi, float(dd.max()) + half)
+        new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)
+        if new_lo <= new_hi:
+            lo[j], hi[j] = new_lo, new_hi
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)

@@ -328,29 +328,6 @@ def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndar
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
-def _clip_to_reports_numpy(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
-                           used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps,
-                           step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """The plain numpy form of :func:`_clip_to_reports` (the reference of its test)."""
-    radius = float(np.hypot(eps[0], eps[1]))
-    lo, hi = d - ed, d + ed
-    ego_ln = road.lanes[lane]
-    for j in np.nonzero(used)[0]:
-        b_lo, b_hi = np.inf, -np.inf
-        for other in np.nonzero(reports[j])[0]:
-            ln = road.lanes[other]
-            s_j = project_points(np.ascontiguousarray(others[j : j + 1, :2]), ln.points,
-                                 ln.cum_s)[0][0]
-            ss = np.clip(np.arange(s_j - radius, s_j + radius + step, step), 0.0, ln.length)
-            _, dd, _ = project_points(ln.position(ss), ego_ln.points, ego_ln.cum_s)
-            half = float(reports[j, other])
-            b_lo, b_hi = min(b_lo, float(dd.min()) - half), max(b_hi, float(dd.max()) + half)
-        new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)
-        if new_lo <= new_hi:
-            lo[j], hi[j] = new_lo, new_hi
-    return 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-
 def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
               reports=None, used=None) -> tuple[bool, float]:
     """Mark case (iii) vehicles in ``case`` in place.
