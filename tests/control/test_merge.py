@@ -8,7 +8,8 @@ import pytest
 from safe_rmm import make_env
 from safe_rmm.baselines.scripted import KeepLaneMax
 from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig, true_min_barrier
-from safe_rmm.control.neighbours import MERGE_APART, _conflicts, merge_gap_ok, select
+from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
+from safe_rmm.control.neighbours import _conflicts, select
 from safe_rmm.control.registry import make_controller
 from safe_rmm.eval.episode import run_episode
 from safe_rmm.sim.dynamics import VehicleConfig

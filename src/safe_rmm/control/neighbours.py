@@ -19,8 +19,8 @@ bound ``eps`` on each component:
   the conflict zone it is *committed*: the constraint is dropped and the ego hurries through.
   A *merge* is different: after it the other follows on the shared lane, and an HDV that does
   not react (a red-light runner) rear-ends an ego that merged too close in front. So before it
-  commits, the ego may merge ahead of an HDV only if :func:`merge_gap_ok` (the worst-case
-  arrival of the HDV, the ego at a pessimistic speed profile) leaves a safe gap; otherwise a
+  commits, the ego may merge ahead of an HDV only if :mod:`~safe_rmm.control.merges` (the
+  worst-case arrival of the HDV, the ego at a pessimistic speed profile) leaves a safe gap; else a
   virtual stop (an exact, standing point on the ego lane, ``index = -1``) makes it stop before
   the merge zone until the HDV has gone through.
   Between CAVs (``cav_priority``), the lower world index goes first unless the
@@ -39,7 +39,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from safe_rmm.control.barrier import (
     CROSSING,
@@ -52,6 +51,7 @@ from safe_rmm.control.barrier import (
     worst_barrier,
 )
 from safe_rmm.control.lane_reports import lane_reports, report_bands
+from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
@@ -139,7 +139,7 @@ def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], 
 
     Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
     crossing; for a merge it is the last arc length on this lane whose centre is at least
-    ``MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
+    ``merges.MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
     """
     key = (id(road), lane)
     hit = _CONFLICTS.get(key)
@@ -149,21 +149,10 @@ def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], 
             if lane in (c.lane_a, c.lane_b):
                 mine = c.lane_a == lane
                 o, s_e, s_o = (c.lane_b, c.s_a, c.s_b) if mine else (c.lane_a, c.s_b, c.s_a)
-                wait = _merge_wait(road, lane, o, s_e) if c.kind == "merge" else np.nan
+                wait = merge_wait(road, lane, o, s_e) if c.kind == "merge" else np.nan
                 out.append((o, s_e, s_o, wait))
         hit = _CONFLICTS[key] = (road, tuple(out))
     return hit[1]
-
-
-MERGE_APART = 4.85  # [m] centre distance beyond which two 4.5 x 1.8 m bodies cannot touch
-
-
-def _merge_wait(road: Road, lane: int, other: int, s_merge: float, step: float = 0.25) -> float:
-    """Last s before ``s_merge`` on ``lane`` at least ``MERGE_APART`` from ``other``'s centre."""
-    s = np.arange(s_merge, max(s_merge - 60.0, 0.0), -step)
-    _, d = road.lanes[other].to_frenet(road.lanes[lane].position(s))
-    apart = np.nonzero(np.abs(d) >= MERGE_APART)[0]
-    return float(s[apart[0]]) if len(apart) else 0.0
 
 
 def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
@@ -183,36 +172,6 @@ def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfi
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
     return frozenset(o for o, s_e, _, _w in _conflicts(road, lane)
                      if s <= s_e + clr and reach > s_e - clr)
-
-
-@njit(cache=True)
-def merge_gap_ok(gap_e, v_e, v_curve, v_limit, accel, gap_j, v_j, need, clear, horizon,
-                 dt=0.05):
-    """True if the ego can merge ahead of another vehicle and stay clear of it.
-
-    Positions are arc lengths relative to the merge point on the shared lane [m]: the ego at
-    ``gap_e`` (negative before the merge) with speed ``v_e``, the other at ``gap_j`` with its
-    worst-case (fastest) speed ``v_j``, kept constant (it does not react). The ego's pessimistic
-    profile: it accelerates at ``accel`` but is capped at ``v_curve`` until ``clear`` metres past
-    the merge point, then at ``v_limit``. The gap ``x_e - x_j`` must stay >= ``need`` [m] at
-    every time the other is within ``need`` of the merge point or past it, for ``horizon``
-    seconds after the ego has cleared.
-    """
-    x_e, v, x_j, t, t_clear = gap_e, min(v_e, v_curve), gap_j, 0.0, -1.0
-    while t_clear < 0.0 or t < t_clear + horizon:
-        if x_j > -need and x_e - x_j < need:
-            return False
-        if t_clear < 0.0 and x_e >= clear:
-            t_clear = t
-        cap = v_curve if x_e < clear else v_limit
-        v_next = min(v + accel * dt, cap)
-        x_e += 0.5 * (v + v_next) * dt
-        v = v_next
-        x_j += v_j * dt
-        t += dt
-        if t > 60.0:  # the ego never clears (standing still): it cannot go first
-            return False
-    return True
 
 
 def _box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -366,20 +325,10 @@ def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle,
                 case[j] = CROSSING
                 free[j] = False
                 if (wait == wait and cfg.merge_yield and kind[j] != CAV and s_i < s_e
-                        and not _merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
+                        and not merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
                                                 s[j] + es[j] - s_o, vt[j] + ev[j], cfg, clr)):
                     stop = min(stop, wait)
     return hurry, stop
-
-
-def _merge_ahead_ok(road, lane, s_i, v_i, s_e, gap_j, v_j, cfg, clr) -> bool:
-    """:func:`merge_gap_ok` for the ego at (s_i, v_i) on ``lane`` merging at ``s_e``."""
-    ln = road.lanes[lane]
-    k = ln.max_curvature(s_i - 2.0, s_e + clr)
-    v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
-    need = cfg.length + cfg.clearance + cfg.merge_headway * max(v_j, 0.0)
-    return bool(merge_gap_ok(s_i - s_e, v_i, v_curve, ln.speed_limit, cfg.merge_accel, gap_j,
-                             max(v_j, 0.0), need, clr, cfg.merge_horizon))
 
 
 def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Neighbour:
