@@ -144,14 +144,10 @@ def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], 
     key = (id(road), lane)
     hit = _CONFLICTS.get(key)
     if hit is None or hit[0] is not road:
-        out = []
-        for c in road.conflicts:
-            if lane in (c.lane_a, c.lane_b):
-                mine = c.lane_a == lane
-                o, s_e, s_o = (c.lane_b, c.s_a, c.s_b) if mine else (c.lane_a, c.s_b, c.s_a)
-                wait = merge_wait(road, lane, o, s_e) if c.kind == "merge" else np.nan
-                out.append((o, s_e, s_o, wait))
-        hit = _CONFLICTS[key] = (road, tuple(out))
+        kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
+        out = tuple((o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
+                    for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True))
+        hit = _CONFLICTS[key] = (road, out)
     return hit[1]
 
 
