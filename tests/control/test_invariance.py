@@ -5,6 +5,11 @@ bounds (IDM, or a hard stop-and-go brake), and perception noise with ||w||_inf <
 random draws each tick, or held at a vertex of the box): the true barrier must stay >= 0 under
 ``RobustMpcCbf``, or else the fallback was flagged and the CAV stopped without a collision. The
 negative control runs the same search on the non-robust MPC and must find a violation.
+
+At high closing speeds the safe set is the intersection of ``b >= 0`` and the stopping barrier
+``h >= 0`` (:mod:`safe_rmm.control.barrier`): the ellipse alone cannot be kept under the braking
+limit. There the start needs both, and the negative control is the controller without the
+stopping barrier.
 """
 
 import numpy as np
@@ -30,6 +35,23 @@ case = st.fixed_dictionaries({
 })
 
 
+fast = st.fixed_dictionaries({
+    "v_ego": st.floats(16.0, 24.0), "v_lead": st.floats(0.0, 10.0),
+    "gap": st.floats(20.0, 90.0), "behaviour": st.just("stop_go"),
+    "t_brake": st.floats(0.0, 2.0), "lead_lane": st.just(1),
+    "noise": st.sampled_from(["random", "vertex"]), "noise_seed": st.integers(0, 2**31),
+    "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
+})
+
+
+def _true_stop_h(c) -> float:
+    """The stopping barrier of the start, from the truth (ego and leader in lane 1)."""
+    d0 = BARRIER.stop_margin + 4.5
+    beta = min(BARRIER.stop_decel, 5.886)
+    wall = c["gap"] + c["v_lead"] ** 2 / (2 * 5.886) - d0
+    return (wall - BARRIER.stop_lag * c["v_ego"] - c["v_ego"] ** 2 / (2 * beta)) / d0
+
+
 def _error(c):
     rng = np.random.default_rng(c["noise_seed"])
     signs = np.array(c["signs"])
@@ -48,12 +70,13 @@ def _loop(c) -> ClosedLoop:
                       error=_error(c))
 
 
-def _outcome(c, robust: bool) -> tuple[dict, float] | None:
+def _outcome(c, robust: bool, barrier: BarrierConfig = BARRIER, stop_h: bool = False
+             ) -> tuple[dict, float] | None:
     loop = _loop(c)
     b0 = true_min_barrier(loop.world, BARRIER)
-    if not b0 >= DELTA:
+    if not b0 >= DELTA or (stop_h and not _true_stop_h(c) >= DELTA):
         return None  # start outside the safe set (or no constrained neighbour)
-    ctrl = RobustMpcCbf(loop.vehicle, MpcConfig(robust=robust), BARRIER)
+    ctrl = RobustMpcCbf(loop.vehicle, MpcConfig(robust=robust), barrier)
     out = loop.run(ctrl, 6.0, BARRIER)
     return out, float(loop.world.state[0, 3])
 
@@ -85,5 +108,30 @@ def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
         return res is not None and _violated(res)
 
     found = find(case, violated, settings=settings(max_examples=200, deadline=None,
+                                                   derandomize=True, database=None))
+    assert violated(found)
+
+
+@settings(max_examples=15, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(fast)
+def test_robust_mpc_stops_behind_a_hard_braking_leader_from_high_speed(c):
+    res = _outcome(c, robust=True, stop_h=True)
+    if res is None:
+        return
+    out, v_end = res
+    assert not out["collisions"], (c, out["collisions"])
+    assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
+
+
+def test_negative_control_without_the_stopping_barrier_is_violated_from_high_speed():
+    """Without the stopping barrier the ellipse is lost (only the fallback avoids contact)."""
+    off = BARRIER.model_copy(update={"stopping": False})
+
+    def violated(c):
+        res = _outcome(c, robust=True, barrier=off, stop_h=True)
+        return res is not None and _violated(res)
+
+    found = find(fast, violated, settings=settings(max_examples=200, deadline=None,
                                                    derandomize=True, database=None))
     assert violated(found)

@@ -16,7 +16,7 @@ from tests.control.conftest import ClosedLoop, highway_road, intersection_road
 
 VC = VehicleConfig()
 INFO_KEYS = {"status", "fallback", "solve_time", "active_constraints", "min_predicted_b",
-             "n_constrained"}
+             "min_predicted_stop", "n_constrained"}
 
 
 def test_step_is_the_bicycle_and_its_jacobian_is_exact():
@@ -57,14 +57,14 @@ def test_filled_matrices_stay_inside_the_fixed_pattern():
     ctrl, _, pd = _following_problem()
     qp = ctrl.solvers[0]
     qp.load(pd, ctrl.cst, ctrl.w)
-    a_ent, p_ent = pattern(10, 3)
+    a_ent, p_ent = pattern(10, ctrl.slots())
     mask = np.zeros_like(qp.d_a, dtype=bool)
     mask[tuple(np.array(a_ent).T)] = True
     assert not np.any(qp.d_a[~mask])
     pm = np.zeros_like(qp.d_p, dtype=bool)
     pm[tuple(np.array(p_ent).T)] = True
     assert not np.any(qp.d_p[~pm])
-    assert (qp.nv, qp.nr) == sizes(10, 3)
+    assert (qp.nv, qp.nr) == sizes(10, ctrl.slots())
 
 
 def test_infeasible_problem_falls_back_to_full_braking():

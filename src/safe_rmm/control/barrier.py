@@ -28,6 +28,28 @@ interval ``[lo, hi]`` (see :mod:`safe_rmm.control.neighbours`). Since ``b`` is s
 monotone in each ``|r_c|``, its minimum over the box is exact at the point of the interval
 nearest to the ego ("vertex" mode: the worst vertex, clipped where the interval straddles the
 ego); "lipschitz" mode subtracts a gradient bound times the half-width instead.
+
+Braking: the ellipse alone is not a control-invariant set under the braking limit. At its
+boundary, braking at ``a_min`` raises ``b`` only as fast as a closing speed of ``a |a_min|``
+(about 6 m/s for case i) lowers it, and a leader that brakes makes it worse. So vehicles ahead on
+the ego's way (case i, the front of case ii, virtual stops) also get a *stopping-distance
+barrier* (``stopping``, mode ``STOP``):
+
+    h = (W - r_long - tau v - v^2 / (2 beta)) / scale,   W = min_j (lo_j + u_j^2 / (2 B)) - d0
+
+``lo_j`` is the nearest frame position of vehicle j's box now and ``u_j >= 0`` its lowest
+speed along the frame. ``B = |a_min|`` is the hardest braking any vehicle can do, so
+``lo_j + u_j^2/(2B)`` lower-bounds j's true stopping point. That point never moves backward,
+whatever j does (it cannot reverse or brake harder than ``B``). So ``W`` is a fixed wall over
+the horizon, exact and robust, with no constant-velocity assumption. ``d0`` is the body length
+plus ``stop_margin``.
+
+``h >= 0`` says that the ego, braking at ``beta <= B`` after a delay ``tau`` (actuator lag and
+jerk limit), stops before the wall. Since ``beta <= B``, the gap to a braking leader is concave
+in time until the leader stops, so it is smallest at either end: at the start and at the ego's
+stop. Under braking at ``beta``, ``d/dt (r_long + v^2 / (2 beta)) = 0``, so ``h`` rises by
+``tau beta`` per second; the same holds exactly per stage of the discretised model. ``h >= 0``
+is therefore controlled-invariant, and the DT-CBF rows keep it.
 """
 
 from __future__ import annotations
@@ -43,7 +65,7 @@ from safe_rmm.env.noise import NoiseConfig
 
 PRECEDING, LANE_FRONT, LANE_REAR, CROSSING = 0, 1, 2, 3
 CASE_NAMES = ("preceding", "lane_change_front", "lane_change_rear", "crossing")
-VERTEX, LIPSCHITZ = 0, 1
+VERTEX, LIPSCHITZ, STOP = 0, 1, 2
 
 
 def _half_extents(alpha: float, half_l: float, half_w: float) -> tuple[float, float]:
@@ -107,6 +129,14 @@ class BarrierConfig(Frozen):
                                  "ego clears the merge point [s]")
     merge_headway: float = Field(0.3, ge=0, description="time headway of the follower on top of "
                                  "the contact length and clearance [s]")
+    stopping: bool = Field(True, description="also keep a braking-safe distance to vehicles "
+                           "ahead on the ego's way (stopping-distance barrier, module doc)")
+    stop_decel: float = Field(5.0, gt=0, description="ego braking beta the stopping barrier "
+                              "assumes [m/s^2] (used as min(beta, |a_min|))")
+    stop_lag: float = Field(0.3, ge=0, description="ego delay tau before braking at beta: "
+                            "actuator lag and jerk limit [s]")
+    stop_margin: float = Field(1.0, ge=0, description="distance kept at standstill beyond the "
+                               "body length [m]")
     no_reverse: bool = Field(True, description="same-direction vehicles never move backward")
     recovery: bool = Field(True, description="if b < 0 already, require b not to decrease")
     length: float = Field(4.5, gt=0, description="body length the coverage is checked for [m]")
@@ -208,6 +238,19 @@ def worst_barrier(rl, rt, v, lo_l, hi_l, lo_t, hi_t, a, b, v0, fixed_scale, mode
         gt = (2.0 * ct - 2.0 * np.sign(ct) * ht) * ib
     gv = -2.0 * q / s if (fixed_scale < 0.0 and v > 0.0) else 0.0
     return q - 1.0, gl, gt, gv
+
+
+@njit(cache=True)
+def stop_barrier(rl, v, wall, lag, decel, scale):
+    """Stopping-distance barrier ``h`` (module doc) and its gradient in (r_long, v).
+
+    Args:
+        rl: ego frame position [m]; v: ego speed [m/s]; wall: ``W`` [m];
+        lag: ``tau`` [s]; decel: ``beta`` [m/s^2]; scale: divides ``h`` [m].
+    """
+    vp = max(v, 0.0)
+    h = (wall - rl - lag * vp - vp * vp / (2.0 * decel)) / scale
+    return h, -1.0 / scale, -(lag + vp / decel) / scale
 
 
 def _min_bilinear(d_hat, e_p, vr_hat, e_v, kappa):

@@ -5,7 +5,9 @@ Each tick, for every CAV: select the constrained neighbours from the perceived s
 prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times linearise into
 the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once, updated) and
 solve. A result counts only if OSQP reports a clean ``solved``, the linearised constraints hold
-and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. If a lane change is
+and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. Besides the ellipse of
+each neighbour, one slot holds the stopping-distance barrier (``BarrierConfig.stopping``): the
+ego must be able to stop behind the worst-case stopping point of the vehicles ahead on its way. If a lane change is
 under way and its problem fails (or, without solving it, a target-lane vehicle is already inside
 its worst-case ellipse), the change is held for this tick (path at the current lateral
 offset, target-lane cases dropped, the corridor still spanning both lanes; status
@@ -23,9 +25,16 @@ import time
 
 import numpy as np
 
-from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, BarrierConfig
+from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
-from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare, rollout, shift_inputs
+from safe_rmm.control.mpc_model import (
+    MpcConfig,
+    ProblemData,
+    prepare,
+    rollout,
+    shift_inputs,
+    slot_count,
+)
 from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.neighbours import Selection, committed_lanes, select
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -160,7 +169,8 @@ class MpcCbfBase(Controller):
 
     def checked_solve(self, k: int, scene: Scene, pd: ProblemData):
         """Solve ``pd`` and check the plan's nonlinear first-stage DT-CBF: (status, plan,
-        extra); ``extra["min_b"]`` is the smallest predicted barrier of an accepted plan."""
+        extra); ``extra["min_b"]`` is the smallest predicted ellipse barrier of an accepted
+        plan, ``extra["min_stop"]`` its smallest predicted stopping barrier."""
         status, us, extra = self.solve(k, pd)
         if us is not None and pd.active.any():
             res, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
@@ -168,13 +178,18 @@ class MpcCbfBase(Controller):
             if res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
                 status, us = "nonlinear_cbf_violated", None
             else:
-                extra["min_b"] = float(val[pd.active].min())
+                stop = pd.par[:, 4] == STOP
+                for key, mask in (("min_b", pd.active & ~stop), ("min_stop", pd.active & stop)):
+                    if mask.any():
+                        extra[key] = float(val[mask].min())
         return status, us, extra
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:
         """Accept the plan ``us`` or apply the fallback; fill the info record."""
         n_con = int(pd.active.sum())
-        min_b = extra.get("min_b", float("nan")) if us is not None else float("nan")
+        nan = float("nan")
+        min_b = extra.get("min_b", nan) if us is not None else nan
+        min_stop = extra.get("min_stop", nan) if us is not None else nan
         if us is None:
             u = fallback_command(scene, k)
             self.plans[k] = np.tile(u, (self.cfg.horizon, 1))
@@ -184,11 +199,17 @@ class MpcCbfBase(Controller):
             self.plans[k] = us
         info = {"status": status, "fallback": fb, "solve_time": elapsed,
                 "active_constraints": extra.get("active", 0), "min_predicted_b": min_b,
-                "n_constrained": n_con}
+                "min_predicted_stop": min_stop, "n_constrained": n_con}
         return ControlResult(u, status=status, fallback=fb, solve_time=elapsed, info=info)
 
     def slots(self) -> int:
-        return self.barrier.max_neighbours
+        return slot_count(self.barrier)
+
+    @staticmethod
+    def covered(pd: ProblemData) -> bool:
+        """An ellipse box already covers the ego (b = -1): no direction improves ``b``."""
+        ellipse = pd.active & (pd.par[:, 4] != STOP)
+        return bool((pd.shift[ellipse] <= -1.0 + 1e-9).any())
 
     def solve(self, k: int, pd: ProblemData):
         """Return (status, inputs (N, 2) or None, extra dict)."""
@@ -217,8 +238,8 @@ class RobustMpcCbf(MpcCbfBase):
                         for _ in range(n_agents)]
 
     def solve(self, k: int, pd: ProblemData):
-        if (pd.shift[pd.active] <= -1.0 + 1e-9).any():
-            return "barrier_violated", None, {}  # box covers the ego: no direction improves b
+        if self.covered(pd):
+            return "barrier_violated", None, {}
         qp = self.solvers[k]
         qp.warm(pd)
         status, extra = "unsolved", {}

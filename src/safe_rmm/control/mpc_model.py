@@ -20,7 +20,14 @@ from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.barrier import BarrierConfig, worst_barrier
+from safe_rmm.control.barrier import (
+    LANE_FRONT,
+    PRECEDING,
+    STOP,
+    BarrierConfig,
+    stop_barrier,
+    worst_barrier,
+)
 from safe_rmm.control.base import Reference
 from safe_rmm.control.neighbours import Selection
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -110,7 +117,9 @@ def rollout(x0, us, dt, wb):
 def cbf_values(xs, cth, sth, iv, par):
     """Worst-case barrier (m, N + 1) and its gradient (m, N + 1, 4) along states ``xs``.
 
-    ``iv`` (m, N + 1, 4) frame intervals, ``par`` (m, 5) = (a, b, v0, fixed_scale, mode).
+    ``iv`` (m, N + 1, 4) frame intervals, ``par`` (m, 5) = (a, b, v0, fixed_scale, mode); a
+    ``STOP`` slot (the stopping-distance barrier) reads its wall from ``iv[j, k, 0]`` and
+    ``par[j, :3]`` = (tau, beta, scale).
     """
     m, n1 = iv.shape[0], xs.shape[0]
     val, grad = np.zeros((m, n1)), np.zeros((m, n1, 4))
@@ -118,6 +127,12 @@ def cbf_values(xs, cth, sth, iv, par):
         for k in range(n1):
             rl = cth * xs[k, 0] + sth * xs[k, 1]
             rt = -sth * xs[k, 0] + cth * xs[k, 1]
+            if int(par[j, 4]) == STOP:
+                b, gl, gv = stop_barrier(rl, xs[k, 3], iv[j, k, 0], par[j, 0], par[j, 1],
+                                         par[j, 2])
+                val[j, k] = b
+                grad[j, k, 0], grad[j, k, 1], grad[j, k, 3] = cth * gl, sth * gl, gv
+                continue
             b, gl, gt, gv = worst_barrier(rl, rt, xs[k, 3], iv[j, k, 0], iv[j, k, 1],
                                           iv[j, k, 2], iv[j, k, 3], par[j, 0], par[j, 1],
                                           par[j, 2], par[j, 3], int(par[j, 4]))
@@ -163,6 +178,7 @@ def stage_refs(xs, ox, oy, lane, d0, s0, length, pts, cum, offsets, lane_pts, la
 class ProblemData:
     """Everything one tick's MPC problem needs (shapes with N stages and m neighbour slots).
 
+    The last slot is the stopping-distance barrier when ``BarrierConfig.stopping`` is on.
     x0 (4,) relative initial state; u_cur (2,) actual (a, phi); ubar (N, 2) nominal inputs;
     xbar (N + 1, 4) nominal states; refs (N + 1, 6) from :func:`stage_refs`; vref (N + 1,)
     reference speeds, aref (N,) reference accelerations, vcap [m/s]; phimax (N,) steering bound;
@@ -244,9 +260,31 @@ def _empty_slots(m: int, n1: int, mode: int) -> tuple[np.ndarray, np.ndarray]:
     return iv, par
 
 
+def slot_count(bcfg: BarrierConfig) -> int:
+    """Constraint slots of one CAV's problem: the neighbours, plus one stopping barrier."""
+    return bcfg.max_neighbours + int(bcfg.stopping)
+
+
+def stop_wall(sel: Selection, iv: np.ndarray, dt: float, decel: float, d0: float) -> float:
+    """The stopping barrier's wall ``W`` [m] in the frame (:mod:`~safe_rmm.control.barrier`).
+
+    The nearest worst-case stopping point of the vehicles ahead on the ego's way (case i,
+    the front of case ii, virtual stops), minus ``d0``; ``inf`` when there is none. ``iv`` are
+    their frame intervals at stage times ``k dt``, so the lowest frame speed is
+    ``(iv[j, 1, 0] - iv[j, 0, 0]) / dt``; ``decel`` is the other vehicles' hardest braking.
+    """
+    wall = np.inf
+    for j, nb in enumerate(sel.neighbours[: len(iv)]):
+        if nb.case in (PRECEDING, LANE_FRONT):
+            u = max((iv[j, 1, 0] - iv[j, 0, 0]) / dt, 0.0)
+            wall = min(wall, iv[j, 0, 0] + u * u / (2.0 * decel) - d0)
+    return wall
+
+
 def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, road: Road,
             cfg: MpcConfig, bcfg: BarrierConfig, vehicle: VehicleConfig, m: int) -> ProblemData:
-    """Freeze one tick's problem for one CAV (``ego`` (6,) exact state) with ``m`` slots."""
+    """Freeze one tick's problem for one CAV (``ego`` (6,) exact state) with ``m`` slots
+    (:func:`slot_count`)."""
     n, wb = cfg.horizon, vehicle.wheelbase
     x0 = np.array([0.0, 0.0, ego[2], ego[3]])
     ubar = ubar.copy()
@@ -258,14 +296,24 @@ def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, r
     a_ref = vehicle.a_max if sel.hurry else ref.a_ref
     vref, aref = speed_profile(ego[3], ref, n, cfg.dt, a_ref, cfg.decel_ref)
     eps = bcfg.epsilon if cfg.robust else (0.0, 0.0, 0.0, 0.0)
-    nb = sel.neighbours[:m]
+    if m != slot_count(bcfg):
+        raise ValueError(f"prepare: {m} slots, the barrier config needs {slot_count(bcfg)}")
+    nb = sel.neighbours[: bcfg.max_neighbours]
     iv, par = _empty_slots(m, n + 1, bcfg.mode)
     active = np.zeros(m, dtype=bool)
     if nb:
-        iv[: len(nb)] = sel.intervals(np.arange(n + 1) * cfg.dt, eps, bcfg.no_reverse)
+        iv[: len(nb)] = sel.intervals(np.arange(n + 1) * cfg.dt, eps, bcfg.no_reverse)[: len(nb)]
         for j, nbj in enumerate(nb):
             par[j, :4] = nbj.params.a, nbj.params.b, nbj.params.v0, nbj.fixed_speed
         active[: len(nb)] = True
+        if bcfg.stopping:
+            d0 = vehicle.length + bcfg.stop_margin
+            wall = stop_wall(sel, iv[: len(nb)], cfg.dt, -vehicle.a_min, d0)
+            if np.isfinite(wall):
+                iv[m - 1, :, 0] = wall
+                par[m - 1] = (bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0,
+                              float(STOP))
+                active[m - 1] = True
     cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
     b0, _ = cbf_values(x0[None, :], cth, sth, iv[:, :1], par)
     shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)

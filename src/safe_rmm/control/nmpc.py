@@ -15,7 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from safe_rmm.control.barrier import VERTEX
+from safe_rmm.control.barrier import STOP, VERTEX
 from safe_rmm.control.mpc import MpcCbfBase
 from safe_rmm.control.mpc_model import ProblemData
 from safe_rmm.control.mpc_qp import QpSolver
@@ -32,6 +32,9 @@ def _worst(x, cth, sth, iv, par, mode):
     """Worst-case barrier (symbolic) of ego state ``x`` for interval ``iv`` (4,), ``par`` (5,)."""
     rl = cth * x[0] + sth * x[1]
     rt = -sth * x[0] + cth * x[1]
+    if mode == STOP:  # the stopping-distance barrier: wall iv[0], par = (tau, beta, scale)
+        v = ca.fmax(x[3], 0)
+        return (iv[0] - rl - par[0] * v - v * v / (2 * par[1])) / par[2]
     s = ca.if_else(par[3] >= 0, par[3], ca.fmax(x[3], 0)) + par[2]
     ia, ib = 1 / (par[0] * s) ** 2, 1 / (par[1] * s) ** 2
     if mode == VERTEX:
@@ -81,12 +84,13 @@ class _Nlp:
             lat = refs[k, 2] * (X[0, k] - refs[k, 0]) + refs[k, 3] * (X[1, k] - refs[k, 1])
             f += w[4] * (w[5] if k == n else 1.0) * (lat - refs[k, 4]) ** 2
         cth, sth = p[-2], p[-1]
-        for _ in range(m):
+        for j in range(m):
+            mode = STOP if (bcfg.stopping and j == m - 1) else bcfg.mode
             iv = ca.reshape(p[o: o + 4 * (n + 1)], n + 1, 4)
             e = o + 4 * (n + 1)
             par, act, shift = p[e: e + 5], p[e + 5], p[e + 6]
             o = e + 7
-            bs = [_worst(X[:, k], cth, sth, iv[k, :], par, bcfg.mode) for k in range(n + 1)]
+            bs = [_worst(X[:, k], cth, sth, iv[k, :], par, mode) for k in range(n + 1)]
             for k in range(n):
                 g.append(act * (bs[k + 1] - (1 - gam) * bs[k] - gam * shift))
         self.n_cbf = m * n
@@ -137,7 +141,7 @@ class NonlinearMpcCbf(MpcCbfBase):
         self.last_z: list[np.ndarray | None] = []
 
     def solve(self, k: int, pd: ProblemData):
-        if (pd.shift[pd.active] <= -1.0 + 1e-9).any():
+        if self.covered(pd):
             return "barrier_violated", None, {}
         n, nx = self.cfg.horizon, 4 * (self.cfg.horizon + 1)
         z0 = np.zeros(9 * n + 4)
