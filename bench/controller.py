@@ -7,7 +7,8 @@ actions, rand noise). Each controller then replays the recorded scenes in order 
 start is realistic). The time per CAV per tick is the controller's own ``solve_time``:
 selection share, problem preparation, linearisation, OSQP update + solve (or IPOPT), checks,
 and the held retry of an unsafe lane change. A case (controller, horizon, neighbours = m)
-collects the solves where exactly m neighbours were constrained (the slot count is m too).
+collects the solves where exactly m neighbours were constrained (the slot count is m, plus
+the stopping barrier's slot).
 Single core. Prints a table, writes JSON::
 
     .venv/bin/python bench/controller.py --json results/bench/controller.json

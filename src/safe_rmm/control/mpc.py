@@ -186,7 +186,7 @@ class MpcCbfBase(Controller):
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:
         """Accept the plan ``us`` or apply the fallback; fill the info record."""
-        n_con = int(pd.active.sum())
+        n_con = int((pd.active & (pd.par[:, 4] != STOP)).sum())  # vehicles, not the stop slot
         nan = float("nan")
         min_b = extra.get("min_b", nan) if us is not None else nan
         min_stop = extra.get("min_stop", nan) if us is not None else nan
