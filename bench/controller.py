@@ -8,8 +8,9 @@ start is realistic). The time per CAV per tick is the controller's own ``solve_t
 selection share, problem preparation, linearisation, OSQP update + solve (or IPOPT), checks,
 and the held retry of an unsafe lane change. A case (controller, horizon, neighbours = m)
 collects the solves where exactly m neighbours were constrained (the slot count is m, plus
-the stopping barrier's slot).
-Single core. Prints a table, writes JSON::
+the stopping barrier's slot). IPOPT replays ``--nlp-ticks`` CAV-ticks spread over half of the
+runs; the default QP controller replays the very same ticks once more, which gives the per-tick
+speed-up (``same_states`` in the JSON). Single core. Prints a table, writes JSON::
 
     .venv/bin/python bench/controller.py --json results/bench/controller.json
 
@@ -166,7 +167,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--episodes", type=int, default=2, help="episodes per scenario x policy")
-    ap.add_argument("--nlp-ticks", type=int, default=600, help="CAV-ticks replayed by IPOPT")
+    ap.add_argument("--nlp-ticks", type=int, default=1200,
+                    help="CAV-ticks replayed by IPOPT, spread over half of the recorded runs")
     ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
     ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
@@ -207,8 +209,12 @@ def full(args) -> int:
             replay(ctrl, runs[:1], limit=200)  # JIT and caches
             cases.append(summarise("robust_mpc", horizon, m, replay(ctrl, runs)))
     nlp = NonlinearMpcCbf(cfg=MpcConfig(horizon=10))
-    rows = replay(nlp, runs[::2], limit=args.nlp_ticks)
+    picked = runs[::2]
+    per_run = max(args.nlp_ticks // len(picked), 1)
+    rows = [r for run in picked for r in replay(nlp, [run], limit=per_run)]
     cases += [summarise("nonlinear_mpc", 10, m, rows) for m in (1, 2, 3)]
+    same = same_states(rows, [r for run in picked
+                              for r in replay(RobustMpcCbf(), [run], limit=per_run)])
     print(f"{'controller':15s} {'N':>3s} {'nb':>3s} {'median ms':>10s} {'p90 ms':>8s} "
           f"{'p99 ms':>9s} {'fallback':>9s} {'n':>6s}")
     for c in cases:
@@ -217,11 +223,28 @@ def full(args) -> int:
         print(f"{c['controller']:15s} {c['horizon']:3d} {c['neighbours']:3d} "
               f"{v['median_ms']:>10s} {v['p90_ms']:>8s} {v['p99_ms']:>9s} "
               f"{v['fallback_rate']:>9s} {c['n']:6d}")
+    print(f"same states (N = 10, >= 1 neighbour, n = {same['n']}): IPOPT median "
+          f"{same['nlp_median_ms']:.3f} ms, QP {same['qp_median_ms']:.3f} ms, median per-tick "
+          f"speed-up {same['speedup_median']:.1f}x")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"cases": cases, "python": sys.version.split()[0]},
-                                        indent=2))
+        args.json.write_text(json.dumps({"cases": cases, "same_states": same,
+                                         "python": sys.version.split()[0]}, indent=2))
     return 0
+
+
+def same_states(nlp_rows: list, qp_rows: list) -> dict:
+    """IPOPT against the default QP controller on the very same CAV-ticks (those with a
+    constrained neighbour in both): medians and the median of the per-tick time ratio."""
+    pairs = [(a[0], b[0]) for a, b in zip(nlp_rows, qp_rows, strict=True)
+             if a[2] > 0 and b[2] > 0]
+    t = np.asarray(pairs, dtype=float).reshape(-1, 2) * 1e3
+    if not len(t):
+        return {"n": 0, "nlp_median_ms": float("nan"), "qp_median_ms": float("nan"),
+                "speedup_median": float("nan")}
+    return {"n": int(len(t)), "nlp_median_ms": float(np.median(t[:, 0])),
+            "qp_median_ms": float(np.median(t[:, 1])),
+            "speedup_median": float(np.median(t[:, 0] / t[:, 1]))}
 
 
 if __name__ == "__main__":
