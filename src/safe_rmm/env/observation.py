@@ -9,6 +9,10 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
   presence, dx / pos_scale, dy / pos_scale, dvx / v_scale, dvy / v_scale, is_hdv — relative to the
   ego in the world frame, so an error box of half-width e on (x, y, vx, vy) is exactly a box of
   half-width ``e * noise_scale`` on these features. Absent slots are zero.
+  With ``frame = "ego"`` the offsets are turned into the ego's heading frame (along, across)
+  and the across offset is divided by ``lat_scale`` instead, so that a lane apart is a clear
+  signal (3.75 m is 0.075 of ``pos_scale``). The rotated box is enclosed by the box of
+  half-width ``sqrt(2) e`` per axis, which :func:`noise_scale` then reports.
 
 :func:`agent_view` builds everything a CAV is handed at once (perceived state, ego features,
 observation, action mask, perception error) in one numba call; :func:`observe` is its
@@ -16,6 +20,8 @@ observation part on its own.
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from numba import njit
@@ -34,6 +40,10 @@ class ObservationConfig(Frozen):
     pos_scale: float = Field(50.0, gt=0, description="position normaliser [m]")
     vel_scale: float = Field(20.0, gt=0, description="velocity normaliser [m/s]")
     sense_range: float = Field(100.0, gt=0, description="vehicles farther are not observed [m]")
+    frame: Literal["world", "ego"] = Field("world", description="frame of the other vehicles' "
+                                           "offsets: world axes, or the ego heading's")
+    lat_scale: float = Field(5.0, gt=0, description="across offset normaliser in the ego "
+                             "frame [m]")
 
 
 def n_features(cfg: ObservationConfig) -> int:
@@ -43,8 +53,13 @@ def n_features(cfg: ObservationConfig) -> int:
 def noise_scale(cfg: ObservationConfig) -> np.ndarray:
     """(n_features,) change of each feature per unit error on (x, y, vx, vy); ego entries 0."""
     scale = np.zeros(n_features(cfg), dtype=np.float32)
-    per = np.array([0.0, 1 / cfg.pos_scale, 1 / cfg.pos_scale,
-                    1 / cfg.vel_scale, 1 / cfg.vel_scale, 0.0], dtype=np.float32)
+    if cfg.frame == "ego":
+        r = np.sqrt(2.0)
+        per = np.array([0.0, r / cfg.pos_scale, r / cfg.lat_scale, r / cfg.vel_scale,
+                        r / cfg.vel_scale, 0.0], dtype=np.float32)
+    else:
+        per = np.array([0.0, 1 / cfg.pos_scale, 1 / cfg.pos_scale,
+                        1 / cfg.vel_scale, 1 / cfg.vel_scale, 0.0], dtype=np.float32)
     scale[N_EGO:] = np.tile(per, cfg.n_neighbours)
     return scale
 
@@ -61,14 +76,21 @@ def observe(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
         ego_extra: (n_cav, 12) the ego features, already normalised.
     """
     return _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, cfg.n_neighbours,
-                           cfg.pos_scale, cfg.vel_scale, cfg.sense_range, N_EGO, PER_OTHER)
+                           cfg.pos_scale, cfg.vel_scale, cfg.sense_range, N_EGO, PER_OTHER,
+                           lat_scale(cfg))
+
+
+def lat_scale(cfg: ObservationConfig) -> float:
+    """The across normaliser of the kernels; 0 selects the world frame."""
+    return cfg.lat_scale if cfg.frame == "ego" else 0.0
 
 
 @njit(cache=True)
 def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, vel_scale, sense,
-                    n_ego, per):
+                    n_ego, per, lat):
     """Kernel of :func:`observe`: stable insertion sort by perceived distance, then the k
-    nearest as relative features (absent slots zero)."""
+    nearest as relative features (absent slots zero); ``lat > 0``: the ego frame, with the
+    across offset over ``lat`` (the ego's cos, sin are ``ego_extra`` columns 6, 7)."""
     n_cav, n = perceived.shape[0], perceived.shape[1]
     kk = min(k, n)
     out = np.zeros((n_cav, n_ego + per * k), dtype=np.float32)
@@ -93,10 +115,19 @@ def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, 
             pres = 1.0 if np.isfinite(dist[j]) else 0.0
             base = n_ego + per * r
             out[c, base] = pres
-            out[c, base + 1] = (perceived[c, j, 0] - ego[c, 0]) / pos_scale * pres
-            out[c, base + 2] = (perceived[c, j, 1] - ego[c, 1]) / pos_scale * pres
-            out[c, base + 3] = (perceived[c, j, 2] - ego[c, 2]) / vel_scale * pres
-            out[c, base + 4] = (perceived[c, j, 3] - ego[c, 3]) / vel_scale * pres
+            dx, dy = perceived[c, j, 0] - ego[c, 0], perceived[c, j, 1] - ego[c, 1]
+            dvx, dvy = perceived[c, j, 2] - ego[c, 2], perceived[c, j, 3] - ego[c, 3]
+            if lat > 0.0:
+                cs, sn = ego_extra[c, 6], ego_extra[c, 7]
+                out[c, base + 1] = (cs * dx + sn * dy) / pos_scale * pres
+                out[c, base + 2] = (-sn * dx + cs * dy) / lat * pres
+                out[c, base + 3] = (cs * dvx + sn * dvy) / vel_scale * pres
+                out[c, base + 4] = (-sn * dvx + cs * dvy) / vel_scale * pres
+            else:
+                out[c, base + 1] = dx / pos_scale * pres
+                out[c, base + 2] = dy / pos_scale * pres
+                out[c, base + 3] = dvx / vel_scale * pres
+                out[c, base + 4] = dvy / vel_scale * pres
             out[c, base + 5] = is_hdv[j] * pres
     return out
 
@@ -144,14 +175,15 @@ def view_constants(cfg: ObservationConfig, cav_idx, is_hdv, start_s, dest_s, lan
     episode; ``lanes`` is the road's :class:`~safe_rmm.control.lanes.LaneTable`."""
     return (cav_idx, is_hdv, start_s, dest_s, lanes.speed_limit, stop_s, has_signal, lane_width,
             a_max, cfg.n_neighbours, cfg.pos_scale, cfg.vel_scale, cfg.sense_range, lanes.left,
-            lanes.right, lanes.change_lo, lanes.change_hi, start_offset, n_actions)
+            lanes.right, lanes.change_lo, lanes.change_hi, start_offset, n_actions,
+            lat_scale(cfg))
 
 
 @njit(cache=True)
 def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, is_hdv,
                start_s, dest_s, speed_limit, stop_s, has_signal, lane_width, a_max, n_neighbours,
                pos_scale, vel_scale, sense_range, left, right, change_lo, change_hi,
-               start_offset, n_actions):
+               start_offset, n_actions, lat):
     """Perceive and observe: what every CAV is handed after a decision period.
 
     ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the arguments from
@@ -178,7 +210,7 @@ def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, 
     for k in range(m):
         ego_truth[k] = truth[cav_idx[k]]
     features = _observe_kernel(ego_truth, cav_idx, perceived, is_hdv, ego, n_neighbours,
-                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER)
+                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER, lat)
     masks = np.empty((m, n_actions), dtype=np.int8)
     action_masks(masks, cav_idx, lane, s, d, changing, crashed, left, right, change_lo,
                  change_hi, start_offset)
