@@ -294,3 +294,40 @@ def test_agent_view_equals_its_parts(scenario, noise):
             break
         acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
         obs, _, _, _, infos = env.step(acts)
+
+
+def test_ego_frame_turns_offsets_into_the_ego_heading():
+    cfg = ObservationConfig(n_neighbours=5, frame="ego", lat_scale=5.0, sense_range=1000.0)
+    rng = np.random.default_rng(5)
+    truth, ego_index, perceived, is_hdv, extra = _scene(rng)
+    heading = rng.uniform(-np.pi, np.pi, len(ego_index))
+    extra[:, 6], extra[:, 7] = np.cos(heading), np.sin(heading)
+    got = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra)
+    world = observe(cfg.model_copy(update={"frame": "world"}), truth[ego_index], ego_index,
+                    perceived, is_hdv, extra)
+    for k, h in enumerate(heading):
+        c, s = np.cos(h), np.sin(h)
+        a = got[k, N_EGO:].reshape(-1, PER_OTHER).astype(np.float64)
+        w = world[k, N_EGO:].reshape(-1, PER_OTHER).astype(np.float64)
+        dx, dy = w[:, 1] * cfg.pos_scale, w[:, 2] * cfg.pos_scale
+        np.testing.assert_allclose(a[:, 1], (c * dx + s * dy) / cfg.pos_scale, atol=1e-5)
+        np.testing.assert_allclose(a[:, 2], (-s * dx + c * dy) / cfg.lat_scale, atol=1e-5)
+        np.testing.assert_allclose(a[:, [0, 5]], w[:, [0, 5]])
+
+
+def test_ego_frame_noise_scale_encloses_every_error_in_the_box():
+    """A perceived error with |w|_inf <= e moves each ego-frame feature by <= e * noise_scale."""
+    cfg = ObservationConfig(n_neighbours=4, frame="ego", sense_range=1000.0)
+    scale = noise_scale(cfg).astype(np.float64)
+    rng = np.random.default_rng(7)
+    truth, ego_index, perceived, is_hdv, extra = _scene(rng)
+    truth[:, 0] = 12.0 * np.arange(len(truth)) ** 1.5  # no reordering under a unit error
+    truth[:, 1] = rng.uniform(-2, 2, len(truth))
+    perceived = np.repeat(truth[None], len(ego_index), axis=0)
+    heading = rng.uniform(-np.pi, np.pi, len(ego_index))
+    extra[:, 6], extra[:, 7] = np.cos(heading), np.sin(heading)
+    base = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra).astype(float)
+    for _ in range(50):
+        err = rng.choice([-1.0, 1.0], perceived.shape)  # box vertices, e = 1
+        new = observe(cfg, truth[ego_index], ego_index, perceived + err, is_hdv, extra)
+        assert np.all(np.abs(new - base) <= scale + 1e-5)

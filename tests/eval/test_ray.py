@@ -1,6 +1,8 @@
 """Scale-out: evaluation episodes and training rollouts on a Ray head with 2 workers, started on
 loopback like a one-node cluster, give exactly the local results for the same seeds."""
 
+import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -29,11 +31,21 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def head(tmp_path_factory):
-    """``ray start --head`` on 127.0.0.1 with 2 CPUs; yields its address, stops it after."""
+    """``ray start --head`` on 127.0.0.1 with 2 CPUs; yields its address, stops it after.
+
+    Ray 2.61 enables token authentication by default: the cluster and this process share a
+    random token in a temporary file (``RAY_AUTH_TOKEN_PATH``), never the user's
+    ``~/.ray/auth_token``.
+    """
     exe = Path(sys.executable).with_name("ray")
     ray_cli = str(exe) if exe.exists() else shutil.which("ray")
     port = _free_port()
     tmp = tmp_path_factory.mktemp("ray")
+    saved = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    token = tmp / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     env_args = ["--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=2",
                 "--include-dashboard=false", f"--temp-dir={tmp}", "--disable-usage-stats"]
     for _ in range(2):  # a head stopped just before may still hold its ports
@@ -49,6 +61,10 @@ def head(tmp_path_factory):
     finally:
         ray.shutdown()
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
+        if saved is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = saved
 
 
 def _cfg():
