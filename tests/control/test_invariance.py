@@ -90,16 +90,20 @@ def _violated(res) -> bool:
     return not (out["fallbacks"] > 0 and v_end < 0.5)
 
 
+def _assert_safe(c, res) -> None:
+    """No collision, and the true barrier kept (or a flagged fallback that stopped)."""
+    if res is None:
+        return  # the start is outside the safe set
+    out, v_end = res
+    assert not out["collisions"], (c, out["collisions"])
+    assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
+
+
 @settings(max_examples=20, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(case)
 def test_robust_mpc_keeps_the_true_barrier_nonnegative(c):
-    res = _outcome(c, robust=True)
-    if res is None:
-        return
-    out, v_end = res
-    assert not out["collisions"], (c, out["collisions"])
-    assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
+    _assert_safe(c, _outcome(c, robust=True))
 
 
 def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
@@ -116,12 +120,7 @@ def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(fast)
 def test_robust_mpc_stops_behind_a_hard_braking_leader_from_high_speed(c):
-    res = _outcome(c, robust=True, stop_h=True)
-    if res is None:
-        return
-    out, v_end = res
-    assert not out["collisions"], (c, out["collisions"])
-    assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
+    _assert_safe(c, _outcome(c, robust=True, stop_h=True))
 
 
 def test_negative_control_without_the_stopping_barrier_is_violated_from_high_speed():
