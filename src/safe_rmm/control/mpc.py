@@ -7,13 +7,14 @@ the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once,
 solve. A result counts only if OSQP reports a clean ``solved``, the linearised constraints hold
 and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. Besides the ellipse of
 each neighbour, one slot holds the stopping-distance barrier (``BarrierConfig.stopping``): the
-ego must be able to stop behind the worst-case stopping point of the vehicles ahead on its way. If a lane change is
-under way and its problem fails (or, without solving it, a target-lane vehicle is already inside
-its worst-case ellipse), the change is held for this tick (path at the current lateral
-offset, target-lane cases dropped, the corridor still spanning both lanes; status
-``lane_change_held``). Otherwise the fallback applies: full braking in lane (``a_min``,
-pure-pursuit steering along the lane at the current offset), flagged ``fallback=True``
-(penalised by the reward's p^MPC term), and the next tick is linearised around braking.
+ego must be able to stop behind the worst-case stopping point of the vehicles ahead on its
+way. If a lane change is under way and its problem fails (or, without solving it, a
+target-lane vehicle is already inside its worst-case ellipse), the change is held for this
+tick (path at the current lateral offset, target-lane cases dropped, the corridor the band
+where the ego is; status ``lane_change_held``). Otherwise the fallback applies: full braking
+in lane (``a_min``, pure-pursuit steering along the lane at the current offset), flagged
+``fallback=True`` (penalised by the reward's p^MPC term), and the next tick is linearised
+around braking.
 
 Construct as ``RobustMpcCbf(vehicle, MpcConfig(...), BarrierConfig(...))``;
 ``MpcConfig(robust=False)`` gives the non-robust ``mpc`` (epsilon = 0).
