@@ -28,6 +28,8 @@ class TrainConfig(Frozen):
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
     lam: float = Field(0.95, ge=0, le=1, description="GAE lambda")
     entropy: float = Field(0.003, ge=0, description="entropy bonus")
+    target_kl: float = Field(0.0, ge=0, description="stop an update's epochs once the mean "
+                             "approximate KL of an epoch exceeds 1.5 x this (0: never)")
     max_grad_norm: float = Field(10.0, gt=0)
     value_huber: float = Field(10.0, gt=0)
     # robust parts (Safe-RMM); kappa_max = reg_weight = 0 is plain MAPPO (Safe-MM)

@@ -39,12 +39,14 @@ def robust_advantage(adv: torch.Tensor, q_sa: torch.Tensor | None, kappa: float)
 
 def policy_loss(actor, obs, mask, act, logp_old, adv, clip: float, entropy: float
                 ) -> tuple[torch.Tensor, dict]:
-    """Clipped surrogate minus the entropy bonus, and diagnostics."""
+    """Clipped surrogate minus the entropy bonus, and diagnostics (``approx_kl``: the
+    non-negative estimator ``E[(r - 1) - log r]`` of KL(old || new), ``r`` the ratio)."""
     dist = actor.dist(obs, mask)
     logp = dist.log_prob(act)
     ent = dist.entropy().mean()
     loss = clipped_surrogate(logp, logp_old, adv, clip) - entropy * ent
-    approx_kl = (logp_old - logp).mean().detach()
+    log_ratio = (logp - logp_old).detach()
+    approx_kl = (torch.expm1(log_ratio) - log_ratio).mean()
     return loss, {"entropy": float(ent.detach()), "approx_kl": float(approx_kl)}
 
 

@@ -83,14 +83,21 @@ class Learner:
         gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.updates)
         logs: dict[str, list[float]] = {}
         size = max(1, len(batch) // cfg.minibatches)
+        epochs = 0
         for _ in range(cfg.epochs):
             perm = torch.randperm(len(batch), generator=gen)
+            kls = []
             for start in range(0, len(batch), size):
                 mb = batch.rows(perm[start : start + size])
                 for k, v in self._minibatch(mb, kappa, eps, gen).items():
                     logs.setdefault(k, []).append(v)
+                kls.append(logs["approx_kl"][-1])
+            epochs += 1
+            if cfg.target_kl > 0 and float(np.mean(kls)) > 1.5 * cfg.target_kl:
+                break  # the policy moved far enough from the one that collected the batch
         self.updates += 1
-        return {"kappa": kappa, "eps": eps, **{k: float(np.mean(v)) for k, v in logs.items()}}
+        return {"kappa": kappa, "eps": eps, "epochs": epochs,
+                **{k: float(np.mean(v)) for k, v in logs.items()}}
 
     def _minibatch(self, mb: Batch, kappa: float, eps: float, gen: torch.Generator) -> dict:
         cfg = self.cfg
