@@ -53,13 +53,9 @@ def n_features(cfg: ObservationConfig) -> int:
 def noise_scale(cfg: ObservationConfig) -> np.ndarray:
     """(n_features,) change of each feature per unit error on (x, y, vx, vy); ego entries 0."""
     scale = np.zeros(n_features(cfg), dtype=np.float32)
-    if cfg.frame == "ego":
-        r = np.sqrt(2.0)
-        per = np.array([0.0, r / cfg.pos_scale, r / cfg.lat_scale, r / cfg.vel_scale,
-                        r / cfg.vel_scale, 0.0], dtype=np.float32)
-    else:
-        per = np.array([0.0, 1 / cfg.pos_scale, 1 / cfg.pos_scale,
-                        1 / cfg.vel_scale, 1 / cfg.vel_scale, 0.0], dtype=np.float32)
+    r, lat = (np.sqrt(2.0), cfg.lat_scale) if cfg.frame == "ego" else (1.0, cfg.pos_scale)
+    per = np.array([0.0, r / cfg.pos_scale, r / lat, r / cfg.vel_scale, r / cfg.vel_scale, 0.0],
+                   dtype=np.float32)
     scale[N_EGO:] = np.tile(per, cfg.n_neighbours)
     return scale
 
