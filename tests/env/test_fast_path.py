@@ -68,3 +68,10 @@ def test_mobil_falls_back_to_the_generic_path():
     # MOBIL runs in Python between ticks, so the fused loop must not be used; results still agree
     _same(_rollout("highway", "rand", True, drivers={"mobil": True}),
           _rollout("highway", "rand", False, drivers={"mobil": True}))
+
+
+def test_fused_equals_generic_when_lane_changes_are_aborted():
+    # a 1 s time-out ends most changes short of the new lane, so they are aborted (the lane is
+    # given back mid-period); both paths must do it at the same tick with the same geometry
+    kw = {"planner": {"lc_timeout": 1.0}}
+    _same(_rollout("highway", "none", True, **kw), _rollout("highway", "none", False, **kw))

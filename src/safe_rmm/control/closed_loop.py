@@ -23,7 +23,7 @@ from safe_rmm.control.base import FastLaw
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
-from safe_rmm.sim.world import World, tick
+from safe_rmm.sim.world import World, geometry, tick
 
 
 @njit(cache=True)
@@ -32,16 +32,18 @@ def run_decision(ticks, duration, n_sub, t0, law, law_params,
                  lane_width, cav_idx, cav_pos, hdv_idx, pts, cum, offsets,
                  a_min, a_max, wheelbase, steer_max,
                  behaviour, v_des, hdv_lc_d0, hdv_lc_t0, hdv_lc_dur, sg, phase, phase_t, idm,
-                 a_ref, changing, lc_t0, lc_d0, lc_s0, lc_len, a_lat, done_offset, timeout,
+                 a_ref, changing, lc_t0, lc_d0, lc_s0, lc_len, lc_from, a_lat, done_offset,
+                 timeout, stay_offset,
                  speed_limit, kappa_s, kappa, kappa_off,
                  events, speed_sum, hits, u_cav, geo, leader_out):
     """Run ``ticks`` control ticks of ``duration`` [s] (``n_sub`` substeps each) from ``t0``.
 
-    Updates in place the world's ``state``, ``crashed`` and ``touching``, the planner's
-    ``changing`` and the drivers' ``phase`` / ``phase_t``. Outputs: ``speed_sum`` (n_cav,) CAV
-    speeds summed over the ticks [m/s], ``hits`` (n_cav,) collision onsets per CAV, ``u_cav``
-    (n_cav, 2) the last tick's CAV commands, ``geo`` (4, n) the final (s, d, lane heading, gap)
-    and ``leader_out`` (n,) the final leaders; collision onsets go to ``events`` from row 0.
+    Updates in place the world's ``state``, ``crashed``, ``touching`` and ``lane`` (an aborted
+    lane change), the planner's ``changing`` and the drivers' ``phase`` / ``phase_t``. Outputs:
+    ``speed_sum`` (n_cav,) CAV speeds summed over the ticks [m/s], ``hits`` (n_cav,) collision
+    onsets per CAV, ``u_cav`` (n_cav, 2) the last tick's CAV commands, ``geo`` (4, n) the final
+    (s, d, lane heading, gap) and ``leader_out`` (n,) the final leaders; collision onsets go to
+    ``events`` from row 0.
     ``cav_pos`` (n,) maps a world index to its CAV index (-1 for HDVs).
 
     Returns:
@@ -82,8 +84,10 @@ def run_decision(ticks, duration, n_sub, t0, law, law_params,
                     hits[cav_pos[v]] += 1.0
         k = k_new
         t = t + duration
-        finish_lane_changes(changing, lc_t0, lc_s0, lc_len, cav_idx, s, d, t, done_offset,
-                            timeout)
+        if finish_lane_changes(changing, lc_t0, lc_s0, lc_len, lc_from, cav_idx, lane, s, d, t,
+                               done_offset, timeout, stay_offset):
+            s, d, heading, leader, gap = geometry(state, lane, length, width, pts, cum, offsets,
+                                                  lane_width)
         for c in range(cav_idx.shape[0]):
             speed_sum[c] += state[cav_idx[c], 3]
     geo[0], geo[1], geo[2], geo[3] = s, d, heading, gap
@@ -117,7 +121,8 @@ class FusedLoop:
             dr.behaviour, dr.v_des, dr.lc_d0, dr.lc_t0, dr.cfg.lane_change_time, dr.sg, dr.phase,
             dr.phase_t, dr.idm,
             planner.a_ref, planner.changing, planner.lc_t0, planner.lc_d0, planner.lc_s0,
-            planner.lc_len, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
+            planner.lc_len, planner.lc_from, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
+            world.lane_width - pc.lc_start_offset,
             lt.speed_limit, lt.kappa_s, lt.kappa, lt.kappa_off)
         self._shape = (None, None, 0, None)  # (ticks, duration) -> substeps, event buffer
 

@@ -3,8 +3,13 @@
 A lane change re-targets the CAV's lane at once and makes the reference path blend smoothly
 (smoothstep in the lateral offset) from where the vehicle is to the centre of the new lane over
 ``max(lc_min_length, v * lc_duration)`` metres. It completes when the vehicle is within
-``lc_done_offset`` of the new centre line, or times out after ``lc_timeout`` seconds. While one
-runs, further lane changes are masked; the throttle actions still set the reference acceleration.
+``lc_done_offset`` of the new centre line, or times out after ``lc_timeout`` seconds. A change
+that times out before the vehicle has even left its old lane (it is still within
+``lc_start_offset`` of the old centre line, because the controller held the change for want of
+a safe gap) is *aborted*: the CAV is given back its old lane, so that it neither keeps steering
+for a lane it cannot enter nor stays reported on it. A change that timed out under way
+completes. While one runs, further lane changes are masked; the throttle actions still set the
+reference acceleration.
 
 The planner state is a struct of arrays over the CAVs; the per-tick work (speed caps, offsets,
 lane-change completion, action masks) is done by the numba kernels below for all CAVs at once, and
@@ -74,9 +79,16 @@ def plan(k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kapp
 
 
 @njit(cache=True)
-def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, cav_idx, s, d, time, done_offset,
-                        timeout):
-    """Clear ``changing[k]`` (in place) where CAV k reached its new centre line or timed out."""
+def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, lc_from, cav_idx, lane, s, d, time,
+                        done_offset, timeout, stay_offset):
+    """Clear ``changing[k]`` (in place) where CAV k reached its new centre line or timed out.
+
+    A change that times out with the vehicle still more than ``stay_offset`` [m] from the new
+    centre line (lane width minus ``lc_start_offset``: it has not left its old lane) is aborted:
+    ``lane`` (the world's, in place) goes back to ``lc_from[k]``, the lane it started from.
+    Returns whether any lane was given back (the caller must then recompute the geometry).
+    """
+    reverted = False
     for k in range(cav_idx.shape[0]):
         if not changing[k]:
             continue
@@ -84,6 +96,10 @@ def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, cav_idx, s, d, time, don
         done = abs(d[i]) < done_offset and s[i] > lc_s0[k] + 0.5 * lc_len[k]
         if done or time - lc_t0[k] >= timeout:
             changing[k] = False
+            if not done and abs(d[i]) > stay_offset and lc_from[k] >= 0:
+                lane[i] = lc_from[k]
+                reverted = True
+    return reverted
 
 
 @njit(cache=True)
@@ -111,7 +127,8 @@ class Planner:
     Attributes:
         action: (n,) current action of each CAV; a_ref: (n,) its reference acceleration [m/s^2].
         changing: (n,) lane change in progress; lc_t0 [s], lc_d0 [m], lc_s0 [m], lc_len [m]:
-            (n,) start time, initial offset, start arc length and length of the last change.
+            (n,) start time, initial offset, start arc length and length of the last change;
+            lc_from: (n,) the lane it started from (-1: none yet).
     """
 
     def __init__(self, cfg: PlannerConfig, a_max: float, n: int) -> None:
@@ -124,6 +141,7 @@ class Planner:
         self.lc_d0 = np.zeros(n)
         self.lc_s0 = np.zeros(n)
         self.lc_len = np.ones(n)
+        self.lc_from = np.full(n, -1, dtype=np.int64)
         self._a_ref_of = [reference_accel(a, cfg.throttle_levels, a_max)
                           for a in range(self.n_actions)]
         self._table: LaneTable | None = None
@@ -158,6 +176,7 @@ class Planner:
             return
         i = world.cav_idx[k]
         lane = world.road.lanes[world.lane[i]]
+        self.lc_from[k] = world.lane[i]
         world.set_lane(i, lane.left if action == CHANGE_LANE_LEFT else lane.right)
         self.changing[k] = True
         self.lc_t0[k] = world.time
@@ -166,10 +185,13 @@ class Planner:
         self.lc_len[k] = max(self.cfg.lc_min_length, world.state[i, 3] * self.cfg.lc_duration)
 
     def update(self, world) -> None:
-        """Finish lane changes that reached the new centre line or timed out."""
-        finish_lane_changes(self.changing, self.lc_t0, self.lc_s0, self.lc_len, world.cav_idx,
-                            world.s, world.d, world.time, self.cfg.lc_done_offset,
-                            self.cfg.lc_timeout)
+        """Finish lane changes that reached the new centre line or timed out (aborting those
+        that timed out short of the new lane)."""
+        if finish_lane_changes(self.changing, self.lc_t0, self.lc_s0, self.lc_len, self.lc_from,
+                               world.cav_idx, world.lane, world.s, world.d, world.time,
+                               self.cfg.lc_done_offset, self.cfg.lc_timeout,
+                               world.lane_width - self.cfg.lc_start_offset):
+            world.update_geometry()
 
     def reference(self, world, k: int) -> Reference:
         """z(x_k, a_k): the reference of CAV ``k`` under its current action."""
