@@ -71,7 +71,8 @@ def test_mobil_falls_back_to_the_generic_path():
 
 
 def test_fused_equals_generic_when_lane_changes_are_aborted():
-    # a 1 s time-out ends most changes short of the new lane, so they are aborted (the lane is
-    # given back mid-period); both paths must do it at the same tick with the same geometry
-    kw = {"planner": {"lc_timeout": 1.0}}
+    # a 0.4 s time-out ends most changes before the CAV has left its lane, so they are aborted
+    # (27 aborts in these episodes; the lane is given back mid-period): both paths must do it
+    # at the same tick, with the same geometry after it
+    kw = {"planner": {"lc_timeout": 0.4}}
     _same(_rollout("highway", "none", True, **kw), _rollout("highway", "none", False, **kw))
