@@ -16,6 +16,11 @@ in lane (``a_min``, pure-pursuit steering along the lane at the current offset),
 ``fallback=True`` (penalised by the reward's p^MPC term), and the next tick is linearised
 around braking.
 
+So that a policy is not offered a change that could only wait, :meth:`~MpcCbfBase.action_mask`
+removes the lane changes whose target lane fails that check now, as MCP's shield removes the
+changes it cannot start. A held change is costly beyond the wait: the CAV is reported on the
+target lane (V2V) from the moment it asks, so the vehicles there must keep clear of it.
+
 Construct as ``RobustMpcCbf(vehicle, MpcConfig(...), BarrierConfig(...))``;
 ``MpcConfig(robust=False)`` gives the non-robust ``mpc`` (epsilon = 0).
 """
@@ -26,6 +31,7 @@ import time
 
 import numpy as np
 
+from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
 from safe_rmm.control.mpc_model import (
@@ -39,6 +45,7 @@ from safe_rmm.control.mpc_model import (
 from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.neighbours import Selection, committed_lanes, select
 from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import pursuit_steer
 
 
@@ -143,6 +150,35 @@ class MpcCbfBase(Controller):
             elapsed = time.perf_counter() - t1 + t_sel
             out.append(self.result(k, scene, pd, status, us, extra, elapsed))
         return out
+
+    def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
+        """``base_mask`` minus the lane changes this controller would hold at once: those whose
+        target lane has a vehicle inside its worst-case ellipse now (:meth:`target_lane_unsafe`
+        on the neighbours the change would have). Such a change cannot start, and while it
+        waits the CAV is reported on the target lane, which makes the vehicles there brake."""
+        mask = np.asarray(base_mask, dtype=np.int8).copy()
+        lane = scene.road.lanes[int(scene.ego_lane[k])]
+        xy = np.asarray(scene.ego[k, :2], dtype=float)[None, :]
+        for act, target in ((CHANGE_LANE_LEFT, lane.left), (CHANGE_LANE_RIGHT, lane.right)):
+            if not mask[act] or target < 0:
+                continue
+            tl = scene.road.lanes[target]
+            s_t, d_t, _ = project_points(xy, tl.points, tl.cum_s)
+            sel = self.change_selection(scene, k, target, float(s_t[0]), float(d_t[0]))
+            if self.target_lane_unsafe(scene, k, sel):
+                mask[act] = 0
+        return mask
+
+    def change_selection(self, scene: Scene, k: int, target: int, s_t: float, d_t: float
+                         ) -> Selection:
+        """The constrained neighbours CAV ``k`` would have if it started a change to lane
+        ``target`` now (at arc length ``s_t`` and offset ``d_t`` [m] on it)."""
+        bc = self.barrier
+        if not self.cfg.robust:
+            bc = bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
+        return select(scene.ego[k], int(scene.ego_index[k]), target, s_t, d_t, True,
+                      scene.others[k], scene.kind, scene.road, bc, scene.vehicle,
+                      self.commits(scene), scene.lane_reports)
 
     def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection,
                            pd: ProblemData | None = None) -> bool:
