@@ -240,6 +240,8 @@ class CavEnv(ParallelEnv):
             world.state, self.error, world.s, world.d, world.lane, world.crashed,
             self.planner.changing, world.time / self.cfg.scenario.episode_time,
             *self._view_constants)
+        if self.cfg.observation.lane_features:
+            feats = np.concatenate([feats, self._lane_block(feats)], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield)
             scene = self._scene()
@@ -248,6 +250,16 @@ class CavEnv(ParallelEnv):
         obs = {a: {"observation": feats[k], "action_mask": masks[k]}
                for k, a in enumerate(self.possible_agents) if not self.done[k]}
         return obs, errors
+
+    def _lane_block(self, feats: np.ndarray) -> np.ndarray:
+        """:func:`~safe_rmm.env.observation.lane_features` of every CAV, from the lane reports
+        (``feats`` columns 6, 7 are the exact cos, sin of each ego's heading)."""
+        world, idx = self.world, self.world.cav_idx
+        own = world.lane[idx]
+        lanes = np.stack([own, self.lanes.left[own], self.lanes.right[own]], axis=1)
+        return obs_mod.lane_features(self.cfg.observation, self.truth[idx], idx,
+                                     feats[:, 6:8].astype(np.float64), self.perceived,
+                                     lane_reports(world) > 0.0, lanes.astype(np.int64))
 
     @property
     def last_results(self) -> list[ControlResult]:

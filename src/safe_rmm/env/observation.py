@@ -13,6 +13,9 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
   and the across offset is divided by ``lat_scale`` instead, so that a lane apart is a clear
   signal (3.75 m is 0.075 of ``pos_scale``). The rotated box is enclosed by the box of
   half-width ``sqrt(2) e`` per axis, which :func:`noise_scale` then reports.
+* with ``lane_features``, for the ego's lane and its left and right neighbours (in that order):
+  the lane exists, its free distance ahead now and in ``lane_horizon`` seconds
+  (:func:`lane_features`), each over ``pos_scale``.
 
 :func:`agent_view` builds everything a CAV is handed at once (perceived state, ego features,
 observation, action mask, perception error) in one numba call; :func:`observe` is its
@@ -44,10 +47,25 @@ class ObservationConfig(Frozen):
                                            "offsets: world axes, or the ego heading's")
     lat_scale: float = Field(5.0, gt=0, description="across offset normaliser in the ego "
                              "frame [m]")
+    lane_features: bool = Field(False, description="add the free distance ahead on the ego's "
+                                "lane and on its left and right neighbours")
+    lane_rear: float = Field(20.0, gt=0, description="a vehicle this far behind on a lane no "
+                             "longer shortens its free distance [m]")
+    lane_horizon: float = Field(2.0, ge=0, description="look-ahead of the second free "
+                                "distance, at constant relative speed [s]")
+
+
+LANES = 3  # the ego's lane, its left and its right neighbour
+PER_LANE = 3  # exists, free distance ahead now, in lane_horizon seconds
+
+
+def n_base(cfg: ObservationConfig) -> int:
+    """Features of :func:`observe`: the ego and the k nearest others."""
+    return N_EGO + PER_OTHER * cfg.n_neighbours
 
 
 def n_features(cfg: ObservationConfig) -> int:
-    return N_EGO + PER_OTHER * cfg.n_neighbours
+    return n_base(cfg) + (LANES * PER_LANE if cfg.lane_features else 0)
 
 
 def noise_scale(cfg: ObservationConfig) -> np.ndarray:
@@ -56,7 +74,13 @@ def noise_scale(cfg: ObservationConfig) -> np.ndarray:
     r, lat = (np.sqrt(2.0), cfg.lat_scale) if cfg.frame == "ego" else (1.0, cfg.pos_scale)
     per = np.array([0.0, r / cfg.pos_scale, r / lat, r / cfg.vel_scale, r / cfg.vel_scale, 0.0],
                    dtype=np.float32)
-    scale[N_EGO:] = np.tile(per, cfg.n_neighbours)
+    scale[N_EGO:n_base(cfg)] = np.tile(per, cfg.n_neighbours)
+    if cfg.lane_features:
+        # the along offset moves by at most sqrt(2) e (e on x and on y), its prediction by
+        # sqrt(2) e (1 + horizon); the free-distance map is max(1, reach / rear)-Lipschitz
+        lip = np.sqrt(2.0) * max(1.0, cfg.sense_range / cfg.lane_rear) / cfg.pos_scale
+        lane = np.array([0.0, lip, lip * (1.0 + cfg.lane_horizon)], dtype=np.float32)
+        scale[n_base(cfg):] = np.tile(lane, LANES)
     return scale
 
 
@@ -125,6 +149,66 @@ def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, 
                 out[c, base + 3] = dvx / vel_scale * pres
                 out[c, base + 4] = dvy / vel_scale * pres
             out[c, base + 5] = is_hdv[j] * pres
+    return out
+
+
+def lane_features(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
+                  heading: np.ndarray, perceived: np.ndarray, on_lane: np.ndarray,
+                  lanes: np.ndarray) -> np.ndarray:
+    """The lane block of every CAV's observation, (n_cav, LANES * PER_LANE) float32.
+
+    For lane ``L`` of ``lanes[c]`` (the ego's, its left and right neighbour; -1: none) the
+    features are: 1 (the lane exists); the free distance ahead, ``min_j f(D_j)`` over the other
+    vehicles reported on ``L``; the same for ``D_j + lane_horizon * V_j``; the distances over
+    ``pos_scale``. ``D_j``, ``V_j`` are j's perceived offset and relative speed along the ego
+    heading, and ``f(D) = min(D, reach)`` ahead, ``reach * min(1, -D / lane_rear)`` behind
+    (``reach`` = ``sense_range``): a vehicle beside the ego closes the lane, one well behind
+    does not count. ``f`` is continuous, so a bounded perception error moves each feature by
+    at most ``e * noise_scale`` (membership comes from the exact lane reports).
+
+    Args:
+        ego: (n_cav, 4) exact (x, y, vx, vy); ego_index: (n_cav,) world indices.
+        heading: (n_cav, 2) cos, sin of each ego's heading.
+        perceived: (n_cav, n, 4) perceived (x, y, vx, vy) of every vehicle.
+        on_lane: (n, n_lanes) bool, the lanes every vehicle is reported on.
+        lanes: (n_cav, LANES) int lane ids (-1: no such lane).
+    """
+    return _lane_kernel(ego, ego_index, heading, perceived, on_lane, lanes, cfg.pos_scale,
+                        cfg.sense_range, cfg.lane_rear, cfg.lane_horizon, PER_LANE)
+
+
+@njit(cache=True)
+def _free(x, reach, rear):
+    """The free-distance map ``f`` of :func:`lane_features` [m]."""
+    if x >= 0.0:
+        return min(x, reach)
+    return reach * min(1.0, -x / rear)
+
+
+@njit(cache=True)
+def _lane_kernel(ego, ego_index, heading, perceived, on_lane, lanes, pos_scale, reach, rear,
+                 horizon, per):
+    """Kernel of :func:`lane_features`."""
+    m, n = perceived.shape[0], perceived.shape[1]
+    out = np.zeros((m, lanes.shape[1] * per), dtype=np.float32)
+    for c in range(m):
+        cs, sn = heading[c, 0], heading[c, 1]
+        for q in range(lanes.shape[1]):
+            ln = lanes[c, q]
+            if ln < 0:
+                continue
+            now, later = reach, reach
+            for j in range(n):
+                if j == ego_index[c] or not on_lane[j, ln]:
+                    continue
+                dx, dy = perceived[c, j, 0] - ego[c, 0], perceived[c, j, 1] - ego[c, 1]
+                dvx, dvy = perceived[c, j, 2] - ego[c, 2], perceived[c, j, 3] - ego[c, 3]
+                along = cs * dx + sn * dy
+                now = min(now, _free(along, reach, rear))
+                later = min(later, _free(along + horizon * (cs * dvx + sn * dvy), reach, rear))
+            out[c, per * q] = 1.0
+            out[c, per * q + 1] = now / pos_scale
+            out[c, per * q + 2] = later / pos_scale
     return out
 
 
