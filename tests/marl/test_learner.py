@@ -1,9 +1,11 @@
-"""The learner's PPO update: the KL early stop of ``train.target_kl``."""
+"""The learner's PPO update: the KL early stop of ``train.target_kl``, the learning-rate
+schedule and the initial bias of KEEP_LANE_MAX."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.marl.config import TrainConfig
@@ -23,8 +25,52 @@ def episodes():
 
 def _learner(env, **kw) -> Learner:
     obs_dim = env.observation_space("cav_0")["observation"].shape[0]
-    return Learner(TrainConfig(lr_actor=0.05, **kw), obs_dim, env.state_space.shape[0],
-                   env.n_actions, np.zeros(obs_dim), 0, 0.99)
+    kw = {"lr_actor": 0.05, **kw}
+    return Learner(TrainConfig(**kw), obs_dim, env.state_space.shape[0], env.n_actions,
+                   np.zeros(obs_dim), 0, 0.99)
+
+
+def _rates(learner: Learner) -> dict[str, float]:
+    return {k: opt.param_groups[0]["lr"] for k, opt in learner.opt.items()}
+
+
+def test_constant_rates_stay(episodes):
+    results, env = episodes
+    learner = _learner(env, episodes=10, episodes_per_update=2)
+    learner.update(results, 6)
+    assert _rates(learner) == {"actor": 0.05, "critic": 1e-3, "q": 1e-3}
+
+
+def test_linear_rates_fall_to_zero_with_the_episode(episodes):
+    results, env = episodes
+    learner = _learner(env, episodes=10, episodes_per_update=2, lr_schedule="linear")
+    for episode, frac in ((0, 1.0), (6, 0.4), (8, 0.2)):
+        before = {k: v.detach().clone() for k, v in learner.actor.state_dict().items()}
+        learner.update(results, episode)
+        rates = _rates(learner)
+        assert rates["actor"] == pytest.approx(0.05 * frac)
+        assert rates["critic"] == pytest.approx(1e-3 * frac)
+        assert rates["q"] == pytest.approx(1e-3 * frac)
+        moved = any(not torch.equal(before[k], v) for k, v in learner.actor.state_dict().items())
+        assert moved  # a positive rate still trains
+    # the rate depends on the episode only, so a learner that resumes at 8 gets it too
+    fresh = _learner(env, episodes=10, episodes_per_update=2, lr_schedule="linear")
+    fresh.update(results, 8)
+    assert _rates(fresh) == _rates(learner)
+
+
+def test_keep_max_bias_starts_action_zero_ahead(episodes):
+    _, env = episodes
+    obs_dim = env.observation_space("cav_0")["observation"].shape[0]
+    obs = torch.randn(16, obs_dim)
+    mask = torch.ones(16, env.n_actions)
+    plain = _learner(env).actor.logits(obs, mask)
+    biased = _learner(env, keep_max_bias=1.5).actor.logits(obs, mask)
+    # same seed, same weights: only action 0 moves, by exactly the bias
+    torch.testing.assert_close(biased[:, 1:], plain[:, 1:])
+    torch.testing.assert_close(biased[:, 0], plain[:, 0] + 1.5)
+    p = torch.softmax(biased, dim=1).mean(0)
+    assert p[0] > 3 * p[1:].max()
 
 
 def test_without_target_kl_every_epoch_runs(episodes):

@@ -23,6 +23,11 @@ class TrainConfig(Frozen):
                             "(approx. KL ~0.003 per update) to learn within 200 episodes")
     lr_critic: float = Field(1e-3, gt=0)
     lr_q: float = Field(1e-3, gt=0)
+    lr_schedule: Literal["constant", "linear"] = Field(
+        "constant", description="linear: every learning rate falls linearly to 0 at the last "
+        "episode (MAPPO's linear decay), so that late updates stop moving a good policy")
+    keep_max_bias: float = Field(0.0, description="initial logit of action 0 (KEEP_LANE_MAX) "
+                                 "above the others' [nats]; 0: a uniform first policy")
     epochs: int = Field(8, ge=1, description="PPO epochs per update")
     minibatches: int = Field(2, ge=1)
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")

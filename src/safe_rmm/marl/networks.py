@@ -25,11 +25,19 @@ def mlp(inp: int, out: int, hidden: int, out_gain: float) -> nn.Sequential:
 
 
 class Actor(nn.Module):
-    """Categorical policy pi(a | o) shared by all agents; masked actions get logit -1e9."""
+    """Categorical policy pi(a | o) shared by all agents; masked actions get logit -1e9.
 
-    def __init__(self, obs_dim: int, n_actions: int, hidden: int) -> None:
+    ``first_bias`` [nats] starts action 0 that much above the others (the last layer's bias);
+    the other initial logits are near 0 (orthogonal weights of gain 0.01).
+    """
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: int, first_bias: float = 0.0
+                 ) -> None:
         super().__init__()
         self.net = mlp(obs_dim, n_actions, hidden, 0.01)
+        if first_bias:
+            with torch.no_grad():
+                self.net[-1].bias[0] = first_bias
 
     def logits(self, obs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return torch.where(mask > 0, self.net(obs), torch.full((), MASKED))

@@ -40,7 +40,7 @@ class Learner:
                  eps_scale: np.ndarray, seed: int, gamma: float = 0.99) -> None:
         torch.manual_seed(seed)
         self.cfg, self.seed, self.gamma = cfg, seed, gamma
-        self.actor = Actor(obs_dim, n_actions, cfg.hidden)
+        self.actor = Actor(obs_dim, n_actions, cfg.hidden, cfg.keep_max_bias)
         self.critic = Critic(state_dim + obs_dim, cfg.hidden)
         self.q = WorstQ(obs_dim, n_actions, cfg.hidden)
         self.q_target = WorstQ(obs_dim, n_actions, cfg.hidden)
@@ -77,6 +77,7 @@ class Learner:
         """One PPO update on the trajectories of ``results``; returns mean loss statistics."""
         cfg = self.cfg
         kappa, eps = self.schedules(episode)
+        self._set_learning_rates(episode)
         batch = build_batch([t for r in results for t in r.trajectories], self.values,
                             self.gamma, cfg.lam)
         self.vnorm.update(batch.ret)
@@ -98,6 +99,15 @@ class Learner:
         self.updates += 1
         return {"kappa": kappa, "eps": eps, "epochs": epochs,
                 **{k: float(np.mean(v)) for k, v in logs.items()}}
+
+    def _set_learning_rates(self, episode: int) -> None:
+        """Learning rates of the update that starts at ``episode`` (``lr_schedule``); a
+        function of the episode only, so a resumed run gets the same ones."""
+        cfg = self.cfg
+        frac = 1.0 if cfg.lr_schedule == "constant" else max(1.0 - episode / cfg.episodes, 0.0)
+        for name, lr in (("actor", cfg.lr_actor), ("critic", cfg.lr_critic), ("q", cfg.lr_q)):
+            for group in self.opt[name].param_groups:
+                group["lr"] = lr * frac
 
     def _minibatch(self, mb: Batch, kappa: float, eps: float, gen: torch.Generator) -> dict:
         cfg = self.cfg
