@@ -34,8 +34,9 @@ def _one(others, on_lane, lanes=(0, 1, -1), heading=(1.0, 0.0)):
 
 
 def test_layout_and_noise_scale():
-    base = ObservationConfig()
-    assert n_features(base) == n_base(base)
+    assert ObservationConfig().lane_features  # on by default
+    off = ObservationConfig(lane_features=False)
+    assert n_features(off) == n_base(off)
     assert n_features(CFG) == n_base(CFG) + LANES * PER_LANE
     scale = noise_scale(CFG)[n_base(CFG):].reshape(LANES, PER_LANE)
     lip = np.sqrt(2.0) * 5.0 / 50.0  # reach / rear = 5

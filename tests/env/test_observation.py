@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 
 import safe_rmm
+from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.env.observation import (
+    LANES,
     N_EGO,
+    PER_LANE,
     PER_OTHER,
     ObservationConfig,
     ego_features,
+    lane_features,
+    n_base,
     n_features,
     noise_scale,
     observe,
@@ -54,15 +59,16 @@ def test_shapes_and_neighbours_as_perceived(scenario, noise):
     env = safe_rmm.make_env(scenario, noise=noise, seed=2)
     obs, infos = env.reset()
     k_nb = env.cfg.observation.n_neighbours
-    assert n_features(env.cfg.observation) == N_EGO + PER_OTHER * k_nb
+    assert n_base(env.cfg.observation) == N_EGO + PER_OTHER * k_nb
+    assert n_features(env.cfg.observation) == n_base(env.cfg.observation) + LANES * PER_LANE
     rng = np.random.default_rng(0)
     for _ in range(25):
         for k, a in enumerate(env.possible_agents):
             if a not in obs:
                 continue
             vec = obs[a]["observation"]
-            assert vec.shape == (N_EGO + PER_OTHER * k_nb,) and vec.dtype == np.float32
-            got = vec[N_EGO:].reshape(k_nb, PER_OTHER)
+            assert vec.shape == (n_features(env.cfg.observation),) and vec.dtype == np.float32
+            got = vec[N_EGO:N_EGO + PER_OTHER * k_nb].reshape(k_nb, PER_OTHER)
             want = _expected_others(env, k, infos[a]["perception_error"])
             np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         if not env.agents:
@@ -81,8 +87,8 @@ def test_padding_when_fewer_vehicles_than_k(scenario):
     for _ in range(10):
         for o in obs.values():
             vec = o["observation"]
-            assert vec.shape == (N_EGO + PER_OTHER * 8,)
-            slots = vec[N_EGO:].reshape(8, PER_OTHER)
+            assert vec.shape == (n_features(env.cfg.observation),)
+            slots = vec[N_EGO:N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
             np.testing.assert_array_equal(slots[:n_other, 0], 1.0)
             np.testing.assert_array_equal(slots[n_other:], 0.0)
             # nearest first
@@ -103,7 +109,7 @@ def test_presence_flags_are_a_prefix(scenario):
     n_other = env.n_vehicles - 1
     for _ in range(10):
         for o in obs.values():
-            slots = o["observation"][N_EGO:].reshape(8, PER_OTHER)
+            slots = o["observation"][N_EGO:N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
             m = int(slots[:, 0].sum())
             assert m <= n_other
             np.testing.assert_array_equal(slots[:m, 0], 1.0)
@@ -117,7 +123,7 @@ def test_out_of_range_vehicles_are_absent():
     env = safe_rmm.make_env("highway", seed=1, observation={"sense_range": 1e-3})
     obs, _ = env.reset()
     for o in obs.values():
-        np.testing.assert_array_equal(o["observation"][N_EGO:], 0.0)
+        np.testing.assert_array_equal(o["observation"][N_EGO:n_base(env.cfg.observation)], 0.0)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -245,7 +251,7 @@ def test_observe_excludes_self_and_orders_by_distance():
     rng = np.random.default_rng(4)
     truth, ego_index, perceived, is_hdv, extra = _scene(rng, n_cav=2, n=4)
     out = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra)
-    assert out.shape == (2, n_features(cfg)) and out.dtype == np.float32
+    assert out.shape == (2, n_base(cfg)) and out.dtype == np.float32
     np.testing.assert_allclose(out[:, :N_EGO], extra, rtol=1e-6)
     for k in range(2):
         slots = out[k, N_EGO:].reshape(5, PER_OTHER)
@@ -263,7 +269,8 @@ def test_observe_excludes_self_and_orders_by_distance():
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_agent_view_equals_its_parts(scenario, noise):
     """The env's one-call kernel gives exactly what its parts give one by one: truth, perceived
-    = truth + error, observe(), the planner's masks and the errors on the others."""
+    = truth + error, observe() and the lane block, the planner's masks and the errors on the
+    others."""
     env = safe_rmm.make_env(scenario, noise=noise, seed=6)
     obs, infos = env.reset()
     rng = np.random.default_rng(6)
@@ -284,6 +291,13 @@ def test_agent_view_equals_its_parts(scenario, noise):
         np.testing.assert_array_equal(env.progress, ego[:, 0])
         feats = observe(cfg.observation, truth[idx], idx, perceived,
                         (world.kind == HDV).astype(float), ego)
+        own = world.lane[idx]
+        lanes = np.stack([own, env.lanes.left[own], env.lanes.right[own]], 1).astype(np.int64)
+        psi = world.state[idx, 2]
+        block = lane_features(cfg.observation, truth[idx], idx,
+                              np.stack([np.cos(psi), np.sin(psi)], 1), perceived,
+                              lane_reports(world) > 0.0, lanes)
+        feats = np.concatenate([feats, block], axis=1)
         for k, a in enumerate(env.possible_agents):
             if a in obs:
                 assert obs[a]["observation"].tobytes() == feats[k].tobytes()
@@ -318,7 +332,7 @@ def test_ego_frame_turns_offsets_into_the_ego_heading():
 def test_ego_frame_noise_scale_encloses_every_error_in_the_box():
     """A perceived error with |w|_inf <= e moves each ego-frame feature by <= e * noise_scale."""
     cfg = ObservationConfig(n_neighbours=4, frame="ego", sense_range=1000.0)
-    scale = noise_scale(cfg).astype(np.float64)
+    scale = noise_scale(cfg)[:n_base(cfg)].astype(np.float64)
     rng = np.random.default_rng(7)
     truth, ego_index, perceived, is_hdv, extra = _scene(rng)
     truth[:, 0] = 12.0 * np.arange(len(truth)) ** 1.5  # no reordering under a unit error

@@ -64,7 +64,7 @@ def test_keep_max_bias_starts_action_zero_ahead(episodes):
     obs_dim = env.observation_space("cav_0")["observation"].shape[0]
     obs = torch.randn(16, obs_dim)
     mask = torch.ones(16, env.n_actions)
-    plain = _learner(env).actor.logits(obs, mask)
+    plain = _learner(env, keep_max_bias=0.0).actor.logits(obs, mask)
     biased = _learner(env, keep_max_bias=1.5).actor.logits(obs, mask)
     # same seed, same weights: only action 0 moves, by exactly the bias
     torch.testing.assert_close(biased[:, 1:], plain[:, 1:])

@@ -241,7 +241,7 @@ class CavEnv(ParallelEnv):
             self.planner.changing, world.time / self.cfg.scenario.episode_time,
             *self._view_constants)
         if self.cfg.observation.lane_features:
-            feats = np.concatenate([feats, self._lane_block(feats)], axis=1)
+            feats = np.concatenate([feats, self._lane_block()], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield)
             scene = self._scene()
@@ -251,15 +251,17 @@ class CavEnv(ParallelEnv):
                for k, a in enumerate(self.possible_agents) if not self.done[k]}
         return obs, errors
 
-    def _lane_block(self, feats: np.ndarray) -> np.ndarray:
-        """:func:`~safe_rmm.env.observation.lane_features` of every CAV, from the lane reports
-        (``feats`` columns 6, 7 are the exact cos, sin of each ego's heading)."""
+    def _lane_block(self) -> np.ndarray:
+        """:func:`~safe_rmm.env.observation.lane_features` of every CAV, from the lane
+        reports."""
         world, idx = self.world, self.world.cav_idx
         own = world.lane[idx]
         lanes = np.stack([own, self.lanes.left[own], self.lanes.right[own]], axis=1)
+        psi = world.state[idx, 2]
         return obs_mod.lane_features(self.cfg.observation, self.truth[idx], idx,
-                                     feats[:, 6:8].astype(np.float64), self.perceived,
-                                     lane_reports(world) > 0.0, lanes.astype(np.int64))
+                                     np.stack([np.cos(psi), np.sin(psi)], axis=1),
+                                     self.perceived, lane_reports(world) > 0.0,
+                                     lanes.astype(np.int64))
 
     @property
     def last_results(self) -> list[ControlResult]:

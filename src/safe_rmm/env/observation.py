@@ -47,7 +47,7 @@ class ObservationConfig(Frozen):
                                            "offsets: world axes, or the ego heading's")
     lat_scale: float = Field(5.0, gt=0, description="across offset normaliser in the ego "
                              "frame [m]")
-    lane_features: bool = Field(False, description="add the free distance ahead on the ego's "
+    lane_features: bool = Field(True, description="add the free distance ahead on the ego's "
                                 "lane and on its left and right neighbours")
     lane_rear: float = Field(20.0, gt=0, description="a vehicle this far behind on a lane no "
                              "longer shortens its free distance [m]")

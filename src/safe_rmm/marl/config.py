@@ -26,8 +26,11 @@ class TrainConfig(Frozen):
     lr_schedule: Literal["constant", "linear"] = Field(
         "constant", description="linear: every learning rate falls linearly to 0 at the last "
         "episode (MAPPO's linear decay), so that late updates stop moving a good policy")
-    keep_max_bias: float = Field(0.0, description="initial logit of action 0 (KEEP_LANE_MAX) "
-                                 "above the others' [nats]; 0: a uniform first policy")
+    keep_max_bias: float = Field(1.5, description="initial logit of action 0 (KEEP_LANE_MAX) "
+                                 "above the others' [nats]; 0: a uniform first policy. A "
+                                 "lower throttle level changes the return only while the CAV "
+                                 "is below its speed cap, so its advantage is mostly noise "
+                                 "and a uniform start drifts onto them")
     epochs: int = Field(8, ge=1, description="PPO epochs per update")
     minibatches: int = Field(2, ge=1)
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
