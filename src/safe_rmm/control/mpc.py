@@ -97,10 +97,8 @@ class MpcCbfBase(Controller):
         """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
         commit bits (computed here unless given); ``changing`` overrides whether a lane change
         is under way."""
-        bc, vc = self.barrier, scene.vehicle
+        bc, vc = self.selection_barrier(), scene.vehicle
         commits = self.commits(scene) if commits is None else commits
-        if not self.cfg.robust:
-            bc = bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
         out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
                       float(scene.ego_d[k]),
                       self.changing(scene, k) if changing is None else changing,
@@ -173,12 +171,15 @@ class MpcCbfBase(Controller):
                          ) -> Selection:
         """The constrained neighbours CAV ``k`` would have if it started a change to lane
         ``target`` now (at arc length ``s_t`` and offset ``d_t`` [m] on it)."""
-        bc = self.barrier
-        if not self.cfg.robust:
-            bc = bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
         return select(scene.ego[k], int(scene.ego_index[k]), target, s_t, d_t, True,
-                      scene.others[k], scene.kind, scene.road, bc, scene.vehicle,
-                      self.commits(scene), scene.lane_reports)
+                      scene.others[k], scene.kind, scene.road, self.selection_barrier(),
+                      scene.vehicle, self.commits(scene), scene.lane_reports)
+
+    def selection_barrier(self) -> BarrierConfig:
+        """The barrier config of the neighbour selection: epsilon 0 for the non-robust MPC."""
+        if self.cfg.robust:
+            return self.barrier
+        return self.barrier.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
 
     def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection,
                            pd: ProblemData | None = None) -> bool:
