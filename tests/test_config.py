@@ -133,7 +133,7 @@ def test_set_items_apply(scenario):
     env = safe_rmm.make_env(scenario, sets=sets)
     assert env.cfg == cfg
     obs, _ = env.reset(seed=0)
-    assert next(iter(obs.values()))["observation"].shape == (12 + 6 * 3,)
+    assert next(iter(obs.values()))["observation"].shape == (12 + 6 * 3 + 9,)  # + lane block
 
 
 def test_toml_file(tmp_path):
