@@ -157,23 +157,26 @@ class MpcCbfBase(Controller):
         mask = np.asarray(base_mask, dtype=np.int8).copy()
         lane = scene.road.lanes[int(scene.ego_lane[k])]
         xy = np.asarray(scene.ego[k, :2], dtype=float)[None, :]
+        commits = None
         for act, target in ((CHANGE_LANE_LEFT, lane.left), (CHANGE_LANE_RIGHT, lane.right)):
             if not mask[act] or target < 0:
                 continue
+            commits = self.commits(scene) if commits is None else commits
             tl = scene.road.lanes[target]
             s_t, d_t, _ = project_points(xy, tl.points, tl.cum_s)
-            sel = self.change_selection(scene, k, target, float(s_t[0]), float(d_t[0]))
+            sel = self.change_selection(scene, k, target, float(s_t[0]), float(d_t[0]),
+                                        commits)
             if self.target_lane_unsafe(scene, k, sel):
                 mask[act] = 0
         return mask
 
-    def change_selection(self, scene: Scene, k: int, target: int, s_t: float, d_t: float
-                         ) -> Selection:
+    def change_selection(self, scene: Scene, k: int, target: int, s_t: float, d_t: float,
+                         commits: dict[int, frozenset[int]]) -> Selection:
         """The constrained neighbours CAV ``k`` would have if it started a change to lane
         ``target`` now (at arc length ``s_t`` and offset ``d_t`` [m] on it)."""
         return select(scene.ego[k], int(scene.ego_index[k]), target, s_t, d_t, True,
                       scene.others[k], scene.kind, scene.road, self.selection_barrier(),
-                      scene.vehicle, self.commits(scene), scene.lane_reports)
+                      scene.vehicle, commits, scene.lane_reports)
 
     def selection_barrier(self) -> BarrierConfig:
         """The barrier config of the neighbour selection: epsilon 0 for the non-robust MPC."""

@@ -243,7 +243,7 @@ class CavEnv(ParallelEnv):
         if self.cfg.observation.lane_features:
             feats = np.concatenate([feats, self._lane_block()], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
-            # the controller restricts the actions (MCP's shield)
+            # the controller restricts the actions (MCP's shield, the MPC's lane changes)
             scene = self._scene()
             masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
                      for k, m in enumerate(masks)]
