@@ -222,10 +222,14 @@ class CavEnv(ParallelEnv):
         self.error, self.truth = error, self.world.truth()
         self.perceived = self.truth[None, :, :] + error
 
-    def _scene(self) -> Scene:
+    def _scene(self, reports: np.ndarray | None = None) -> Scene:
+        """What the CAVs know now; ``reports``: this instant's lane reports, if already made."""
         world = self.world
         idx = world.cav_idx
-        reports = lane_reports(world) if self.controller.wants_lane_reports else None
+        if not self.controller.wants_lane_reports:
+            reports = None
+        elif reports is None:
+            reports = lane_reports(world)
         return Scene(world.state[idx], idx, world.lane[idx], world.s[idx], world.d[idx],
                      self.perceived, world.kind, world.length, world.width,
                      self.planner.references(world), world.road, world.time, self.cfg.vehicle,
@@ -240,27 +244,29 @@ class CavEnv(ParallelEnv):
             world.state, self.error, world.s, world.d, world.lane, world.crashed,
             self.planner.changing, world.time / self.cfg.scenario.episode_time,
             *self._view_constants)
+        reports = None
         if self.cfg.observation.lane_features:
-            feats = np.concatenate([feats, self._lane_block()], axis=1)
+            reports = lane_reports(world)
+            feats = np.concatenate([feats, self._lane_block(reports)], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield, the MPC's lane changes)
-            scene = self._scene()
+            scene = self._scene(reports)
             masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
                      for k, m in enumerate(masks)]
         obs = {a: {"observation": feats[k], "action_mask": masks[k]}
                for k, a in enumerate(self.possible_agents) if not self.done[k]}
         return obs, errors
 
-    def _lane_block(self) -> np.ndarray:
+    def _lane_block(self, reports: np.ndarray) -> np.ndarray:
         """:func:`~safe_rmm.env.observation.lane_features` of every CAV, from the lane
-        reports."""
+        ``reports`` (n, n_lanes) of this instant."""
         world, idx = self.world, self.world.cav_idx
         own = world.lane[idx]
         lanes = np.stack([own, self.lanes.left[own], self.lanes.right[own]], axis=1)
         psi = world.state[idx, 2]
         return obs_mod.lane_features(self.cfg.observation, self.truth[idx], idx,
                                      np.stack([np.cos(psi), np.sin(psi)], axis=1),
-                                     self.perceived, lane_reports(world) > 0.0,
+                                     self.perceived, reports > 0.0,
                                      lanes.astype(np.int64))
 
     @property
