@@ -73,6 +73,13 @@ class Config(Frozen):
     reward: RewardConfig = RewardConfig()
     train: TrainConfig = TrainConfig()
 
+    @model_validator(mode="after")
+    def _check(self) -> Config:
+        if self.mpc.heading_bound and self.mpc.heading_margin >= self.barrier.ego_heading_max:
+            raise ValueError(f"mpc.heading_margin ({self.mpc.heading_margin}) must be below the "
+                             f"barrier's ego_heading_max ({self.barrier.ego_heading_max})")
+        return self
+
 
 SCENARIO_NAMES = ("intersection", "highway")
 

@@ -18,9 +18,12 @@ Overlapping bodies have overlapping boxes, so ``|r_long| <= X = hx_i + hx_j`` an
 ``|r_lat| <= Y = hy_i + hy_j``. :meth:`CaseParams.coverage` checks that the smallest ellipse
 (``v = 0``: semi-axes ``a v0``, ``b v0``) strictly contains the box ``[-X, X] x [-Y, Y]``
 (``X^2/(a v0)^2 + Y^2/(b v0)^2 < 1``); larger speeds only enlarge the ellipse, so ``b >= 0``
-excludes overlap at every speed. Defaults: same lane (i) and crossing (iii) allow any heading of
-the other vehicle (turning lanes, crossing traffic); the target lane of a lane change (ii) assumes
-both within 0.3 rad of the lane. A validator rejects parameters that break this.
+excludes overlap at every speed. Defaults: the ego within 0.4 rad of its lane, which the MPC
+enforces on its plan (``MpcConfig.heading_bound``, with a margin for the truth model's lag);
+same lane (i) and crossing (iii) allow any heading of the other vehicle (turning lanes, crossing
+traffic); the target lane of a lane change (ii) assumes the other within 0.4 rad of the lane
+(CAVs are held to it by their own MPC; HDVs keep their lanes or change gently). A validator
+rejects parameters that break this.
 
 Robustness: the measurement is ``z_hat = z + w``, ``|w|_inf <= eps`` on (x, y, vx, vy). With a
 constant-velocity prediction the true other position at time ``t`` lies, per frame axis, in an
@@ -84,8 +87,9 @@ class CaseParams(Frozen):
     a: float = Field(gt=0, description="longitudinal weight [s] (time headway)")
     b: float = Field(gt=0, description="lateral weight [s]")
     v0: float = Field(gt=0, description="speed offset [m/s]; a*v0, b*v0 = standstill axes [m]")
-    ego_heading_max: float = Field(0.3, ge=0, le=np.pi / 2,
-                                   description="assumed |ego heading - lane heading| [rad]")
+    ego_heading_max: float = Field(0.4, ge=0, le=np.pi / 2,
+                                   description="assumed |ego heading - lane heading| [rad] "
+                                   "(the MPC bounds its plan below this, MpcConfig.heading_*)")
     other_heading_max: float = Field(np.pi / 2, ge=0, le=np.pi / 2,
                                      description="assumed |other heading - lane heading| [rad]")
 
@@ -101,7 +105,7 @@ class BarrierConfig(Frozen):
 
     preceding: CaseParams = Field(CaseParams(a=1.0, b=1.2, v0=6.0),
                                   description="case i: nearest ahead in the ego lane corridor")
-    lane_change: CaseParams = Field(CaseParams(a=1.0, b=0.4, v0=10.0, other_heading_max=0.3),
+    lane_change: CaseParams = Field(CaseParams(a=1.0, b=0.4, v0=10.0, other_heading_max=0.4),
                                     description="case ii: front and rear in the target lane")
     crossing: CaseParams = Field(CaseParams(a=1.4, b=1.2, v0=5.0),
                                  description="case iii: crossing / merging lanes")
@@ -164,6 +168,11 @@ class BarrierConfig(Frozen):
     @property
     def mode(self) -> int:
         return VERTEX if self.robust == "vertex" else LIPSCHITZ
+
+    @property
+    def ego_heading_max(self) -> float:
+        """The ego heading error [rad] every case's coverage assumes (the smallest)."""
+        return min(c.ego_heading_max for c in (self.preceding, self.lane_change, self.crossing))
 
 
 def to_frame(dx: np.ndarray, dy: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:

@@ -4,7 +4,10 @@ Each tick, for every CAV: select the constrained neighbours from the perceived s
 (:mod:`~safe_rmm.control.neighbours`), freeze the problem (:func:`~safe_rmm.control.mpc_model.
 prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times linearise into
 the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once, updated) and
-solve. A result counts only if OSQP reports a clean ``solved``, the linearised constraints hold
+solve. The plan keeps the ego heading within ``BarrierConfig.ego_heading_max`` less
+``MpcConfig.heading_margin`` of its lane (the heading the ellipses' coverage assumes; without
+the bound the QP could "escape" a barrier by steering out of its lane). A result counts only if
+OSQP reports a clean ``solved``, the linearised constraints hold
 and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. Besides the ellipse of
 each neighbour, one slot holds the stopping-distance barrier (``BarrierConfig.stopping``): the
 ego must be able to stop behind the worst-case stopping point of the vehicles ahead on its
@@ -246,6 +249,17 @@ class MpcCbfBase(Controller):
     def slots(self) -> int:
         return slot_count(self.barrier)
 
+    def heading_limit(self) -> float:
+        """|psi - lane heading| bound [rad] of the plan, or -1 (``MpcConfig.heading_bound``
+        off): the barrier's ``ego_heading_max`` less ``MpcConfig.heading_margin``."""
+        if not self.cfg.heading_bound:
+            return -1.0
+        alpha = self.barrier.ego_heading_max - self.cfg.heading_margin
+        if alpha <= 0.0:
+            raise ValueError("mpc.heading_margin must be below barrier ego_heading_max "
+                             f"({self.cfg.heading_margin} >= {self.barrier.ego_heading_max})")
+        return alpha
+
     @staticmethod
     def covered(pd: ProblemData) -> bool:
         """An ellipse box already covers the ego (b = -1): no direction improves ``b``."""
@@ -268,7 +282,7 @@ class RobustMpcCbf(MpcCbfBase):
         self.solvers: list[QpSolver] = []
         v = self.vehicle
         self.cst = np.array([self.cfg.dt, v.wheelbase, self.barrier.gamma, v.a_min, v.a_max,
-                             v.steer_rate_max])
+                             v.steer_rate_max, self.heading_limit()])
         self.w = QpSolver.weights(self.cfg, v)
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:

@@ -56,6 +56,11 @@ class MpcConfig(Frozen):
     clf_rate_psi: float = Field(3.0, gt=0, description="heading CLF rate eta_psi [1/s]")
     w_vcap: float = Field(100.0, ge=0, description="quadratic weight of v above v_ref [s^2/m^2]")
     w_vcap_lin: float = Field(10.0, ge=0, description="linear weight of v above v_ref [s/m]")
+    heading_bound: bool = Field(True, description="hard |psi - lane heading| <= the barrier's "
+                                "ego_heading_max - heading_margin in the plan: the heading "
+                                "error the ellipses' coverage assumes")
+    heading_margin: float = Field(0.08, ge=0, description="[rad] kept below ego_heading_max "
+                                  "for what the plan's model misses (steering lag)")
     lat_accel_max: float = Field(10.0, gt=0, description="|phi| <= a_lat L / v^2 [m/s^2]")
     decel_ref: float = Field(3.0, gt=0, description="reference deceleration above v_ref")
     osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")

@@ -3,10 +3,11 @@
 Variables ``z`` (n = 9N + 4): states X_0..X_N (4 each, relative positions), inputs U_0..U_{N-1}
 (a, phi), speed-CLF slacks e_v (N), heading-CLF slacks e_psi (N), speed-cap slacks sigma (N).
 
-Rows (4 + 12N + mN), in order: initial state (4); linearised dynamics (4N); input bounds (2N);
+Rows (4 + 13N + mN), in order: initial state (4); linearised dynamics (4N); input bounds (2N);
 steering rate (N); v_{k+1} >= 0 (N); v_{k+1} - sigma_k <= v_ref (N); sigma >= 0 (N); speed CLF
 ``2 (v - v_r)(a - a_r) + eta_v (v - v_r)^2 <= e_v`` (N); heading CLF
-``2 (psi - psi_r) v phi / L + eta_psi (psi - psi_r)^2 <= e_psi`` (N); the hard DT-CBF
+``2 (psi - psi_r) v phi / L + eta_psi (psi - psi_r)^2 <= e_psi`` (N); the heading bound
+``|psi_{k+1} - h_{k+1}| <= alpha`` (N, see :func:`heading_bound`); the hard DT-CBF
 ``b(X_{k+1}) - (1 - gamma) b(X_k) >= gamma shift`` for each neighbour slot (mN), all linearised
 around the nominal trajectory. An unused slot keeps its entries at zero and infinite bounds.
 
@@ -34,7 +35,7 @@ CBF_ROW_NORM = 30.0
 
 def sizes(n: int, m: int) -> tuple[int, int]:
     """(variables, rows) for horizon ``n`` and ``m`` neighbour slots."""
-    return 9 * n + 4, 4 + 12 * n + m * n
+    return 9 * n + 4, 4 + 13 * n + m * n
 
 
 def pattern(n: int, m: int) -> tuple[list, list]:
@@ -56,8 +57,9 @@ def pattern(n: int, m: int) -> tuple[list, list]:
         a += [(4 + 10 * n + k, 4 * k + 3), (4 + 10 * n + k, iu(k, 0)), (4 + 10 * n + k, iev(k))]
         a += [(4 + 11 * n + k, 4 * k + c) for c in (2, 3)]
         a += [(4 + 11 * n + k, iu(k, 1)), (4 + 11 * n + k, iep(k))]
+        a += [(4 + 12 * n + k, 4 * (k + 1) + 2)]
         for j in range(m):
-            r = 4 + 12 * n + j * n + k
+            r = 4 + 13 * n + j * n + k
             a += [(r, 4 * (k + 1) + c) for c in (0, 1, 3)] + [(r, 4 * k + c) for c in (0, 1, 3)]
     p = [(i, i) for i in range(9 * n + 4)]
     p += [(4 * k, 4 * k + 1) for k in range(1, n + 1)]
@@ -76,11 +78,36 @@ def _csc(entries: list, shape: tuple[int, int], fill: float):
 
 
 @njit(cache=True)
+def wrap(a):
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+@njit(cache=True)
+def lane_heading(refs, k):
+    """Lane heading [rad] at stage ``k`` from the unit normal (-sin h, cos h) in ``refs``."""
+    return np.arctan2(-refs[k, 2], refs[k, 3])
+
+
+@njit(cache=True)
+def heading_bound(refs, psi_bar, k, alpha, e0):
+    """(lo, hi) of psi_k: within ``alpha`` [rad] of the lane heading h_k (unwrapped next to the
+    nominal ``psi_bar``), the ego heading the ellipses' coverage assumes
+    (``BarrierConfig.ego_heading_max``). A vehicle already further off (``e0`` now) may keep
+    that error but not exceed it. ``alpha < 0`` disables the bound."""
+    if alpha < 0.0:
+        return -INF, INF
+    h = psi_bar + wrap(lane_heading(refs, k) - psi_bar)
+    lim = max(alpha, e0)
+    return h - lim, h + lim
+
+
+@njit(cache=True)
 def fill(d_a, d_p, q, lo, hi, n, m, x0, u_cur, ubar, xbar, refs, vref, aref, vcap, phimax,
          iv, par, active, cth, sth, shift, cst, w):
     """Write the QP of one linearisation into dense ``d_a`` (rows, n_var), ``d_p`` (upper).
 
-    ``cst`` = (dt, wheelbase, gamma, a_min, a_max, steer_rate_max); ``w`` = the weights of
+    ``cst`` = (dt, wheelbase, gamma, a_min, a_max, steer_rate_max, heading bound alpha or -1);
+    ``w`` = the weights of
     :meth:`QpSolver.weights`.
     """
     dt, wb, gam, a_min, a_max, rate = cst[0], cst[1], cst[2], cst[3], cst[4], cst[5]
@@ -154,6 +181,11 @@ def fill(d_a, d_p, q, lo, hi, n, m, x0, u_cur, ubar, xbar, refs, vref, aref, vca
         d_p[iep, iep] += 2 * w[7]
         d_p[isg, isg] += 2 * w[10]
         q[isg] += w[11]
+    e0 = abs(wrap(x0[2] - lane_heading(refs, 0)))
+    for k in range(n):
+        r = 4 + 12 * n + k
+        d_a[r, 4 * (k + 1) + 2] = 1.0
+        lo[r], hi[r] = heading_bound(refs, xbar[k + 1, 2], k + 1, cst[6], e0)
     for k in range(1, n + 1):  # lateral error along the lane normal
         wl = w[4] * (w[5] if k == n else 1.0)
         nxk, nyk = refs[k, 2], refs[k, 3]
@@ -168,7 +200,7 @@ def fill(d_a, d_p, q, lo, hi, n, m, x0, u_cur, ubar, xbar, refs, vref, aref, vca
     val, grad = cbf_values(xbar, cth, sth, iv, par)
     for j in range(m):
         for k in range(n):
-            r = 4 + 12 * n + j * n + k
+            r = 4 + 13 * n + j * n + k
             if not active[j]:
                 lo[r], hi[r] = -INF, INF
                 continue
@@ -255,7 +287,7 @@ class QpSolver:
                         adaptive_rho_interval=cfg.osqp_rho_interval,
                         adaptive_rho_tolerance=cfg.osqp_rho_tolerance)
         self.solver = self.prob._solver  # the compiled workspace behind the Python wrapper
-        self.cbf_rows = slice(4 + 12 * n, self.nr)
+        self.cbf_rows = slice(4 + 13 * n, self.nr)
 
     @staticmethod
     def weights(cfg: MpcConfig, vehicle) -> np.ndarray:

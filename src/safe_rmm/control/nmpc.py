@@ -18,7 +18,7 @@ import numpy as np
 from safe_rmm.control.barrier import STOP, VERTEX
 from safe_rmm.control.mpc import MpcCbfBase
 from safe_rmm.control.mpc_model import ProblemData
-from safe_rmm.control.mpc_qp import QpSolver
+from safe_rmm.control.mpc_qp import QpSolver, heading_bound, lane_heading, wrap
 
 
 def _step(x, u, dt, wb):
@@ -107,7 +107,7 @@ class _Nlp:
         parts.append([pd.cth, pd.sth])
         return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
 
-    def bounds(self, pd: ProblemData, cfg, vehicle):
+    def bounds(self, pd: ProblemData, cfg, vehicle, alpha: float = -1.0):
         n, nx, inf = self.n, 4 * (self.n + 1), np.inf
         lbx, ubx = np.full(9 * n + 4, -inf), np.full(9 * n + 4, inf)
         lbx[:4] = ubx[:4] = pd.x0
@@ -115,6 +115,11 @@ class _Nlp:
         lbx[nx: nx + 2 * n: 2], ubx[nx: nx + 2 * n: 2] = pd.a_min, pd.a_max
         lbx[nx + 1: nx + 2 * n: 2], ubx[nx + 1: nx + 2 * n: 2] = -pd.phimax, pd.phimax
         lbx[nx + 4 * n:] = 0.0
+        if alpha >= 0.0:  # |psi_k - h_k| bound, as the QP's rows
+            e0 = abs(wrap(pd.x0[2] - lane_heading(pd.refs, 0)))
+            for k in range(1, n + 1):
+                lbx[4 * k + 2], ubx[4 * k + 2] = heading_bound(pd.refs, pd.xbar[k, 2], k, alpha,
+                                                               e0)
         rd = vehicle.steer_rate_max * cfg.dt
         lbg, ubg = [np.zeros(4 * n)], [np.zeros(4 * n)]
         per = np.zeros((n, 4)), np.zeros((n, 4))
@@ -146,7 +151,8 @@ class NonlinearMpcCbf(MpcCbfBase):
         n, nx = self.cfg.horizon, 4 * (self.cfg.horizon + 1)
         z0 = np.zeros(9 * n + 4)
         z0[:nx], z0[nx: nx + 2 * n] = pd.xbar.ravel(), pd.ubar.ravel()
-        lbx, ubx, lbg, ubg = self.nlp.bounds(pd, self.cfg, self.vehicle)
+        lbx, ubx, lbg, ubg = self.nlp.bounds(pd, self.cfg, self.vehicle,
+                                             self.heading_limit())
         sol = self.nlp.solver(x0=np.clip(z0, lbx, ubx), p=self.nlp.params(pd), lbx=lbx, ubx=ubx,
                               lbg=lbg, ubg=ubg)
         status = self.nlp.solver.stats()["return_status"]
