@@ -26,9 +26,16 @@ LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "c
               "q_loss", "reg", "entropy", "approx_kl")
 
 
+TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
+
+
 def training_seed(seed: int, episode: int) -> int:
-    """Seed of training episode ``episode`` of a run seeded ``seed``."""
-    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+    """Seed of training episode ``episode`` of a run seeded ``seed``: a child stream of
+    ``SeedSequence(seed)``, so that it never repeats an evaluation episode seed
+    (:func:`~safe_rmm.eval.evaluate.episode_seeds` draws from the root; ``SeedSequence([seed,
+    0])`` would have repeated the first of them)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(TRAINING_STREAM, episode))
+    return int(ss.generate_state(1)[0])
 
 
 class TrainingRun:

@@ -1,0 +1,15 @@
+"""Training-episode seeds (marl/run.py)."""
+
+from __future__ import annotations
+
+from safe_rmm.eval.evaluate import episode_seeds
+from safe_rmm.marl.run import training_seed
+
+
+def test_training_episodes_never_repeat_evaluation_episodes():
+    """Before the spawn key, ``training_seed(0, 0)`` was ``episode_seeds(0, 1)[0]``."""
+    evaluation = {s for seed in range(5) for s in episode_seeds(seed, 200)}
+    training = [training_seed(seed, e) for seed in range(5) for e in range(400)]
+    assert not evaluation & set(training)
+    assert len(set(training)) == len(training)
+    assert training_seed(3, 7) == training_seed(3, 7)
