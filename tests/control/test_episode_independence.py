@@ -10,7 +10,7 @@ from safe_rmm.settings import load_config
 
 
 def _play(env, seed: int) -> list[np.ndarray]:
-    policy = SCRIPTED["random"]()
+    policy = SCRIPTED["random"](env)
     policy.reset(seed)
     obs, _ = env.reset(seed=seed)
     out = [env.world.state.copy()]

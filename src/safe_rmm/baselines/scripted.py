@@ -1,18 +1,28 @@
-"""Scripted high-level policies: ``keep_lane_max`` (full throttle in lane) and ``random``.
+"""Scripted high-level policies: ``keep_lane_max`` (full throttle in lane), ``random`` and
+``free_lane``.
 
 A policy maps the observation dict of every live agent to an action dict. ``random`` draws
-uniformly among the actions its mask allows, from its own seeded generator.
+uniformly among the actions its mask allows, from its own seeded generator. ``free_lane`` is
+full throttle plus a one-line lane choice from the observation's lane block: a reference for
+what a learned policy could find on the same observation and controller.
+Each class takes the environment (``cls(env)``); only ``free_lane`` reads it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, KEEP_LANE_MAX
+from safe_rmm.env.observation import PER_LANE, n_base
+
 
 class KeepLaneMax:
     """Always ``KEEP_LANE_MAX`` (action 0)."""
 
     name = "keep_lane_max"
+
+    def __init__(self, env=None) -> None:
+        pass
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -26,7 +36,7 @@ class RandomPolicy:
 
     name = "random"
 
-    def __init__(self) -> None:
+    def __init__(self, env=None) -> None:
         self.rng = np.random.default_rng()
 
     def reset(self, seed: int | None = None) -> None:
@@ -40,4 +50,38 @@ class RandomPolicy:
         return out
 
 
-SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy}
+class FreeLane:
+    """``KEEP_LANE_MAX``, but change lanes when the mask offers a change and the target lane's
+    predicted free distance (lane block: ahead in ``lane_horizon`` seconds) beats the own
+    lane's by ``margin`` [m]; the larger of the two sides wins.
+
+    Needs ``observation.lane_features`` (the lane block) in the environment's config.
+    """
+
+    name = "free_lane"
+
+    def __init__(self, env, margin: float = 10.0) -> None:
+        obs = env.cfg.observation
+        if not obs.lane_features:
+            raise ValueError("free_lane needs observation.lane_features = true")
+        self.start, self.margin = n_base(obs), margin / obs.pos_scale
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, observations: dict) -> dict:
+        return {agent: self.choose(ob["observation"], ob["action_mask"])
+                for agent, ob in observations.items()}
+
+    def choose(self, x: np.ndarray, mask: np.ndarray) -> int:
+        """One agent's action from its observation ``x`` (F,) and ``mask`` (A,)."""
+        own, left, right = (x[self.start + k * PER_LANE: self.start + (k + 1) * PER_LANE]
+                            for k in range(3))
+        best, action = own[2] + self.margin, KEEP_LANE_MAX
+        for lane, change in ((left, CHANGE_LANE_LEFT), (right, CHANGE_LANE_RIGHT)):
+            if mask[change] and lane[0] > 0 and lane[2] > best:
+                best, action = lane[2], change
+        return action
+
+
+SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy, "free_lane": FreeLane}

@@ -17,7 +17,7 @@ class PolicySpec:
         if self.kind == "scripted":
             from safe_rmm.baselines.scripted import SCRIPTED
 
-            return SCRIPTED[self.name]()
+            return SCRIPTED[self.name](env)
         if self.kind == "rule":
             from safe_rmm.baselines.rule import RuleConfig, RulePolicy
 
