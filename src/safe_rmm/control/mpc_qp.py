@@ -79,6 +79,7 @@ def _csc(entries: list, shape: tuple[int, int], fill: float):
 
 @njit(cache=True)
 def wrap(a):
+    """Angle ``a`` [rad] wrapped to (-pi, pi]."""
     return np.arctan2(np.sin(a), np.cos(a))
 
 
