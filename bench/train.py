@@ -5,7 +5,8 @@ projected time of the paper's 200 episodes, measured with the real trainer in on
 
 Each method trains ``--episodes`` episodes on each scenario with the default workers; the time
 of the first update batch (process start-up, numba/torch warm-up) is reported separately and
-excluded from the rates.
+excluded from the rates. The run validates once, at its end; the projection adds the default
+number of validations (``train.validate_every``, ``train.validate_episodes``) at that speed.
 """
 
 from __future__ import annotations
@@ -18,20 +19,29 @@ import time
 from pathlib import Path
 
 from safe_rmm.eval.training import method_config, train
+from safe_rmm.marl.config import TrainConfig
 from safe_rmm.methods import LEARNED
 from safe_rmm.provenance import versions
 
 
 def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
     """Train ``episodes`` episodes of ``method`` on ``scenario`` and time it."""
-    from safe_rmm.marl import trainer
+    from safe_rmm.marl import run, trainer
 
     cfg = method_config(method, scenario, sets=[f"train.episodes={episodes}",
                                                 f"train.workers={workers}",
-                                                f"train.checkpoint_every={episodes}"])
+                                                f"train.checkpoint_every={episodes}",
+                                                f"train.validate_every={episodes}"])
     per_update = cfg.train.episodes_per_update
     marks: list[tuple[float, float]] = []  # (time before update, update seconds)
     original = trainer.Learner.update
+    validate = run.TrainingRun._validate
+    val_s: list[float] = []
+
+    def timed_validation(self, executor, writer):
+        t0 = time.perf_counter()
+        validate(self, executor, writer)
+        val_s.append(time.perf_counter() - t0)
 
     def timed(self, results, episode):
         t0 = time.perf_counter()
@@ -40,6 +50,7 @@ def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
         return out
 
     trainer.Learner.update = timed
+    run.TrainingRun._validate = timed_validation
     try:
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
@@ -47,17 +58,22 @@ def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
             total = time.perf_counter() - start
     finally:
         trainer.Learner.update = original
+        run.TrainingRun._validate = validate
     warm = marks[0][0] + marks[0][1] - start  # start-up + first batch + first update
     rest = marks[1:]
     wall = marks[-1][0] + marks[-1][1] - (marks[0][0] + marks[0][1]) if rest else float("nan")
     steps = sum(m[2] for m in rest)
     upd = sum(m[1] for m in rest)
     eps_per_s = len(rest) * per_update / wall if rest else float("nan")
+    every = TrainConfig().validate_every  # the default, not this run's one validation
+    validations = -(-200 // every) if every else 0
+    val_total = validations * sum(val_s) / max(len(val_s), 1)
     return {"method": method, "scenario": scenario, "episodes": episodes, "workers": workers,
             "startup_s": warm, "total_s": total, "agent_steps_per_s": steps / wall,
             "updates_per_s": len(rest) / upd if upd else float("nan"),
             "update_share": upd / wall, "episodes_per_s": eps_per_s,
-            "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s}
+            "validation_s": sum(val_s), "projected_validation_200_s": val_total,
+            "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s + val_total}
 
 
 def main() -> None:

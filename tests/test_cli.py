@@ -45,12 +45,15 @@ def test_train_then_evaluate_run_and_resume(tmp_path):
     args = ["train", "--method", "mp", "--scenario", "highway", "--episodes", "4",
             "--workers", "1", "--seed", "0", "--out", str(run), "--no-progress",
             "--set", "scenario.episode_time=3", "--set", "train.checkpoint_every=2",
-            "--set", "train.epochs=1"]
+            "--set", "train.epochs=1", "--set", "train.validate_every=2",
+            "--set", "train.validate_episodes=2"]
     assert main(args) == 0
     rows = (run / "log.jsonl").read_text().splitlines()
     assert len(rows) == 4 and (run / "manifest.json").exists()
     assert sorted(p.name for p in (run / "checkpoints").glob("*.json")) == [
-        "ckpt_000002.json", "ckpt_000004.json"]
+        "best.json", "ckpt_000002.json", "ckpt_000004.json"]
+    validations = (run / "validation.csv").read_text().splitlines()
+    assert [v.split(",")[0] for v in validations] == ["episode", "2", "4"]
     assert main(args + ["--resume"]) == 0  # already finished: nothing more to do
     assert len((run / "log.jsonl").read_text().splitlines()) == 4
     out = tmp_path / "eval"
@@ -58,6 +61,8 @@ def test_train_then_evaluate_run_and_resume(tmp_path):
                  "--no-progress"]) == 0
     cell = json.loads((out / "results.json").read_text())["cells"][0]
     assert cell["method"] == "mp" and cell["controller"] == "pid"
+    best = json.loads((run / "checkpoints" / "best.json").read_text())["episode"]
+    assert cell["checkpoint"] == f"best@{best}"
 
 
 def test_corrupt_checkpoint_is_refused(tmp_path, capsys):

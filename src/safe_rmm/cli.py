@@ -134,10 +134,11 @@ def _evaluation_target(args):
         from safe_rmm.eval.training import load_run
         from safe_rmm.settings import load_config
 
-        method, run_cfg, _ = load_run(args.run)
+        method, run_cfg, policy = load_run(args.run)
         cfg = load_config(run_cfg.scenario.name, args.config, args.set,
                           base=run_cfg.model_dump(mode="json"))
-        labels = {"policy": "learned", "method": method, "run": str(args.run)}
+        labels = {"policy": "learned", "method": method, "run": str(args.run),
+                  "checkpoint": policy.checkpoint}
         return cfg, PolicySpec("learned", run=str(args.run)), get_method(method).controller, labels
     cfg = _config(args, args.scenario)
     if args.method:

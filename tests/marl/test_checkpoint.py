@@ -29,7 +29,8 @@ SCRIPT = textwrap.dedent("""
         env = spec()
         dims = (n_features(cfg.observation), env.state_space.shape[0], env.n_actions)
         tc = TrainConfig(episodes=12, episodes_per_update=2, workers=1, checkpoint_every=4,
-                         kappa_max=0.5, reg_weight=0.1, epochs=2, hidden=32)
+                         kappa_max=0.5, reg_weight=0.1, epochs=2, hidden=32,
+                         validate_every=4, validate_episodes=2)
         run = TrainingRun(tc, spec, sys.argv[1], 7, dims, noise_scale(cfg.observation),
                           "fp-test", {"seed": 7}, progress=False)
         if len(sys.argv) > 3:   # slow down each update so the parent can kill us mid-run
@@ -106,3 +107,20 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[n], b[n]) for n in a)
     rows = lambda f: [json.loads(x) for x in (f / "log.jsonl").read_text().splitlines()]  # noqa: E731
     assert rows(full) == rows(cut) and len(rows(full)) == 12
+    val = lambda f: (f / "validation.csv").read_text()  # noqa: E731
+    assert val(full) == val(cut) and len(val(full).splitlines()) == 4  # header, 4, 8, 12
+    best = lambda f: json.loads((f / "checkpoints" / "best.json").read_text())  # noqa: E731
+    assert best(full)["sha256"] == best(cut)["sha256"]
+    assert len(list((cut / "checkpoints").glob("best_*.safetensors"))) == 1
+
+
+def test_best_checkpoint_is_replaced_whole(tmp_path):
+    for ep, x in ((4, 1.0), (8, 2.0)):
+        checkpoint.save_best(tmp_path, ep, {"x": torch.full((2,), x)}, {"fingerprint": "f"})
+    tensors, rec = checkpoint.best(tmp_path, "f")
+    assert rec["episode"] == 8 and float(tensors["x"][0]) == 2.0
+    assert [p.name for p in tmp_path.glob("best_*")] == ["best_000008.safetensors"]
+    assert checkpoint.best(tmp_path / "none", "f") is None
+    (tmp_path / "best_000008.safetensors").write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match="sha256"):
+        checkpoint.best(tmp_path, "f")

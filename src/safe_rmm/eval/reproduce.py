@@ -171,10 +171,11 @@ def _targets(plan: Plan, scenario: str, method: str, runs: dict):
         yield method, cfg, PolicySpec("rule"), {"policy": "rule", "method": method}
         return
     for seed, folder in enumerate(runs[scenario][method]):
-        _, run_cfg, _ = load_run(folder)
+        _, run_cfg, policy = load_run(folder)
         cfg = load_config(scenario, plan.config_file, plan.sets,
                           base=run_cfg.model_dump(mode="json"))
-        labels = {"policy": "learned", "method": method, "train_seed": seed, "run": str(folder)}
+        labels = {"policy": "learned", "method": method, "train_seed": seed, "run": str(folder),
+                  "checkpoint": policy.checkpoint}
         yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
 
 
@@ -186,11 +187,15 @@ def _cell_key(plan: Plan, cfg, labels: dict) -> str:
 
 
 def _run_identity(folder: str | None) -> str | None:
-    """The run's fingerprint and newest checkpoint, so retraining invalidates its cells."""
+    """The run's fingerprint, newest and best checkpoints, so retraining invalidates its
+    cells."""
     if folder is None:
         return None
     record = json.loads((Path(folder) / "config.json").read_text())
-    newest = sorted(p.name for p in (Path(folder) / "checkpoints").glob("*.json"))[-1:]
+    ck = Path(folder) / "checkpoints"
+    newest = sorted(p.name for p in ck.glob("ckpt_*.json"))[-1:]
+    if (ck / "best.json").exists():
+        newest.append(json.loads((ck / "best.json").read_text()).get("sha256"))
     from safe_rmm.config import validate
     from safe_rmm.settings import Config
 

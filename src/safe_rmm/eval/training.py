@@ -48,8 +48,9 @@ def train(method: str, cfg, seed: int, out, resume: bool = False, progress: bool
     return run.run(resume=resume)
 
 
-def load_run(run_dir):
-    """(method name, config, LearnedPolicy) of a trained run, from its newest good checkpoint."""
+def load_run(run_dir, which: str = "best"):
+    """(method name, config, LearnedPolicy) of a trained run: its best validated checkpoint
+    (``which="best"``, when the run validated), else its newest good one (``"last"``)."""
     from safe_rmm.config import validate
     from safe_rmm.marl import checkpoint
     from safe_rmm.marl.networks import Actor
@@ -63,11 +64,14 @@ def load_run(run_dir):
         raise checkpoint.CheckpointError(f"{run_dir}: not a training run ({exc})") from None
     cfg = validate(Config, record["config"])
     fp = fingerprint(record["method"], record["seed"], cfg)
-    found = checkpoint.latest_good(run_dir / "checkpoints", fp)
+    found = checkpoint.best(run_dir / "checkpoints", fp) if which == "best" else None
+    found = found or checkpoint.latest_good(run_dir / "checkpoints", fp)
     if found is None:
         raise checkpoint.CheckpointError(f"{run_dir}: no checkpoint yet")
-    tensors, _ = found
+    tensors, ck = found
     env = EnvSpec(cfg, "none", "simple")()
     actor = Actor(n_features(cfg.observation), env.n_actions, cfg.train.hidden)
     actor.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("actor.")})
-    return record["method"], cfg, LearnedPolicy(actor)
+    policy = LearnedPolicy(actor)
+    policy.checkpoint = f"{'best' if ck['tensors'].startswith('best') else 'last'}@{ck['episode']}"
+    return record["method"], cfg, policy

@@ -3,8 +3,10 @@
 ``ckpt_000040.safetensors`` holds every tensor (networks, optimiser moments, value-norm stats);
 ``ckpt_000040.json`` holds the episode count, the run fingerprint, the optimiser hyper-parameters
 and the sha256 of the tensor file. The JSON is written last, so a checkpoint exists only once both
-files are complete. Loading verifies the hash and the fingerprint and refuses anything else with
-a :class:`CheckpointError`; nothing is half-loaded (tensors are applied only after every check).
+files are complete. ``best.json`` and ``best_EPISODE.safetensors`` (:func:`save_best`) are the
+same for the best validated policy; they are never pruned. Loading verifies the hash and the
+fingerprint and refuses anything else with a :class:`CheckpointError`; nothing is half-loaded
+(tensors are applied only after every check).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from safetensors.torch import load_file, save_file
 
 from safe_rmm.errors import CheckpointError
 
-__all__ = ["CheckpointError", "latest_good", "load", "save"]
+__all__ = ["CheckpointError", "best", "latest_good", "load", "save", "save_best"]
 
 
 def _sha256(path: Path) -> str:
@@ -64,16 +66,21 @@ def restore_optimizer(prefix: str, opt: torch.optim.Optimizer, tensors: dict, me
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
-def save(folder: Path, episode: int, tensors: dict, record: dict, keep: int) -> Path:
-    """Write checkpoint ``episode`` into ``folder``; keep only the newest ``keep``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    base = folder / f"ckpt_{episode:06d}"
-    st_path = base.with_suffix(".safetensors")
+def _write(st_path: Path, js: Path, episode: int, tensors: dict, record: dict) -> Path:
+    """The tensors to ``st_path``, then the record ``js`` with the episode and their sha256."""
+    st_path.parent.mkdir(parents=True, exist_ok=True)
     _atomic_write(st_path, lambda p: save_file(tensors, str(p)))
     record = {**record, "episode": episode, "sha256": _sha256(st_path),
               "tensors": st_path.name}
-    js = base.with_suffix(".json")
     _atomic_write(js, lambda p: p.write_text(json.dumps(record, indent=1)))
+    return js
+
+
+def save(folder: Path, episode: int, tensors: dict, record: dict, keep: int) -> Path:
+    """Write checkpoint ``episode`` into ``folder``; keep only the newest ``keep``."""
+    base = Path(folder) / f"ckpt_{episode:06d}"
+    js = _write(base.with_suffix(".safetensors"), base.with_suffix(".json"), episode, tensors,
+                record)
     for old in sorted(folder.glob("ckpt_*.json"))[:-keep]:
         old.unlink(missing_ok=True)
         old.with_suffix(".safetensors").unlink(missing_ok=True)
@@ -100,6 +107,24 @@ def load(json_path: Path, fingerprint: str) -> tuple[dict, dict]:
     except (SafetensorError, OSError) as exc:
         raise CheckpointError(f"{st_path}: cannot read tensors ({exc})") from None
     return tensors, record
+
+
+def save_best(folder: Path, episode: int, tensors: dict, record: dict) -> Path:
+    """Write (or replace) the best validated checkpoint of ``folder``: ``best.json`` refers to
+    ``best_EPISODE.safetensors``, so a crash leaves the old pair or the new one, never a mix."""
+    folder = Path(folder)
+    st_path = folder / f"best_{episode:06d}.safetensors"
+    js = _write(st_path, folder / "best.json", episode, tensors, record)
+    for old in folder.glob("best_*.safetensors"):
+        if old != st_path:
+            old.unlink(missing_ok=True)
+    return js
+
+
+def best(folder: Path, fingerprint: str) -> tuple[dict, dict] | None:
+    """The best validated checkpoint of ``folder`` (verified), or None when there is none."""
+    js = Path(folder) / "best.json"
+    return load(js, fingerprint) if js.exists() else None
 
 
 def latest_good(folder: Path, fingerprint: str) -> tuple[dict, dict] | None:

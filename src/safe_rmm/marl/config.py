@@ -51,6 +51,12 @@ class TrainConfig(Frozen):
     tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
     q_epochs: int = Field(4, ge=1)
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints")
+    validate_every: int = Field(20, ge=0, description="episodes between greedy validations of "
+                                "the policy on held-out episodes; the best one is kept as "
+                                "checkpoints/best and is what evaluation loads (0: none, the "
+                                "last checkpoint is used)")
+    validate_episodes: int = Field(20, ge=1, description="episodes of each validation (the "
+                                   "same seeds every time, a stream of their own)")
     keep_checkpoints: int = Field(3, ge=1)
     torch_threads: int = Field(1, ge=1, description="torch threads of the learner")
 

@@ -9,9 +9,11 @@ from safe_rmm.marl.networks import Actor
 
 
 class LearnedPolicy:
-    """Acts with ``actor``: the most likely allowed action (``greedy``) or a sample."""
+    """Acts with ``actor``: the most likely allowed action (``greedy``) or a sample.
+    ``checkpoint`` names where the weights came from (``best@140``, ``last@200``)."""
 
     name = "learned"
+    checkpoint = ""
 
     def __init__(self, actor: Actor, greedy: bool = True) -> None:
         self.actor, self.greedy = actor, greedy

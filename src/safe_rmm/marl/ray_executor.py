@@ -41,9 +41,10 @@ class RayExecutor(Executor):
         self.ray = ray
         self.workers = [remote.remote(env_fn, actor_shape) for _ in range(workers)]
 
-    def run(self, weights: dict, seeds: list[int], gamma: float) -> list[EpisodeResult]:
+    def run(self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
+            ) -> list[EpisodeResult]:
         ref = self.ray.put(weights)
-        futures = [self.workers[i % len(self.workers)].play.remote(ref, s, gamma)
+        futures = [self.workers[i % len(self.workers)].play.remote(ref, s, gamma, greedy)
                    for i, s in enumerate(seeds)]
         return self.ray.get(futures)
 
@@ -59,7 +60,8 @@ class _RolloutWorker:
 
         _init_worker(env_fn, actor_shape)
 
-    def play(self, weights: dict, seed: int, gamma: float) -> EpisodeResult:
+    def play(self, weights: dict, seed: int, gamma: float, greedy: bool = False
+             ) -> EpisodeResult:
         from safe_rmm.marl.rollout import _play
 
-        return _play(weights, seed, gamma)
+        return _play(weights, seed, gamma, greedy)

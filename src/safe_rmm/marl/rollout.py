@@ -48,8 +48,10 @@ class EpisodeResult:
     stats: dict = field(default_factory=dict)
 
 
-def play_episode(env, actor: Actor, seed: int, gamma: float) -> EpisodeResult:
-    """Play one training episode of ``env`` with ``actor`` (stochastic actions)."""
+def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = False
+                 ) -> EpisodeResult:
+    """Play one episode of ``env`` with ``actor``: sampled actions (training), or the most
+    likely allowed one (``greedy``, validation)."""
     gen = torch.Generator().manual_seed(int(seed))
     obs, _ = env.reset(seed=int(seed))
     rec = {a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
@@ -66,7 +68,10 @@ def play_episode(env, actor: Actor, seed: int, gamma: float) -> EpisodeResult:
         with torch.no_grad():
             dist = actor.dist(torch.as_tensor(o), torch.as_tensor(m))
             probs = dist.probs
-            act = torch.multinomial(probs, 1, generator=gen).squeeze(1)
+            if greedy:
+                act = probs.argmax(1)
+            else:
+                act = torch.multinomial(probs, 1, generator=gen).squeeze(1)
             logp = dist.log_prob(act)
         obs, rewards, terms, truncs, infos = env.step(
             {a: int(act[i]) for i, a in enumerate(agents)})
@@ -116,16 +121,17 @@ def _init_worker(env_fn, actor_shape) -> None:
     _WORKER["actor"] = Actor(*actor_shape)
 
 
-def _play(weights: dict, seed: int, gamma: float) -> EpisodeResult:
+def _play(weights: dict, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
     actor = _WORKER["actor"]
     actor.load_state_dict(weights)
-    return play_episode(_WORKER["env"], actor, seed, gamma)
+    return play_episode(_WORKER["env"], actor, seed, gamma, greedy)
 
 
 class Executor:
     """Plays a batch of episodes with given actor weights; subclasses choose where."""
 
-    def run(self, weights: dict, seeds: list[int], gamma: float) -> list[EpisodeResult]:
+    def run(self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
+            ) -> list[EpisodeResult]:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -138,9 +144,9 @@ class SerialExecutor(Executor):
     def __init__(self, env_fn, actor_shape: tuple[int, int, int]) -> None:
         self.env, self.actor = env_fn(), Actor(*actor_shape)
 
-    def run(self, weights, seeds, gamma):
+    def run(self, weights, seeds, gamma, greedy=False):
         self.actor.load_state_dict(weights)
-        return [play_episode(self.env, self.actor, s, gamma) for s in seeds]
+        return [play_episode(self.env, self.actor, s, gamma, greedy) for s in seeds]
 
 
 class ProcessExecutor(Executor):
@@ -151,8 +157,8 @@ class ProcessExecutor(Executor):
         self.pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                                            initargs=(env_fn, actor_shape))
 
-    def run(self, weights, seeds, gamma):
-        futures = [self.pool.submit(_play, weights, s, gamma) for s in seeds]
+    def run(self, weights, seeds, gamma, greedy=False):
+        futures = [self.pool.submit(_play, weights, s, gamma, greedy) for s in seeds]
         return [f.result() for f in futures]
 
     def close(self) -> None:

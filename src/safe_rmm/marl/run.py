@@ -2,8 +2,12 @@
 
 Layout of ``out/``: ``config.json`` (resolved config), ``manifest.json`` (seed, versions, git
 commit), ``log.jsonl`` and ``log.csv`` (one row per episode), ``tb/`` (TensorBoard), and
-``checkpoints/``. ``resume=True`` restarts from the newest checkpoint that verifies, truncates the
-logs to it, and continues; the result equals that of an uninterrupted run.
+``checkpoints/``. Every ``validate_every`` episodes (and after the last) the greedy policy plays
+the same ``validate_episodes`` held-out episodes (:func:`validation_seeds`); their mean
+efficiency return goes to ``validation.csv`` and TensorBoard, and the best policy so far is kept
+as ``checkpoints/best`` (what evaluation loads). ``resume=True`` restarts from the newest
+checkpoint that verifies, truncates the logs to it, and continues; the result equals that of an
+uninterrupted run.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "c
 
 
 TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
+VALIDATION_STREAM = 2  # spawn key of the validation episodes
+VALIDATION_FIELDS = ("episode", "efficiency_return", "return", "collisions", "fallback_rate",
+                     "best")
 
 
 def training_seed(seed: int, episode: int) -> int:
@@ -36,6 +43,13 @@ def training_seed(seed: int, episode: int) -> int:
     0])`` would have repeated the first of them)."""
     ss = np.random.SeedSequence(seed, spawn_key=(TRAINING_STREAM, episode))
     return int(ss.generate_state(1)[0])
+
+
+def validation_seeds(seed: int, n: int) -> list[int]:
+    """The ``n`` held-out episode seeds of every validation of a run seeded ``seed`` (their own
+    child stream: neither training nor evaluation episodes)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(VALIDATION_STREAM,))
+    return [int(x) for x in ss.generate_state(n)]
 
 
 class TrainingRun:
@@ -55,6 +69,7 @@ class TrainingRun:
         torch.set_num_threads(cfg.torch_threads)
         self.learner = Learner(cfg, *dims, eps_scale, seed, gamma)
         self.episode = 0
+        self.best: dict | None = None  # {"episode", "efficiency_return"} of checkpoints/best
 
     # ------------------------------------------------------------- resume
     def restore(self) -> bool:
@@ -71,10 +86,11 @@ class TrainingRun:
             checkpoint.restore_optimizer(f"opt_{name}", opt, tensors, record["optimizers"][name])
         learner.updates = record["updates"]
         self.episode = record["episode"]
+        self.best = record.get("best")
         self._truncate_logs(self.episode)
         return True
 
-    def _save(self) -> None:
+    def _tensors(self) -> tuple[dict, dict]:
         tensors, opts = {}, {}
         for name, module in self.learner.modules().items():
             for k, v in module.state_dict().items():
@@ -83,10 +99,38 @@ class TrainingRun:
             t, meta = checkpoint.flatten_optimizer(f"opt_{name}", opt)
             tensors.update(t)
             opts[name] = meta
-        record = {"fingerprint": self.fingerprint, "updates": self.learner.updates,
-                  "optimizers": opts}
-        checkpoint.save(self.out / "checkpoints", self.episode, tensors, record,
-                        self.cfg.keep_checkpoints)
+        return tensors, {"fingerprint": self.fingerprint, "updates": self.learner.updates,
+                         "optimizers": opts}
+
+    def _save(self) -> None:
+        tensors, record = self._tensors()
+        checkpoint.save(self.out / "checkpoints", self.episode, tensors,
+                        {**record, "best": self.best}, self.cfg.keep_checkpoints)
+
+    def _validate(self, executor, writer) -> None:
+        """Play the validation episodes greedily; keep the policy as best when it beats the
+        best so far (ties keep the earlier one)."""
+        seeds = validation_seeds(self.seed, self.cfg.validate_episodes)
+        weights = {k: v.clone() for k, v in self.learner.actor.state_dict().items()}
+        results = executor.run(weights, seeds, self.learner.gamma, greedy=True)
+        row = {"episode": self.episode}
+        for k in ("efficiency_return", "return", "collisions", "fallback_rate"):
+            row[k] = float(np.mean([r.stats[k] for r in results]))
+            writer.add_scalar(f"validation/{k}", row[k], self.episode)
+        better = self.best is None or row["efficiency_return"] > self.best["efficiency_return"]
+        row["best"] = better
+        if better:
+            self.best = {"episode": self.episode, "efficiency_return": row["efficiency_return"]}
+            tensors, record = self._tensors()
+            checkpoint.save_best(self.out / "checkpoints", self.episode, tensors,
+                                 {**record, "best": self.best})
+        path = self.out / "validation.csv"
+        new = not path.exists()
+        with open(path, "a", newline="") as fh:
+            w = csv.DictWriter(fh, VALIDATION_FIELDS)
+            if new:
+                w.writeheader()
+            w.writerow(row)
 
     # ---------------------------------------------------------------- logs
     def _truncate_logs(self, episode: int) -> None:
@@ -97,6 +141,11 @@ class TrainingRun:
             lines = path.read_text().splitlines(keepends=True)
             keep = lines[: episode + (1 if name.endswith(".csv") else 0)]
             path.write_text("".join(keep))
+        path = self.out / "validation.csv"
+        if path.exists():
+            lines = path.read_text().splitlines(keepends=True)
+            keep = [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= episode]
+            path.write_text("".join(lines[:1] + keep))
 
     def _log(self, rows: list[dict], writer) -> None:
         csv_path = self.out / "log.csv"
@@ -120,8 +169,9 @@ class TrainingRun:
 
         self.out.mkdir(parents=True, exist_ok=True)
         if not (resume and self.restore()):
-            self.episode = 0
+            self.episode, self.best = 0, None
             self._truncate_logs(0)
+            (self.out / "checkpoints" / "best.json").unlink(missing_ok=True)
         (self.out / "manifest.json").write_text(json.dumps(self.meta, indent=1))
         cfg, learner = self.cfg, self.learner
         executor = make_executor(self.env_fn, learner.actor_shape, cfg.workers, cfg.ray_address)
@@ -142,6 +192,9 @@ class TrainingRun:
                 bar.update(n)
                 eff = np.mean([r.stats["efficiency_return"] for r in results])
                 bar.set_postfix(eff=f"{eff:.2f}")
+                if cfg.validate_every and (self.episode % cfg.validate_every < n
+                                           or self.episode == cfg.episodes):
+                    self._validate(executor, writer)
                 if self.episode % cfg.checkpoint_every < n or self.episode == cfg.episodes:
                     self._save()
         finally:
