@@ -63,6 +63,9 @@ def test_train_then_evaluate_run_and_resume(tmp_path):
     assert cell["method"] == "mp" and cell["controller"] == "pid"
     best = json.loads((run / "checkpoints" / "best.json").read_text())["episode"]
     assert cell["checkpoint"] == f"best@{best}"
+    assert main(["evaluate", "--run", str(run), "--checkpoint", "last", "--episodes", "2",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "results.json").read_text())["cells"][0]["checkpoint"] == "last@4"
 
 
 def test_corrupt_checkpoint_is_refused(tmp_path, capsys):

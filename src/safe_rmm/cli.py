@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--controller", choices=sorted(CONTROLLERS), default="simple")
     e.add_argument("--method", choices=sorted(METHODS), help="a method (rule needs no --run)")
     e.add_argument("--run", help="trained run folder (its method, scenario and config)")
+    e.add_argument("--checkpoint", choices=("best", "last"), default="best",
+                   help="with --run: the best validated policy (default) or the last one")
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", required=True, help="output directory")
@@ -134,12 +136,13 @@ def _evaluation_target(args):
         from safe_rmm.eval.training import load_run
         from safe_rmm.settings import load_config
 
-        method, run_cfg, policy = load_run(args.run)
+        method, run_cfg, policy = load_run(args.run, args.checkpoint)
         cfg = load_config(run_cfg.scenario.name, args.config, args.set,
                           base=run_cfg.model_dump(mode="json"))
         labels = {"policy": "learned", "method": method, "run": str(args.run),
                   "checkpoint": policy.checkpoint}
-        return cfg, PolicySpec("learned", run=str(args.run)), get_method(method).controller, labels
+        spec = PolicySpec("learned", run=str(args.run), checkpoint=args.checkpoint)
+        return cfg, spec, get_method(method).controller, labels
     cfg = _config(args, args.scenario)
     if args.method:
         m = get_method(args.method)

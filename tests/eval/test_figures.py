@@ -78,3 +78,25 @@ def test_training_curves_from_run_folders_and_lists(tmp_path):
 def test_noise_comparison(single_seed_cells, multi_seed_cells, tmp_path):
     _png(noise_comparison(single_seed_cells, tmp_path / "noise.png"))  # with missing cells
     _png(noise_comparison(multi_seed_cells, tmp_path / "noise_seeds.png"))
+
+
+def test_validation_curves_from_validation_csv(tmp_path):
+    from safe_rmm.eval.figures import validation_curves, validation_series
+
+    runs = {"safe_rmm": [], "safe_mm": [tmp_path / "no_validation"]}
+    for s in range(3):
+        d = tmp_path / f"rmm_{s}"
+        d.mkdir()
+        vals = [4.0 + 0.1 * s, 4.5, 4.4 + 0.05 * s]
+        best = int(np.argmax(vals))
+        lines = ["episode,efficiency_return,return,collisions,fallback_rate,best"]
+        lines += [f"{20 * (k + 1)},{v},{v},0,0,{k <= best and v == max(vals[:k + 1])}"
+                  for k, v in enumerate(vals)]
+        (d / "validation.csv").write_text("\n".join(lines) + "\n")
+        runs["safe_rmm"].append(d)
+    ep, val, best = validation_series(runs["safe_rmm"][2])
+    assert ep.tolist() == [20, 40, 60] and val[1] == 4.5 and best == 40  # a tie keeps 40
+    assert validation_series(tmp_path / "no_validation")[0].size == 0
+    _png(validation_curves(runs, tmp_path / "validation.png"))
+    assert validation_curves({"safe_mm": runs["safe_mm"]}, tmp_path / "none.png") is None
+    assert not (tmp_path / "none.png").exists()

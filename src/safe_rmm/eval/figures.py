@@ -6,13 +6,18 @@ switch), so they are safe in worker processes and headless machines.
 * :func:`training_curves`: discounted efficiency return per training episode of every learned
   method, smoothed by a trailing moving average (``window`` episodes) per run, then the mean
   over training seeds with a min-max (or +-std) band.
-* :func:`training_figures`: one such figure per scenario, ``training_<scenario>.png``.
+* :func:`validation_curves`: the greedy policy's efficiency return on the held-out validation
+  episodes (``validation.csv`` of each run), mean over training seeds with a min-max band, and
+  each run's kept best policy marked.
+* :func:`training_figures`: one such figure per scenario, ``training_<scenario>.png``, and
+  ``validation_<scenario>.png`` where the runs validated.
 * :func:`noise_comparison`: grouped bars of collision episodes and efficiency return per noise
   model and method, one column of panels per scenario, with 95 % intervals.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import warnings
@@ -148,13 +153,66 @@ def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
     return _save(fig, out_path)
 
 
+def validation_series(run) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """(episodes, efficiency returns, episode of the kept best or None) of a run folder's
+    ``validation.csv``; empty arrays when it has none."""
+    path = Path(run) / "validation.csv" if isinstance(run, str | Path) else None
+    if path is None or not path.exists():
+        return np.zeros(0, int), np.zeros(0), None
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    ep = np.array([int(r["episode"]) for r in rows], dtype=int)
+    val = np.array([float(r["efficiency_return"]) for r in rows])
+    best = [int(r["episode"]) for r in rows if r.get("best") == "True"]
+    return ep, val, (best[-1] if best else None)
+
+
+def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None = None
+                      ) -> Path | None:
+    """Plot the validation curves of every method in ``runs`` (method -> run folders) to the
+    PNG ``out_path``; None (nothing written) when no run has a ``validation.csv``."""
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.add_subplot()
+    methods = [m for m in METHOD_ORDER if m in runs] + [m for m in runs if m not in METHOD_ORDER]
+    for k, m in enumerate(methods):
+        got = [validation_series(r) for r in runs[m]]
+        got = [g for g in got if g[0].size]
+        if not got:
+            continue
+        common = sorted(set.intersection(*(set(g[0].tolist()) for g in got)))
+        mat = np.array([[g[1][list(g[0]).index(e)] for e in common] for g in got])
+        c = colour(m, k)
+        label = method_name(m) + (f" ({len(got)} seeds)" if len(got) > 1 else "")
+        ax.plot(common, mat.mean(0), color=c, lw=1.6, marker="o", ms=3, label=label)
+        if len(got) > 1:
+            ax.fill_between(common, mat.min(0), mat.max(0), color=c, alpha=0.2, lw=0)
+        for ep, val, best in got:
+            if best is not None:
+                ax.plot([best], [val[list(ep).index(best)]], marker="*", ms=9, color=c, ls="")
+    if not ax.lines:
+        return None
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("discounted efficiency return (greedy)")
+    ax.set_title(f"{title or 'Validation'} (held-out episodes, band: min-max over training "
+                 "seeds, *: kept policy)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out_path)
+
+
 def training_figures(runs_by_scenario: Mapping[str, Mapping[str, Sequence]], out_dir,
                      **kwargs) -> list[Path]:
     """``out_dir/training_<scenario>.png`` per scenario (``kwargs`` go to training_curves)."""
     title = kwargs.pop("title", None)
-    return [training_curves(runs, Path(out_dir) / f"training_{sc}.png",
-                            title=title or f"Training in {sc.capitalize()}", **kwargs)
-            for sc, runs in runs_by_scenario.items()]
+    out = [training_curves(runs, Path(out_dir) / f"training_{sc}.png",
+                           title=title or f"Training in {sc.capitalize()}", **kwargs)
+           for sc, runs in runs_by_scenario.items()]
+    for sc, runs in runs_by_scenario.items():
+        path = validation_curves(runs, Path(out_dir) / f"validation_{sc}.png",
+                                 f"Validation in {sc.capitalize()}")
+        out += [path] if path is not None else []
+    return out
 
 
 def noise_comparison(cells: Sequence[dict], out_path, seed: int = 0) -> Path:

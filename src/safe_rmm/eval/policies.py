@@ -7,11 +7,13 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """``kind`` is ``scripted`` (``name`` from SCRIPTED), ``rule``, or ``learned`` (``run``)."""
+    """``kind`` is ``scripted`` (``name`` from SCRIPTED), ``rule``, or ``learned`` (``run``, its
+    ``checkpoint``: ``best`` validated or ``last``)."""
 
     kind: str
     name: str = ""
     run: str | None = None
+    checkpoint: str = "best"
 
     def __call__(self, env):
         if self.kind == "scripted":
@@ -25,5 +27,5 @@ class PolicySpec:
         if self.kind == "learned":
             from safe_rmm.eval.training import load_run
 
-            return load_run(self.run)[2]
+            return load_run(self.run, self.checkpoint)[2]
         raise ValueError(f"unknown policy kind {self.kind!r}")
