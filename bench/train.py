@@ -5,8 +5,9 @@ projected time of the paper's 200 episodes, measured with the real trainer in on
 
 Each method trains ``--episodes`` episodes on each scenario with the default workers; the time
 of the first update batch (process start-up, numba/torch warm-up) is reported separately and
-excluded from the rates. The run validates once, at its end; the projection adds the default
-number of validations (``train.validate_every``, ``train.validate_episodes``) at that speed.
+excluded from the rates. The run validates twice, before its first update and at its end; the
+projection adds the default number of validations (``train.validate_every``,
+``train.validate_episodes``) at that speed.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
     upd = sum(m[1] for m in rest)
     eps_per_s = len(rest) * per_update / wall if rest else float("nan")
     every = TrainConfig().validate_every  # the default, not this run's one validation
-    validations = -(-200 // every) if every else 0
+    validations = 1 + -(-200 // every) if every else 0  # the initial policy's, then every
     val_total = validations * sum(val_s) / max(len(val_s), 1)
     return {"method": method, "scenario": scenario, "episodes": episodes, "workers": workers,
             "startup_s": warm, "total_s": total, "agent_steps_per_s": steps / wall,

@@ -53,7 +53,7 @@ def test_train_then_evaluate_run_and_resume(tmp_path):
     assert sorted(p.name for p in (run / "checkpoints").glob("*.json")) == [
         "best.json", "ckpt_000002.json", "ckpt_000004.json"]
     validations = (run / "validation.csv").read_text().splitlines()
-    assert [v.split(",")[0] for v in validations] == ["episode", "2", "4"]
+    assert [v.split(",")[0] for v in validations] == ["episode", "0", "2", "4"]
     assert main(args + ["--resume"]) == 0  # already finished: nothing more to do
     assert len((run / "log.jsonl").read_text().splitlines()) == 4
     out = tmp_path / "eval"

@@ -108,7 +108,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     rows = lambda f: [json.loads(x) for x in (f / "log.jsonl").read_text().splitlines()]  # noqa: E731
     assert rows(full) == rows(cut) and len(rows(full)) == 12
     val = lambda f: (f / "validation.csv").read_text()  # noqa: E731
-    assert val(full) == val(cut) and len(val(full).splitlines()) == 4  # header, 4, 8, 12
+    assert val(full) == val(cut) and len(val(full).splitlines()) == 5  # header, 0, 4, 8, 12
     best = lambda f: json.loads((f / "checkpoints" / "best.json").read_text())  # noqa: E731
     assert best(full)["sha256"] == best(cut)["sha256"]
     assert len(list((cut / "checkpoints").glob("best_*.safetensors"))) == 1

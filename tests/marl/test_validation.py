@@ -37,7 +37,7 @@ def run(tmp_path_factory):
 def test_the_best_validation_is_kept_and_loaded(run):
     out, _ = run
     rows = list(csv.DictReader(open(out / "validation.csv")))
-    assert [int(r["episode"]) for r in rows] == [2, 4, 6, 8]
+    assert [int(r["episode"]) for r in rows] == [0, 2, 4, 6, 8]
     eff = [float(r["efficiency_return"]) for r in rows]
     first_best = int(np.argmax(eff))  # argmax: the first of equal maxima
     assert [r["best"] == "True" for r in rows][first_best]
@@ -57,3 +57,19 @@ def test_evaluation_reproduces_the_best_validation_value(run):
     env = EnvSpec(cfg, "none", "robust_mpc")()
     got = [run_episode(env, policy, s).efficiency_return for s in validation_seeds(5, 3)]
     assert np.mean(got) == pytest.approx(best, abs=1e-9)
+
+
+def test_a_run_that_never_improves_keeps_the_initial_policy(tmp_path):
+    """The initial policy is validated before the first update; with a negligible learning rate
+    every validation ties with it and the earliest, episode 0, is kept."""
+    cfg = method_config("safe_mm", "highway", None, [
+        "scenario.episode_time=3", "train.episodes=4", "train.workers=1", "train.epochs=1",
+        "train.checkpoint_every=4", "train.validate_every=2", "train.validate_episodes=2",
+        "train.lr_actor=1e-12"])
+    out = tmp_path / "run"
+    train("safe_mm", cfg, 2, out, progress=False)
+    rows = list(csv.DictReader(open(out / "validation.csv")))
+    assert [int(r["episode"]) for r in rows] == [0, 2, 4]
+    assert len({r["efficiency_return"] for r in rows}) == 1
+    assert [r["best"] for r in rows] == ["True", "False", "False"]
+    assert load_run(out)[2].checkpoint == "best@0"

@@ -2,12 +2,13 @@
 
 Layout of ``out/``: ``config.json`` (resolved config), ``manifest.json`` (seed, versions, git
 commit), ``log.jsonl`` and ``log.csv`` (one row per episode), ``tb/`` (TensorBoard), and
-``checkpoints/``. Every ``validate_every`` episodes (and after the last) the greedy policy plays
-the same ``validate_episodes`` held-out episodes (:func:`validation_seeds`); their mean
-efficiency return goes to ``validation.csv`` and TensorBoard, and the best policy so far is kept
-as ``checkpoints/best`` (what evaluation loads). ``resume=True`` restarts from the newest
-checkpoint that verifies, truncates the logs to it, and continues; the result equals that of an
-uninterrupted run.
+``checkpoints/``. Before the first update, every ``validate_every`` episodes and after the last,
+the greedy policy plays the same ``validate_episodes`` held-out episodes
+(:func:`validation_seeds`); their mean efficiency return goes to ``validation.csv`` and
+TensorBoard, and the best policy so far is kept as ``checkpoints/best`` (what evaluation loads).
+The initial policy takes part, so a run whose training never beats it keeps it.
+``resume=True`` restarts from the newest checkpoint that verifies, truncates the logs to it,
+and continues; the result equals that of an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -179,6 +180,8 @@ class TrainingRun:
         bar = tqdm(total=cfg.episodes, initial=self.episode, desc="train",
                    disable=not self.progress)
         try:
+            if cfg.validate_every and self.episode == 0:
+                self._validate(executor, writer)  # the initial policy
             while self.episode < cfg.episodes:
                 n = min(cfg.episodes_per_update, cfg.episodes - self.episode)
                 seeds = [training_seed(self.seed, self.episode + k) for k in range(n)]
