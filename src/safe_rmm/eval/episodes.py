@@ -138,7 +138,7 @@ def render_conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Seq
 
 
 def _default_label(out: Path) -> str:
-    from safe_rmm.eval.tables import METHOD_NAMES
+    from safe_rmm.eval.table_model import METHOD_NAMES
 
     for key in sorted(METHOD_NAMES, key=len, reverse=True):
         if out.stem == key or out.stem.startswith(key + "_"):

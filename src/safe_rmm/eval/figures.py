@@ -29,7 +29,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from safe_rmm.eval.stats import aggregate_cells
-from safe_rmm.eval.tables import METHOD_ORDER, NOISE_MD, NOISE_ORDER, SCENARIO_ORDER, method_name
+from safe_rmm.eval.table_model import (
+    METHOD_ORDER,
+    NOISE_MD,
+    NOISE_ORDER,
+    SCENARIO_ORDER,
+    method_name,
+)
 
 COLOURS = {"safe_rmm": "#2ca02c", "safe_mm": "#1f77b4", "mcp": "#ff7f0e", "mp": "#d62728",
            "rule": "#9467bd"}
