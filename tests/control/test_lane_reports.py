@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from safe_rmm.control.barrier import PRECEDING, BarrierConfig
+from safe_rmm.control.crossings import project
 from safe_rmm.control.lane_reports import CENTRED, lane_reports
-from safe_rmm.control.neighbours import _clip_to_reports, _project, select
+from safe_rmm.control.neighbours import _clip_to_reports, select
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
@@ -92,7 +93,7 @@ def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
     z = np.array([[*(truth + np.array(w)), 0.0, 0.0]])
     reports = np.zeros((1, len(road.lanes)))
     reports[0, lane] = max(abs(d), 1e-3)
-    s_p, d_p, _, ed, _, _ = _project(road, ego_lane, z, eps)
+    s_p, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
     dc, ec = _clip_to_reports(road, ego_lane, z, reports, np.array([True]), d_p.copy(),
                               ed.copy(), eps)
     _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
@@ -121,7 +122,7 @@ def test_band_kernel_equals_the_numpy_form(scenario):
                 z = env.perceived[k]
                 used = _reported(rep, w.kind, cfg)
                 args = (w.road, int(w.lane[i]), z, rep, used)
-                _, d, _, ed, _, _ = _project(w.road, int(w.lane[i]), z, cfg.epsilon)
+                _, d, _, ed, _, _ = project(w.road, int(w.lane[i]), z, cfg.epsilon)
                 got = _clip_to_reports(*args, d.copy(), ed.copy(), cfg.epsilon)
                 ref = _clip_numpy(*args, d.copy(), ed.copy(), cfg.epsilon)
                 np.testing.assert_array_equal(got[0], ref[0])

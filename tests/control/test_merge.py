@@ -8,8 +8,9 @@ import pytest
 from safe_rmm import make_env
 from safe_rmm.baselines.scripted import KeepLaneMax
 from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig, true_min_barrier
+from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
-from safe_rmm.control.neighbours import _conflicts, select
+from safe_rmm.control.neighbours import select
 from safe_rmm.control.registry import make_controller
 from safe_rmm.eval.episode import run_episode
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -39,7 +40,7 @@ def test_wait_point_is_where_the_lanes_are_apart():
     road, _ = intersection_road()
     names = {ln.name: ln.id for ln in road.lanes}
     lane = names["S1-right"]
-    (other, s_e, _, wait), = [c for c in _conflicts(road, lane) if c[3] == c[3]]
+    (other, s_e, _, wait), = [c for c in lane_conflicts(road, lane) if c[3] == c[3]]
     assert road.lanes[other].name == "W1-straight" and wait < s_e
     _, d = road.lanes[other].to_frenet(road.lanes[lane].position(np.array([wait, wait + 0.5])))
     assert abs(d[0]) >= MERGE_APART > abs(d[1])
@@ -65,7 +66,7 @@ def test_ego_waits_for_a_close_fast_hdv():
     assert (-1, PRECEDING) in cases and (1, CROSSING) in cases
     stop = [n for n in sel.neighbours if n.virtual][0]
     s_stop, _ = ln.to_frenet(stop.z[None, :2])
-    wait = [c[3] for c in _conflicts(road, ln.id) if c[3] == c[3]][0]
+    wait = [c[3] for c in lane_conflicts(road, ln.id) if c[3] == c[3]][0]
     assert s_stop[0] == pytest.approx(wait + CFG.preceding.a * CFG.preceding.v0, abs=1e-6)
     assert stop.exact
 

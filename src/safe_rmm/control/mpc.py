@@ -37,6 +37,7 @@ import numpy as np
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
+from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.mpc_model import (
     MpcConfig,
     ProblemData,
@@ -46,7 +47,7 @@ from safe_rmm.control.mpc_model import (
     slot_count,
 )
 from safe_rmm.control.mpc_qp import QpSolver
-from safe_rmm.control.neighbours import Selection, committed_lanes, select
+from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import pursuit_steer

@@ -50,10 +50,10 @@ from safe_rmm.control.barrier import (
     CaseParams,
     worst_barrier,
 )
+from safe_rmm.control.crossings import committed_lanes, mark_crossings, project
 from safe_rmm.control.lane_reports import lane_reports, report_bands
-from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
 
 
@@ -131,60 +131,6 @@ class Selection:
                           nb.fixed_speed, mode)[0] for n, nb in enumerate(self.neighbours)])
 
 
-_CONFLICTS: dict[tuple[int, int], tuple] = {}
-
-
-def _conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], ...]:
-    """Cached conflicts of ``lane`` (roads are immutable).
-
-    Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
-    crossing; for a merge it is the last arc length on this lane whose centre is at least
-    ``merges.MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
-    """
-    key = (id(road), lane)
-    hit = _CONFLICTS.get(key)
-    if hit is None or hit[0] is not road:
-        kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
-        out = tuple((o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
-                    for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True))
-        hit = _CONFLICTS[key] = (road, out)
-    return hit[1]
-
-
-def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
-    """Distance [m] to stop from ``v`` at full braking after the actuator lag and ``delay``."""
-    return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
-
-
-def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfig,
-                    vehicle: VehicleConfig) -> frozenset[int]:
-    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
-
-    Committed means that even full braking cannot stop the body before the conflict zone
-    (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
-    fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
-    """
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    reach = s + stop_distance(v, vehicle) + cfg.commit_margin
-    return frozenset(o for o, s_e, _, _w in _conflicts(road, lane)
-                     if s <= s_e + clr and reach > s_e - clr)
-
-
-def _box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
-    """Half-widths of an (x, y) box of half-widths (e0, e1) along / across headings ``h``."""
-    c, s = np.abs(np.cos(h)), np.abs(np.sin(h))
-    return c * e0 + s * e1, s * e0 + c * e1
-
-
-def _project(road: Road, lane: int, z: np.ndarray, eps):
-    """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
-    ln = road.lanes[lane]
-    s, d, h = project_points(np.ascontiguousarray(z[:, :2]), ln.points, ln.cum_s)
-    es, ed = _box_along(h, eps[0], eps[1])
-    ev, _ = _box_along(h, eps[2], eps[3])
-    return s, d, es, ed, np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3], ev
-
-
 def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, changing: bool,
            others: np.ndarray, kind: np.ndarray, road: Road, cfg: BarrierConfig,
            vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None,
@@ -202,7 +148,7 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
     eps, w_lane = cfg.epsilon, road.lanes[lane].width
     sel = Selection(float(road.lanes[lane].heading(s_i)), np.asarray(ego[:2], dtype=float))
     sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
-    s, d, es, ed, vt, ev = _project(road, lane, others, eps)
+    s, d, es, ed, vt, ev = project(road, lane, others, eps)
     used = _reported(reports, kind, cfg)
     if used is not None:
         d, ed = _clip_to_reports(road, lane, others, reports, used, d, ed, eps)
@@ -226,8 +172,8 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         case[rear] = LANE_REAR
         _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
     _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
-    sel.hurry, stop = _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg,
-                                vehicle, commits or {}, reports, used)
+    sel.hurry, stop = mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road,
+                                     cfg, vehicle, commits or {}, reports, used)
     for j in np.nonzero(case >= 0)[0]:
         fixed = -1.0
         if case[j] == LANE_REAR:
@@ -281,50 +227,6 @@ def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndar
     report_bands(np.ascontiguousarray(others[:, :2]), reports, used, lo, hi, lane, road.pts,
                  road.cum, road.offsets, float(np.hypot(eps[0], eps[1])), step)
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-
-def _crossing(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
-              reports=None, used=None) -> tuple[bool, float]:
-    """Mark case (iii) vehicles in ``case`` in place.
-
-    Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
-    the ego lane it must stop before (a merge it may not go first at), or ``inf``.
-    """
-    conflicts = _conflicts(road, lane)
-    if not conflicts:
-        return False, np.inf
-    eps = cfg.epsilon
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    mine = committed_lanes(road, lane, s_i, float(ego[3]), cfg, vehicle)
-    free = (case < 0) & (np.arange(len(others)) != ego_index)
-    hurry, stop = False, np.inf
-    for other in sorted({c[0] for c in conflicts}):
-        if not free.any():
-            break
-        s, d, es, ed, vt, ev = _project(road, other, others, eps)
-        w = road.lanes[other].width
-        on = np.abs(d) - ed < 0.5 * w
-        if used is not None:
-            on = np.where(used, reports[:, other] > 0.0, on)
-        on &= free & (vt + ev >= 0.0)
-        for o, s_e, s_o, wait in conflicts:
-            if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
-                continue
-            live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
-            for j in np.nonzero(live)[0]:
-                if other in mine:
-                    hurry = True
-                    continue
-                if (cfg.cav_priority and kind[j] == CAV and j > ego_index
-                        and lane not in commits.get(int(j), frozenset())):
-                    continue  # the ego goes first; CAV j yields
-                case[j] = CROSSING
-                free[j] = False
-                if (wait == wait and cfg.merge_yield and kind[j] != CAV and s_i < s_e
-                        and not merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
-                                                s[j] + es[j] - s_o, vt[j] + ev[j], cfg, clr)):
-                    stop = min(stop, wait)
-    return hurry, stop
 
 
 def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Neighbour:

@@ -132,7 +132,8 @@ def cav_ellipses(env, k: int, robust: bool | None = None
     epsilon in the frame when ``robust`` (default: the controller is a robust MPC-CBF), else 0.
     """
     from safe_rmm.control.barrier import BarrierConfig
-    from safe_rmm.control.neighbours import committed_lanes, select
+    from safe_rmm.control.crossings import committed_lanes
+    from safe_rmm.control.neighbours import select
 
     world = env.world
     ctrl = getattr(env, "controller", None)

@@ -1,0 +1,118 @@
+"""Case (iii) of the neighbour selection: crossing and merging lanes (module doc of
+:mod:`safe_rmm.control.neighbours`).
+
+A vehicle on a lane that crosses or merges with the ego's is a case (iii) neighbour while
+neither has passed the conflict point. The ego is *committed* to a conflict
+(:func:`committed_lanes`) when even full braking can no longer stop it before the conflict
+zone; it then hurries through. Between CAVs (``cav_priority``) the lower world index goes
+first unless the other CAV reports (V2V) that it is committed. Before a merge the ego may go
+ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at
+the merge's wait point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.merges import merge_ahead_ok, merge_wait
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.world import CAV
+
+_CACHE: dict[tuple[int, int], tuple] = {}
+
+
+def lane_conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], ...]:
+    """Cached conflicts of ``lane`` (roads are immutable).
+
+    Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
+    crossing; for a merge it is the last arc length on this lane whose centre is at least
+    ``merges.MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
+    """
+    key = (id(road), lane)
+    hit = _CACHE.get(key)
+    if hit is None or hit[0] is not road:
+        kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
+        out = tuple((o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
+                    for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True))
+        hit = _CACHE[key] = (road, out)
+    return hit[1]
+
+
+def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
+    """Distance [m] to stop from ``v`` at full braking after the actuator lag and ``delay``."""
+    return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
+
+
+def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfig,
+                    vehicle: VehicleConfig) -> frozenset[int]:
+    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
+
+    Committed means that even full braking cannot stop the body before the conflict zone
+    (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
+    fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
+    """
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    reach = s + stop_distance(v, vehicle) + cfg.commit_margin
+    return frozenset(o for o, s_e, _, _w in lane_conflicts(road, lane)
+                     if s <= s_e + clr and reach > s_e - clr)
+
+
+def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
+    """Half-widths of an (x, y) box of half-widths (e0, e1) along / across headings ``h``."""
+    c, s = np.abs(np.cos(h)), np.abs(np.sin(h))
+    return c * e0 + s * e1, s * e0 + c * e1
+
+
+def project(road: Road, lane: int, z: np.ndarray, eps):
+    """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
+    ln = road.lanes[lane]
+    s, d, h = project_points(np.ascontiguousarray(z[:, :2]), ln.points, ln.cum_s)
+    es, ed = box_along(h, eps[0], eps[1])
+    ev, _ = box_along(h, eps[2], eps[3])
+    return s, d, es, ed, np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3], ev
+
+
+def mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
+              reports=None, used=None) -> tuple[bool, float]:
+    """Mark case (iii) vehicles in ``case`` in place.
+
+    Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
+    the ego lane it must stop before (a merge it may not go first at), or ``inf``.
+    """
+    conflicts = lane_conflicts(road, lane)
+    if not conflicts:
+        return False, np.inf
+    eps = cfg.epsilon
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    mine = committed_lanes(road, lane, s_i, float(ego[3]), cfg, vehicle)
+    free = (case < 0) & (np.arange(len(others)) != ego_index)
+    hurry, stop = False, np.inf
+    for other in sorted({c[0] for c in conflicts}):
+        if not free.any():
+            break
+        s, d, es, ed, vt, ev = project(road, other, others, eps)
+        w = road.lanes[other].width
+        on = np.abs(d) - ed < 0.5 * w
+        if used is not None:
+            on = np.where(used, reports[:, other] > 0.0, on)
+        on &= free & (vt + ev >= 0.0)
+        for o, s_e, s_o, wait in conflicts:
+            if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
+                continue
+            live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
+            for j in np.nonzero(live)[0]:
+                if other in mine:
+                    hurry = True
+                    continue
+                if (cfg.cav_priority and kind[j] == CAV and j > ego_index
+                        and lane not in commits.get(int(j), frozenset())):
+                    continue  # the ego goes first; CAV j yields
+                case[j] = CROSSING
+                free[j] = False
+                if (wait == wait and cfg.merge_yield and kind[j] != CAV and s_i < s_e
+                        and not merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
+                                                s[j] + es[j] - s_o, vt[j] + ev[j], cfg, clr)):
+                    stop = min(stop, wait)
+    return hurry, stop
