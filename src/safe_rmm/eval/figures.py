@@ -199,8 +199,8 @@ def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None 
         return None
     ax.set_xlabel("training episode")
     ax.set_ylabel("discounted efficiency return (greedy)")
-    ax.set_title(f"{title or 'Validation'} (held-out episodes, band: min-max over training "
-                 "seeds, *: kept policy)", fontsize=9)
+    ax.set_title(f"{title or 'Validation'}: the greedy policy on held-out episodes\n"
+                 "band: min-max over training seeds, *: kept policy", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
