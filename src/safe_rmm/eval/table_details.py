@@ -6,8 +6,6 @@ barrier value and mean time until every CAV arrived; in Markdown, LaTeX and CSV.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 
 from safe_rmm.eval.stats import Summary
@@ -17,9 +15,11 @@ from safe_rmm.eval.table_model import (
     NOISE_TEX,
     Fmt,
     TableModel,
+    csv_text,
     it,
     mc,
     method_name,
+    tex_close,
 )
 
 DETAIL_HEAD = ("Noise", "Method", "Episodes", "Collision episodes",
@@ -87,8 +87,7 @@ def details_tex(model: TableModel, digits: int = 2) -> str:
                     model, f, model.get(sc, nz, m))
                 out.append(" & ".join(vals) + r" \\")
         out.append(r"\hline")
-    out += [r"\end{tabular}", r"\par\smallskip{\footnotesize " + _detail_note(model, "tex") + "}",
-            r"\label{tab:eval_details}", r"\end{table*}", ""]
+    out += tex_close(_detail_note(model, "tex"), "tab:eval_details", "table*")
     return "\n".join(out)
 
 
@@ -100,12 +99,10 @@ def details_csv(model: TableModel) -> str:
               "fallback_rate_std", "min_true_barrier", "time_to_destination",
               "time_to_destination_std"]
     f = Fmt("csv", 0)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(fields)
+    rows = []
     for sc, nz, m, s in model.rows():
         if s is None:
-            w.writerow([sc, nz, m, 0] + [NA] * (len(fields) - 4))
+            rows.append([sc, nz, m, 0] + [NA] * (len(fields) - 4))
             continue
         st = s.stats
 
@@ -113,9 +110,9 @@ def details_csv(model: TableModel) -> str:
             x = st[name]
             return [f.num(x.mean), f.num(x.std) if s.n_seeds > 1 else NA]
 
-        w.writerow([sc, nz, m, s.n_seeds, s.episodes, s.collisions, f.num(s.collision_rate),
-                    f.num(s.collision_ci[0]), f.num(s.collision_ci[1]),
-                    *ms("efficiency_return_mean"), f.num(s.return_ci[0]), f.num(s.return_ci[1]),
-                    *ms("success_rate"), *ms("fallback_rate"),
-                    f.num(st["min_true_barrier"].min), *ms("time_to_destination")])
-    return buf.getvalue()
+        rows.append([sc, nz, m, s.n_seeds, s.episodes, s.collisions, f.num(s.collision_rate),
+                     f.num(s.collision_ci[0]), f.num(s.collision_ci[1]),
+                     *ms("efficiency_return_mean"), f.num(s.return_ci[0]),
+                     f.num(s.return_ci[1]), *ms("success_rate"), *ms("fallback_rate"),
+                     f.num(st["min_true_barrier"].min), *ms("time_to_destination")])
+    return csv_text(fields, rows)

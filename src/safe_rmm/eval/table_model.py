@@ -8,6 +8,8 @@ render a :class:`TableModel`.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Iterable, Sequence
 
@@ -127,3 +129,18 @@ def it(text: str) -> str:
 
 def method_name(m: str) -> str:
     return METHOD_NAMES.get(m, m)
+
+
+def tex_close(note: str, label: str, env: str) -> list[str]:
+    """The closing lines of a LaTeX table: end of tabular, the footnote ``note``, ``label``."""
+    return [r"\end{tabular}", r"\par\smallskip{\footnotesize " + note + "}",
+            rf"\label{{{label}}}", rf"\end{{{env}}}", ""]
+
+
+def csv_text(fields: Sequence[str], rows: Iterable[Sequence]) -> str:
+    """CSV with a header row, ``\\n`` line ends."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(fields)
+    w.writerows(rows)
+    return buf.getvalue()

@@ -23,8 +23,6 @@ values and cells render as "n/a".
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -38,9 +36,11 @@ from safe_rmm.eval.table_model import (
     TableModel,
     bf,
     cline,
+    csv_text,
     it,
     mc,
     method_name,
+    tex_close,
 )
 
 
@@ -127,8 +127,7 @@ def main_tex(model: TableModel, digits: int = 2, layout: str = "paper") -> str:
             vals = [_entry(model, f, sc or section, nz, m) for sc, nz in cols]
             out.append(" & ".join([bf(f.text(method_name(m))), *vals]) + r" \\")
         out.append(r"\hline")
-    out += [r"\end{tabular}", r"\par\smallskip{\footnotesize " + _note(model, "tex") + "}",
-            r"\label{tab:eval}", r"\end{table}", ""]
+    out += tex_close(_note(model, "tex"), "tab:eval", "table")
     return "\n".join(out)
 
 
@@ -138,20 +137,18 @@ def main_csv(model: TableModel) -> str:
               "episodes_pooled", "efficiency_return_mean", "efficiency_return_std",
               "best_collisions", "best_return"]
     f = Fmt("csv", 0)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(fields)
+    rows = []
     for sc, nz, m, s in model.rows():
         if s is None:
-            w.writerow([sc, nz, m, method_name(m), 0] + [NA] * 9 + [0, 0])
+            rows.append([sc, nz, m, method_name(m), 0] + [NA] * 9 + [0, 0])
             continue
         c, r, e = (s.stats[k] for k in ("collision_episodes", "efficiency_return_mean",
                                          "episodes"))
         std = (lambda x: f.num(x.std)) if s.n_seeds > 1 else (lambda x: NA)
         bc, br = model.marks(sc, nz, m)
-        w.writerow([sc, nz, m, method_name(m), s.n_seeds, f.num(e.mean), f.num(c.mean), std(c),
-                    s.collisions, s.episodes, f.num(r.mean), std(r), int(bc), int(br)])
-    return buf.getvalue()
+        rows.append([sc, nz, m, method_name(m), s.n_seeds, f.num(e.mean), f.num(c.mean),
+                     std(c), s.collisions, s.episodes, f.num(r.mean), std(r), int(bc), int(br)])
+    return csv_text(fields, rows)
 
 
 # ------------------------------------------------------------------------- entry point
