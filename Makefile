@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-slow lint bench lock clean
+.PHONY: venv bytecode demo test test-slow lint bench lock clean
 
 venv: $(STAMP)
 
@@ -16,11 +16,19 @@ $(UV):
 	$(PYTHON) -m venv .uv
 	.uv/bin/python -m pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
 
-$(STAMP): $(UV) requirements.lock pyproject.toml
+# Bytecode is compiled at install (these machines set PYTHONDONTWRITEBYTECODE, so Python never
+# writes it itself and every fresh process, each worker included, would recompile torch and the
+# rest from source): --compile-bytecode for the site-packages, compileall for our own sources.
+$(STAMP): $(UV) requirements.lock pyproject.toml Makefile
 	test -x $(PY) || $(UV) venv --quiet --python $(PYTHON) $(VENV)
-	$(UV) pip sync --quiet --python $(PY) requirements.lock
-	$(UV) pip install --quiet --python $(PY) --no-deps -e .
+	$(UV) pip sync --quiet --compile-bytecode --python $(PY) requirements.lock
+	$(UV) pip install --quiet --compile-bytecode --python $(PY) --no-deps -e .
+	$(MAKE) --no-print-directory bytecode
 	touch $(STAMP)
+
+# (Re)compile the project's own sources (only files changed since the last run are rewritten).
+bytecode:
+	$(PY) -m compileall -q -j 0 src bench
 
 # Re-resolve the pinned lock file from pyproject.toml (run after changing a dependency).
 lock: $(UV)
@@ -29,10 +37,10 @@ lock: $(UV)
 demo: venv
 	$(VENV)/bin/safe-rmm reproduce --quick --out results/demo
 
-test: venv
+test: venv bytecode
 	$(PY) -m pytest
 
-test-slow: venv
+test-slow: venv bytecode
 	$(PY) -m pytest -m slow
 
 lint: venv
