@@ -46,12 +46,13 @@ def _episode(env, policy, seed: int) -> tuple[float, int, int]:
     return float(env.world.time), fallbacks, hits
 
 
-def measure(scenario: str, episodes: int) -> dict:
+def measure(scenario: str, episodes: int, episode_time: float | None = None) -> dict:
     import safe_rmm
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.mpc import RobustMpcCbf
 
-    env = safe_rmm.make_env(scenario, controller=RobustMpcCbf(), noise="rand", seed=0)
+    extra = {} if episode_time is None else {"episode_time": episode_time}
+    env = safe_rmm.make_env(scenario, controller=RobustMpcCbf(), noise="rand", seed=0, **extra)
     _episode(env, SCRIPTED["random"](), 10_000)  # warm-up
     sim = fallbacks = hits = 0.0
     c0, w0 = time.process_time(), time.perf_counter()
@@ -66,9 +67,9 @@ def measure(scenario: str, episodes: int) -> dict:
             "cav_collisions": int(hits), "episodes": episodes * len(POLICIES)}
 
 
-def worker(out: Path, episodes: int) -> None:
+def worker(out: Path, episodes: int, episode_time: float | None) -> None:
     pin_one_core()
-    out.write_text(json.dumps({sc: measure(sc, episodes) for sc in SCENARIOS}))
+    out.write_text(json.dumps({sc: measure(sc, episodes, episode_time) for sc in SCENARIOS}))
 
 
 def table(results: dict[str, list[dict]]) -> dict:
@@ -100,15 +101,20 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
     ap.add_argument("--baseline", type=Path, help="before/after: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=2, help="rounds per version")
+    ap.add_argument("--episode-time", type=float,
+                    help="shorter episodes [s] (smoke tests); default the scenario's")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.worker, args.episodes)
+        worker(args.worker, args.episodes, args.episode_time)
         return 0
     trees = {"this": ROOT / "src"}
     if args.baseline:
         trees = {"baseline": args.baseline.resolve(), **trees}
-    res = alternate(Path(__file__), ["--episodes", str(args.episodes)], trees,
+    passed = ["--episodes", str(args.episodes)]
+    if args.episode_time is not None:
+        passed += ["--episode-time", str(args.episode_time)]
+    res = alternate(Path(__file__), passed, trees,
                     args.repeats if args.baseline else 1)
     out = {"results": table(res), "trees": {k: str(v) for k, v in trees.items()},
            "episodes_per_round": args.episodes * len(POLICIES), "target": TARGET}

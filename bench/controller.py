@@ -48,7 +48,7 @@ from ab import ROOT, alternate, pin_one_core  # noqa: E402
 SCENARIOS = ("highway", "intersection")
 
 
-def record(episodes: int) -> list[tuple[str, str, list]]:
+def record(episodes: int, episode_time: float | None = None) -> list[tuple[str, str, list]]:
     """(scenario, policy, per-tick Scene copies) of closed-loop episodes."""
     import safe_rmm
     from safe_rmm.baselines.scripted import SCRIPTED
@@ -58,7 +58,8 @@ def record(episodes: int) -> list[tuple[str, str, list]]:
     for scenario in SCENARIOS:
         for policy in ("keep_lane_max", "random"):
             ctrl = RobustMpcCbf()
-            env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=0)
+            extra = {} if episode_time is None else {"episode_time": episode_time}
+            env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=0, **extra)
             inner = ctrl.control
             for seed in range(episodes):
                 scenes: list = []
@@ -105,10 +106,10 @@ def summarise(name: str, horizon: int, m: int, rows: list) -> dict:
             "fallback_rate": s.get("fallback_rate"), "n": s["n"]}
 
 
-def load_or_record(path: Path | None, episodes: int) -> list:
+def load_or_record(path: Path | None, episodes: int, episode_time: float | None = None) -> list:
     if path is not None and path.exists():
         return pickle.loads(path.read_bytes())
-    runs = record(episodes)
+    runs = record(episodes, episode_time)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(pickle.dumps(runs))
@@ -172,6 +173,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
     ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
+    ap.add_argument("--episode-time", type=float,
+                    help="shorter recorded episodes [s] (smoke tests); default the scenario's")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -182,7 +185,7 @@ def main(argv=None) -> int:
         scenes = args.scenes
         if scenes is None:  # record afresh, never reuse a stale file
             scenes = Path(tempfile.mkdtemp()) / "scenes.pkl"
-        load_or_record(scenes, args.episodes)
+        load_or_record(scenes, args.episodes, args.episode_time)
         trees = {"baseline": args.baseline.resolve(), "this": ROOT / "src"}
         res = alternate(Path(__file__), ["--scenes", str(scenes)], trees, args.repeats)
         out = ab_report(res)
@@ -200,7 +203,7 @@ def full(args) -> int:
     from safe_rmm.control.mpc_model import MpcConfig
     from safe_rmm.control.nmpc import NonlinearMpcCbf
 
-    runs = load_or_record(args.scenes, args.episodes)
+    runs = load_or_record(args.scenes, args.episodes, args.episode_time)
     cases = []
     for horizon in (1, 5, 10):
         for m in (1, 2, 3):

@@ -73,10 +73,12 @@ def _timed(
     }
 
 
-def bench_ours(scenario: str, budget: float) -> dict[str, float]:
+def bench_ours(scenario: str, budget: float, episode_time: float | None = None
+               ) -> dict[str, float]:
     import safe_rmm
 
-    env = safe_rmm.make_env(scenario, seed=0)
+    extra = {} if episode_time is None else {"episode_time": episode_time}
+    env = safe_rmm.make_env(scenario, seed=0, **extra)
 
     def reset(seed: int) -> None:
         env.reset(seed=seed)
@@ -129,6 +131,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall budget per case")
     parser.add_argument("--json", type=Path, default=Path("results/bench/sim.json"))
     parser.add_argument("--only", choices=("ours", "peer", "both"), default="both")
+    parser.add_argument("--episode-time", type=float,
+                        help="shorter episodes of ours [s] (smoke tests); default the scenario's")
     args = parser.parse_args(argv)
     pin_one_core()
 
@@ -137,7 +141,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for side, name, fn in cases:
         if args.only in (side, "both"):
             print(f"running {side}/{name} for {args.seconds:g} s ...", file=sys.stderr, flush=True)
-            result[side][name] = fn(name, args.seconds)
+            extra = {"episode_time": args.episode_time} if side == "ours" else {}
+            result[side][name] = fn(name, args.seconds, **extra)
 
     result["ratios"] = {
         ours: result["ours"][ours]["sim_s_per_s"] / result["peer"][peer]["sim_s_per_s"]

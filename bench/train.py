@@ -25,14 +25,18 @@ from safe_rmm.methods import LEARNED
 from safe_rmm.provenance import versions
 
 
-def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
+def measure(method: str, scenario: str, episodes: int, workers: int,
+            validate_episodes: int | None = None, episode_time: float | None = None) -> dict:
     """Train ``episodes`` episodes of ``method`` on ``scenario`` and time it."""
     from safe_rmm.marl import run, trainer
 
-    cfg = method_config(method, scenario, sets=[f"train.episodes={episodes}",
-                                                f"train.workers={workers}",
-                                                f"train.checkpoint_every={episodes}",
-                                                f"train.validate_every={episodes}"])
+    sets = [f"train.episodes={episodes}", f"train.workers={workers}",
+            f"train.checkpoint_every={episodes}", f"train.validate_every={episodes}"]
+    if validate_episodes is not None:
+        sets.append(f"train.validate_episodes={validate_episodes}")
+    if episode_time is not None:
+        sets.append(f"scenario.episode_time={episode_time}")
+    cfg = method_config(method, scenario, sets=sets)
     per_update = cfg.train.episodes_per_update
     marks: list[tuple[float, float]] = []  # (time before update, update seconds)
     original = trainer.Learner.update
@@ -66,9 +70,11 @@ def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
     steps = sum(m[2] for m in rest)
     upd = sum(m[1] for m in rest)
     eps_per_s = len(rest) * per_update / wall if rest else float("nan")
-    every = TrainConfig().validate_every  # the default, not this run's one validation
+    default = TrainConfig()  # the defaults, not this run's validations
+    every = default.validate_every
     validations = 1 + -(-200 // every) if every else 0  # the initial policy's, then every
-    val_total = validations * sum(val_s) / max(len(val_s), 1)
+    per_episode = sum(val_s) / max(len(val_s), 1) / cfg.train.validate_episodes
+    val_total = validations * default.validate_episodes * per_episode
     return {"method": method, "scenario": scenario, "episodes": episodes, "workers": workers,
             "startup_s": warm, "total_s": total, "agent_steps_per_s": steps / wall,
             "updates_per_s": len(rest) / upd if upd else float("nan"),
@@ -77,16 +83,20 @@ def measure(method: str, scenario: str, episodes: int, workers: int) -> dict:
             "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s + val_total}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--methods", nargs="*", default=list(LEARNED))
     ap.add_argument("--scenarios", nargs="*", default=["intersection", "highway"])
     ap.add_argument("--json", default="results/bench/train.json")
-    args = ap.parse_args()
-    rows = [measure(m, s, args.episodes, args.workers) for m in args.methods
-            for s in args.scenarios]
+    ap.add_argument("--validate-episodes", type=int,
+                    help="episodes per validation (the projection scales to the default)")
+    ap.add_argument("--episode-time", type=float,
+                    help="shorter episodes [s] (smoke tests); default the scenario's")
+    args = ap.parse_args(argv)
+    rows = [measure(m, s, args.episodes, args.workers, args.validate_episodes,
+                    args.episode_time) for m in args.methods for s in args.scenarios]
     head = f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}{'200 ep [s]':>12}"
     print(head + "\n" + "-" * len(head))
     for r in rows:

@@ -14,7 +14,7 @@ All cases run in this one process on one core, one after the other, with the sam
 whole episodes until ``--seconds`` of wall time have passed (resets inside the timed window).
 Prints a table and the sumo / builtin ratios, and writes JSON (``--json``).
 
-    .venv/bin/python bench/sumo.py --seconds 10 --json results/bench/sumo.json
+    .venv/bin/python bench/sumo_backend.py --seconds 10 --json results/bench/sumo.json
 """
 
 from __future__ import annotations
@@ -39,13 +39,16 @@ CONTROLLERS = ("simple", "robust_mpc")
 KEEP_LANE_MAX = 0
 
 
-def _env(scenario: str, controller: str, case: str):
+def _env(scenario: str, controller: str, case: str, episode_time: float | None = None):
     from safe_rmm.control.registry import make_controller
     from safe_rmm.env.cav_env import CavEnv
     from safe_rmm.settings import load_config
 
     backend = "sumo" if case == "sumo" else "builtin"
-    cfg = load_config(scenario, sets=[f"env.backend={backend}"])
+    sets = [f"env.backend={backend}"]
+    if episode_time is not None:
+        sets.append(f"scenario.episode_time={episode_time}")
+    cfg = load_config(scenario, sets=sets)
     return CavEnv(cfg, controller=make_controller(controller, cfg),
                   fused=case != "builtin_generic")
 
@@ -60,8 +63,9 @@ def _episode(env, seed: int) -> tuple[float, int, bool]:
     return env.world.time, decisions, bool(env.world.collisions)
 
 
-def bench_case(scenario: str, controller: str, case: str, budget: float) -> dict[str, Any]:
-    env = _env(scenario, controller, case)
+def bench_case(scenario: str, controller: str, case: str, budget: float,
+               episode_time: float | None = None) -> dict[str, Any]:
+    env = _env(scenario, controller, case, episode_time)
     _episode(env, 0)  # warm-up
     sim, decisions, episodes, collided = 0.0, 0, 0, 0
     t0 = time.perf_counter()
@@ -80,6 +84,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--json", type=Path, default=Path("results/bench/sumo.json"))
     parser.add_argument("--scenario", choices=SCENARIOS, action="append")
     parser.add_argument("--controller", choices=CONTROLLERS, action="append")
+    parser.add_argument("--episode-time", type=float,
+                        help="shorter episodes [s] (smoke tests); default the scenario's")
     args = parser.parse_args(argv)
     pin_one_core()
 
@@ -91,7 +97,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for case in cases:
                 name = f"{scenario}/{controller}/{case}"
                 print(f"running {name} for {args.seconds:g} s ...", file=sys.stderr, flush=True)
-                result["cases"][name] = bench_case(scenario, controller, case, args.seconds)
+                result["cases"][name] = bench_case(scenario, controller, case, args.seconds,
+                                                       args.episode_time)
             key = f"{scenario}/{controller}"
             sumo = result["cases"][f"{key}/sumo"]["sim_s_per_s"]
             result["ratios"][key] = {
