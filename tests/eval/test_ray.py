@@ -16,8 +16,8 @@ from safe_rmm.env.observation import n_features
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.pool import run_tasks
+from safe_rmm.marl.executors import make_executor
 from safe_rmm.marl.networks import Actor
-from safe_rmm.marl.rollout import make_executor
 from safe_rmm.settings import load_config
 
 ray = pytest.importorskip("ray")

@@ -5,8 +5,8 @@ import pytest
 
 from safe_rmm.env.observation import n_features
 from safe_rmm.eval.envspec import EnvSpec
+from safe_rmm.marl.executors import make_executor
 from safe_rmm.marl.networks import Actor
-from safe_rmm.marl.rollout import make_executor
 from safe_rmm.settings import load_config
 
 SEEDS = [11, 12]

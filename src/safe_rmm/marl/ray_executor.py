@@ -6,7 +6,7 @@ and, being pure functions of (weights, seed), come back identical to the local e
 
 from __future__ import annotations
 
-from safe_rmm.marl.rollout import EpisodeResult, Executor
+from safe_rmm.marl.rollout import EpisodeResult, Executor, init_worker, play_in_worker
 
 
 def _ray():
@@ -56,12 +56,8 @@ class RayExecutor(Executor):
 
 class _RolloutWorker:
     def __init__(self, env_fn, actor_shape) -> None:
-        from safe_rmm.marl.rollout import _init_worker
-
-        _init_worker(env_fn, actor_shape)
+        init_worker(env_fn, actor_shape)
 
     def play(self, weights: dict, seed: int, gamma: float, greedy: bool = False
              ) -> EpisodeResult:
-        from safe_rmm.marl.rollout import _play
-
-        return _play(weights, seed, gamma, greedy)
+        return play_in_worker(weights, seed, gamma, greedy)

@@ -1,15 +1,14 @@
-"""Rollouts: play whole episodes with a fixed actor, behind an executor interface.
+"""Rollouts: play whole episodes with a fixed actor; the executor interface and worker state.
 
 An episode is a pure function of (actor weights, episode seed): the environment is reset with
 the seed and actions are sampled from a torch generator seeded with it, so the same episode
-comes out whichever process (or Ray worker) plays it. ``SerialExecutor`` plays in-process;
-``ProcessExecutor`` keeps one environment per worker process (spawned, one torch thread each).
+comes out whichever process (or Ray worker) plays it. The executors (serial, process pool, Ray)
+are in :mod:`safe_rmm.marl.executors` and :mod:`safe_rmm.marl.ray_executor`; a worker process
+holds one environment and actor (:func:`init_worker`) and plays with :func:`play_in_worker`.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing as mp
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,17 +110,20 @@ def _trajectory(r: dict, final_obs, final_mask, final_state, terminated) -> Agen
         np.asarray(final_state, np.float32), terminated)
 
 
-# ------------------------------------------------------------------ executors
+# ------------------------------------------------- worker state and the executor interface
 _WORKER: dict = {}
 
 
-def _init_worker(env_fn, actor_shape) -> None:
+def init_worker(env_fn, actor_shape) -> None:
+    """Build this process's environment and actor (one torch thread)."""
     torch.set_num_threads(1)
     _WORKER["env"] = env_fn()
     _WORKER["actor"] = Actor(*actor_shape)
 
 
-def _play(weights: dict, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
+def play_in_worker(weights: dict, seed: int, gamma: float, greedy: bool = False
+                   ) -> EpisodeResult:
+    """One episode with this process's environment and the actor loaded with ``weights``."""
     actor = _WORKER["actor"]
     actor.load_state_dict(weights)
     return play_episode(_WORKER["env"], actor, seed, gamma, greedy)
@@ -136,42 +138,3 @@ class Executor:
 
     def close(self) -> None:
         pass
-
-
-class SerialExecutor(Executor):
-    """Everything in the calling process."""
-
-    def __init__(self, env_fn, actor_shape: tuple[int, int, int]) -> None:
-        self.env, self.actor = env_fn(), Actor(*actor_shape)
-
-    def run(self, weights, seeds, gamma, greedy=False):
-        self.actor.load_state_dict(weights)
-        return [play_episode(self.env, self.actor, s, gamma, greedy) for s in seeds]
-
-
-class ProcessExecutor(Executor):
-    """A pool of spawned processes, each holding its own environment."""
-
-    def __init__(self, env_fn, actor_shape: tuple[int, int, int], workers: int) -> None:
-        ctx = mp.get_context("spawn")
-        self.pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                           initargs=(env_fn, actor_shape))
-
-    def run(self, weights, seeds, gamma, greedy=False):
-        futures = [self.pool.submit(_play, weights, s, gamma, greedy) for s in seeds]
-        return [f.result() for f in futures]
-
-    def close(self) -> None:
-        self.pool.shutdown(cancel_futures=True)
-
-
-def make_executor(env_fn, actor_shape, workers: int, ray_address: str | None = None
-                  ) -> Executor:
-    """Ray when an address is given; else serial for one worker, a process pool otherwise."""
-    if ray_address:
-        from safe_rmm.marl.ray_executor import RayExecutor
-
-        return RayExecutor(env_fn, actor_shape, workers, ray_address)
-    if workers <= 1:
-        return SerialExecutor(env_fn, actor_shape)
-    return ProcessExecutor(env_fn, actor_shape, workers)

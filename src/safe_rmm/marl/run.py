@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from safe_rmm.marl import checkpoint
 from safe_rmm.marl.config import TrainConfig
-from safe_rmm.marl.rollout import make_executor
+from safe_rmm.marl.executors import make_executor
 from safe_rmm.marl.trainer import Learner
 
 LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "collided",
