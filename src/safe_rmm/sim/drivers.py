@@ -14,6 +14,7 @@ from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
+from safe_rmm.sim.mobil import mobil_step
 from safe_rmm.sim.tracking import idm_accel, pursuit_steer
 
 IDM, RUNNER, STOP_GO = 0, 1, 2
@@ -133,9 +134,7 @@ class HdvDrivers:
         """(m, 2) commands (a [m/s^2], phi [rad]) for the HDVs at the world's current time."""
         if self.cfg.mobil and world.time >= self._next_mobil:
             self._next_mobil = world.time + 1.0
-            from safe_rmm.sim.mobil import mobil_step
-
-            mobil_step(self, world)
+            mobil_step(self, world, self.behaviour == IDM)
         vc, road = world.vehicle, world.road
         return hdv_kernel(world.time, world.state, self.idx, self.behaviour, self.v_des,
                           world.leader, world.gap, world.lane, world.s, self.lc_d0, self.lc_t0,

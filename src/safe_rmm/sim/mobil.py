@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_rmm.sim.drivers import IDM
 from safe_rmm.sim.tracking import idm_accel
 
 
@@ -47,12 +46,17 @@ def _acc(world, drivers, i: int, lead: int, gap: float) -> float:
                            lead >= 0))
 
 
-def mobil_step(drivers, world) -> None:
-    """Start at most one lane change per IDM HDV that is not already changing lanes."""
+def mobil_step(drivers, world, eligible: np.ndarray) -> None:
+    """Start at most one lane change per eligible HDV that is not already changing lanes.
+
+    Args:
+        drivers: the :class:`~safe_rmm.sim.drivers.HdvDrivers` (its lane-change state is set).
+        eligible: (m,) bool per HDV of ``drivers``: may change lanes (the IDM drivers).
+    """
     cfg = drivers.cfg
     for k, i in enumerate(drivers.idx):
         changing = world.time - drivers.lc_t0[k] < cfg.lane_change_time and drivers.lc_d0[k] != 0
-        if drivers.behaviour[k] != IDM or changing or world.crashed[i]:
+        if not eligible[k] or changing or world.crashed[i]:
             continue
         cur = world.road.lanes[world.lane[i]]
         if not cur.change_range[0] <= world.s[i] <= cur.change_range[1]:
