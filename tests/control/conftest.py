@@ -14,9 +14,10 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import Controller, Reference, Scene
 from safe_rmm.control.lane_reports import lane_reports
+from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.scenarios import highway, intersection
 from safe_rmm.sim.drivers import IDM, RUNNER, STOP_GO, DriverConfig, HdvDrivers, StopGo
 from safe_rmm.sim.dynamics import VehicleConfig

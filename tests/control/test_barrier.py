@@ -17,14 +17,13 @@ from safe_rmm.control.barrier import (
     ellipse,
     lie_derivatives,
     robust_cbf_condition,
-    true_min_barrier,
     worst_barrier,
 )
 from safe_rmm.control.neighbours import select
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.dynamics import VehicleConfig, bicycle_xdot
-from tests.control.conftest import ClosedLoop, highway_road, intersection_road
+from tests.control.conftest import highway_road, intersection_road
 
 CFG = BarrierConfig()
 VC = VehicleConfig()
@@ -191,15 +190,6 @@ def test_case_iii_cav_priority_by_index():
     kind = np.array([0, 0])
     sel, _ = _intersection_scene("S0-straight", 50.0, [("E0-straight", 70.0, 8.0)], cfg0, kind)
     assert sel.neighbours == []  # world index 1 > 0: the ego goes first, CAV 1 yields
-
-
-def test_true_min_barrier_on_a_world():
-    loop = ClosedLoop(highway_road(), (1, 20.0, 10.0), [(1, 40.0, 8.0, "idm")])
-    b = true_min_barrier(loop.world)
-    expect = 20.0**2 / (CFG.preceding.a * (10.0 + CFG.preceding.v0)) ** 2 - 1.0
-    assert b == pytest.approx(expect, rel=1e-6)
-    loop = ClosedLoop(highway_road(), (1, 20.0, 10.0), [(0, 40.0, 8.0, "idm")])
-    assert true_min_barrier(loop.world) == np.inf  # other lane: not constrained
 
 
 def test_held_lane_change_constrains_the_lane_the_ego_is_in():

@@ -17,9 +17,10 @@ from conftest import ClosedLoop, highway_road
 from hypothesis import HealthCheck, find, given, settings
 from hypothesis import strategies as st
 
-from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_model import MpcConfig
+from safe_rmm.eval.metrics import true_min_barrier
 
 BARRIER = BarrierConfig()
 EPS = np.array(BARRIER.epsilon)

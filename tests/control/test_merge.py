@@ -7,12 +7,13 @@ import pytest
 
 from safe_rmm import make_env
 from safe_rmm.baselines.scripted import KeepLaneMax
-from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig, true_min_barrier
+from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.registry import make_controller
 from safe_rmm.eval.episode import run_episode
+from safe_rmm.eval.metrics import select_from_world, true_min_barrier
 from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import ClosedLoop, intersection_road
 
@@ -83,7 +84,6 @@ def test_virtual_stop_is_not_a_vehicle_in_the_true_barrier():
     names = {ln.name: ln.id for ln in road.lanes}
     loop = ClosedLoop(road, (names["S1-right"], 70.0, 5.0),
                       [(names["W1-straight"], 75.0, 10.0, "runner")])
-    from safe_rmm.control.neighbours import select_from_world
     assert any(nb.virtual for nb in select_from_world(loop.world, 0, CFG).neighbours)
     b = true_min_barrier(loop.world, CFG)
     assert np.isfinite(b)  # the runner, not the virtual point (which sits 6 m + ahead)

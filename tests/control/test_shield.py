@@ -9,9 +9,10 @@ from hypothesis import strategies as st
 
 import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
+from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Scene
 from safe_rmm.control.pid import PidController
-from safe_rmm.control.shield import ERR_V_BOUND, CbfShield, ShieldConfig, ShieldedPid
+from safe_rmm.control.shield import CbfShield, ShieldConfig, ShieldedPid
 from safe_rmm.env.noise import NoiseConfig
 
 ROBUST = ShieldConfig(robust=True)
@@ -49,8 +50,8 @@ def test_robust_shield_prevents_collisions_under_noise(scenario, kw, seed, noise
 
 def test_default_error_bound_covers_the_evaluation_noise():
     noise = NoiseConfig()
-    assert ERR_V_BOUND == noise.bound("err_v") >= noise.bound("rand")
-    assert ROBUST.eps == ERR_V_BOUND and ShieldConfig().eps == 0.0
+    assert PERCEPTION_BOUND == noise.bound("err_v") >= noise.bound("rand")
+    assert ROBUST.eps == PERCEPTION_BOUND and ShieldConfig().eps == 0.0
 
 
 def scene_of(env, edits: dict[int, dict[str, float]]) -> Scene:
@@ -125,7 +126,7 @@ def test_robust_command_keeps_the_barrier_condition_at_the_true_state(gap, v, v_
     truth = scene_of(env, {0: {"s": 60.0, "v": v}, 1: {"s": 60.0 + gap, "v": v_f}})
     seen = scene_of(env, {})
     seen.others = truth.others.copy()
-    seen.others[0, 1] += np.asarray(w) * ERR_V_BOUND
+    seen.others[0, 1] += np.asarray(w) * PERCEPTION_BOUND
     robust, nominal = CbfShield(ROBUST), CbfShield()
     u, ok = robust.certify(seen, 0, (a_cmd, 0.0))
     if not ok:
@@ -142,7 +143,7 @@ def test_negative_control_nominal_shield_violates_the_true_barrier_under_noise()
     truth = scene_of(env, {0: {"s": 60.0, "v": 15.0}, 1: {"s": 85.0, "v": 10.0}})
     seen = scene_of(env, {})
     seen.others = truth.others.copy()
-    seen.others[0, 1] += np.array([1.0, 0.0, 1.0, 0.0]) * ERR_V_BOUND
+    seen.others[0, 1] += np.array([1.0, 0.0, 1.0, 0.0]) * PERCEPTION_BOUND
     g_a, _, rhs, z_max, *_ = CbfShield().rows(truth, 0, 0)[0]
     (a_nom, _), ok_nom = CbfShield().certify(seen, 0, (3.9, 0.0))
     (a_rob, _), ok_rob = CbfShield(ROBUST).certify(seen, 0, (3.9, 0.0))

@@ -39,6 +39,7 @@ from pydantic import Field
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, FIRST_LEVEL, KEEP_LANE_MAX
+from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import speed_cap
 from safe_rmm.sim.road import project_points
@@ -51,8 +52,10 @@ class RuleConfig(Frozen):
 
     phi_s: float = Field(1.2, ge=0, description="time headway of the safe sequencing [s]")
     delta_s: float = Field(6.74, ge=0, description="standstill part of the headway [m]")
-    epsilon: float = Field(5.5, ge=0, description="worst-case shift of perceived positions [m]")
-    epsilon_speed: float = Field(5.5, ge=0, description="worst-case shift of speeds [m/s]")
+    epsilon: float = Field(PERCEPTION_BOUND, ge=0,
+                           description="worst-case shift of perceived positions [m]")
+    epsilon_speed: float = Field(PERCEPTION_BOUND, ge=0,
+                                 description="worst-case shift of speeds [m/s]")
     clearance: float = Field(1.0, ge=0, description="a body occupies a point within "
                              "(length + width) / 2 + clearance of it [m]")
     v_floor: float = Field(1.0, gt=0, description="slowest speed assumed for a vehicle that "

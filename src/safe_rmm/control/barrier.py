@@ -64,7 +64,12 @@ from numba import njit
 from pydantic import Field, field_validator, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.env.noise import NoiseConfig
+
+PERCEPTION_BOUND = 5.5
+"""Default robust bound eps [m, m/s] on each perceived component (x, y, vx, vy): the largest
+error of the paper's noise models (``err_t`` / ``err_v``: ``|e0| <= 5`` plus a 0.5 jitter). The
+noise models live above control (:mod:`safe_rmm.env.noise`); tests/test_perception_bound.py
+checks that every model's bound lies within it."""
 
 PRECEDING, LANE_FRONT, LANE_REAR, CROSSING = 0, 1, 2, 3
 CASE_NAMES = ("preceding", "lane_change_front", "lane_change_rear", "crossing")
@@ -110,7 +115,7 @@ class BarrierConfig(Frozen):
     crossing: CaseParams = Field(CaseParams(a=1.4, b=1.2, v0=5.0),
                                  description="case iii: crossing / merging lanes")
     epsilon: tuple[float, float, float, float] = Field(
-        (NoiseConfig().bound("err_t"),) * 4,
+        (PERCEPTION_BOUND,) * 4,
         description="robust bound on the perception error of (x, y [m], vx, vy [m/s])")
     robust: Literal["vertex", "lipschitz"] = Field("vertex", description="worst-case form")
     gamma: float = Field(0.25, gt=0, le=1, description="DT-CBF rate: b+ >= (1 - gamma) b")
@@ -312,24 +317,3 @@ def robust_cbf_condition(x_i: np.ndarray, u: np.ndarray, z_hat: np.ndarray, eps,
             total += scale * (centre - grad_d * e_p - grad_v * e_v)
     return float(total)
 
-
-def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
-    """Smallest true barrier over all CAVs and the vehicles they are constrained against.
-
-    Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
-    TRUE state with zero error; a CAV counts as changing lanes while it is off both lane
-    centres (``0.5 < |d| < w - 0.5`` m; a held change is not one). Crashed
-    CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
-    constrained vehicle.
-    """
-    from safe_rmm.control.neighbours import select_from_world
-
-    cfg = cfg or BarrierConfig()
-    best = np.inf
-    for k, i in enumerate(world.cav_idx):
-        sel = select_from_world(world, k, cfg)
-        sel.neighbours = [nb for nb in sel.neighbours if not nb.virtual]
-        if world.crashed[i] or not sel.neighbours:
-            continue
-        best = min(best, float(sel.worst_values(world.state[i, :4], (0.0,) * 4).min()))
-    return float(best)

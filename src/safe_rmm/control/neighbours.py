@@ -50,8 +50,8 @@ from safe_rmm.control.barrier import (
     CaseParams,
     worst_barrier,
 )
-from safe_rmm.control.crossings import committed_lanes, mark_crossings, project
-from safe_rmm.control.lane_reports import lane_reports, report_bands
+from safe_rmm.control.crossings import mark_crossings, project
+from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
@@ -239,21 +239,3 @@ def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Nei
     xy = road.lanes[lane].position(stop + p.a * p.v0)
     return Neighbour(-1, PRECEDING, p, np.array([xy[0], xy[1], 0.0, 0.0]), exact=True)
 
-
-def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
-    """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
-    as the controller gets (for evaluation).
-
-    The CAV counts as changing lanes while it is off both lane centres (``0.5 < |d| < w -
-    0.5``): a change that the controller holds at the old centre is not one.
-    """
-    cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
-    truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
-    i = int(world.cav_idx[k])
-    commits = {int(j): committed_lanes(world.road, int(world.lane[j]), float(world.s[j]),
-                                       float(world.state[j, 3]), cfg0, world.vehicle)
-               for j in world.cav_idx}
-    return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
-                  0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
-                  truth, world.kind, world.road, cfg0, world.vehicle,
-                  commits, lane_reports(world) if cfg.lane_reports != "none" else None)

@@ -42,11 +42,10 @@ from scipy import sparse
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
+from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Controller, ControlResult, Scene
 from safe_rmm.control.pid import PidConfig, PidController
 from safe_rmm.sim.road import project_points
-
-ERR_V_BOUND = 5.5  # = safe_rmm.env.noise.NoiseConfig().bound("err_v") (control may not import env)
 
 
 class ShieldConfig(Frozen):
@@ -66,7 +65,8 @@ class ShieldConfig(Frozen):
     w_steer: float = Field(10.0, gt=0, description="weight of (phi - phi_cmd)^2 [1/rad^2]")
     lead_accel: float = Field(0.0, le=0, description="front vehicle's assumed a [m/s^2]")
     robust: bool = Field(False, description="worst case over the perception error box")
-    error_bound: float | None = Field(None, ge=0, description="eps [m, m/s]; None: err_v 5.5")
+    error_bound: float | None = Field(None, ge=0, description="eps [m, m/s]; None: "
+                                         "control.barrier.PERCEPTION_BOUND")
     horizon: float = Field(80.0, gt=0, description="neighbour search distance [m]")
     conflict_clear: float = Field(1.0, ge=0, description="extra clearance at conflicts [m]")
     corridor_margin: float = Field(0.0, ge=0, description="widening of lane membership [m]")
@@ -76,7 +76,7 @@ class ShieldConfig(Frozen):
     @property
     def eps(self) -> float:
         """Effective perception error bound [m, m/s] (0 for the non-robust shield)."""
-        bound = ERR_V_BOUND if self.error_bound is None else self.error_bound
+        bound = PERCEPTION_BOUND if self.error_bound is None else self.error_bound
         return bound if self.robust else 0.0
 
 

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from safe_rmm.control.barrier import true_min_barrier
 from safe_rmm.env.render import write_gif
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.episode import EpisodeRecord, run_episode
+from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.render import play_frames
 

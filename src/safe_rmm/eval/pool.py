@@ -14,13 +14,12 @@ import pickle
 from tqdm import tqdm
 
 from safe_rmm.eval.episode import EpisodeRecord, run_episode
+from safe_rmm.eval.metrics import true_min_barrier
 
 _CACHE: dict = {}
 
 
 def _probe(cfg):
-    from safe_rmm.control.barrier import true_min_barrier
-
     return lambda env: true_min_barrier(env.world, cfg.barrier)
 
 

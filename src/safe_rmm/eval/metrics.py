@@ -1,0 +1,53 @@
+"""The true-barrier safety metric: the barrier the controller keeps, measured on the truth.
+
+An evaluation quantity, not a control one: it selects neighbours as the controller would
+(:func:`safe_rmm.control.neighbours.select`), but from the TRUE state with zero perception error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.lane_reports import lane_reports
+from safe_rmm.control.neighbours import Selection, select
+
+
+def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
+    """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
+    as the controller gets (for evaluation).
+
+    The CAV counts as changing lanes while it is off both lane centres (``0.5 < |d| < w -
+    0.5``): a change that the controller holds at the old centre is not one.
+    """
+    cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
+    truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
+    i = int(world.cav_idx[k])
+    commits = {int(j): committed_lanes(world.road, int(world.lane[j]), float(world.s[j]),
+                                       float(world.state[j, 3]), cfg0, world.vehicle)
+               for j in world.cav_idx}
+    return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
+                  0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
+                  truth, world.kind, world.road, cfg0, world.vehicle,
+                  commits, lane_reports(world) if cfg.lane_reports != "none" else None)
+
+
+def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
+    """Smallest true barrier over all CAVs and the vehicles they are constrained against.
+
+    Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
+    TRUE state with zero error; a CAV counts as changing lanes while it is off both lane
+    centres (``0.5 < |d| < w - 0.5`` m; a held change is not one). Crashed
+    CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
+    constrained vehicle.
+    """
+    cfg = cfg or BarrierConfig()
+    best = np.inf
+    for k, i in enumerate(world.cav_idx):
+        sel = select_from_world(world, k, cfg)
+        sel.neighbours = [nb for nb in sel.neighbours if not nb.virtual]
+        if world.crashed[i] or not sel.neighbours:
+            continue
+        best = min(best, float(sel.worst_values(world.state[i, :4], (0.0,) * 4).min()))
+    return float(best)
