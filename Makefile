@@ -43,8 +43,10 @@ test: venv bytecode
 test-slow: venv bytecode
 	$(PY) -m pytest -m slow
 
+# ruff, and the layer order of DESIGN.md as import contracts ([tool.importlinter] in pyproject).
 lint: venv
 	$(PY) -m ruff check src tests bench
+	$(VENV)/bin/lint-imports
 
 bench: venv
 	$(PY) bench/sim.py --json results/bench/sim.json
