@@ -25,6 +25,7 @@ from safe_rmm.env.reward import RewardConfig
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig
+from safe_rmm.scenarios.limits import clipped_fields
 from safe_rmm.sim.drivers import DriverConfig
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sumo.config import SumoConfig
@@ -78,6 +79,9 @@ class Config(Frozen):
         if self.mpc.heading_bound and self.mpc.heading_margin >= self.barrier.ego_heading_max:
             raise ValueError(f"mpc.heading_margin ({self.mpc.heading_margin}) must be below the "
                              f"barrier's ego_heading_max ({self.barrier.ego_heading_max})")
+        clipped = clipped_fields(self.scenario, self.vehicle, self.drivers)
+        if clipped:
+            raise ValueError("; ".join(clipped))
         return self
 
 

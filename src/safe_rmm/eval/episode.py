@@ -21,6 +21,11 @@ class EpisodeRecord:
         fallback_rate: share of CAV control decisions that ended in the controller's fallback.
         min_true_barrier: smallest true barrier value seen (NaN when not measured).
         steps: decision steps; sim_time: simulated seconds.
+        collisions: (i, j, time, relative speed) of each onset counted in ``collision_events``.
+        hdv_collision_events, hdv_collisions: the same for onsets between two HDVs (e.g. two
+            red-light runners), which the CAV counts leave out by definition.
+        spawn_barrier: the smallest true barrier of the spawned state (NaN when not measured):
+            negative means the episode started outside the robust controller's safe set.
     """
 
     seed: int
@@ -34,21 +39,35 @@ class EpisodeRecord:
     steps: int = 0
     sim_time: float = 0.0
     collisions: list = field(default_factory=list)
+    hdv_collision_events: int = 0
+    hdv_collisions: list = field(default_factory=list)
+    spawn_barrier: float = float("nan")
+
+    @property
+    def spawn_safe(self) -> bool:
+        """False only when the spawn was measured outside the safe set (``spawn_barrier`` < 0)."""
+        return not self.spawn_barrier < 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None = None
-                ) -> EpisodeRecord:
+def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None = None,
+                spawn_probe=None) -> EpisodeRecord:
     """Play one episode of ``env`` with ``policy`` from ``seed``.
 
     Args:
         barrier_probe: optional callable ``(env) -> float`` giving the smallest true barrier
             value of the current state; its minimum over the episode is recorded.
         frames: when a list, ``env.render()`` frames are appended to it.
+        spawn_probe: optional callable ``(env) -> float``, the smallest true barrier of the
+            spawned state (``spawn_barrier``).
+
+    Raises:
+        SpawnError: the scenario could not spawn this seed (:func:`play_or_skip` records it).
     """
     obs, _ = env.reset(seed=seed)
+    spawn_barrier = float(spawn_probe(env)) if spawn_probe is not None else float("nan")
     policy.reset(seed)
     gamma = env.cfg.env.gamma
     agents = env.possible_agents
@@ -75,6 +94,7 @@ def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None 
     world = env.world
     cav = set(world.cav_idx.tolist())
     events = [c for c in world.collisions if c.i in cav or c.j in cav]
+    hdv_events = [c for c in world.collisions if c.i not in cav and c.j not in cav]
     success = float(np.mean(env.arrived & ~world.crashed[world.cav_idx]))
     return EpisodeRecord(
         seed=int(seed), collision_events=len(events), collided=bool(events),
@@ -83,5 +103,29 @@ def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None 
         fallback_rate=fallbacks / max(decisions, 1),
         min_true_barrier=min_b if barrier_probe is not None else float("nan"),
         steps=steps, sim_time=float(world.time),
-        collisions=[(c.i, c.j, round(c.time, 3), round(c.rel_speed, 3)) for c in events],
+        collisions=_rows(events), hdv_collision_events=len(hdv_events),
+        hdv_collisions=_rows(hdv_events), spawn_barrier=spawn_barrier,
     )
+
+
+def _rows(events: list) -> list:
+    return [(c.i, c.j, round(c.time, 3), round(c.rel_speed, 3)) for c in events]
+
+
+@dataclass(frozen=True)
+class SpawnFailure:
+    """An episode seed that the scenario could not spawn (kept out of every count)."""
+
+    seed: int
+    error: str
+
+
+def play_or_skip(env, policy, seed: int, **kwargs) -> EpisodeRecord | SpawnFailure:
+    """:func:`run_episode`, or a :class:`SpawnFailure` when the seed cannot be spawned, so that
+    one such seed does not abort a whole evaluation cell."""
+    from safe_rmm.scenarios.base import SpawnError
+
+    try:
+        return run_episode(env, policy, seed, **kwargs)
+    except SpawnError as exc:
+        return SpawnFailure(int(seed), str(exc))

@@ -13,7 +13,7 @@ import pickle
 
 from tqdm import tqdm
 
-from safe_rmm.eval.episode import EpisodeRecord, run_episode
+from safe_rmm.eval.episode import EpisodeRecord, SpawnFailure, play_or_skip
 from safe_rmm.eval.metrics import true_min_barrier
 
 _CACHE: dict = {}
@@ -23,14 +23,15 @@ def _probe(cfg):
     return lambda env: true_min_barrier(env.world, cfg.barrier)
 
 
-def play(env_spec, policy_spec, seed: int) -> EpisodeRecord:
-    """One evaluation episode (cached env and policy per process)."""
+def play(env_spec, policy_spec, seed: int) -> EpisodeRecord | SpawnFailure:
+    """One evaluation episode (cached env and policy per process); the spawned state's barrier
+    is recorded, and a seed the scenario cannot spawn comes back as a :class:`SpawnFailure`."""
     key = pickle.dumps((env_spec, policy_spec))
     if key not in _CACHE:
         env = env_spec()
         _CACHE[key] = (env, policy_spec(env), _probe(env_spec.cfg))
     env, policy, probe = _CACHE[key]
-    return run_episode(env, policy, seed, probe)
+    return play_or_skip(env, policy, seed, barrier_probe=probe, spawn_probe=probe)
 
 
 def _init() -> None:

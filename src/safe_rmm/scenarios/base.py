@@ -84,13 +84,46 @@ def check_headway(group: list, s: list, v: list, length: float, margin: float,
     return True
 
 
-def sample_until(fn, rng: np.random.Generator, tries: int, field_name: str, why: str):
-    """Call ``fn(rng)`` until it returns non-None; after ``tries`` raise a ConfigError."""
-    for _ in range(tries):
-        out = fn(rng)
-        if out is not None:
-            return out
-    raise ConfigError(f"{field_name}: cannot spawn without overlap after {tries} tries ({why})")
+class SpawnError(ConfigError):
+    """No initial condition of a scenario's config could be sampled (the message names the
+    field to change)."""
+
+
+def sample_until(fn, rng: np.random.Generator, tries: int, field_name: str, why: str,
+                 fallback=None):
+    """Call ``fn(rng)`` until it returns non-None; then, if given, ``fallback(rng)`` the same
+    way (``tries`` times each); after that raise a :class:`SpawnError` naming ``field_name``.
+
+    ``fallback`` only runs where ``fn`` failed ``tries`` times, so a config that ``fn`` spawns
+    draws exactly the same episodes as without it.
+    """
+    for sampler in (fn, fallback) if fallback is not None else (fn,):
+        for _ in range(tries):
+            out = sampler(rng)
+            if out is not None:
+                return out
+    raise SpawnError(f"{field_name}: cannot spawn without overlap after {tries} tries ({why})")
+
+
+def place_one_by_one(draws: list, fits, rng: np.random.Generator, tries: int) -> list | None:
+    """Vehicles placed one at a time: ``draws[k](rng)`` gives a candidate (lane, s, v, ...)
+    for vehicle k, re-drawn up to ``tries`` times until ``fits(lanes, s, v)`` accepts it beside
+    the vehicles already placed. Returns the candidates, or None when one never fits.
+
+    Rejection of whole configurations needs luck for every vehicle at once; this needs it for
+    one vehicle at a time, so dense settings (the caps) spawn too.
+    """
+    placed: list = []
+    for draw in draws:
+        for _ in range(tries):
+            cand = draw(rng)
+            trial = [*placed, cand]
+            if fits([p[0] for p in trial], [p[1] for p in trial], [p[2] for p in trial]):
+                placed.append(cand)
+                break
+        else:
+            return None
+    return placed
 
 
 def arrival_time(distance: float, v0: float, a: float, v_max: float) -> float:

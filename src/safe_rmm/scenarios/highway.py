@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.scenarios.base import Spawn, check_clear, place, sample_until
+from safe_rmm.scenarios.base import Spawn, check_clear, place, place_one_by_one, sample_until
 from safe_rmm.sim.drivers import IDM, STOP_GO, StopGo
 from safe_rmm.sim.road import Lane, Road
 
@@ -38,7 +38,9 @@ class HighwayConfig(Frozen):
     episode_time: float = Field(15.0, gt=0)
     stop_go: bool = Field(True, description="one random HDV performs a stop-and-go")
     stop_go_time_range: tuple[float, float] = Field((2.0, 6.0), description="braking onset [s]")
-    stop_go_decel: float = Field(6.0, gt=0, description="hard-braking deceleration [m/s^2]")
+    stop_go_decel: float = Field(5.886, gt=0, description="hard-braking deceleration [m/s^2]; "
+                                 "at most -vehicle.a_min (it was 6.0, which the truth model "
+                                 "clipped to 5.886: same episodes)")
     stop_go_min_speed: float = Field(0.5, ge=0, description="near-standstill speed [m/s]")
     stop_go_hold_range: tuple[float, float] = Field((1.0, 2.5), description="hold duration [s]")
     stop_go_reaccel: float = Field(2.0, gt=0, description="re-acceleration (IDM a_max) [m/s^2]")
@@ -81,19 +83,20 @@ def _lanes_for(n: int, n_lanes: int, rng: np.random.Generator) -> list[int]:
 
 def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: float,
           width: float) -> Spawn:
-    """Sample one episode: CAVs behind HDVs, one stop-and-go HDV, no overlaps."""
+    """Sample one episode: CAVs behind HDVs, one stop-and-go HDV, no overlaps.
+
+    Whole configurations are drawn first (up to 200 tries: the paper's settings always spawn
+    this way); dense settings fall back to placing one vehicle at a time
+    (:func:`~safe_rmm.scenarios.base.place_one_by_one`).
+    """
     off = 50.0  # lanes start at x = -50 so that s = x + 50
 
-    def attempt(rng: np.random.Generator) -> Spawn | None:
-        cav_l = _lanes_for(cfg.n_cavs, cfg.n_lanes, rng)
-        hdv_l = _lanes_for(cfg.n_hdvs, cfg.n_lanes, rng)
-        s = [off + rng.uniform(*cfg.cav_spawn_range) for _ in cav_l]
-        s += [off + rng.uniform(*cfg.hdv_spawn_range) for _ in hdv_l]
-        v = [rng.uniform(*cfg.cav_speed_range) for _ in cav_l]
-        v_hdv = [rng.uniform(*cfg.hdv_speed_range) for _ in hdv_l]
-        state = place(road, cav_l + hdv_l, s, v + v_hdv)
-        if not check_clear(state, length, width, cfg.spawn_margin, cfg.lane_width):
-            return None
+    def fits(lanes: list, s: list, v: list) -> bool:
+        return check_clear(place(road, lanes, s, v), length, width, cfg.spawn_margin,
+                           cfg.lane_width)
+
+    def build(cav_l: list, hdv_l: list, s: list, v: list, v_hdv: list,
+              rng: np.random.Generator) -> Spawn:
         behaviour = np.full(cfg.n_hdvs, IDM)
         stop_go = None
         if cfg.stop_go:
@@ -103,9 +106,42 @@ def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: floa
                              cfg.stop_go_min_speed, float(rng.uniform(*cfg.stop_go_hold_range)),
                              cfg.stop_go_reaccel)
         n = cfg.n_cavs
-        return Spawn(state, np.array([0] * n + [1] * cfg.n_hdvs), np.array(cav_l + hdv_l),
+        return Spawn(place(road, cav_l + hdv_l, s, v + v_hdv),
+                     np.array([0] * n + [1] * cfg.n_hdvs), np.array(cav_l + hdv_l),
                      behaviour, np.array(v_hdv), np.full(n, off + cfg.destination),
                      np.array(s[:n]), stop_go, {})
 
+    def attempt(rng: np.random.Generator) -> Spawn | None:
+        cav_l = _lanes_for(cfg.n_cavs, cfg.n_lanes, rng)
+        hdv_l = _lanes_for(cfg.n_hdvs, cfg.n_lanes, rng)
+        s = [off + rng.uniform(*cfg.cav_spawn_range) for _ in cav_l]
+        s += [off + rng.uniform(*cfg.hdv_spawn_range) for _ in hdv_l]
+        v = [rng.uniform(*cfg.cav_speed_range) for _ in cav_l]
+        v_hdv = [rng.uniform(*cfg.hdv_speed_range) for _ in hdv_l]
+        if not fits(cav_l + hdv_l, s, v + v_hdv):
+            return None
+        return build(cav_l, hdv_l, s, v, v_hdv, rng)
+
+    def draw(lane: int, s_range: tuple, v_range: tuple):
+        """A candidate on ``lane`` (-1: a random lane) in the given ranges."""
+        def fn(r: np.random.Generator) -> tuple[int, float, float]:
+            ln = int(r.integers(cfg.n_lanes)) if lane < 0 else lane
+            return ln, off + r.uniform(*s_range), r.uniform(*v_range)
+        return fn
+
+    def one_by_one(rng: np.random.Generator) -> Spawn | None:
+        cav_l = _lanes_for(cfg.n_cavs, cfg.n_lanes, rng)
+        hdv_l = _lanes_for(cfg.n_hdvs, cfg.n_lanes, rng)
+        draws = [draw(ln if k < cfg.n_lanes else -1, cfg.cav_spawn_range, cfg.cav_speed_range)
+                 for k, ln in enumerate(cav_l)]
+        draws += [draw(ln if k < cfg.n_lanes else -1, cfg.hdv_spawn_range, cfg.hdv_speed_range)
+                  for k, ln in enumerate(hdv_l)]
+        placed = place_one_by_one(draws, fits, rng, 50)
+        if placed is None:
+            return None
+        n = cfg.n_cavs
+        lanes, s, v = ([p[m] for p in placed] for m in range(3))
+        return build(lanes[:n], lanes[n:], s, v[:n], v[n:], rng)
+
     return sample_until(attempt, rng, 200, "scenario.n_cavs",
-                        "too many vehicles for n_lanes and the spawn ranges")
+                        "too many vehicles for n_lanes and the spawn ranges", fallback=one_by_one)
