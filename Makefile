@@ -7,6 +7,8 @@ UV := .uv/bin/uv
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# the collision referee of tests/referee, without its dependencies (see pyproject.toml's test extra)
+REFEREE := commonroad-drivability-checker==2025.4.0
 
 .PHONY: venv bytecode demo test test-slow lint bench lock clean
 
@@ -24,6 +26,7 @@ $(STAMP): $(UV) requirements.lock pyproject.toml Makefile
 	$(UV) pip sync --quiet --compile-bytecode --python $(PY) requirements.lock
 	$(UV) pip install --quiet --compile-bytecode --python $(PY) --no-deps -e .
 	$(MAKE) --no-print-directory bytecode
+	$(UV) pip install --quiet --compile-bytecode --python $(PY) --no-deps $(REFEREE)
 	touch $(STAMP)
 
 # (Re)compile the project's own sources (only files changed since the last run are rewritten).

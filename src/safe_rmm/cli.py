@@ -1,4 +1,5 @@
-"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``train``, ``reproduce``, ``demo``.
+"""The ``safe-rmm`` command line: ``render``, ``evaluate``, ``falsify``, ``train``, ``reproduce``,
+``demo``.
 
 Every command accepts ``--config FILE`` (TOML) and any number of ``--set section.field=value``
 overrides, validated exactly like the defaults.
@@ -66,8 +67,29 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--workers", type=int, default=1, help="evaluation processes")
     e.add_argument("--no-progress", action="store_true")
+    e.add_argument("--export-trajectories", metavar="DIR",
+                   help="write every episode's true poses at every substep, one .npz each "
+                   "(format: safe_rmm.eval.export)")
     _backend(e)
     _common(e)
+
+    f = sub.add_parser("falsify", help="search the scenario's ranges for collisions (CMA-ES)")
+    _scenario(f)
+    f.add_argument("--method", choices=sorted(METHODS), help="a method (learned: with --run)")
+    f.add_argument("--run", help="trained run folder (its method, scenario and config)")
+    f.add_argument("--checkpoint", choices=("best", "last"), default="best")
+    f.add_argument("--policy", choices=sorted(SCRIPTED), default="keep_lane_max",
+                   help="scripted high-level policy (without --method or --run)")
+    f.add_argument("--controller", choices=sorted(CONTROLLERS), default="robust_mpc")
+    f.add_argument("--noise", choices=sorted(NOISES), default="none")
+    f.add_argument("--budget", type=int, default=200, help="episodes to spend")
+    f.add_argument("--restart-every", type=int, default=50,
+                   help="evaluations per CMA-ES run before a new episode seed")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--out", required=True, help="output directory (falsify.json, cases/)")
+    f.add_argument("--replay", metavar="CASE", help="play a case file again and render it")
+    f.add_argument("--no-progress", action="store_true")
+    _common(f)
 
     t = sub.add_parser("train", help="train a learned method into a run folder")
     _scenario(t)
@@ -160,10 +182,38 @@ def cmd_evaluate(args) -> None:
     cfg, policy_fn, controller, labels = _evaluation_target(args)
     noises = list(NOISE_MODELS) if args.noise == "all" else [args.noise]
     cells = evaluate(cfg, noises, policy_fn, controller, args.episodes, args.seed, labels,
-                     progress=not args.no_progress, workers=args.workers)
+                     progress=not args.no_progress, workers=args.workers,
+                     export=args.export_trajectories)
     path = write_results(args.out, cells, cfg)
     print(format_table(cells))
     print(f"wrote {path}")
+
+
+def cmd_falsify(args) -> None:
+    from safe_rmm.eval.falsify import Target, falsify, replay
+
+    if args.replay:
+        rec, gif, same = replay(args.replay, args.out)
+        print(f"collisions {rec.collisions} ({'as recorded' if same else 'NOT as recorded'})")
+        print(f"wrote {gif}")
+        if not same:
+            raise ConfigError(f"--replay {args.replay}: the case no longer collides the same way")
+        return
+    if args.budget < 1:
+        raise ConfigError(f"--budget: must be >= 1, got {args.budget}")
+    cfg, policy, controller, labels = _evaluation_target(args)
+    target = Target(cfg, policy, controller, args.noise,
+                    labels.get("method") or labels["policy"], list(args.set))
+    s = falsify(target, args.budget, args.out, args.seed, args.restart_every,
+                progress=not args.no_progress)
+    print(f"{s['method']} over {s['controller']} on {s['scenario']} ({s['noise']}): "
+          f"{s['evaluations']} evaluations ({s['invalid']} rejected spawns), "
+          f"{s['collisions']} collisions ({s['avoidable']} avoidable, "
+          f"{s['unavoidable_at_spawn']} unavoidable at spawn), first at "
+          f"{s['first_collision_at']}, best objective {s['best_objective']:.3f}")
+    for path in s["cases"][:5]:
+        print(f"  replay: safe-rmm falsify --replay {path} --out {args.out}/replay")
+    print(f"wrote {Path(args.out) / 'falsify.json'}")
 
 
 def cmd_train(args) -> None:
@@ -238,7 +288,8 @@ def cmd_demo(args) -> None:
         print(f"  {c['scenario']}: {share:.0%} of episodes end in a collision")
 
 
-COMMANDS = {"render": cmd_render, "evaluate": cmd_evaluate, "train": cmd_train,
+COMMANDS = {"render": cmd_render, "evaluate": cmd_evaluate, "falsify": cmd_falsify,
+            "train": cmd_train,
             "reproduce": cmd_reproduce, "demo": cmd_demo}
 
 

@@ -53,7 +53,7 @@ class EpisodeRecord:
 
 
 def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None = None,
-                spawn_probe=None) -> EpisodeRecord:
+                spawn_probe=None, trace: bool = False) -> EpisodeRecord:
     """Play one episode of ``env`` with ``policy`` from ``seed``.
 
     Args:
@@ -62,11 +62,24 @@ def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None 
         frames: when a list, ``env.render()`` frames are appended to it.
         spawn_probe: optional callable ``(env) -> float``, the smallest true barrier of the
             spawned state (``spawn_barrier``).
+        trace: record every physics substep (``env.world.trace``, for
+            :mod:`safe_rmm.eval.export`); the episode is the same.
 
     Raises:
         SpawnError: the scenario could not spawn this seed (:func:`play_or_skip` records it).
     """
     obs, _ = env.reset(seed=seed)
+    fused = env.fused
+    if trace:  # the fused fast path has no per-substep hook; the generic one is bit-identical
+        env.world.start_trace()
+        env.fused = False
+    try:
+        return _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe)
+    finally:
+        env.fused = fused
+
+
+def _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe) -> EpisodeRecord:
     spawn_barrier = float(spawn_probe(env)) if spawn_probe is not None else float("nan")
     policy.reset(seed)
     gamma = env.cfg.env.gamma

@@ -23,15 +23,28 @@ def _probe(cfg):
     return lambda env: true_min_barrier(env.world, cfg.barrier)
 
 
-def play(env_spec, policy_spec, seed: int) -> EpisodeRecord | SpawnFailure:
+def play(env_spec, policy_spec, seed: int, export: str | None = None
+         ) -> EpisodeRecord | SpawnFailure:
     """One evaluation episode (cached env and policy per process); the spawned state's barrier
-    is recorded, and a seed the scenario cannot spawn comes back as a :class:`SpawnFailure`."""
+    is recorded, and a seed the scenario cannot spawn comes back as a :class:`SpawnFailure`.
+
+    ``export``: a path prefix; the episode's trajectories go to ``{export}_{seed}.npz``
+    (:mod:`safe_rmm.eval.export`)."""
     key = pickle.dumps((env_spec, policy_spec))
     if key not in _CACHE:
         env = env_spec()
         _CACHE[key] = (env, policy_spec(env), _probe(env_spec.cfg))
     env, policy, probe = _CACHE[key]
-    return play_or_skip(env, policy, seed, barrier_probe=probe, spawn_probe=probe)
+    rec = play_or_skip(env, policy, seed, barrier_probe=probe, spawn_probe=probe,
+                       trace=export is not None)
+    if export is not None and isinstance(rec, EpisodeRecord):
+        from safe_rmm.eval.export import write_trajectory
+
+        meta = {"scenario": env_spec.cfg.scenario.name, "noise": env_spec.noise,
+                "controller": env_spec.controller, "policy": policy_spec.name or policy_spec.kind,
+                "seed": int(seed)}
+        write_trajectory(env, f"{export}_{seed}.npz", meta)
+    return rec
 
 
 def _init() -> None:
@@ -81,6 +94,6 @@ def _run_ray(tasks: list[tuple], workers: int, address: str, bar) -> list[Episod
     return ray.get(futures)
 
 
-def _ray_play(env_spec, policy_spec, seed: int) -> EpisodeRecord:
+def _ray_play(env_spec, policy_spec, seed: int, export: str | None = None) -> EpisodeRecord:
     _init()
-    return play(env_spec, policy_spec, seed)
+    return play(env_spec, policy_spec, seed, export)

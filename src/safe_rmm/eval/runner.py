@@ -6,6 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from safe_rmm.config import ConfigError
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.evaluate import episode_seeds, summarise
 from safe_rmm.eval.policies import PolicySpec
@@ -25,11 +26,21 @@ class Job:
     episodes: int
     seed: int
     labels: dict
+    export: str | None = None
 
     def tasks(self) -> list[tuple]:
         seeds = episode_seeds(self.seed, self.episodes)
-        return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s)
-                for noise in self.noises for s in seeds]
+        if self.export is None:
+            return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s)
+                    for noise in self.noises for s in seeds]
+        return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s,
+                 self.export_prefix(noise)) for noise in self.noises for s in seeds]
+
+    def export_prefix(self, noise: str) -> str:
+        """``DIR/<scenario>_<noise>_<method or policy>_<controller>`` (then ``_<seed>.npz``)."""
+        label = self.labels.get("method") or self.labels.get("policy") or self.policy.kind
+        return str(Path(self.export) / f"{self.cfg.scenario.name}_{noise}_{label}_"
+                                       f"{self.controller}")
 
     def cells(self, records: list) -> list[dict]:
         out, n = [], self.episodes
@@ -55,13 +66,16 @@ def run_jobs(jobs: list[Job], workers: int = 1, progress: bool = True,
 
 def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episodes: int,
              seed: int, labels: dict, progress: bool = True, workers: int = 1,
-             ray_address: str | None = None) -> list[dict]:
+             ray_address: str | None = None, export: str | None = None) -> list[dict]:
     """One cell per noise model; the same episode seeds for every noise, policy and controller.
 
     ``labels`` (policy, method, ...) go into each cell; episodes run on ``workers`` processes,
-    or on the Ray cluster at ``ray_address`` (same records either way).
+    or on the Ray cluster at ``ray_address`` (same records either way). ``export``: a folder
+    for every episode's trajectories (:mod:`safe_rmm.eval.export`; built-in backend only).
     """
-    job = Job(cfg, tuple(noises), policy, controller, episodes, seed, labels)
+    if export is not None and cfg.env.backend != "builtin":
+        raise ConfigError("--export-trajectories: only the builtin backend records substeps")
+    job = Job(cfg, tuple(noises), policy, controller, episodes, seed, labels, export)
     return run_jobs([job], workers, progress, ray_address,
                     desc=f"{cfg.scenario.name} {controller}")[0]
 

@@ -179,7 +179,13 @@ class World:
         self.cav_pos[self.cav_idx] = np.arange(len(self.cav_idx))
         self._cmds = np.zeros((n, 2))
         self._events = np.empty((0, 4))
+        self.trace: list[np.ndarray] | None = None  # (n, 4) x, y, psi, v per substep, if on
         self.update_geometry()
+
+    def start_trace(self) -> None:
+        """Record every vehicle's true (x, y, psi, v) now and after every physics substep from
+        here on (``trace``, one (n, 4) array each); the states are the same as without it."""
+        self.trace = [self.state[:, :4].copy()]
 
     @property
     def n(self) -> int:
@@ -231,9 +237,30 @@ class World:
             cmds[self.hdv_idx] = self.drivers.commands(self)
         n_sub = self.n_substeps(duration)
         events, road = self.event_buffer(1, n_sub), self.road
-        k, self.s, self.d, self.lane_heading, self.leader, self.gap = tick(
-            self.state, self.lane, cmds, self.crashed, self.touching, self.length, self.width,
-            self.params, self.vehicle.a_min, self.time, duration, n_sub, road.pts, road.cum,
-            road.offsets, self.lane_width, events, 0)
+        if self.trace is not None:
+            k = self._traced_substeps(cmds, duration, n_sub, events)
+        else:
+            k, self.s, self.d, self.lane_heading, self.leader, self.gap = tick(
+                self.state, self.lane, cmds, self.crashed, self.touching, self.length,
+                self.width, self.params, self.vehicle.a_min, self.time, duration, n_sub,
+                road.pts, road.cum, road.offsets, self.lane_width, events, 0)
         self.time += duration
         return self.add_collisions(events[:k])
+
+    def _traced_substeps(self, cmds: np.ndarray, duration: float, n_sub: int,
+                         events: np.ndarray) -> int:
+        """:func:`tick`'s arithmetic one substep at a time, appending each state to ``trace``
+        (same states and onset times, bit for bit); returns the number of onsets."""
+        for i in np.nonzero(self.crashed)[0]:
+            cmds[i, 0], cmds[i, 1] = self.vehicle.a_min, 0.0
+        dt, k = duration / n_sub, 0
+        for step in range(n_sub):
+            k_new = advance_into(self.state, cmds, self.params, dt, 1, self.length, self.width,
+                                 self.touching, self.time, events, k)
+            events[k:k_new, 2] = self.time + (step + 1) * dt  # the kernel's onset time
+            k = k_new
+            self.trace.append(self.state[:, :4].copy())
+        for e in range(k):
+            self.crashed[int(events[e, 0])] = self.crashed[int(events[e, 1])] = True
+        self.update_geometry()
+        return k
