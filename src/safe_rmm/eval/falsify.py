@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.episode import EpisodeRecord, run_episode
 from safe_rmm.eval.falsify_space import FixedSpawn, decode, describe, dimension
+from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.eval.policies import PolicySpec
 
 INVALID = 100.0  # objective of a point whose spawn the scenario rejects
