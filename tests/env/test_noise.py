@@ -35,7 +35,7 @@ def _episode(model, times=TIMES):
 
 # ------------------------------------------------------------------------------------- registry
 def test_registry_holds_the_spec_models():
-    assert set(NOISES) == set(MODELS)
+    assert set(NOISES) == set(MODELS) | {"adv_ctrl"}  # the adversary: test_adversarial_noise
     for name in MODELS:
         model = make_noise(name, NoiseConfig())
         assert isinstance(model, NOISES[name])

@@ -131,6 +131,7 @@ class CavEnv(ParallelEnv):
         n_cav = len(self.possible_agents)
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
         self.noise.reset(np.random.default_rng(noise_ss), world.cav_idx, world.n)
+        self.noise.bind(world)
         self.controller.reset(n_cav, int(ctrl_ss.generate_state(1)[0]))
         self.agents = list(self.possible_agents)
         self.done = np.zeros(n_cav, dtype=bool)

@@ -11,6 +11,14 @@ ego is exact). Models (paper values are the defaults):
   episode; the same error whoever observes it.
 * ``err_v``: a random subset V of the vehicles, drawn per episode, is observed by everyone with
   such an error for the whole episode.
+* ``adv_ctrl`` (adversarial, policy-independent): every observer sees every other vehicle at the
+  vertex of the box ``+-adv_bound`` around its true state that most relaxes the robust
+  controller's constraints: the position farthest from the observer (error
+  ``adv_bound * sign(p_j - p_i)`` per axis, which maximises the Euclidean distance over the
+  box) and a velocity error of the same signs (it seems to move away). With ``adv_bound`` equal
+  to the controller's ``barrier.epsilon`` the true state sits on the edge of the box the
+  controller guards against: a direct test of the robust guarantee. It reads the true state of
+  the world it is bound to (:meth:`NoiseModel.bind`).
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
+from safe_rmm.control.barrier import PERCEPTION_BOUND
 
 
 class NoiseConfig(Frozen):
@@ -30,6 +39,8 @@ class NoiseConfig(Frozen):
     err_t_start: tuple[float, float] = Field((2.5, 4.0), description="window start range [s]")
     err_t_duration: float = Field(5.0, gt=0, description="window length T [s]")
     err_v_fraction: float = Field(0.5, gt=0, le=1, description="share of vehicles in V")
+    adv_bound: float = Field(PERCEPTION_BOUND, ge=0, description="adv_ctrl's error per "
+                             "component [m, m/s] (default: the robust controller's epsilon)")
 
     @model_validator(mode="after")
     def _check(self) -> NoiseConfig:
@@ -48,6 +59,8 @@ class NoiseConfig(Frozen):
             return 0.0
         if name == "rand":
             return max(self.rand_bound)
+        if name == "adv_ctrl":
+            return self.adv_bound
         return self.target_magnitude[1] + self.target_jitter
 
 
@@ -64,6 +77,10 @@ class NoiseModel:
         self.rng, self.observers, self.n = rng, np.asarray(observers), n
         self._ego = np.zeros((len(observers), n, 1))
         self._ego[np.arange(len(observers)), self.observers, 0] = 1.0
+
+    def bind(self, world) -> None:
+        """The episode's true world (after :meth:`reset`), for models that read it."""
+        self.world = world
 
     def error(self, time: float) -> np.ndarray:
         """(n_cav, n, 4) error at simulation time ``time`` [s]; own rows zero."""
@@ -120,8 +137,19 @@ class ErrV(NoiseModel):
         return self._targeted(self.subset)
 
 
+class AdvCtrl(NoiseModel):
+    name = "adv_ctrl"
+
+    def error(self, time: float) -> np.ndarray:
+        xy = self.world.state[:, :2]
+        sign = np.sign(xy[None, :, :] - xy[self.observers][:, None, :])  # (n_cav, n, 2)
+        sign[sign == 0.0] = 1.0
+        b = self.cfg.adv_bound
+        return np.concatenate([sign * b, sign * b], axis=-1) * (1.0 - self._ego)
+
+
 NOISES: dict[str, type[NoiseModel]] = {
-    "none": NoiseModel, "rand": RandNoise, "err_t": ErrT, "err_v": ErrV,
+    "none": NoiseModel, "rand": RandNoise, "err_t": ErrT, "err_v": ErrV, "adv_ctrl": AdvCtrl,
 }
 
 

@@ -48,14 +48,14 @@ def summarise(records: list, **labels) -> dict:
 
 def format_table(cells: list[dict]) -> str:
     """A fixed-width text table of result cells."""
-    head = (f"{'scenario':<13}{'noise':<7}{'policy':<15}{'controller':<15}{'eps':>5}"
+    head = (f"{'scenario':<13}{'noise':<9}{'policy':<15}{'controller':<15}{'eps':>5}"
             f"{'coll.eps':>9}{'events':>7}{'eff.ret':>9}{'success':>8}{'fallbk':>8}{'min b':>8}"
             f"{'hdv-hdv':>8}{'unsafe sp':>10}")
     lines = [head, "-" * len(head)]
     for c in cells:
         mb = c.get("min_true_barrier")
         lines.append(
-            f"{c['scenario']:<13}{c['noise']:<7}{c.get('method', c.get('policy')):<15}"
+            f"{c['scenario']:<13}{c['noise']:<9}{c.get('method', c.get('policy')):<15}"
             f"{c['controller']:<15}{c['episodes']:>5}{c['collision_episodes']:>9}"
             f"{c['collision_events']:>7}{c['efficiency_return_mean']:>9.3f}"
             f"{c['success_rate']:>8.2f}{c['fallback_rate']:>8.3f}"

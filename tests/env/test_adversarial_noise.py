@@ -1,0 +1,63 @@
+"""The adversarial perception model ``adv_ctrl``: the box vertex that relaxes the robust
+controller's constraints most, and that the robust controller still survives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import safe_rmm
+from safe_rmm.control.barrier import PERCEPTION_BOUND
+from safe_rmm.env.noise import NoiseConfig, make_noise
+
+
+class _World:
+    def __init__(self, state):
+        self.state = state
+
+
+def _adv(state, observers, cfg=None):
+    model = make_noise("adv_ctrl", cfg or NoiseConfig())
+    model.reset(np.random.default_rng(0), np.asarray(observers), len(state))
+    model.bind(_World(state))
+    return model
+
+
+def test_error_is_the_box_vertex_farthest_from_each_observer():
+    rng = np.random.default_rng(1)
+    state = np.zeros((6, 6))
+    state[:, :2] = rng.uniform(-30, 30, (6, 2))
+    observers = [4, 0, 2]
+    err = _adv(state, observers).error(0.0)
+    assert err.shape == (3, 6, 4)
+    b = NoiseConfig().adv_bound
+    assert b == PERCEPTION_BOUND == NoiseConfig().bound("adv_ctrl")
+    for k, i in enumerate(observers):
+        assert np.all(err[k, i] == 0.0)  # the ego is exact
+        for j in range(6):
+            if j == i:
+                continue
+            assert np.all(np.abs(err[k, j]) == b)
+            true = np.linalg.norm(state[j, :2] - state[i, :2])
+            seen = np.linalg.norm(state[j, :2] + err[k, j, :2] - state[i, :2])
+            others = state[j, :2] + rng.uniform(-b, b, (500, 2)) - state[i, :2]
+            assert seen > true and seen >= np.linalg.norm(others, axis=1).max()
+            # it seems to move away from the observer
+            assert np.dot(err[k, j, 2:], state[j, :2] - state[i, :2]) > 0
+
+
+def test_adv_bound_is_configurable_and_validated():
+    err = _adv(np.array([[0.0, 0, 0, 0, 0, 0], [10, -5, 0, 0, 0, 0]]), [0],
+               NoiseConfig(adv_bound=2.0)).error(0.0)
+    assert np.allclose(err[0, 1], [2.0, -2.0, 2.0, -2.0])
+    with pytest.raises(ValueError):
+        NoiseConfig(adv_bound=-1.0)
+
+
+def test_adv_ctrl_in_the_environment_follows_the_truth():
+    env = safe_rmm.make_env("highway", noise="adv_ctrl", seed=0)
+    obs, infos = env.reset(seed=0)
+    for _ in range(3):
+        obs, _, _, _, infos = env.step({a: 0 for a in env.agents})
+    err = next(iter(infos.values()))["perception_error"]
+    assert np.allclose(np.abs(err), PERCEPTION_BOUND)
