@@ -52,7 +52,7 @@ def format_validation_error(err: ValidationError, prefix: str = "",
     return "invalid configuration:\n  " + "\n  ".join(lines)
 
 
-_UNION_TAGS: set[str] = {"intersection", "highway"}
+_UNION_TAGS: set[str] = {"intersection", "highway", "intersection_dense"}
 
 
 def _is_union_tag(loc: tuple, i: int) -> bool:

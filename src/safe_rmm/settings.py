@@ -25,6 +25,7 @@ from safe_rmm.env.reward import RewardConfig
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig
+from safe_rmm.scenarios.intersection_dense import IntersectionDenseConfig
 from safe_rmm.scenarios.limits import clipped_fields
 from safe_rmm.sim.drivers import DriverConfig
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -60,7 +61,8 @@ class EnvConfig(Frozen):
 class Config(Frozen):
     """Everything that defines an environment run."""
 
-    scenario: Annotated[IntersectionConfig | HighwayConfig, Field(discriminator="name")]
+    scenario: Annotated[IntersectionConfig | HighwayConfig | IntersectionDenseConfig,
+                        Field(discriminator="name")]
     env: EnvConfig = EnvConfig()
     noise: NoiseConfig = NoiseConfig()
     vehicle: VehicleConfig = VehicleConfig()
@@ -74,6 +76,21 @@ class Config(Frozen):
     reward: RewardConfig = RewardConfig()
     train: TrainConfig = TrainConfig()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _coordinated_observes_conflicts(cls, data: Any) -> Any:
+        """The coordinated action set turns the observation's conflict block on unless the
+        configuration sets ``observation.conflict_features`` itself."""
+        if isinstance(data, dict):
+            planner = data.get("planner") or {}
+            coordinated = (planner.get("action_set") if isinstance(planner, dict)
+                           else getattr(planner, "action_set", None)) == "coordinated"
+            obs = data.get("observation")
+            if coordinated and (obs is None or (isinstance(obs, dict)
+                                                and "conflict_features" not in obs)):
+                data = {**data, "observation": {**(obs or {}), "conflict_features": True}}
+        return data
+
     @model_validator(mode="after")
     def _check(self) -> Config:
         if self.mpc.heading_bound and self.mpc.heading_margin >= self.barrier.ego_heading_max:
@@ -85,7 +102,7 @@ class Config(Frozen):
         return self
 
 
-SCENARIO_NAMES = ("intersection", "highway")
+SCENARIO_NAMES = ("intersection", "highway", "intersection_dense")
 
 
 def load_config(scenario: str | None = None, config_file: str | None = None,

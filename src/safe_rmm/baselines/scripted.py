@@ -5,7 +5,9 @@ A policy maps the observation dict of every live agent to an action dict. ``rand
 uniformly among the actions its mask allows, from its own seeded generator. ``free_lane`` is
 full throttle plus a one-line lane choice from the observation's lane block: a reference for
 what a learned policy could find on the same observation and controller.
-Each class takes the environment (``cls(env)``); only ``free_lane`` reads it.
+Each class takes the environment (``cls(env)``); only ``free_lane`` reads it. The crossing-order
+policies of the coordinated action set, ``first_come`` and ``order_oracle``, live in
+:mod:`safe_rmm.baselines.coordination`.
 """
 
 from __future__ import annotations
@@ -84,4 +86,17 @@ class FreeLane:
         return action
 
 
-SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy, "free_lane": FreeLane}
+def _first_come(env):
+    from safe_rmm.baselines.coordination import FirstCome
+
+    return FirstCome(env)
+
+
+def _order_oracle(env):
+    from safe_rmm.baselines.coordination import OrderOracle
+
+    return OrderOracle(env)
+
+
+SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy, "free_lane": FreeLane,
+            "first_come": _first_come, "order_oracle": _order_oracle}

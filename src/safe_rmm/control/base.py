@@ -59,6 +59,9 @@ class Scene:
         lane_reports: (n, n_lanes) V2V/V2I lane reports (band half-widths [m], 0: not there;
             :mod:`safe_rmm.control.lane_reports`), given when the controller asks for them
             (:attr:`Controller.wants_lane_reports`), else None.
+        intent: (n_cav,) int V2V intent levels of the CAV-CAV crossing order under the
+            coordinated action set (:mod:`safe_rmm.control.order`), None under ``paper``
+            (the index rule); intent_levels: how many levels there are (the last is *yield*).
     """
 
     ego: np.ndarray
@@ -75,6 +78,8 @@ class Scene:
     time: float
     vehicle: VehicleConfig
     lane_reports: np.ndarray | None = None
+    intent: np.ndarray | None = None
+    intent_levels: int = 2
 
 
 @dataclass

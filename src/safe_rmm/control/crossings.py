@@ -5,8 +5,9 @@ A vehicle on a lane that crosses or merges with the ego's is a case (iii) neighb
 neither has passed the conflict point. The ego is *committed* to a conflict
 (:func:`committed_lanes`) when even full braking can no longer stop it before the conflict
 zone; it then hurries through. Between CAVs (``cav_priority``) the lower world index goes
-first unless the other CAV reports (V2V) that it is committed. Before a merge the ego may go
-ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at
+first unless the other CAV reports (V2V) that it is committed; under the coordinated action
+set the shared intents reorder them (:mod:`safe_rmm.control.order`, ``priority``). Before a
+merge the ego may go ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at
 the merge's wait point.
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
+from safe_rmm.control.order import goes_first
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
@@ -75,8 +77,11 @@ def project(road: Road, lane: int, z: np.ndarray, eps):
 
 
 def mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
-              reports=None, used=None) -> tuple[bool, float]:
+              reports=None, used=None, priority=None) -> tuple[bool, float]:
     """Mark case (iii) vehicles in ``case`` in place.
+
+    ``priority``: (n,) intent levels of the CAV-CAV order (:func:`~safe_rmm.control.order.
+    goes_first`), or None for the index rule.
 
     Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
     the ego lane it must stop before (a merge it may not go first at), or ``inf``.
@@ -106,7 +111,8 @@ def mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road, cfg, veh
                 if other in mine:
                     hurry = True
                     continue
-                if (cfg.cav_priority and kind[j] == CAV and j > ego_index
+                if (cfg.cav_priority and kind[j] == CAV
+                        and goes_first(ego_index, int(j), priority)
                         and lane not in commits.get(int(j), frozenset())):
                     continue  # the ego goes first; CAV j yields
                 case[j] = CROSSING

@@ -26,6 +26,11 @@ target lane (V2V) from the moment it asks, so the vehicles there must keep clear
 
 Construct as ``RobustMpcCbf(vehicle, MpcConfig(...), BarrierConfig(...))``;
 ``MpcConfig(robust=False)`` gives the non-robust ``mpc`` (epsilon = 0).
+
+Under the coordinated action set (``Scene.intent``) the CAV-CAV crossing order comes from the
+shared intents, and a *go* that reorders the index rule is certified here
+(:mod:`safe_rmm.control.order`): refused, the CAV is solved again as a yielder and its info
+says ``intent = "refused"``.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from safe_rmm.control.mpc_model import (
 )
 from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.neighbours import Selection, select
+from safe_rmm.control.order import as_yielder, gained, may_gain, ranks
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import pursuit_steer
@@ -96,18 +102,27 @@ class MpcCbfBase(Controller):
                                         float(scene.ego[k, 3]), bc, vc)
                 for k, i in enumerate(scene.ego_index)}
 
+    @staticmethod
+    def priority(scene: Scene) -> np.ndarray | None:
+        """(n,) intent levels of the CAV order (:mod:`~safe_rmm.control.order`), or None."""
+        if scene.intent is None:
+            return None
+        return ranks(len(scene.kind), scene.ego_index, scene.intent)
+
     def selections(self, scene: Scene, only: int | None = None, changing: bool | None = None,
-                   commits: dict[int, frozenset[int]] | None = None):
+                   commits: dict[int, frozenset[int]] | None = None, rank=False):
         """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
         commit bits (computed here unless given); ``changing`` overrides whether a lane change
-        is under way."""
+        is under way; ``rank`` the CAV order's levels (False: the scene's, None: the index
+        rule)."""
         bc, vc = self.selection_barrier(), scene.vehicle
         commits = self.commits(scene) if commits is None else commits
+        rank = self.priority(scene) if rank is False else rank
         out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
                       float(scene.ego_d[k]),
                       self.changing(scene, k) if changing is None else changing,
                       scene.others[k], scene.kind, scene.road, bc, vc, commits,
-                      scene.lane_reports)
+                      scene.lane_reports, rank)
                for k, i in enumerate(scene.ego_index) if only is None or k == only]
         return out[0] if only is not None else out
 
@@ -133,25 +148,61 @@ class MpcCbfBase(Controller):
         commits = self.commits(scene)
         sels = self.selections(scene, commits=commits)
         t_sel = (time.perf_counter() - t0) / max(len(sels), 1)
-        out = []
+        out, rank = [], self.priority(scene)
         for k, sel in enumerate(sels):
             t1 = time.perf_counter()
-            ref = scene.refs[k]
-            changing = self.changing(scene, k)
-            pd = self.problem(k, scene, ref, sel)
-            if changing and self.target_lane_unsafe(scene, k, sel, pd):
-                status, us, extra = "target_lane_unsafe", None, {}  # no need to solve it
-            else:
-                status, us, extra = self.checked_solve(k, scene, pd)
-            if us is None and changing:  # an unsafe lane change waits
-                ref = held_reference(ref, float(scene.ego_d[k]))
-                held = self.selections(scene, k, changing=False, commits=commits)
-                pd = self.problem(k, scene, ref, held)
-                st2, us, extra = self.checked_solve(k, scene, pd)
-                status = "lane_change_held" if us is not None else status
+            status, us, extra, pd = self.solve_cav(k, scene, sel, commits, rank)
+            intent = self.certify(k, scene, sel, commits, us, rank)
+            if intent == "refused":  # solved again as a yielder
+                yielder = as_yielder(rank, int(scene.ego_index[k]), scene.intent_levels)
+                sel = self.selections(scene, k, commits=commits, rank=yielder)
+                status, us, extra, pd = self.solve_cav(k, scene, sel, commits, yielder)
             elapsed = time.perf_counter() - t1 + t_sel
             out.append(self.result(k, scene, pd, status, us, extra, elapsed))
+            if intent is not None:
+                out[-1].info["intent"] = intent
         return out
+
+    def solve_cav(self, k: int, scene: Scene, sel: Selection,
+                  commits: dict[int, frozenset[int]], rank):
+        """(status, plan or None, extra, problem) of CAV ``k`` with the neighbours ``sel``;
+        an unsafe lane change is held (re-selected with ``rank``)."""
+        ref = scene.refs[k]
+        changing = self.changing(scene, k)
+        pd = self.problem(k, scene, ref, sel)
+        if changing and self.target_lane_unsafe(scene, k, sel, pd):
+            status, us, extra = "target_lane_unsafe", None, {}  # no need to solve it
+        else:
+            status, us, extra = self.checked_solve(k, scene, pd)
+        if us is None and changing:  # an unsafe lane change waits
+            ref = held_reference(ref, float(scene.ego_d[k]))
+            held = self.selections(scene, k, changing=False, commits=commits, rank=rank)
+            pd = self.problem(k, scene, ref, held)
+            st2, us, extra = self.checked_solve(k, scene, pd)
+            status = "lane_change_held" if us is not None else status
+        return status, us, extra, pd
+
+    def certify(self, k: int, scene: Scene, sel: Selection,
+                commits: dict[int, frozenset[int]], us, rank) -> str | None:
+        """CAV ``k``'s intent outcome (:mod:`~safe_rmm.control.order`): None under the index
+        rule; ``"go"`` / ``"yield"`` by its level; ``"refused"`` for a *go* that reorders the
+        index rule while its worst-case crossing barrier on a CAV it would pass is negative
+        now, or while its problem with the go order fails (``us`` None)."""
+        if rank is None:
+            return None
+        i = int(scene.ego_index[k])
+        label = "yield" if rank[i] == scene.intent_levels - 1 else "go"
+        if not may_gain(rank, i, scene.ego_index):
+            return label
+        by_index = self.selections(scene, k, commits=commits, rank=None)
+        lost = gained(by_index, sel)
+        if not lost:
+            return label
+        if us is None:
+            return "refused"
+        vals = by_index.worst_values(np.asarray(scene.ego[k, :4], float),
+                                     self.selection_barrier().epsilon, self.barrier.mode)
+        return label if vals[lost].min() >= 0.0 else "refused"
 
     def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
         """``base_mask`` minus the lane changes this controller would hold at once: those whose

@@ -134,7 +134,7 @@ class Selection:
 def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, changing: bool,
            others: np.ndarray, kind: np.ndarray, road: Road, cfg: BarrierConfig,
            vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None,
-           reports: np.ndarray | None = None) -> Selection:
+           reports: np.ndarray | None = None, priority: np.ndarray | None = None) -> Selection:
     """Constrained vehicles of one CAV (module doc).
 
     Args:
@@ -144,6 +144,8 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         kind: (n,) CAV / HDV; commits: world index of a CAV -> lanes it is committed to.
         reports: (n, n_lanes) lane-report band half-widths [m] (0: not on that lane), or None
             (used per ``cfg.lane_reports``).
+        priority: (n,) intent levels of the CAV order (:mod:`safe_rmm.control.order`), or
+            None for the index rule.
     """
     eps, w_lane = cfg.epsilon, road.lanes[lane].width
     sel = Selection(float(road.lanes[lane].heading(s_i)), np.asarray(ego[:2], dtype=float))
@@ -173,7 +175,7 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
     _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
     sel.hurry, stop = mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road,
-                                     cfg, vehicle, commits or {}, reports, used)
+                                     cfg, vehicle, commits or {}, reports, used, priority)
     for j in np.nonzero(case >= 0)[0]:
         fixed = -1.0
         if case[j] == LANE_REAR:

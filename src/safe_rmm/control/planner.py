@@ -11,12 +11,19 @@ for a lane it cannot enter nor stays reported on it. A change that timed out und
 completes. While one runs, further lane changes are masked; the throttle actions still set the
 reference acceleration.
 
+Under ``action_set = "coordinated"`` an action also carries an intent level for the CAV-CAV
+crossing order (:mod:`safe_rmm.control.order`); the planner keeps each CAV's level (``intent``)
+and the controller reads it from the :class:`~safe_rmm.control.base.Scene`. A refused *go*
+(:meth:`Planner.refuse`) is held at the yield level until the CAV's next decision.
+
 The planner state is a struct of arrays over the CAVs; the per-tick work (speed caps, offsets,
 lane-change completion, action masks) is done by the numba kernels below for all CAVs at once, and
 the fused closed loop (:mod:`safe_rmm.control.closed_loop`) calls the same kernels.
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from numba import njit
@@ -27,7 +34,9 @@ from safe_rmm.control.actions import (
     CHANGE_LANE_LEFT,
     CHANGE_LANE_RIGHT,
     n_actions,
+    n_coordinated,
     reference_accel,
+    split,
 )
 from safe_rmm.control.base import Reference
 from safe_rmm.control.lanes import LaneTable, lane_table, max_curvature
@@ -45,6 +54,27 @@ class PlannerConfig(Frozen):
     lc_done_offset: float = Field(0.3, gt=0, description="|d| that completes a change [m]")
     lc_start_offset: float = Field(0.5, gt=0, description="|d| below which a change may start")
     lat_accel_max: float = Field(3.0, gt=0, description="curve speed cap sqrt(a_lat / kappa)")
+    action_set: Literal["paper", "coordinated"] = Field(
+        "paper", description="paper: the 8 actions of Table I; coordinated: each also carries "
+        "a right-of-way intent level for the CAV-CAV crossing order (control.order)")
+    intent_levels: int = Field(2, ge=2, le=8, description="intent levels of the coordinated "
+                               "set (0 go .. L-1 yield)")
+
+    @property
+    def coordinated(self) -> bool:
+        return self.action_set == "coordinated"
+
+    @property
+    def n_base(self) -> int:
+        """The paper's action count for ``throttle_levels``."""
+        return n_actions(self.throttle_levels)
+
+    @property
+    def n_actions(self) -> int:
+        """Size of the action space of this action set."""
+        if self.coordinated:
+            return n_coordinated(self.throttle_levels, self.intent_levels)
+        return self.n_base
 
 
 def curve_speed(lane, s: float, horizon: float, a_lat: float) -> float:
@@ -129,11 +159,16 @@ class Planner:
         changing: (n,) lane change in progress; lc_t0 [s], lc_d0 [m], lc_s0 [m], lc_len [m]:
             (n,) start time, initial offset, start arc length and length of the last change;
             lc_from: (n,) the lane it started from (-1: none yet).
+        intent: (n,) int64 intent level of each CAV (always 0 under ``paper``); refused: (n,)
+            its last *go* was refused this decision period.
     """
 
     def __init__(self, cfg: PlannerConfig, a_max: float, n: int) -> None:
         self.cfg, self.a_max = cfg, a_max
-        self.n_actions = n_actions(cfg.throttle_levels)
+        self.n_base = cfg.n_base
+        self.n_actions = cfg.n_actions
+        self.intent = np.zeros(n, dtype=np.int64)
+        self.refused = np.zeros(n, dtype=bool)
         self.action = np.zeros(n, dtype=np.int64)
         self.a_ref = np.full(n, reference_accel(0, cfg.throttle_levels, a_max))
         self.changing = np.zeros(n, dtype=bool)
@@ -143,7 +178,7 @@ class Planner:
         self.lc_len = np.ones(n)
         self.lc_from = np.full(n, -1, dtype=np.int64)
         self._a_ref_of = [reference_accel(a, cfg.throttle_levels, a_max)
-                          for a in range(self.n_actions)]
+                          for a in range(self.n_base)]
         self._table: LaneTable | None = None
 
     def table(self, world) -> LaneTable:
@@ -153,21 +188,34 @@ class Planner:
         return self._table
 
     def masks(self, world) -> np.ndarray:
-        """(n, n_actions) int8 availability of each action for every CAV (a fresh array)."""
+        """(n, n_base) int8 availability of each base action for every CAV (a fresh array);
+        :meth:`tile` spreads it over the intent levels."""
         t = self.table(world)
-        out = np.empty((len(self.action), self.n_actions), dtype=np.int8)
+        out = np.empty((len(self.action), self.n_base), dtype=np.int8)
         action_masks(out, world.cav_idx, world.lane, world.s, world.d, self.changing,
                      world.crashed, t.left, t.right, t.change_lo, t.change_hi,
                      self.cfg.lc_start_offset)
         return out
 
     def mask(self, world, k: int) -> np.ndarray:
-        """(n_actions,) int8 availability of each action for CAV ``k``."""
+        """(n_base,) int8 availability of each base action for CAV ``k``."""
         return self.masks(world)[k].copy()
 
+    def tile(self, masks: np.ndarray) -> np.ndarray:
+        """Base-action masks (..., n_base) -> (..., n_actions): the same at every level."""
+        if self.n_actions == self.n_base:
+            return masks
+        return np.tile(masks, (1,) * (masks.ndim - 1) + (self.n_actions // self.n_base,))
+
     def set_action(self, world, k: int, action: int) -> None:
-        """Apply CAV ``k``'s new action (a masked lane change is treated as keep-lane)."""
-        if 0 <= action < self.n_actions:
+        """Apply CAV ``k``'s new action (a masked lane change is treated as keep-lane); under
+        ``coordinated`` also its intent level (which lifts a refusal)."""
+        if self.cfg.coordinated:
+            if action >= self.n_actions:
+                raise ValueError(f"action {action} outside 0..{self.n_actions - 1}")
+            action, self.intent[k] = split(int(action), self.n_base)
+            self.refused[k] = False
+        if 0 <= action < self.n_base:
             self.a_ref[k] = self._a_ref_of[action]
         else:  # raises for an unknown action (negative ones count as KEEP_LANE_MAX)
             self.a_ref[k] = reference_accel(int(action), self.cfg.throttle_levels, self.a_max)
@@ -183,6 +231,11 @@ class Planner:
         self.lc_d0[k] = world.d[i]
         self.lc_s0[k] = world.s[i]
         self.lc_len[k] = max(self.cfg.lc_min_length, world.state[i, 3] * self.cfg.lc_duration)
+
+    def refuse(self, k: int) -> None:
+        """CAV ``k``'s *go* was refused: it yields (top level) until its next decision."""
+        self.intent[k] = self.cfg.intent_levels - 1
+        self.refused[k] = True
 
     def update(self, world) -> None:
         """Finish lane changes that reached the new centre line or timed out (aborting those

@@ -54,3 +54,14 @@ def make_controller(name: str, cfg) -> Controller:
     if name not in CONTROLLERS:
         raise ValueError(f"controller: unknown {name!r}; choose from {sorted(CONTROLLERS)}")
     return CONTROLLERS[name](cfg)
+
+
+def fresh_controller(ctrl: Controller) -> Controller:
+    """A new controller of the same kind and settings as ``ctrl`` (for a twin environment)."""
+    from safe_rmm.control.mpc import MpcCbfBase
+
+    if isinstance(ctrl, MpcCbfBase):
+        return type(ctrl)(ctrl.vehicle, ctrl.cfg, ctrl.barrier)
+    import copy
+
+    return copy.deepcopy(ctrl)

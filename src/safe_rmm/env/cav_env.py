@@ -78,7 +78,7 @@ class CavEnv(ParallelEnv):
         self.agents: list[str] = []
         self.decision_period = cfg.env.decision_period
         self.n_vehicles = n_cav + cfg.scenario.n_hdvs
-        self.n_actions = Planner(cfg.planner, cfg.vehicle.a_max, 1).n_actions
+        self.n_actions = cfg.planner.n_actions
         self._obs_space = spaces.Dict({
             "observation": spaces.Box(-np.inf, np.inf, (obs_mod.n_features(cfg.observation),),
                                       np.float32),
@@ -140,7 +140,7 @@ class CavEnv(ParallelEnv):
         self._view_constants = view_constants(
             cfg.observation, world.cav_idx, self._is_hdv, sp.start_s, sp.dest_s, self.lanes,
             self._stop_s, self.layout.signal is not None, world.lane_width, cfg.vehicle.a_max,
-            cfg.planner.lc_start_offset, self.n_actions)
+            cfg.planner.lc_start_offset, cfg.planner.n_base)
         self.steps = 0
         self.error = self.noise.error(world.time)
         self.last_results = []
@@ -167,6 +167,8 @@ class CavEnv(ParallelEnv):
         fallback_ticks, speed_sum, hits = np.zeros(n_cav), np.zeros(n_cav), np.zeros(n_cav)
         for _ in range(ticks):
             results = self.controller.control(self._scene())
+            if self.cfg.planner.coordinated:
+                self._note_refusals(results)
             fallback_ticks += [r.fallback for r in results]
             for c in world.step(np.array([r.u for r in results]), env_cfg.control_period):
                 for v in (c.i, c.j):
@@ -177,6 +179,21 @@ class CavEnv(ParallelEnv):
             speed_sum += world.state[world.cav_idx, 3]
             self.last_results = results
         return fallback_ticks / ticks, speed_sum, hits
+
+    def _note_refusals(self, results: list[ControlResult]) -> None:
+        """A refused *go* yields until the CAV's next decision (:meth:`Planner.refuse`)."""
+        for k, r in enumerate(results):
+            if r.info.get("intent") == "refused":
+                self.planner.refuse(k)
+
+    def priority(self) -> np.ndarray | None:
+        """(n,) intent levels of the CAV order in force (:mod:`safe_rmm.control.order`), None
+        under ``paper``."""
+        if not self.cfg.planner.coordinated:
+            return None
+        from safe_rmm.control.order import ranks
+
+        return ranks(self.world.n, self.world.cav_idx, self.planner.intent)
 
     def _ticks_fused(self, law: FastLaw):
         """The fast path: the same ticks in one numba call (a fast law never falls back)."""
@@ -231,29 +248,36 @@ class CavEnv(ParallelEnv):
             reports = None
         elif reports is None:
             reports = lane_reports(world)
+        pc = self.cfg.planner
         return Scene(world.state[idx], idx, world.lane[idx], world.s[idx], world.d[idx],
                      self.perceived, world.kind, world.length, world.width,
                      self.planner.references(world), world.road, world.time, self.cfg.vehicle,
-                     reports)
+                     reports, self.planner.intent.copy() if pc.coordinated else None,
+                     pc.intent_levels)
 
     def _observe(self) -> tuple[dict, np.ndarray]:
         """Perceive the world with ``self.error`` (sets ``truth``, ``perceived`` and
         ``progress``) and build the observations of the CAVs not done; returns them and the
         perception errors (n_cav, n - 1, 4) of every CAV."""
         world = self.world
-        self.truth, self.perceived, self.progress, feats, masks, errors = agent_view(
+        self.truth, self.perceived, self.progress, feats, masks, errors, slots = agent_view(
             world.state, self.error, world.s, world.d, world.lane, world.crashed,
             self.planner.changing, world.time / self.cfg.scenario.episode_time,
             *self._view_constants)
-        reports = None
-        if self.cfg.observation.lane_features:
+        reports, ocfg = None, self.cfg.observation
+        if ocfg.lane_features or ocfg.conflict_features:
             reports = lane_reports(world)
+        if ocfg.lane_features:
             feats = np.concatenate([feats, self._lane_block(reports)], axis=1)
+        if ocfg.conflict_features:
+            feats = np.concatenate([feats, self._conflict_block(slots, reports)], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield, the MPC's lane changes)
             scene = self._scene(reports)
             masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
                      for k, m in enumerate(masks)]
+        if self.cfg.planner.coordinated:  # the same base mask at every intent level
+            masks = self.planner.tile(np.asarray(masks))
         obs = {a: {"observation": feats[k], "action_mask": masks[k]}
                for k, a in enumerate(self.possible_agents) if not self.done[k]}
         return obs, errors
@@ -269,6 +293,17 @@ class CavEnv(ParallelEnv):
                                      np.stack([np.cos(psi), np.sin(psi)], axis=1),
                                      self.perceived, reports > 0.0,
                                      lanes.astype(np.int64))
+
+    def _conflict_block(self, slots: np.ndarray, reports: np.ndarray) -> np.ndarray:
+        """:func:`~safe_rmm.env.conflicts.conflict_block` of every CAV from this instant's
+        lane ``reports`` and the observed ``slots``."""
+        from safe_rmm.env.conflicts import conflict_block
+
+        bc, pc = self.cfg.barrier, self.cfg.planner
+        clear = 0.5 * (bc.length + bc.width) + bc.clearance
+        return conflict_block(self.world, slots, self.perceived, reports > 0.0,
+                              self.planner.intent, pc.intent_levels,
+                              self.cfg.observation.pos_scale, clear, bc.cross_range)
 
     @property
     def last_results(self) -> list[ControlResult]:

@@ -16,6 +16,11 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
 * with ``lane_features``, for the ego's lane and its left and right neighbours (in that order):
   the lane exists, its free distance ahead now and in ``lane_horizon`` seconds
   (:func:`lane_features`), each over ``pos_scale``.
+* with ``conflict_features`` (on by default under the coordinated action set), for each of the
+  k observed vehicles (same slots): it shares a conflict point ahead with the ego, the ego's
+  arc-length distance to that point and the vehicle's straight-line distance to it (over
+  ``pos_scale``), and its right-of-way intent (1 go .. 0 yield; HDVs 1, they never yield)
+  (:mod:`safe_rmm.env.conflicts`).
 
 :func:`agent_view` builds everything a CAV is handed at once (perceived state, ego features,
 observation, action mask, perception error) in one numba call; :func:`observe` is its
@@ -53,10 +58,15 @@ class ObservationConfig(Frozen):
                              "longer shortens its free distance [m]")
     lane_horizon: float = Field(2.0, ge=0, description="look-ahead of the second free "
                                 "distance, at constant relative speed [s]")
+    conflict_features: bool = Field(False, description="add the conflict block (shared "
+                                    "conflict ahead, distances to it, intent) per observed "
+                                    "vehicle; on by default under planner.action_set = "
+                                    "coordinated")
 
 
 LANES = 3  # the ego's lane, its left and its right neighbour
 PER_LANE = 3  # exists, free distance ahead now, in lane_horizon seconds
+PER_CONFLICT = 4  # shares a conflict ahead, ego distance, its distance, its intent
 
 
 def n_base(cfg: ObservationConfig) -> int:
@@ -64,8 +74,13 @@ def n_base(cfg: ObservationConfig) -> int:
     return N_EGO + PER_OTHER * cfg.n_neighbours
 
 
-def n_features(cfg: ObservationConfig) -> int:
+def n_lane_end(cfg: ObservationConfig) -> int:
+    """End of the lane block (the start of the conflict block)."""
     return n_base(cfg) + (LANES * PER_LANE if cfg.lane_features else 0)
+
+
+def n_features(cfg: ObservationConfig) -> int:
+    return n_lane_end(cfg) + (PER_CONFLICT * cfg.n_neighbours if cfg.conflict_features else 0)
 
 
 def noise_scale(cfg: ObservationConfig) -> np.ndarray:
@@ -80,7 +95,12 @@ def noise_scale(cfg: ObservationConfig) -> np.ndarray:
         # sqrt(2) e (1 + horizon); the free-distance map is max(1, reach / rear)-Lipschitz
         lip = np.sqrt(2.0) * max(1.0, cfg.sense_range / cfg.lane_rear) / cfg.pos_scale
         lane = np.array([0.0, lip, lip * (1.0 + cfg.lane_horizon)], dtype=np.float32)
-        scale[n_base(cfg):] = np.tile(lane, LANES)
+        scale[n_base(cfg):n_lane_end(cfg)] = np.tile(lane, LANES)
+    if cfg.conflict_features:
+        # only the vehicle's straight-line distance to the point is perceived; a distance is
+        # 1-Lipschitz in the position, whose error has norm at most sqrt(2) e
+        per_c = np.array([0.0, 0.0, np.sqrt(2.0) / cfg.pos_scale, 0.0], dtype=np.float32)
+        scale[n_lane_end(cfg):] = np.tile(per_c, cfg.n_neighbours)
     return scale
 
 
@@ -95,9 +115,10 @@ def observe(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
         is_hdv: (n,) 1.0 for HDVs.
         ego_extra: (n_cav, 12) the ego features, already normalised.
     """
+    slots = np.empty((len(ego_index), cfg.n_neighbours), dtype=np.int64)
     return _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, cfg.n_neighbours,
                            cfg.pos_scale, cfg.vel_scale, cfg.sense_range, N_EGO, PER_OTHER,
-                           lat_scale(cfg))
+                           lat_scale(cfg), slots)
 
 
 def lat_scale(cfg: ObservationConfig) -> float:
@@ -107,10 +128,12 @@ def lat_scale(cfg: ObservationConfig) -> float:
 
 @njit(cache=True)
 def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, vel_scale, sense,
-                    n_ego, per, lat):
+                    n_ego, per, lat, slots):
     """Kernel of :func:`observe`: stable insertion sort by perceived distance, then the k
     nearest as relative features (absent slots zero); ``lat > 0``: the ego frame, with the
-    across offset over ``lat`` (the ego's cos, sin are ``ego_extra`` columns 6, 7)."""
+    across offset over ``lat`` (the ego's cos, sin are ``ego_extra`` columns 6, 7).
+    ``slots`` (n_cav, k) receives the world index in each slot (-1: absent)."""
+    slots[:] = -1
     n_cav, n = perceived.shape[0], perceived.shape[1]
     kk = min(k, n)
     out = np.zeros((n_cav, n_ego + per * k), dtype=np.float32)
@@ -133,6 +156,8 @@ def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, 
         for r in range(kk):
             j = order[r]
             pres = 1.0 if np.isfinite(dist[j]) else 0.0
+            if pres > 0.0:
+                slots[c, r] = j
             base = n_ego + per * r
             out[c, base] = pres
             dx, dy = perceived[c, j, 0] - ego[c, 0], perceived[c, j, 1] - ego[c, 1]
@@ -275,7 +300,8 @@ def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, 
     Returns:
         truth (n, 4) true (x, y, vx, vy); perceived (n_cav, n, 4) = truth + error; progress
         (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav, n_actions)
-        int8; others (n_cav, n - 1, 4) the perception error on the other vehicles.
+        int8; others (n_cav, n - 1, 4) the perception error on the other vehicles; slots
+        (n_cav, k) the world index observed in each slot (-1: absent).
     """
     truth = kinematics(state)
     m, n = error.shape[0], error.shape[1]
@@ -289,9 +315,11 @@ def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, 
     ego_truth = np.empty((m, 4))
     for k in range(m):
         ego_truth[k] = truth[cav_idx[k]]
+    slots = np.empty((m, n_neighbours), dtype=np.int64)
     features = _observe_kernel(ego_truth, cav_idx, perceived, is_hdv, ego, n_neighbours,
-                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER, lat)
+                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER, lat, slots)
     masks = np.empty((m, n_actions), dtype=np.int8)
     action_masks(masks, cav_idx, lane, s, d, changing, crashed, left, right, change_lo,
                  change_hi, start_offset)
-    return truth, perceived, ego[:, 0].copy(), features, masks, others_error(error, cav_idx)
+    return (truth, perceived, ego[:, 0].copy(), features, masks, others_error(error, cav_idx),
+            slots)

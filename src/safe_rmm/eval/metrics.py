@@ -14,9 +14,11 @@ from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.neighbours import Selection, select
 
 
-def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
+def select_from_world(world, k: int, cfg: BarrierConfig, priority: np.ndarray | None = None
+                      ) -> Selection:
     """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
-    as the controller gets (for evaluation).
+    as the controller gets (for evaluation); ``priority``: the CAV order's levels in force
+    (:mod:`safe_rmm.control.order`), None for the index rule.
 
     The CAV counts as changing lanes while it is off both lane centres (``0.5 < |d| < w -
     0.5``): a change that the controller holds at the old centre is not one.
@@ -30,22 +32,24 @@ def select_from_world(world, k: int, cfg: BarrierConfig) -> Selection:
     return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
                   0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
                   truth, world.kind, world.road, cfg0, world.vehicle,
-                  commits, lane_reports(world) if cfg.lane_reports != "none" else None)
+                  commits, lane_reports(world) if cfg.lane_reports != "none" else None,
+                  priority)
 
 
-def true_min_barrier(world, cfg: BarrierConfig | None = None) -> float:
+def true_min_barrier(world, cfg: BarrierConfig | None = None,
+                     priority: np.ndarray | None = None) -> float:
     """Smallest true barrier over all CAVs and the vehicles they are constrained against.
 
     Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
     TRUE state with zero error; a CAV counts as changing lanes while it is off both lane
     centres (``0.5 < |d| < w - 0.5`` m; a held change is not one). Crashed
     CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
-    constrained vehicle.
+    constrained vehicle. ``priority`` as in :func:`select_from_world`.
     """
     cfg = cfg or BarrierConfig()
     best = np.inf
     for k, i in enumerate(world.cav_idx):
-        sel = select_from_world(world, k, cfg)
+        sel = select_from_world(world, k, cfg, priority)
         sel.neighbours = [nb for nb in sel.neighbours if not nb.virtual]
         if world.crashed[i] or not sel.neighbours:
             continue

@@ -20,7 +20,7 @@ _CACHE: dict = {}
 
 
 def _probe(cfg):
-    return lambda env: true_min_barrier(env.world, cfg.barrier)
+    return lambda env: true_min_barrier(env.world, cfg.barrier, env.priority())
 
 
 def play(env_spec, policy_spec, seed: int, export: str | None = None

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safe_rmm.scenarios import highway, intersection
+from safe_rmm.scenarios import highway, intersection, intersection_dense
 from safe_rmm.scenarios.base import Signal, Spawn
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
@@ -52,6 +52,21 @@ class Intersection(Scenario):
                                   vehicle.width, vehicle.a_max)
 
 
+class IntersectionDense(Scenario):
+    """The dense, unsignalised four-arm intersection (:mod:`~safe_rmm.scenarios.
+    intersection_dense`)."""
+
+    config_cls = intersection_dense.IntersectionDenseConfig
+
+    def layout(self, cfg) -> Layout:
+        road, index = intersection.build_road(cfg)
+        return Layout(road, intersection_dense.signal(cfg, index), index)
+
+    def spawn(self, cfg, layout, rng, vehicle):
+        return intersection_dense.spawn(cfg, layout.road, layout.index, rng, vehicle.length,
+                                        vehicle.width, vehicle.a_max)
+
+
 class Highway(Scenario):
     config_cls = highway.HighwayConfig
 
@@ -62,4 +77,5 @@ class Highway(Scenario):
         return highway.spawn(cfg, layout.road, rng, vehicle.length, vehicle.width)
 
 
-SCENARIOS: dict[str, Scenario] = {"intersection": Intersection(), "highway": Highway()}
+SCENARIOS: dict[str, Scenario] = {"intersection": Intersection(), "highway": Highway(),
+                                  "intersection_dense": IntersectionDense()}

@@ -1,0 +1,189 @@
+"""Scripted crossing-order policies for the coordinated action set (issue 16):
+``first_come`` (first come, first served, from the observation alone) and ``order_oracle``
+(a future-knowing search over CAV crossing orders). Both keep ``KEEP_LANE_MAX`` as the base
+action and only choose the intent level (:mod:`safe_rmm.control.order`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+
+from safe_rmm.control.actions import KEEP_LANE_MAX
+from safe_rmm.env.observation import N_EGO, PER_CONFLICT, PER_OTHER, n_lane_end
+
+
+def _needs_coordinated(env, who: str) -> None:
+    if not env.cfg.planner.coordinated:
+        raise ValueError(f"{who} needs planner.action_set = coordinated")
+
+
+class FirstCome:
+    """First come, first served from the observation: a CAV yields (top level) when an
+    observed CAV that shares a conflict ahead with it reaches that point earlier, at its
+    current speed (ETA = distance / max(speed, ``v_floor``); its straight-line distance to the
+    point, the ego's along its lane); otherwise it goes (level 0). Ties go (the order's index
+    rule breaks them). Needs ``observation.conflict_features``.
+    """
+
+    name = "first_come"
+
+    def __init__(self, env, v_floor: float = 1.0) -> None:
+        _needs_coordinated(env, "first_come")
+        obs = env.cfg.observation
+        if not obs.conflict_features:
+            raise ValueError("first_come needs observation.conflict_features = true")
+        self.obs, self.v_floor = obs, v_floor
+        self.start = n_lane_end(obs)
+        self.n_base = env.cfg.planner.n_base
+        self.yield_level = env.cfg.planner.intent_levels - 1
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, observations: dict) -> dict:
+        return {a: self.choose(ob["observation"]) for a, ob in observations.items()}
+
+    def choose(self, x: np.ndarray) -> int:
+        """One agent's action from its observation ``x`` (F,)."""
+        return KEEP_LANE_MAX + self.n_base * (self.yield_level if self.yields(x) else 0)
+
+    def yields(self, x: np.ndarray) -> bool:
+        """True when an observed CAV reaches a shared conflict point before the ego."""
+        o, vs, ps = self.obs, self.obs.vel_scale, self.obs.pos_scale
+        ego_v = np.array([x[3], x[4]]) * vs  # world frame
+        for r in range(o.n_neighbours):
+            slot, c = N_EGO + PER_OTHER * r, self.start + PER_CONFLICT * r
+            if x[slot] <= 0.0 or x[slot + 5] > 0.0 or x[c] <= 0.0:
+                continue  # absent, an HDV (outside the order), or no shared conflict
+            rel = np.array([x[slot + 3], x[slot + 4]]) * vs
+            if o.frame == "ego":
+                v_j = np.hypot(np.hypot(*ego_v) + rel[0], rel[1])
+            else:
+                v_j = np.hypot(*(ego_v + rel))
+            eta_ego = x[c + 1] * ps / max(np.hypot(*ego_v), self.v_floor)
+            eta_j = x[c + 2] * ps / max(v_j, self.v_floor)
+            if eta_j < eta_ego:
+                return True
+        return False
+
+
+class FixedOrder:
+    """Plays one CAV crossing order: CAV k at intent level ``rank[k]`` all episode (needs
+    ``planner.intent_levels >= n_cavs`` to express any order)."""
+
+    name = "fixed_order"
+
+    def __init__(self, env, rank) -> None:
+        self.rank, self.n_base = [int(r) for r in rank], env.cfg.planner.n_base
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, observations: dict) -> dict:
+        return {a: KEEP_LANE_MAX + self.n_base * self.rank[int(a.split("_")[1])]
+                for a in observations}
+
+
+def ranks_of(order: tuple[int, ...]) -> list[int]:
+    """Intent levels realising the crossing ``order`` (CAV indices, first first)."""
+    rank = [0] * len(order)
+    for pos, k in enumerate(order):
+        rank[k] = pos
+    return rank
+
+
+class OrderOracle:
+    """Knows the future: for each episode it plays candidate crossing orders of the CAVs from
+    the episode's start with the truth (a twin environment on the same seed: same spawn, same
+    noise draws, so a candidate's rollout *is* its outcome), keeps only collision-free ones,
+    and plays the best by efficiency return. The index order (what ``keep_lane_max`` plays)
+    is always a candidate, so the oracle is never below it on a collision-free episode.
+
+    Search: every permutation when ``n_cavs! <= budget``; beyond, a first-improvement local
+    search (swaps of two CAVs, all pairs) from the better of the index order and the
+    first-come order of the spawn (ETA to the first conflict), until no swap improves or
+    ``budget`` rollouts are spent. Needs ``planner.intent_levels >= n_cavs``.
+    ``last_search`` holds the rollouts and seconds of the last episode's search.
+    """
+
+    name = "order_oracle"
+
+    def __init__(self, env, budget: int = 24) -> None:
+        _needs_coordinated(env, "order_oracle")
+        n = env.cfg.scenario.n_cavs
+        if env.cfg.planner.intent_levels < n:
+            raise ValueError(f"order_oracle needs planner.intent_levels >= n_cavs ({n})")
+        self.env, self.budget, self.n = env, budget, n
+        self.twin = None
+        self.play = FixedOrder(env, range(n))
+        self.last_search: dict = {}
+
+    def reset(self, seed: int | None = None) -> None:
+        t0 = time.perf_counter()
+        best, rollouts = self.search(seed)
+        self.play = FixedOrder(self.env, ranks_of(best))
+        self.last_search = {"rollouts": rollouts, "seconds": time.perf_counter() - t0,
+                            "order": list(best)}
+
+    def act(self, observations: dict) -> dict:
+        return self.play.act(observations)
+
+    def _twin(self):
+        if self.twin is None:
+            from safe_rmm.control.registry import fresh_controller
+            from safe_rmm.env.cav_env import CavEnv
+
+            e = self.env
+            self.twin = CavEnv(e.cfg, e.noise_name, fresh_controller(e.controller),
+                               fused=e.fused)
+        return self.twin
+
+    def value(self, order: tuple[int, ...], seed) -> float:
+        """Efficiency return of ``order`` on episode ``seed`` (-inf if any CAV collides)."""
+        from safe_rmm.eval.episode import run_episode
+
+        rec = run_episode(self._twin(), FixedOrder(self.env, ranks_of(order)), seed)
+        return -math.inf if rec.collided else rec.efficiency_return
+
+    def search(self, seed) -> tuple[tuple[int, ...], int]:
+        """(best order, rollouts spent) for episode ``seed``."""
+        n, seen = self.n, {}
+
+        def val(order):
+            if order not in seen:
+                seen[order] = self.value(order, seed)
+            return seen[order]
+
+        if math.factorial(n) <= self.budget:
+            best = max(itertools.permutations(range(n)), key=val)
+            return best, len(seen)
+        best = max((tuple(range(n)), self.arrival_order(seed)), key=val)
+        improved = True
+        while improved and len(seen) < self.budget:
+            improved = False
+            for a, b in itertools.combinations(range(n), 2):
+                if len(seen) >= self.budget:
+                    break
+                cand = list(best)
+                cand[a], cand[b] = cand[b], cand[a]
+                cand = tuple(cand)
+                if val(cand) > val(best):
+                    best, improved = cand, True
+                    break
+        return best, len(seen)
+
+    def arrival_order(self, seed) -> tuple[int, ...]:
+        """The CAVs by ETA (distance / speed, truth at spawn) to their first conflict point."""
+        twin = self._twin()
+        twin.reset(seed=seed)
+        w, road = twin.world, twin.world.road
+        eta = []
+        for k, i in enumerate(w.cav_idx):
+            pts = [s_e for _o, s_e, _s in road.conflicts_of(int(w.lane[i])) if s_e > w.s[i]]
+            d = (min(pts) if pts else road.lanes[int(w.lane[i])].length) - w.s[i]
+            eta.append((d / max(w.state[i, 3], 1.0), k))
+        return tuple(k for _, k in sorted(eta))

@@ -1,0 +1,104 @@
+"""The robust MPC under the coordinated action set: the intent order and its certification.
+
+Two or three CAVs on crossing lanes of the paper's intersection, their true states handed to
+the controller (no perception error), one control tick. A *go* that reorders the index rule is
+refused when the claimant's worst-case crossing barrier on the CAV it would pass is negative,
+and a refused go drives exactly like the index rule (two CAVs) / keeps every constraint of the
+index rule (three): never a smaller true barrier than the index rule on the same scene.
+"""
+
+import numpy as np
+from conftest import intersection_road
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+from safe_rmm.control.barrier import BarrierConfig, true_min_barrier
+from safe_rmm.control.base import Reference, Scene
+from safe_rmm.control.lane_reports import lane_reports
+from safe_rmm.control.mpc import RobustMpcCbf
+from safe_rmm.control.order import ranks
+from safe_rmm.sim.drivers import DriverConfig, HdvDrivers
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.world import CAV, World
+
+ROAD, INDEX = intersection_road()
+LANES = [INDEX[("S", 0, "straight")], INDEX[("W", 0, "straight")], INDEX[("N", 0, "left")]]
+
+
+def _world(s, v):
+    n = len(s)
+    state = np.zeros((n, 6))
+    for k in range(n):
+        lane = ROAD.lanes[LANES[k]]
+        state[k, :2], state[k, 2], state[k, 3] = lane.position(s[k]), lane.heading(s[k]), v[k]
+    drivers = HdvDrivers(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
+                         None, DriverConfig())
+    return World(ROAD, VehicleConfig(), state, np.full(n, CAV), np.array(LANES[:n]), drivers,
+                 0.01, ROAD.lanes[0].width)
+
+
+def _scene(w, intent):
+    idx = w.cav_idx
+    truth = np.concatenate([w.state[:, :2], w.velocity()], axis=1)
+    refs = [Reference(int(w.lane[i]), 3.924, 15.0) for i in idx]
+    return Scene(w.state[idx].copy(), idx, w.lane[idx], w.s[idx], w.d[idx],
+                 np.repeat(truth[None], len(idx), 0), w.kind, w.length, w.width, refs, w.road,
+                 w.time, VehicleConfig(), lane_reports(w),
+                 None if intent is None else np.asarray(intent), 2)
+
+
+def _tick(s, v, intent):
+    """(results, true min barrier after one tick under the order in force)."""
+    w = _world(s, v)
+    ctrl = RobustMpcCbf(barrier=BarrierConfig())
+    ctrl.reset(len(s))
+    res = ctrl.control(_scene(w, intent))
+    w.step(np.array([r.u for r in res]), 0.05)
+    rank = None if intent is None else ranks(len(s), w.cav_idx, np.asarray(intent))
+    for k, r in enumerate(res):
+        if r.info.get("intent") == "refused":
+            rank[w.cav_idx[k]] = 1
+    return res, true_min_barrier(w, BarrierConfig(), rank)
+
+
+def test_all_go_drives_like_the_index_rule():
+    res_i, b_i = _tick([60.0, 62.0], [6.0, 6.0], None)
+    res_c, b_c = _tick([60.0, 62.0], [6.0, 6.0], [0, 0])
+    for a, b in zip(res_i, res_c, strict=True):
+        np.testing.assert_array_equal(a.u, b.u)
+        assert b.info["intent"] == "go"
+    assert b_i == b_c
+
+
+def test_a_go_far_from_the_conflict_is_certified_and_reorders():
+    res, _ = _tick([30.0, 30.0], [6.0, 6.0], [1, 0])  # CAV 1 claims go over CAV 0
+    assert res[1].info["intent"] == "go" and res[0].info["intent"] == "yield"
+
+
+def test_a_go_inside_the_crossing_ellipse_is_refused():
+    res, _ = _tick([80.0, 84.0], [1.0, 1.0], [1, 0])  # 1 constrained on 0 at b < 0
+    assert res[1].info["intent"] == "refused"
+
+
+REFUSED = [(80.0, 84.0, 1.0, 1.0), (80.0, 88.0, 1.0, 1.0), (80.0, 80.0, 4.0, 4.0),
+           (80.0, 84.0, 0.3, 3.0)]
+
+
+def test_the_refused_examples_are_refused():
+    for s0, s1, v0, v1 in REFUSED:
+        assert _tick([s0, s1], [v0, v1], [1, 0])[0][1].info["intent"] == "refused"
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(60.0, 90.0), st.floats(60.0, 90.0), st.floats(0.0, 9.0), st.floats(0.0, 9.0))
+@example(*REFUSED[0])
+@example(*REFUSED[1])
+@example(*REFUSED[2])
+@example(*REFUSED[3])
+def test_a_refused_go_never_lowers_the_true_barrier(s0, s1, v0, v1):
+    res_c, b_c = _tick([s0, s1], [v0, v1], [1, 0])
+    if res_c[1].info["intent"] != "refused":
+        return
+    res_i, b_i = _tick([s0, s1], [v0, v1], None)
+    np.testing.assert_array_equal(res_c[1].u, res_i[1].u)  # it yields as the index rule does
+    assert b_c >= b_i - 1e-12
