@@ -7,8 +7,8 @@ neither has passed the conflict point. The ego is *committed* to a conflict
 zone; it then hurries through. Between CAVs (``cav_priority``) the lower world index goes
 first unless the other CAV reports (V2V) that it is committed; under the coordinated action
 set the shared intents reorder them (:mod:`safe_rmm.control.order`, ``priority``). Before a
-merge the ego may go ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at
-the merge's wait point.
+merge the ego may go ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`);
+otherwise it waits at the merge's wait point.
 """
 
 from __future__ import annotations
