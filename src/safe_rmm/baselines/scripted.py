@@ -93,9 +93,13 @@ def _first_come(env):
 
 
 def _order_oracle(env):
+    """The oracle with ``SAFE_RMM_ORACLE_BUDGET`` rollouts per episode (default 24; an
+    environment variable so that it reaches evaluation worker processes)."""
+    import os
+
     from safe_rmm.baselines.coordination import OrderOracle
 
-    return OrderOracle(env)
+    return OrderOracle(env, int(os.environ.get("SAFE_RMM_ORACLE_BUDGET", "24")))
 
 
 SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy, "free_lane": FreeLane,
