@@ -10,13 +10,16 @@ difference to ``keep_lane_max`` on the same seeds with a 95 % t-interval (absolu
 share of ``keep_lane_max``'s mean), and the wall time per episode (the oracle's search
 included).
 
-    nice .venv/bin/python bench/headroom.py --episodes 100 --workers 2 --out bench/headroom.json
+    nice .venv/bin/python bench/headroom.py --episodes 100 --workers 2 --json headroom.json
+
+``--oracle-budget`` caps the oracle's rollouts per episode (``SAFE_RMM_ORACLE_BUDGET``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -108,8 +111,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--set", action="append", default=[], help="extra config overrides")
-    p.add_argument("--out", type=Path, default=Path("bench/headroom.json"))
+    p.add_argument("--episode-time", type=float, help="scenario.episode_time [s]")
+    p.add_argument("--oracle-budget", type=int, default=24, help="oracle rollouts per episode")
+    p.add_argument("--json", "--out", dest="out", type=Path, default=Path("headroom.json"))
     args = p.parse_args(argv)
+    os.environ["SAFE_RMM_ORACLE_BUDGET"] = str(args.oracle_budget)
+    if args.episode_time:
+        args.set = [*args.set, f"scenario.episode_time={args.episode_time}"]
     rows = []
     for scen in args.scenarios:
         pols = tuple(args.policies or (HIGHWAY if scen == "highway" else CROSSING))

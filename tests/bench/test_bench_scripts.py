@@ -31,6 +31,8 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "train.py": (["--episodes", "4", "--workers", "1", "--methods", "safe_rmm", "--scenarios",
                   "intersection", "--validate-episodes", "1", "--episode-time", "2"],
                  "200 ep [s]"),
+    "headroom.py": (["--episodes", "2", "--episode-time", "2", "--noises", "none",
+                     "--scenarios", "intersection"], "order_oracle"),
 }
 
 

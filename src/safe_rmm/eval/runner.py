@@ -46,7 +46,8 @@ class Job:
         out, n = [], self.episodes
         for k, noise in enumerate(self.noises):
             labels = {"scenario": self.cfg.scenario.name, "noise": noise, **self.labels,
-                      "controller": self.controller, "backend": self.cfg.env.backend}
+                      "controller": self.controller, "backend": self.cfg.env.backend,
+                      "action_set": self.cfg.planner.action_set}
             out.append(summarise(records[k * n : (k + 1) * n], **labels))
         return out
 
