@@ -59,8 +59,9 @@ def test_oracle_is_never_below_the_index_order_and_replays_its_value():
     oracle = OrderOracle(env)
     seed = 12
     rec = run_episode(env, oracle, seed)  # searches at reset, then plays the best order
-    assert oracle.last_search["rollouts"] == 2  # both orders of two CAVs
-    index_value = oracle.value((0, 1), seed)
-    best = oracle.value(tuple(oracle.last_search["order"]), seed)
-    assert best >= index_value
+    assert oracle.last_search["rollouts"] == 3  # both orders of two CAVs, and first_come
+    index_value, rule_value = oracle.value((0, 1), seed), oracle.value("first_come", seed)
+    order = oracle.last_search["order"]
+    best = oracle.value(order if isinstance(order, str) else tuple(order), seed)
+    assert best >= max(index_value, rule_value)
     assert rec.efficiency_return == pytest.approx(best, abs=1e-12)

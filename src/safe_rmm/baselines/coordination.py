@@ -101,12 +101,14 @@ class OrderOracle:
     the episode's start with the truth (a twin environment on the same seed: same spawn, same
     noise draws, so a candidate's rollout *is* its outcome), keeps only collision-free ones,
     and plays the best by efficiency return. The index order (what ``keep_lane_max`` plays)
-    is always a candidate, so the oracle is never below it on a collision-free episode.
+    and the ``first_come`` rule are always candidates, so the oracle is never below either on
+    an episode where that one is collision-free.
 
     Search: every permutation when ``n_cavs! <= budget``; beyond, a first-improvement local
     search (swaps of two CAVs, all pairs) from the better of the index order and the
     first-come order of the spawn (ETA to the first conflict), until no swap improves or
-    ``budget`` rollouts are spent. Needs ``planner.intent_levels >= n_cavs``.
+    ``budget`` rollouts are spent. This is a lower bound on the best order beyond the
+    exhaustive case, not a proof of optimality. Needs ``planner.intent_levels >= n_cavs``.
     ``last_search`` holds the rollouts and seconds of the last episode's search.
     """
 
@@ -119,15 +121,19 @@ class OrderOracle:
             raise ValueError(f"order_oracle needs planner.intent_levels >= n_cavs ({n})")
         self.env, self.budget, self.n = env, budget, n
         self.twin = None
+        self._values: dict = {}
         self.play = FixedOrder(env, range(n))
         self.last_search: dict = {}
 
     def reset(self, seed: int | None = None) -> None:
         t0 = time.perf_counter()
         best, rollouts = self.search(seed)
-        self.play = FixedOrder(self.env, ranks_of(best))
-        self.last_search = {"rollouts": rollouts, "seconds": time.perf_counter() - t0,
-                            "order": list(best)}
+        rule = self.value("first_come", seed)
+        if rule > self.value(best, seed):
+            best = "first_come"
+        self.play = self.plan(best)
+        self.last_search = {"rollouts": rollouts + 1, "seconds": time.perf_counter() - t0,
+                            "order": best if isinstance(best, str) else list(best)}
 
     def act(self, observations: dict) -> dict:
         return self.play.act(observations)
@@ -142,12 +148,23 @@ class OrderOracle:
                                fused=e.fused)
         return self.twin
 
-    def value(self, order: tuple[int, ...], seed) -> float:
-        """Efficiency return of ``order`` on episode ``seed`` (-inf if any CAV collides)."""
+    def plan(self, order):
+        """The policy playing ``order`` (a tuple of CAV indices, or ``"first_come"``)."""
+        if order == "first_come":
+            return FirstCome(self.env)
+        return FixedOrder(self.env, ranks_of(order))
+
+    def value(self, order, seed) -> float:
+        """Efficiency return of ``order`` on episode ``seed`` (-inf if any CAV collides),
+        cached per episode."""
         from safe_rmm.eval.episode import run_episode
 
-        rec = run_episode(self._twin(), FixedOrder(self.env, ranks_of(order)), seed)
-        return -math.inf if rec.collided else rec.efficiency_return
+        key = (seed, order)
+        if key not in self._values:
+            rec = run_episode(self._twin(), self.plan(order), seed)
+            self._values = {k: v for k, v in self._values.items() if k[0] == seed}
+            self._values[key] = -math.inf if rec.collided else rec.efficiency_return
+        return self._values[key]
 
     def search(self, seed) -> tuple[tuple[int, ...], int]:
         """(best order, rollouts spent) for episode ``seed``."""
