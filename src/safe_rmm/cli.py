@@ -21,7 +21,9 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _scenario(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", choices=("intersection", "highway"), default="intersection")
+    from safe_rmm.settings import SCENARIO_NAMES
+
+    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="intersection")
 
 
 def _backend(p: argparse.ArgumentParser) -> None:
@@ -39,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     from safe_rmm.control.registry import CONTROLLERS
     from safe_rmm.env.noise import NOISES
     from safe_rmm.methods import LEARNED, METHODS
+    from safe_rmm.settings import SCENARIO_NAMES
 
     parser = argparse.ArgumentParser(prog="safe-rmm", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -113,8 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default 50, --quick 10)")
     p.add_argument("--workers", type=int, default=2, help="local processes (or Ray CPUs)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto, local or host:port")
-    p.add_argument("--scenario", choices=("intersection", "highway"), action="append",
-                   help="only these scenarios (repeatable; default both)")
+    p.add_argument("--scenario", choices=SCENARIO_NAMES, action="append",
+                   help="only these scenarios (repeatable; default the paper's two)")
     p.add_argument("--method", choices=sorted(METHODS), action="append",
                    help="only these methods (repeatable; default all five)")
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
@@ -234,7 +237,7 @@ def cmd_reproduce(args) -> None:
     from dataclasses import replace
 
     from safe_rmm.eval.reproduce import METHOD_ORDER, PAPER, QUICK, Plan, reproduce
-    from safe_rmm.settings import SCENARIO_NAMES
+    from safe_rmm.settings import PAPER_SCENARIOS, SCENARIO_NAMES
 
     budget = QUICK if args.quick else PAPER
     for field, value in (("seeds", args.seeds), ("train_episodes", args.train_episodes),
@@ -243,7 +246,7 @@ def cmd_reproduce(args) -> None:
             if value < 1:
                 raise ConfigError(f"--{field.replace('_', '-')}: must be >= 1, got {value}")
             budget = replace(budget, **{field: value})
-    scenarios = args.scenario or SCENARIO_NAMES
+    scenarios = args.scenario or PAPER_SCENARIOS
     methods = args.method or METHOD_ORDER
     plan = Plan(Path(args.out), budget,
                 scenarios=tuple(s for s in SCENARIO_NAMES if s in scenarios),

@@ -102,7 +102,8 @@ class Config(Frozen):
         return self
 
 
-SCENARIO_NAMES = ("intersection", "highway", "intersection_dense")
+PAPER_SCENARIOS = ("intersection", "highway")  # Table I; what ``reproduce`` runs by default
+SCENARIO_NAMES = (*PAPER_SCENARIOS, "intersection_dense")
 
 
 def load_config(scenario: str | None = None, config_file: str | None = None,

@@ -32,7 +32,7 @@ from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.runner import Job, run_jobs, write_results
 from safe_rmm.eval.training import fingerprint, load_run, method_config, train
 from safe_rmm.methods import get_method
-from safe_rmm.settings import SCENARIO_NAMES, load_config
+from safe_rmm.settings import PAPER_SCENARIOS, load_config
 
 METHOD_ORDER = ("safe_rmm", "safe_mm", "mcp", "mp", "rule")
 
@@ -57,7 +57,7 @@ class Plan:
 
     out: Path
     budget: Budget
-    scenarios: tuple[str, ...] = SCENARIO_NAMES
+    scenarios: tuple[str, ...] = PAPER_SCENARIOS
     methods: tuple[str, ...] = METHOD_ORDER
     workers: int = 2
     ray: str | None = None
