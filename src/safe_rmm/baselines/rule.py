@@ -19,6 +19,10 @@ case.
   Between CAVs the lower world index has priority: it ignores CAV j unless j, seen in j's most
   favourable way, could conclude that it goes first (then the ego may only go second). Within the
   error bounds this is implied by j's own worst-case test, so two CAVs never both claim a point.
+  With ``cav_order = "first_come"`` (the default ``auto`` picks it on ``intersection_dense``,
+  the index elsewhere) priority at a point goes to the CAV that reaches it first, at ``a_max``
+  from its own exact state (a V2V message; ties: the lower index), so both CAVs of a pair
+  compute the same priority; everything else, the safe-headway test included, is unchanged.
 * **Car following.** Behind a (worst-case) leader the throttle is capped by IDM (the throttle
   levels cannot brake; the low-level controller does).
 * **MOBIL** (Kesting et al. 2007) on lanes without conflict points ahead, among the lane changes
@@ -33,6 +37,7 @@ Construct as ``RulePolicy(env, RuleConfig(...))``; the low-level controller is t
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -67,6 +72,9 @@ class RuleConfig(Frozen):
     dt: float = Field(0.1, gt=0, description="step of the predicted profile [s]")
     speed_gain: float = Field(1.5, gt=0, description="ego model a = min(a_ref, gain (v_ref - v))")
     cav_priority: bool = Field(True, description="lower world index goes first between CAVs")
+    cav_order: Literal["auto", "index", "first_come"] = Field(
+        "auto", description="priority between CAVs: by world index, or first come (V2V "
+        "arrival times); auto: first_come on intersection_dense, index elsewhere")
     idm_b: float = Field(3.0, gt=0, description="car-following IDM comfortable braking [m/s^2]")
     idm_s0: float = Field(2.0, ge=0, description="car-following IDM jam distance [m]")
     politeness: float = Field(0.3, ge=0, description="MOBIL politeness p")
@@ -273,12 +281,32 @@ class RulePolicy:
                 cav = kind[j] == CAV
                 c = Conflict(sc, so - s[j], max(va[j], 0.0), a_max if cav else 0.0,
                              road.lanes[o].speed_limit, True, es[j], ev[j])
-                if cav and cfg.cav_priority and j > i:
+                if cav and cfg.cav_priority and self._before(i, int(j), sc, so, s_e, v_e):
                     if not may_claim(c, sc - s_e, v_e, a_max, v_lim, cfg, clear):
                         continue  # CAV j yields to the ego
                     c = replace(c, ego_may_lead=False)
                 out.append(c)
         return out
+
+    def _first_come(self) -> bool:
+        order = self.cfg.cav_order
+        if order == "auto":
+            return self.env.cfg.scenario.name == "intersection_dense"
+        return order == "first_come"
+
+    def _before(self, i: int, j: int, s_point: float, s_other: float, s_e: float,
+                v_e: float) -> bool:
+        """True when the ego (world index ``i``) has priority over CAV ``j`` at the point
+        (``s_point`` on the ego lane, ``s_other`` on j's): the index rule, or first come by the
+        V2V arrival times at ``a_max`` (ties: the lower index)."""
+        if not self._first_come():
+            return j > i
+        w, a_max = self.env.world, self.env.cfg.vehicle.a_max
+        lim_e = self.env.layout.road.lanes[int(w.lane[i])].speed_limit
+        lim_j = self.env.layout.road.lanes[int(w.lane[j])].speed_limit
+        t_e = reach_time(s_point - s_e, v_e, a_max, lim_e)
+        t_j = reach_time(s_other - float(w.s[j]), float(w.state[j, 3]), a_max, lim_j)
+        return (t_e, i) < (t_j, j)
 
     def _neighbours(self, lane: int, s_ego: float, i: int, others: np.ndarray) -> list:
         """Worst-case [lead gap, lead speed, lead j, rear gap, rear speed, rear j] on ``lane``
