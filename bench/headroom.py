@@ -53,7 +53,8 @@ def paired(diff: np.ndarray) -> tuple[float, float, float]:
 
 
 def measure(scenario: str, noises: list[str], policies: tuple[str, ...], episodes: int,
-            seed: int, workers: int, sets: list[str]) -> list[dict]:
+            seed: int, workers: int, sets: list[str], done=None) -> list[dict]:
+    """Cells of every policy (keep_lane_max first); ``done(rows)`` after each policy."""
     cfg = config(scenario, sets)
     rows = []
     for name in policies:
@@ -66,6 +67,8 @@ def measure(scenario: str, noises: list[str], policies: tuple[str, ...], episode
             cell["seconds_per_episode"] = wall * max(workers, 1) / (episodes * len(noises))
             rows.append(cell)
         print(f"  {scenario} {name}: {wall:.0f} s", flush=True)
+        if done is not None:
+            done(rows)
     return rows
 
 
@@ -118,18 +121,22 @@ def main(argv: list[str] | None = None) -> None:
     os.environ["SAFE_RMM_ORACLE_BUDGET"] = str(args.oracle_budget)
     if args.episode_time:
         args.set = [*args.set, f"scenario.episode_time={args.episode_time}"]
-    rows = []
+    rows: list[dict] = []
+
+    def write(more: list[dict]) -> list[dict]:
+        out = compare(rows + more)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+                                        "rows": out}, indent=1))
+        return out
+
     for scen in args.scenarios:
         pols = tuple(args.policies or (HIGHWAY if scen == "highway" else CROSSING))
         if "keep_lane_max" not in pols:
             pols = ("keep_lane_max", *pols)
         rows += measure(scen, args.noises, pols, args.episodes, args.seed, args.workers,
-                        args.set)
-    out = compare(rows)
-    print(table(out))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
-                                    "rows": out}, indent=1))
+                        args.set, write)
+    print(table(write([])))
     print(f"wrote {args.out}")
 
 
