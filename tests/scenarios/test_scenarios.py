@@ -34,7 +34,7 @@ def spawn(scen, cfg, layout, seed) -> Spawn:
 
 
 def test_registry():
-    assert set(SCENARIOS) == {"intersection", "highway"}
+    assert set(SCENARIOS) == {"intersection", "highway", "intersection_dense"}
     assert SCENARIOS["intersection"].config_cls is IntersectionConfig
     assert SCENARIOS["highway"].config_cls is HighwayConfig
     for name, cfg in CONFIGS.items():
