@@ -102,3 +102,43 @@ def test_a_refused_go_never_lowers_the_true_barrier(s0, s1, v0, v1):
     res_i, b_i = _tick([s0, s1], [v0, v1], None)
     np.testing.assert_array_equal(res_c[1].u, res_i[1].u)  # it yields as the index rule does
     assert b_c >= b_i - 1e-12
+
+
+def _closed_loop(s, v, intent, seconds, eps, seed):
+    """Two CAVs crossing under the robust MPC with perception error at the vertices of the
+    box; returns (collisions, min true barrier under the order in force, fallback ticks)."""
+    w = _world(s, v)
+    ctrl = RobustMpcCbf(barrier=BarrierConfig())
+    ctrl.reset(len(s))
+    rng = np.random.default_rng(seed)
+    level = np.array(intent)
+    min_b, fallbacks = np.inf, 0
+    for _ in range(int(round(seconds / 0.05))):
+        sc = _scene(w, None if intent is None else level)
+        err = rng.choice([-eps, eps], size=sc.others.shape)
+        for k, i in enumerate(w.cav_idx):
+            err[k, i] = 0.0
+        sc.others = sc.others + err
+        res = ctrl.control(sc)
+        fallbacks += sum(r.fallback for r in res)
+        if intent is not None:
+            level = np.where([r.info.get("intent") == "refused" for r in res], 1, level)
+        w.step(np.array([r.u for r in res]), 0.05)
+        rank = None if intent is None else ranks(len(s), w.cav_idx, level)
+        min_b = min(min_b, true_min_barrier(w, BarrierConfig(), rank))
+    return list(w.collisions), min_b, fallbacks
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.floats(55.0, 80.0), st.floats(55.0, 80.0), st.floats(2.0, 8.0), st.floats(2.0, 8.0),
+       st.sampled_from([[1, 0], [0, 1], [0, 0], [1, 1]]), st.integers(0, 2**31))
+def test_invariance_under_the_coordinated_order(s0, s1, v0, v1, intent, seed):
+    """No contact for any intent pair, and the true barrier stays >= 0 unless a fallback was
+    flagged (the criterion of test_invariance); starts with both barriers >= 0."""
+    w = _world([s0, s1], [v0, v1])
+    if true_min_barrier(w, BarrierConfig(), ranks(2, w.cav_idx, np.array(intent))) < 0.05:
+        return
+    eps = BarrierConfig().epsilon[0]
+    hits, min_b, fallbacks = _closed_loop([s0, s1], [v0, v1], intent, 4.0, eps, seed)
+    assert not hits
+    assert min_b >= 0.0 or fallbacks > 0
