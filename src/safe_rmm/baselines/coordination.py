@@ -88,6 +88,25 @@ class FixedOrder:
                 for a in observations}
 
 
+def rollout_value(env, policy, seed) -> float:
+    """One episode of ``policy`` on ``env`` from ``seed``: the mean over CAVs of the discounted
+    velocity + destination terms (the evaluation's efficiency return), -inf when a collision
+    involves a CAV."""
+    obs, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    eff, disc, gamma = dict.fromkeys(env.possible_agents, 0.0), 1.0, env.cfg.env.gamma
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy.act(obs))
+        for agent, info in infos.items():
+            terms = info["reward_terms"]
+            eff[agent] += disc * (terms["velocity"] + terms["destination"])
+        disc *= gamma
+    cav = set(env.world.cav_idx.tolist())
+    if any(c.i in cav or c.j in cav for c in env.world.collisions):
+        return -math.inf
+    return float(np.mean(list(eff.values())))
+
+
 def ranks_of(order: tuple[int, ...]) -> list[int]:
     """Intent levels realising the crossing ``order`` (CAV indices, first first)."""
     rank = [0] * len(order)
@@ -157,13 +176,10 @@ class OrderOracle:
     def value(self, order, seed) -> float:
         """Efficiency return of ``order`` on episode ``seed`` (-inf if any CAV collides),
         cached per episode."""
-        from safe_rmm.eval.episode import run_episode
-
         key = (seed, order)
         if key not in self._values:
-            rec = run_episode(self._twin(), self.plan(order), seed)
             self._values = {k: v for k, v in self._values.items() if k[0] == seed}
-            self._values[key] = -math.inf if rec.collided else rec.efficiency_return
+            self._values[key] = rollout_value(self._twin(), self.plan(order), seed)
         return self._values[key]
 
     def search(self, seed) -> tuple[tuple[int, ...], int]:
