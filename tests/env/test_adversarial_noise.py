@@ -61,3 +61,18 @@ def test_adv_ctrl_in_the_environment_follows_the_truth():
         obs, _, _, _, infos = env.step({a: 0 for a in env.agents})
     err = next(iter(infos.values()))["perception_error"]
     assert np.allclose(np.abs(err), PERCEPTION_BOUND)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="robust_mpc is not robust to adv_ctrl at eps = 5.5: CAV 2 "
+                   "hits runner 3 at 4.9 s (11.7 m/s) from a spawn inside the safe set (its "
+                   "smallest true barrier 4.41); found by issue 18's adversary, not yet mended")
+def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
+    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 742431198)
+    assert not rec.collided, rec.collisions
