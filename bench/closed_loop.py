@@ -10,7 +10,10 @@ less sensitive to other load), per scenario. Single core. Prints a table, writes
     .venv/bin/python bench/closed_loop.py --json results/bench/closed_loop.json
 
 Before/after in the same run: ``--baseline SRC`` runs the same episodes under another tree's
-``src`` folder and this one in fresh processes, alternating ``--repeats`` times (bench/ab.py).
+``src`` folder and this one in fresh processes, alternating ``--repeats`` times (bench/ab.py);
+``--solvers osqp daqp`` does the same for the QP solvers of this tree (``mpc.solver``).
+highway-env's ``intersection-v0`` (3 controlled vehicles, no controller; ``bench/sim.py``)
+runs beside for ``--peer-seconds`` in this process.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ab import ROOT, alternate, pin_one_core  # noqa: E402
+from ab import ROOT, alternate, pin_one_core, run_worker  # noqa: E402
 
 SCENARIOS = ("highway", "intersection")
 POLICIES = ("keep_lane_max", "random")
@@ -46,13 +49,16 @@ def _episode(env, policy, seed: int) -> tuple[float, int, int]:
     return float(env.world.time), fallbacks, hits
 
 
-def measure(scenario: str, episodes: int, episode_time: float | None = None) -> dict:
+def measure(scenario: str, episodes: int, episode_time: float | None = None,
+            solver: str | None = None) -> dict:
     import safe_rmm
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.mpc import RobustMpcCbf
+    from safe_rmm.control.mpc_model import MpcConfig
 
     extra = {} if episode_time is None else {"episode_time": episode_time}
-    env = safe_rmm.make_env(scenario, controller=RobustMpcCbf(), noise="rand", seed=0, **extra)
+    ctrl = RobustMpcCbf() if solver is None else RobustMpcCbf(cfg=MpcConfig(solver=solver))
+    env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=0, **extra)
     _episode(env, SCRIPTED["random"](), 10_000)  # warm-up
     sim = fallbacks = hits = 0.0
     c0, w0 = time.process_time(), time.perf_counter()
@@ -67,9 +73,18 @@ def measure(scenario: str, episodes: int, episode_time: float | None = None) -> 
             "cav_collisions": int(hits), "episodes": episodes * len(POLICIES)}
 
 
-def worker(out: Path, episodes: int, episode_time: float | None) -> None:
+def worker(out: Path, episodes: int, episode_time: float | None, solver: str | None) -> None:
     pin_one_core()
-    out.write_text(json.dumps({sc: measure(sc, episodes, episode_time) for sc in SCENARIOS}))
+    out.write_text(json.dumps({sc: measure(sc, episodes, episode_time, solver)
+                               for sc in SCENARIOS}))
+
+
+def peer(seconds: float) -> dict:
+    """highway-env's intersection-v0 (3 controlled vehicles, no controller; bench/sim.py)."""
+    from sim import bench_peer
+
+    pin_one_core()
+    return bench_peer("intersection-v0", seconds)
 
 
 def table(results: dict[str, list[dict]]) -> dict:
@@ -103,21 +118,37 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="rounds per version")
     ap.add_argument("--episode-time", type=float,
                     help="shorter episodes [s] (smoke tests); default the scenario's")
+    ap.add_argument("--solvers", nargs="+", choices=("osqp", "daqp"),
+                    help="before/after over QP solvers (mpc.solver) of this tree")
+    ap.add_argument("--peer-seconds", type=float, default=10.0,
+                    help="wall budget of highway-env's intersection-v0 beside (0: skip)")
+    ap.add_argument("--solver", choices=("osqp", "daqp"), help=argparse.SUPPRESS)
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.worker, args.episodes, args.episode_time)
+        worker(args.worker, args.episodes, args.episode_time, args.solver)
         return 0
-    trees = {"this": ROOT / "src"}
-    if args.baseline:
-        trees = {"baseline": args.baseline.resolve(), **trees}
     passed = ["--episodes", str(args.episodes)]
     if args.episode_time is not None:
         passed += ["--episode-time", str(args.episode_time)]
-    res = alternate(Path(__file__), passed, trees,
-                    args.repeats if args.baseline else 1)
+    trees = {"this": ROOT / "src"}
+    if args.solvers:
+        res = {s: [] for s in args.solvers}
+        for r in range(args.repeats):
+            for s in args.solvers if r % 2 == 0 else args.solvers[::-1]:
+                print(f"  round {r + 1}/{args.repeats}: {s}", file=sys.stderr, flush=True)
+                res[s].append(run_worker(Path(__file__), passed + ["--solver", s], trees["this"]))
+    else:
+        if args.baseline:
+            trees = {"baseline": args.baseline.resolve(), **trees}
+        res = alternate(Path(__file__), passed, trees, args.repeats if args.baseline else 1)
     out = {"results": table(res), "trees": {k: str(v) for k, v in trees.items()},
            "episodes_per_round": args.episodes * len(POLICIES), "target": TARGET}
+    if args.peer_seconds > 0:
+        out["peer"] = {"intersection-v0": peer(args.peer_seconds)}
+        print(f"{'highway-env':10s} {'intersection-v0':13s} "
+              f"{out['peer']['intersection-v0']['sim_s_per_s']:13.1f}  (3 controlled "
+              "vehicles, no controller)")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))

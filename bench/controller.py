@@ -43,7 +43,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ab import ROOT, alternate, pin_one_core  # noqa: E402
+from ab import ROOT, alternate, pin_one_core, run_worker  # noqa: E402
 
 SCENARIOS = ("highway", "intersection")
 
@@ -116,7 +116,7 @@ def load_or_record(path: Path | None, episodes: int, episode_time: float | None 
     return runs
 
 
-def worker(out: Path, scenes: Path) -> None:
+def worker(out: Path, scenes: Path, solver: str | None = None) -> None:
     """Timed replays of the default RobustMpcCbf over the recorded scenes (A/B mode): once
     with the controller's own wall-clock ``solve_time``, once with that clock swapped for the
     thread's CPU clock (same code path; robust to other processes on a loaded machine)."""
@@ -127,7 +127,11 @@ def worker(out: Path, scenes: Path) -> None:
 
     pin_one_core()
     runs = pickle.loads(scenes.read_bytes())
-    ctrl = RobustMpcCbf()
+    if solver is None:
+        ctrl = RobustMpcCbf()
+    else:
+        from safe_rmm.control.mpc_model import MpcConfig
+        ctrl = RobustMpcCbf(cfg=MpcConfig(solver=solver))
     replay(ctrl, runs[:1], limit=200)  # JIT and caches
     c0, w0 = time.process_time(), time.perf_counter()
     rows = replay(ctrl, runs)
@@ -149,8 +153,9 @@ def ab_report(results: dict[str, list[dict]]) -> dict:
             for sc in SCENARIOS + ("all",):
                 mine = [r for r in rows if sc in ("all", r[3])]
                 entry[f"{clock}/{sc}"] = stats([r[0] for r in mine], [r[1] for r in mine])
-                three = [r for r in mine if r[2] == 3]
-                entry[f"{clock}/{sc}_3nb"] = stats([r[0] for r in three], [r[1] for r in three])
+                for m in (1, 2, 3):
+                    nb = [r for r in mine if r[2] == m]
+                    entry[f"{clock}/{sc}_{m}nb"] = stats([r[0] for r in nb], [r[1] for r in nb])
         report[name] = entry
     print(f"{'version':10s} {'clock/case':24s} {'median ms':>10s} {'p90 ms':>8s} {'p99 ms':>8s} "
           f"{'fallback':>9s} {'n':>7s}")
@@ -173,14 +178,19 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
     ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
+    ap.add_argument("--solvers", nargs="+", choices=("osqp", "daqp"),
+                    help="A/B mode over QP solvers (mpc.solver) of this tree, e.g. osqp daqp")
+    ap.add_argument("--solver", choices=("osqp", "daqp"), help=argparse.SUPPRESS)
     ap.add_argument("--episode-time", type=float,
                     help="shorter recorded episodes [s] (smoke tests); default the scenario's")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.worker, args.scenes)
+        worker(args.worker, args.scenes, args.solver)
         return 0
     pin_one_core()
+    if args.solvers:
+        return solver_ab(args)
     if args.baseline:
         scenes = args.scenes
         if scenes is None:  # record afresh, never reuse a stale file
@@ -195,6 +205,31 @@ def main(argv=None) -> int:
             args.json.write_text(json.dumps(out, indent=2))
         return 0
     return full(args)
+
+
+def solver_ab(args) -> int:
+    """The whole tick of the default RobustMpcCbf with each of ``args.solvers``, replaying the
+    same recorded scenes in fresh processes, ABBA order (``--repeats`` rounds)."""
+    scenes = args.scenes or Path(tempfile.mkdtemp()) / "scenes.pkl"
+    load_or_record(scenes, args.episodes, args.episode_time)
+    res: dict[str, list[dict]] = {s: [] for s in args.solvers}
+    for r in range(args.repeats):
+        for s in args.solvers if r % 2 == 0 else args.solvers[::-1]:
+            print(f"  round {r + 1}/{args.repeats}: {s}", file=sys.stderr, flush=True)
+            res[s].append(run_worker(Path(__file__), ["--scenes", str(scenes), "--solver", s],
+                                     ROOT / "src"))
+    out = ab_report(res)
+    base, *rest = args.solvers
+    for other in rest:
+        for key in ("cpu/all", "cpu/all_1nb", "cpu/all_2nb", "cpu/all_3nb"):
+            a, b = out[base].get(key, {}), out[other].get(key, {})
+            if a.get("n") and b.get("n"):
+                ratio = a["median_ms"] / b["median_ms"]
+                print(f"speed-up {base}/{other} {key:14s} median {ratio:.2f}x")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
 
 
 def full(args) -> int:

@@ -52,14 +52,16 @@ def _sharp_change(mpc: MpcConfig, controller=RobustMpcCbf):
     return loop, controller(VehicleConfig(), mpc, BarrierConfig())
 
 
-@pytest.mark.parametrize("controller", [RobustMpcCbf, NonlinearMpcCbf])
-def test_the_plan_keeps_the_heading_below_the_limit(controller):
+@pytest.mark.parametrize("controller,solver", [(RobustMpcCbf, "osqp"), (RobustMpcCbf, "daqp"),
+                                               (NonlinearMpcCbf, "osqp")])
+def test_the_plan_keeps_the_heading_below_the_limit(controller, solver):
     """The first plan of a sharp change stays within the limit (the QP's own, linearised
     states, solved tightly; their nonlinear rollout within the margin); without the bound the
     same problem's plan goes past ``ego_heading_max`` (the bound is what holds it)."""
     worst = {}
     for bound in (True, False):
-        tight = {"osqp_eps": 1e-6, "osqp_max_iter": 20000}  # the QP to its constraints' accuracy
+        tight = {"osqp_eps": 1e-6, "osqp_max_iter": 20000,  # the QP to its constraints' accuracy
+                 "solver": solver}
         loop, ctrl = _sharp_change(MpcConfig(heading_bound=bound, **tight), controller)
         ctrl.reset(1)
         scene = loop.scene()
@@ -73,7 +75,7 @@ def test_the_plan_keeps_the_heading_below_the_limit(controller):
         worst[bound] = float(np.abs(wrap(xs[1:, 2] - h[1:])).max())
         if controller is RobustMpcCbf and bound:
             qp = ctrl.solvers[0]
-            planned = qp.split(qp.solver.solution.x)[0]
+            planned = qp.split(qp.solution())[0]
             assert np.abs(wrap(planned[1:, 2] - h[1:])).max() <= LIMIT + 1e-3
     assert worst[True] <= (LIMIT + 1e-3 if controller is NonlinearMpcCbf else ALPHA)
     assert worst[False] > ALPHA

@@ -54,7 +54,7 @@ def test_prepared_b0_is_the_worst_case_barrier_now():
 
 def test_residual_is_the_sparse_product():
     loop = ClosedLoop(highway_road(), (1, 20.0, 12.0), [(1, 70.0, 10.0, "idm")])
-    ctrl = RobustMpcCbf()
+    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="osqp"))  # the sparse form's CSC data
     ctrl.reset(1)
     scene = loop.scene()
     pd = prepare(scene.ego[0], scene.refs[0], ctrl.selections(scene)[0],
@@ -97,7 +97,7 @@ def test_nominal_is_clipped_physical_and_bounds_the_steering():
 
 
 def test_solver_weights_and_fresh_workspaces():
-    ctrl = RobustMpcCbf()
+    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="osqp"))
     ctrl.reset(2)
     first = ctrl.solvers
     ctrl.reset(2)

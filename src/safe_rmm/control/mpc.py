@@ -43,6 +43,7 @@ from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
 from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.mpc_dense import DenseQpSolver
 from safe_rmm.control.mpc_model import (
     MpcConfig,
     ProblemData,
@@ -324,14 +325,15 @@ class MpcCbfBase(Controller):
 
 
 class RobustMpcCbf(MpcCbfBase):
-    """QP-based robust MPC-CBF-CLF (OSQP, fixed sparsity, warm-started SQP)."""
+    """QP-based robust MPC-CBF-CLF: OSQP (fixed sparsity, warm-started SQP) or, with
+    ``MpcConfig(solver="daqp")``, the same QP condensed and solved by DAQP."""
 
     name = "robust_mpc"
 
     def __init__(self, vehicle: VehicleConfig | None = None, cfg: MpcConfig | None = None,
                  barrier: BarrierConfig | None = None) -> None:
         super().__init__(vehicle, cfg, barrier)
-        self.solvers: list[QpSolver] = []
+        self.solvers: list[QpSolver | DenseQpSolver] = []
         v = self.vehicle
         self.cst = np.array([self.cfg.dt, v.wheelbase, self.barrier.gamma, v.a_min, v.a_max,
                              v.steer_rate_max, self.heading_limit()])
@@ -341,8 +343,8 @@ class RobustMpcCbf(MpcCbfBase):
         """Fresh OSQP workspaces: a warm start (primal, dual, rho) carried over from another
         episode would make an episode depend on what was played before it."""
         super().reset(n_agents, seed)
-        self.solvers = [QpSolver(self.cfg.horizon, self.slots(), self.cfg)
-                        for _ in range(n_agents)]
+        kind = DenseQpSolver if self.cfg.solver == "daqp" else QpSolver
+        self.solvers = [kind(self.cfg.horizon, self.slots(), self.cfg) for _ in range(n_agents)]
 
     def solve(self, k: int, pd: ProblemData):
         if self.covered(pd):

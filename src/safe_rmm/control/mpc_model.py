@@ -14,6 +14,7 @@ speed-dependent steering bound. The QP (SQP iterations) and the NLP then solve t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numba import njit
@@ -63,6 +64,10 @@ class MpcConfig(Frozen):
                                   "for what the plan's model misses (steering lag)")
     lat_accel_max: float = Field(10.0, gt=0, description="|phi| <= a_lat L / v^2 [m/s^2]")
     decel_ref: float = Field(3.0, gt=0, description="reference deceleration above v_ref")
+    solver: Literal["osqp", "daqp"] = Field(
+        "osqp", description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
+        "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)")
+    daqp_iter_limit: int = Field(1000, ge=10, description="DAQP active-set iteration limit")
     osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")
     osqp_max_iter: int = Field(400, ge=10, description="OSQP iteration limit")
     osqp_rho: float = Field(1.0, gt=0, description="OSQP initial rho")

@@ -332,6 +332,10 @@ class QpSolver:
             resid = max_violation(self.az, self.lo, self.hi)
         return info.status, ok, z, resid
 
+    def solution(self) -> np.ndarray:
+        """The last solution vector ``z`` (nv,)."""
+        return self.solver.solution.x
+
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
         nx = 4 * (self.n + 1)

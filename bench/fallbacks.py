@@ -1,0 +1,176 @@
+"""Why the robust MPC falls back: which constraints of an infeasible QP conflict, per case.
+
+Closed-loop episodes (``safe_rmm.make_env(scenario, controller=RobustMpcCbf(), noise="rand")``,
+3 CAVs, keep-lane-max and random actions, ``--episodes`` seeds each) record every QP that the
+controller found infeasible (DAQP's exact verdict on the condensed QP, ``mpc.solver = daqp``).
+Each is then solved again with one constraint slot left out at a time: a slot whose removal
+makes the QP feasible is *sufficient* for the conflict, and its case is counted (i: preceding,
+ii: lane change front/rear, iii: crossing, merge: a virtual stop before a merge, stopping: the
+stopping-distance barrier); and with one slot alone: "CASE alone" when that barrier cannot be
+kept even by itself (against the input bounds: full braking and steering do not satisfy its
+decay condition; the other barriers are then irrelevant). A QP that nothing of this repairs
+is tried without every barrier slot ("several barriers" if that repairs it, else
+"non-barrier rows": input, steering rate, heading bounds against the initial state).
+The solve statuses are listed too
+(``barrier_violated``: an error box already covers the ego, so no QP is solved).
+
+Prints the fallback rate by the number of constrained vehicles and the table of conflicts,
+writes JSON::
+
+    .venv/bin/python bench/fallbacks.py --episodes 3 --json results/bench/fallbacks.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import copy
+import json
+import os
+import sys
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ab import pin_one_core  # noqa: E402
+
+SCENARIOS = ("highway", "intersection")
+POLICIES = ("keep_lane_max", "random")
+CASE_NAMES = {0: "i preceding", 1: "ii lane front", 2: "ii lane rear", 3: "iii crossing"}
+
+
+def slot_case(pd, j: int) -> str:
+    """The case name of slot ``j`` of problem ``pd``."""
+    from safe_rmm.control.barrier import STOP
+
+    if int(pd.par[j, 4]) == STOP:
+        return "stopping"
+    nb = pd.selection.neighbours[j]
+    return "merge (virtual stop)" if nb.virtual else CASE_NAMES[nb.case]
+
+
+def record(scenario: str, policy: str, seed: int, episode_time: float | None) -> dict:
+    """Ticks, fallbacks by constrained count, and the infeasible problems of one episode."""
+    import safe_rmm
+    from safe_rmm.baselines.scripted import SCRIPTED
+    from safe_rmm.control.mpc import RobustMpcCbf
+    from safe_rmm.control.mpc_model import MpcConfig
+
+    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="daqp"))
+    infeasible, statuses, inner = [], collections.Counter(), ctrl.solve
+
+    def solve(k, pd):
+        before = copy.deepcopy(pd)
+        status, us, extra = inner(k, pd)
+        statuses[status] += 1
+        if status == "primal infeasible":
+            infeasible.append(before)
+        return status, us, extra
+
+    ctrl.solve = solve
+    extra = {} if episode_time is None else {"episode_time": episode_time}
+    env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=seed, **extra)
+    pol = SCRIPTED[policy]()
+    pol.reset(seed)
+    obs, _ = env.reset(seed=seed)
+    ticks, fb = collections.Counter(), collections.Counter()
+    while env.agents:
+        obs, _, _, _, infos = env.step(pol.act(obs))
+    for res in ctrl_log(ctrl):
+        ticks[res[0]] += 1
+        fb[res[0]] += res[1]
+    return {"ticks": ticks, "fallbacks": fb, "infeasible": infeasible, "statuses": statuses}
+
+
+def ctrl_log(ctrl) -> list:
+    return getattr(ctrl, "_log", [])
+
+
+def attach_log(cls) -> None:
+    """Record (n_constrained, fallback) of every CAV-tick of every controller of ``cls``."""
+    original = cls.result
+
+    def result(self, *a, **k):
+        r = original(self, *a, **k)
+        self.__dict__.setdefault("_log", []).append((r.info["n_constrained"], int(r.fallback)))
+        return r
+
+    cls.result = result
+
+
+def conflict(pd, ctrl) -> list[str]:
+    """The cases whose single removal makes ``pd`` feasible, or a coarser verdict."""
+    found = []
+    active = [j for j in range(len(pd.active)) if pd.active[j]]
+    for j in active:
+        trial = copy.deepcopy(pd)
+        trial.active[j] = False
+        ctrl.reset(1)
+        if ctrl.solve(0, trial)[1] is not None:
+            found.append(slot_case(pd, j))
+    for j in active:  # is one slot infeasible on its own (against the input bounds)?
+        trial = copy.deepcopy(pd)
+        trial.active[:] = False
+        trial.active[j] = True
+        ctrl.reset(1)
+        if ctrl.solve(0, trial)[1] is None:
+            found.append(f"{slot_case(pd, j)} alone")
+    if found:
+        return found
+    trial = copy.deepcopy(pd)
+    trial.active[:] = False
+    ctrl.reset(1)
+    return ["several barriers"] if ctrl.solve(0, trial)[1] is not None else ["non-barrier rows"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
+    ap.add_argument("--episode-time", type=float,
+                    help="shorter episodes [s] (smoke tests); default the scenario's")
+    ap.add_argument("--json", type=Path, help="write the results here")
+    args = ap.parse_args(argv)
+    pin_one_core()
+    from safe_rmm.control.mpc import RobustMpcCbf
+    from safe_rmm.control.mpc_model import MpcConfig
+
+    attach_log(RobustMpcCbf)
+    probe = RobustMpcCbf(cfg=MpcConfig(solver="daqp"))
+    report = {}
+    for sc in SCENARIOS:
+        ticks, fb, statuses = collections.Counter(), collections.Counter(), collections.Counter()
+        sufficient, exclusive, n_inf = collections.Counter(), collections.Counter(), 0
+        for pol in POLICIES:
+            for seed in range(args.episodes):
+                r = record(sc, pol, seed, args.episode_time)
+                ticks.update(r["ticks"])
+                fb.update(r["fallbacks"])
+                statuses.update(r["statuses"])
+                for pd in r["infeasible"]:
+                    n_inf += 1
+                    cases = conflict(pd, probe)
+                    sufficient.update(set(cases))
+                    exclusive[" + ".join(sorted(set(cases)))] += 1
+        report[sc] = {"ticks_by_constrained": dict(ticks), "fallbacks_by_constrained": dict(fb),
+                      "statuses": dict(statuses), "infeasible_qps": n_inf,
+                      "sufficient_case": dict(sufficient), "repairing_sets": dict(exclusive)}
+        print(f"== {sc}: fallback rate by constrained vehicles")
+        for m in sorted(ticks):
+            print(f"   {m} constrained: {fb[m]:5d} / {ticks[m]:6d} = {fb[m] / ticks[m]:.3f}")
+        print(f"   statuses: {dict(statuses)}")
+        print(f"   infeasible QPs: {n_inf}; a single removal of this case repairs it:")
+        for name, c in sufficient.most_common():
+            print(f"      {name:28s} {c:5d}  ({c / max(n_inf, 1):.2f})")
+        print("   repairing sets (each infeasible QP once):")
+        for name, c in exclusive.most_common():
+            print(f"      {name:44s} {c:5d}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
