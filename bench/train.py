@@ -26,7 +26,8 @@ from safe_rmm.provenance import versions
 
 
 def measure(method: str, scenario: str, episodes: int, workers: int,
-            validate_episodes: int | None = None, episode_time: float | None = None) -> dict:
+            validate_episodes: int | None = None, episode_time: float | None = None,
+            extra_sets: tuple[str, ...] = ()) -> dict:
     """Train ``episodes`` episodes of ``method`` on ``scenario`` and time it."""
     from safe_rmm.marl import run, trainer
 
@@ -36,7 +37,7 @@ def measure(method: str, scenario: str, episodes: int, workers: int,
         sets.append(f"train.validate_episodes={validate_episodes}")
     if episode_time is not None:
         sets.append(f"scenario.episode_time={episode_time}")
-    cfg = method_config(method, scenario, sets=sets)
+    cfg = method_config(method, scenario, sets=[*sets, *extra_sets])
     per_update = cfg.train.episodes_per_update
     marks: list[tuple[float, float]] = []  # (time before update, update seconds)
     original = trainer.Learner.update
@@ -94,18 +95,23 @@ def main(argv: list[str] | None = None) -> None:
                     help="episodes per validation (the projection scales to the default)")
     ap.add_argument("--episode-time", type=float,
                     help="shorter episodes [s] (smoke tests); default the scenario's")
+    ap.add_argument("--set", action="append", default=[], dest="sets",
+                    help="a config override section.field=value (e.g. mpc.solver=osqp)")
     args = ap.parse_args(argv)
     rows = [measure(m, s, args.episodes, args.workers, args.validate_episodes,
-                    args.episode_time) for m in args.methods for s in args.scenarios]
-    head = f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}{'200 ep [s]':>12}"
+                    args.episode_time, tuple(args.sets))
+            for m in args.methods for s in args.scenarios]
+    head = (f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}"
+            f"{'ep/min':>8}{'200 ep [s]':>12}")
     print(head + "\n" + "-" * len(head))
     for r in rows:
         print(f"{r['method']:<10}{r['scenario']:<14}{r['agent_steps_per_s']:>9.0f}"
               f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
+              f"{60 * r['episodes_per_s']:>8.1f}"
               f"{r['projected_200_episodes_s']:>12.0f}")
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"cases": rows, "target_200_episodes_s": 300,
+    out.write_text(json.dumps({"cases": rows, "sets": args.sets, "target_200_episodes_s": 120,
                                "machine": {"platform": platform.platform()},
                                "versions": versions()}, indent=1))
     print(f"wrote {out}")

@@ -76,8 +76,10 @@ def test_infeasible_problem_falls_back_to_full_braking():
     assert set(res.info) == INFO_KEYS and res.info["fallback"]
 
 
-def test_iteration_limit_counts_as_failure():
-    ctrl = RobustMpcCbf(cfg=MpcConfig(osqp_max_iter=10, osqp_eps=1e-9))
+@pytest.mark.parametrize("limits", [{"solver": "osqp", "osqp_max_iter": 10, "osqp_eps": 1e-9},
+                                    {"solver": "daqp", "daqp_iter_limit": 2}])
+def test_iteration_limit_counts_as_failure(limits):
+    ctrl = RobustMpcCbf(cfg=MpcConfig(**limits))
     loop = ClosedLoop(highway_road(), (1, 20.0, 12.0), [(1, 45.0, 6.0, "idm")])
     res = ctrl.control(loop.scene())[0]
     assert res.fallback and res.status == "maximum iterations reached"

@@ -67,7 +67,7 @@ class MpcConfig(Frozen):
     solver: Literal["osqp", "daqp"] = Field(
         "osqp", description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
         "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)")
-    daqp_iter_limit: int = Field(1000, ge=10, description="DAQP active-set iteration limit")
+    daqp_iter_limit: int = Field(1000, ge=1, description="DAQP active-set iteration limit")
     osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")
     osqp_max_iter: int = Field(400, ge=10, description="OSQP iteration limit")
     osqp_rho: float = Field(1.0, gt=0, description="OSQP initial rho")
