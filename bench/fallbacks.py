@@ -8,10 +8,12 @@ makes the QP feasible is *sufficient* for the conflict, and its case is counted 
 ii: lane change front/rear, iii: crossing, merge: a virtual stop before a merge, stopping: the
 stopping-distance barrier); and with one slot alone: "CASE alone" when that barrier cannot be
 kept even by itself (against the input bounds: full braking and steering do not satisfy its
-decay condition; the other barriers are then irrelevant). A QP that nothing of this repairs
-is tried without every barrier slot ("several barriers" if that repairs it, else
-"non-barrier rows": input, steering rate, heading bounds against the initial state).
-The solve statuses are listed too
+decay condition; the other barriers are then irrelevant), split into "already its first
+stage" (no input keeps the decay over the next 0.1 s: unavoidable with these bounds) and
+"later stages only" (its first-stage row alone is feasible: a horizon effect, avoidable).
+A QP that nothing of this repairs is tried without every barrier slot
+("several barriers" if that repairs it, else "non-barrier rows": input, steering rate,
+heading bounds against the initial state). The solve statuses are listed too
 (``barrier_violated``: an error box already covers the ego, so no QP is solved).
 
 Prints the fallback rate by the number of constrained vehicles and the table of conflicts,
@@ -100,6 +102,23 @@ def attach_log(cls) -> None:
     cls.result = result
 
 
+def first_stage_feasible(pd, j: int, ctrl) -> bool:
+    """Whether slot ``j``'s DT-CBF row of the first stage alone (its later stages dropped) is
+    feasible: if not, no input keeps that barrier's decay over the next stage (unavoidable
+    with these input bounds); if so, only the later stages conflict (a horizon effect)."""
+    from safe_rmm.control.mpc_dense import condense
+    from safe_rmm.control.mpc_qp import INF
+
+    ctrl.reset(1)
+    qp = ctrl.solvers[0]
+    qp.load(pd, ctrl.cst, ctrl.w)
+    first = 4 + 13 * qp.n + j * qp.n
+    qp.lo[first + 1: first + qp.n] = -INF
+    qp._cond = condense(qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu,
+                        qp.ac, qp.bl, qp.bu)
+    return bool(qp.solve()[1])
+
+
 def conflict(pd, ctrl) -> list[str]:
     """The cases whose single removal makes ``pd`` feasible, or a coarser verdict."""
     found = []
@@ -116,7 +135,9 @@ def conflict(pd, ctrl) -> list[str]:
         trial.active[j] = True
         ctrl.reset(1)
         if ctrl.solve(0, trial)[1] is None:
-            found.append(f"{slot_case(pd, j)} alone")
+            first = first_stage_feasible(trial, j, ctrl)
+            found.append(f"{slot_case(pd, j)} alone, " + (
+                "later stages only" if first else "already its first stage"))
     if found:
         return found
     trial = copy.deepcopy(pd)
