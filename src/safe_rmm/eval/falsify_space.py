@@ -37,7 +37,7 @@ def dimension(cfg) -> int:
 
 def decode(cfg, layout, base: Spawn, u: np.ndarray, vehicle) -> Spawn | None:
     """The spawn of point ``u`` (:func:`dimension`,) on the structure of ``base``."""
-    if cfg.name == "intersection":
+    if cfg.name != "highway":  # the intersection and the scenarios built on its spawn
         return _intersection(cfg, layout, base, u, vehicle)
     return _highway(cfg, layout, base, u, vehicle)
 
