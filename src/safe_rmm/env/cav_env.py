@@ -340,6 +340,15 @@ class CavEnv(ParallelEnv):
         out[-1] = world.time / self.cfg.scenario.episode_time
         return out
 
+    def episode_stats(self) -> dict:
+        """Summary of the episode so far: collisions involving a CAV, whether there was one,
+        and the share of CAVs that arrived uncrashed (the rollout's episode statistics)."""
+        world = self.world
+        cav = set(world.cav_idx.tolist())
+        events = [c for c in world.collisions if c.i in cav or c.j in cav]
+        return {"collisions": len(events), "collided": bool(events),
+                "success": float(np.mean(self.arrived & ~world.crashed[world.cav_idx]))}
+
     def render(self):
         from safe_rmm.env.render import render_frame
 

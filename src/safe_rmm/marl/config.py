@@ -19,8 +19,9 @@ class TrainConfig(Frozen):
     workers: int = Field(2, ge=1, description="parallel rollout processes")
     ray_address: str | None = Field(None, description="run rollouts on Ray: auto, local, host:port")
     hidden: int = Field(64, ge=8, description="width of the two hidden layers")
-    lr_actor: float = Field(2e-3, gt=0, description="5e-4 moved the policy too little "
-                            "(approx. KL ~0.003 per update) to learn within 200 episodes")
+    lr_actor: float = Field(2e-3, ge=0, description="5e-4 moved the policy too little "
+                            "(approx. KL ~0.003 per update) to learn within 200 episodes; "
+                            "0 freezes the actor")
     lr_critic: float = Field(1e-3, gt=0)
     lr_q: float = Field(1e-3, gt=0)
     lr_schedule: Literal["constant", "linear"] = Field(
@@ -36,6 +37,9 @@ class TrainConfig(Frozen):
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
     lam: float = Field(0.95, ge=0, le=1, description="GAE lambda")
     entropy: float = Field(0.003, ge=0, description="entropy bonus")
+    advantage_sign: Literal[1, -1] = Field(1, description="-1 reverses the policy "
+                                           "gradient (the actor learns to do worse): a "
+                                           "negative control of learning checks")
     target_kl: float = Field(0.0, ge=0, description="stop an update's epochs once the mean "
                              "approximate KL of an epoch exceeds 1.5 x this (0: never)")
     max_grad_norm: float = Field(10.0, gt=0)

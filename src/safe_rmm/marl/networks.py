@@ -43,7 +43,7 @@ class Actor(nn.Module):
         return torch.where(mask > 0, self.net(obs), torch.full((), MASKED))
 
     def dist(self, obs: torch.Tensor, mask: torch.Tensor) -> torch.distributions.Categorical:
-        return torch.distributions.Categorical(logits=self.logits(obs, mask))
+        return torch.distributions.Categorical(logits=self.logits(obs, mask), validate_args=False)
 
 
 class Critic(nn.Module):

@@ -50,7 +50,13 @@ class EpisodeResult:
 def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = False
                  ) -> EpisodeResult:
     """Play one episode of ``env`` with ``actor``: sampled actions (training), or the most
-    likely allowed one (``greedy``, validation)."""
+    likely allowed one (``greedy``, validation).
+
+    ``env`` is any PettingZoo ParallelEnv with observations ``{"observation", "action_mask"}``
+    and a global ``state()``. The efficiency return sums ``infos[a]["reward_terms"]``' velocity
+    and destination terms where the env reports them, else the reward; ``env.episode_stats()``
+    (where defined) adds the episode's summary (validation reads its ``collisions``).
+    """
     gen = torch.Generator().manual_seed(int(seed))
     obs, _ = env.reset(seed=int(seed))
     rec = {a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
@@ -80,8 +86,8 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
             r["obs"].append(o[i]), r["mask"].append(m[i]), r["state"].append(state)
             r["act"].append(int(act[i])), r["logp"].append(float(logp[i]))
             r["rew"].append(float(rewards[a]))
-            t = infos[a]["reward_terms"]
-            eff[a] += disc * (t["velocity"] + t["destination"])
+            t = infos[a].get("reward_terms")  # the driving env's efficiency terms
+            eff[a] += disc * (t["velocity"] + t["destination"] if t else rewards[a])
             ret[a] += disc * rewards[a]
             fallbacks += bool(infos[a].get("controller", {}).get("fallback", False))
             decisions += 1
@@ -89,15 +95,10 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
             ended[a] = bool(terms[a])
         disc *= gamma
     trajs = [_trajectory(rec[a], *last[a], ended[a]) for a in env.possible_agents if rec[a]["act"]]
-    world = env.world
-    cav = set(world.cav_idx.tolist())
-    events = [c for c in world.collisions if c.i in cav or c.j in cav]
     stats = {"return": float(np.mean(list(ret.values()))),
              "efficiency_return": float(np.mean(list(eff.values()))),
-             "collisions": len(events), "collided": bool(events),
-             "fallback_rate": fallbacks / max(decisions, 1),
-             "success": float(np.mean(env.arrived & ~world.crashed[world.cav_idx])),
-             "steps": decisions}
+             **getattr(env, "episode_stats", dict)(),
+             "fallback_rate": fallbacks / max(decisions, 1), "steps": decisions}
     return EpisodeResult(int(seed), trajs, stats)
 
 

@@ -1,7 +1,10 @@
 """A training run in a folder: rollouts, updates, logs, checkpoints and resume.
 
 Layout of ``out/``: ``config.json`` (resolved config), ``manifest.json`` (seed, versions, git
-commit), ``log.jsonl`` and ``log.csv`` (one row per episode), ``tb/`` (TensorBoard), and
+commit), ``log.jsonl`` (one row per episode, with its update's statistics and diagnostics:
+:mod:`~safe_rmm.marl.diagnostics`), ``log.csv`` (the scalar columns of ``LOG_FIELDS``), ``tb/``
+(TensorBoard: the episodes' returns under ``train/``, every statistic of an update under
+``update/``), and
 ``checkpoints/``. Before the first update, every ``validate_every`` episodes and after the last,
 the greedy policy plays the same ``validate_episodes`` held-out episodes
 (:func:`validation_seeds`); their mean efficiency return goes to ``validation.csv`` and
@@ -28,7 +31,8 @@ from safe_rmm.marl.trainer import Learner
 
 LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "collided",
               "fallback_rate", "success", "steps", "kappa", "eps", "value_loss", "policy_loss",
-              "q_loss", "reg", "entropy", "approx_kl")
+              "q_loss", "reg", "entropy", "approx_kl", "kl_final", "clip_frac",
+              "explained_variance", "explained_variance_after")
 
 
 TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
@@ -148,7 +152,7 @@ class TrainingRun:
             keep = [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= episode]
             path.write_text("".join(lines[:1] + keep))
 
-    def _log(self, rows: list[dict], writer) -> None:
+    def _log(self, rows: list[dict], writer, update: dict) -> None:
         csv_path = self.out / "log.csv"
         new = not csv_path.exists()
         with open(self.out / "log.jsonl", "a") as js, open(csv_path, "a", newline="") as cf:
@@ -158,10 +162,11 @@ class TrainingRun:
             for row in rows:
                 js.write(json.dumps(row) + "\n")
                 w.writerow(row)
-                for k in ("return", "efficiency_return", "collisions", "fallback_rate",
-                          "value_loss", "policy_loss", "q_loss", "kappa", "eps"):
+                for k in ("return", "efficiency_return", "collisions", "fallback_rate"):
                     if k in row:
                         writer.add_scalar(f"train/{k}", row[k], row["episode"])
+        for k, v in update.items():  # once per update, at its first episode
+            writer.add_scalar(f"update/{k}", v, rows[0]["episode"])
 
     # ----------------------------------------------------------------- run
     def run(self, resume: bool = False) -> Path:
@@ -190,7 +195,7 @@ class TrainingRun:
                 stats = learner.update(results, self.episode)
                 rows = [{"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
                         for k, r in enumerate(results)]
-                self._log(rows, writer)
+                self._log(rows, writer, stats)
                 self.episode += n
                 bar.update(n)
                 eff = np.mean([r.stats["efficiency_return"] for r in results])

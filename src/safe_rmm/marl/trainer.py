@@ -8,6 +8,7 @@
             critic step        (Huber on normalised returns)
             worst-case Q step  (TD to min over IBP-reachable a')  # robust only
             actor step         (clipped surrogate on A_hat + kappa Q_, + lambda_reg L_reg)
+        diagnostics            (explained variance, advantage SNR per action, KL, entropy)
 
 Every random choice derives from the run seed and the episode / update index, so a run resumed
 from a checkpoint reproduces the uninterrupted run exactly.
@@ -19,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safe_rmm.marl import losses
+from safe_rmm.marl import diagnostics, losses
 from safe_rmm.marl.buffer import Batch, build_batch
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.networks import Actor, Critic, ValueNorm, WorstQ
@@ -74,12 +75,16 @@ class Learner:
         return kappa, eps
 
     def update(self, results: list[EpisodeResult], episode: int) -> dict:
-        """One PPO update on the trajectories of ``results``; returns mean loss statistics."""
+        """One PPO update on the trajectories of ``results``; returns the mean loss statistics
+        and the update's diagnostics (:mod:`safe_rmm.marl.diagnostics`)."""
         cfg = self.cfg
         kappa, eps = self.schedules(episode)
         self._set_learning_rates(episode)
         batch = build_batch([t for r in results for t in r.trajectories], self.values,
                             self.gamma, cfg.lam)
+        before = {"explained_variance": diagnostics.explained_variance(
+            batch.ret, batch.ret - batch.adv), "batch_rows": len(batch),
+            **diagnostics.advantage_by_action(batch.adv, batch.act, batch.mask.shape[1])}
         self.vnorm.update(batch.ret)
         gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.updates)
         logs: dict[str, list[float]] = {}
@@ -98,7 +103,16 @@ class Learner:
                 break  # the policy moved far enough from the one that collected the batch
         self.updates += 1
         return {"kappa": kappa, "eps": eps, "epochs": epochs,
-                **{k: float(np.mean(v)) for k, v in logs.items()}}
+                **{k: float(np.mean(v)) for k, v in logs.items()}, **before,
+                **self._after(batch)}
+
+    def _after(self, batch: Batch) -> dict:
+        """Diagnostics of the updated networks on the update's batch."""
+        with torch.no_grad():
+            values = self.vnorm.denormalise(self.critic(batch.critic_in))
+        return {"explained_variance_after": diagnostics.explained_variance(batch.ret, values),
+                **diagnostics.policy_shift(self.actor, batch.obs, batch.mask, batch.act,
+                                           batch.logp, self.cfg.clip)}
 
     def _set_learning_rates(self, episode: int) -> None:
         """Learning rates of the update that starts at ``episode`` (``lr_schedule``); a
@@ -124,7 +138,7 @@ class Learner:
             with torch.no_grad():
                 q_all = self.q_target(mb.obs)
             q_sa = q_all.gather(1, mb.act[:, None]).squeeze(1)
-        adv = losses.robust_advantage(mb.adv, q_sa, kappa)
+        adv = cfg.advantage_sign * losses.robust_advantage(mb.adv, q_sa, kappa)
         loss, diag = losses.policy_loss(self.actor, mb.obs, mb.mask, mb.act, mb.logp, adv,
                                         cfg.clip, cfg.entropy)
         if cfg.reg_weight > 0 and eps > 0:

@@ -1,0 +1,53 @@
+"""Train (robust) MAPPO on any PettingZoo ParallelEnv, through the same code path as the driving
+scenarios (:class:`~safe_rmm.marl.run.TrainingRun`), without importing any driving code.
+
+The env contract (what :func:`~safe_rmm.marl.rollout.play_episode` reads): observations
+``{"observation": (F,) float32, "action_mask": (A,) int8}`` per agent, a discrete action space
+of A actions, a global ``state()`` (S,) for the centralised critic with its ``state_space``, and
+optionally ``episode_stats()`` (validation reads its ``collisions``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from safe_rmm.marl.config import TrainConfig
+from safe_rmm.marl.run import TrainingRun
+
+
+def env_dims(env) -> tuple[int, int, int]:
+    """(F, S, A) of ``env``: observation features, global state size and number of actions."""
+    agent = env.possible_agents[0]
+    space = env.observation_space(agent)
+    obs_dim = space["observation"].shape[0]
+    n_actions = env.action_space(agent).n
+    if space["action_mask"].shape != (n_actions,):
+        raise ValueError(f"action_mask has shape {space['action_mask'].shape}, the action "
+                         f"space {n_actions} actions")
+    return obs_dim, env.state_space.shape[0], n_actions
+
+
+def train(env_fn, cfg: TrainConfig, out: str | Path, seed: int, gamma: float = 0.99,
+          eps_scale: np.ndarray | None = None, progress: bool = False) -> TrainingRun:
+    """Train on episodes of ``env_fn()`` (a picklable zero-argument factory) into ``out``.
+
+    Args:
+        eps_scale: (F,) feature change per unit of perception error, for the robust terms
+            (default: zeros, no perturbed features).
+    Returns:
+        the finished run (its ``learner`` holds the trained networks).
+    """
+    dims = env_dims(env_fn())
+    scale = np.zeros(dims[0], np.float32) if eps_scale is None else np.asarray(eps_scale)
+    blob = json.dumps({"env": repr(env_fn), "seed": seed, "gamma": gamma,
+                       "train": cfg.model_dump(mode="json")}, sort_keys=True)
+    fingerprint = hashlib.sha256(blob.encode()).hexdigest()[:16]
+    meta = {"env": repr(env_fn), "seed": seed, "fingerprint": fingerprint}
+    run = TrainingRun(cfg, env_fn, out, seed, dims, scale, fingerprint, meta, gamma=gamma,
+                      progress=progress)
+    run.run()
+    return run

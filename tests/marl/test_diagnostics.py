@@ -1,0 +1,95 @@
+"""The learner's per-update diagnostics (marl/diagnostics.py) on known inputs, and in update()."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from safe_rmm.marl import diagnostics
+from safe_rmm.marl.config import TrainConfig
+from safe_rmm.marl.networks import Actor
+from safe_rmm.marl.rollout import AgentTrajectory, EpisodeResult
+from safe_rmm.marl.trainer import Learner
+
+
+def test_explained_variance_of_perfect_constant_and_noisy_values():
+    ret = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    assert diagnostics.explained_variance(ret, ret) == pytest.approx(1.0)
+    assert diagnostics.explained_variance(ret, torch.full((4,), 2.5)) == pytest.approx(0.0)
+    # residuals (1, -1, 1, -1): Var 4/3 against Var(ret) 5/3
+    noisy = ret - torch.tensor([1.0, -1.0, 1.0, -1.0])
+    assert diagnostics.explained_variance(ret, noisy) == pytest.approx(1 - 4 / 5)
+    assert diagnostics.explained_variance(ret, -ret) < 0  # worse than a constant
+    assert math.isnan(diagnostics.explained_variance(torch.ones(3), torch.zeros(3)))
+
+
+def test_advantage_snr_is_the_t_statistic_per_action():
+    adv = torch.tensor([1.0, 3.0, -1.0, -1.0, -1.0, 5.0])
+    act = torch.tensor([0, 0, 1, 1, 1, 2])
+    out = diagnostics.advantage_by_action(adv, act, 4)
+    # action 0: mean 2, std sqrt(2), n 2 -> 2 / (sqrt(2) / sqrt(2)) = 2
+    assert out["adv_mean_0"] == pytest.approx(2.0)
+    assert out["adv_snr_0"] == pytest.approx(2.0)
+    assert math.isnan(out["adv_snr_1"])  # no spread: the SNR is undefined, not infinite
+    assert "adv_snr_2" not in out and "adv_snr_3" not in out  # taken fewer than twice
+    assert [out[f"act_share_{k}"] for k in range(4)] == pytest.approx([2 / 6, 3 / 6, 1 / 6, 0])
+
+
+def test_policy_shift_is_zero_for_the_behaviour_policy_and_grows_with_a_move():
+    torch.manual_seed(0)
+    actor = Actor(5, 3, 16)
+    obs, mask = torch.randn(64, 5), torch.ones(64, 3, dtype=torch.int8)
+    with torch.no_grad():
+        dist = actor.dist(obs, mask)
+        act = dist.sample()
+        logp = dist.log_prob(act)
+    same = diagnostics.policy_shift(actor, obs, mask, act, logp, 0.2)
+    assert same == {"kl_final": pytest.approx(0.0, abs=1e-7), "clip_frac": 0.0}
+    with torch.no_grad():
+        actor.net[-1].bias += torch.tensor([2.0, 0.0, -2.0])
+    moved = diagnostics.policy_shift(actor, obs, mask, act, logp, 0.2)
+    assert moved["kl_final"] > 0.1 and moved["clip_frac"] > 0.5
+
+
+def _results(n_actions: int, seed: int = 0) -> list[EpisodeResult]:
+    rng = np.random.default_rng(seed)
+    T, F, S = 30, 6, 4
+    trajs = [AgentTrajectory(
+        rng.normal(size=(T, F)).astype(np.float32), np.ones((T, n_actions), np.int8),
+        rng.normal(size=(T, S)).astype(np.float32), rng.integers(0, n_actions, T),
+        np.full(T, -np.log(n_actions), np.float32), rng.normal(size=T).astype(np.float32),
+        np.zeros(F, np.float32), np.ones(n_actions, np.int8), np.zeros(S, np.float32), True)
+        for _ in range(3)]
+    return [EpisodeResult(0, trajs)]
+
+
+def test_update_reports_every_diagnostic():
+    learner = Learner(TrainConfig(keep_max_bias=0.0), 6, 4, 3, np.zeros(6), seed=0)
+    out = learner.update(_results(3), 0)
+    for key in ("explained_variance", "explained_variance_after", "kl_final", "clip_frac",
+                "approx_kl", "entropy", "batch_rows", "adv_snr_0", "adv_mean_2",
+                "act_share_1"):
+        assert key in out, key
+    assert out["batch_rows"] == 90
+    assert sum(out[f"act_share_{k}"] for k in range(3)) == pytest.approx(1.0)
+    assert out["kl_final"] > 0  # 8 epochs on a batch move the policy
+    # the critic fits its own batch better after the update than the untrained one did
+    assert out["explained_variance_after"] > out["explained_variance"]
+
+
+def test_advantage_sign_reverses_the_actor_step():
+    """With the sign flipped the first actor step goes the opposite way (same batch, seed)."""
+    steps = {}
+    for sign in (1, -1):
+        cfg = TrainConfig(keep_max_bias=0.0, epochs=1, minibatches=1, advantage_sign=sign,
+                          entropy=0.0)
+        learner = Learner(cfg, 6, 4, 3, np.zeros(6), seed=0)
+        before = learner.actor.net[-1].bias.detach().clone()
+        learner.update(_results(3), 0)
+        steps[sign] = learner.actor.net[-1].bias.detach() - before
+    # Adam's first step is lr * sign(gradient) per coordinate: exactly opposite
+    torch.testing.assert_close(steps[-1], -steps[1])
+    assert steps[1].abs().max() > 0
