@@ -30,9 +30,14 @@ def test_advantage_snr_is_the_t_statistic_per_action():
     adv = torch.tensor([1.0, 3.0, -1.0, -1.0, -1.0, 5.0])
     act = torch.tensor([0, 0, 1, 1, 1, 2])
     out = diagnostics.advantage_by_action(adv, act, 4)
-    # action 0: mean 2, std sqrt(2), n 2 -> 2 / (sqrt(2) / sqrt(2)) = 2
+    assert out["adv_mean"] == pytest.approx(1.0)
+    # action 0: mean 2 against the batch's 1, std sqrt(2), n 2 -> 1 / (sqrt(2) / sqrt(2)) = 1
     assert out["adv_mean_0"] == pytest.approx(2.0)
-    assert out["adv_snr_0"] == pytest.approx(2.0)
+    assert out["adv_snr_0"] == pytest.approx(1.0)
+    # a common offset (a biased critic) does not change it
+    shifted = diagnostics.advantage_by_action(adv + 10, act, 4)
+    assert shifted["adv_snr_0"] == pytest.approx(1.0)
+    assert shifted["adv_mean"] == pytest.approx(11.0)
     assert math.isnan(out["adv_snr_1"])  # no spread: the SNR is undefined, not infinite
     assert "adv_snr_2" not in out and "adv_snr_3" not in out  # taken fewer than twice
     assert [out[f"act_share_{k}"] for k in range(4)] == pytest.approx([2 / 6, 3 / 6, 1 / 6, 0])

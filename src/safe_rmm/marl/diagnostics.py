@@ -4,11 +4,13 @@ in the advantages, how far did the policy move.
 * ``explained_variance``: ``1 - Var(R - V) / Var(R)`` of the returns R against the values V the
   advantages were computed with (1: perfect, 0: no better than a constant, < 0: worse);
   ``explained_variance_after``: the same with the critic after the update (in-sample fit).
-* ``adv_snr_k``: for each action k taken at least twice in the batch, the mean GAE advantage of
-  the rows that took it over its standard error, ``mean / (std / sqrt(n_k))``: a t-statistic,
-  about ``+-1`` when the batch cannot tell action k from the average, beyond ``+-2`` when it
-  can. ``adv_mean_k`` is the mean itself (raw units of the return), ``act_share_k`` the share of
-  the batch's rows that took k.
+* ``adv_snr_k``: for each action k taken at least twice in the batch, how far the mean GAE
+  advantage of the rows that took it lies from the batch's mean advantage (the loss normalises
+  the advantages, so only this difference moves the policy), in standard errors:
+  ``(mean_k - mean) / (std_k / sqrt(n_k))``, a t-statistic: within ``+-1`` when the batch
+  cannot tell action k from the average action, beyond ``+-2`` when it can. ``adv_mean_k`` is
+  the raw mean of action k, ``adv_mean`` the batch's (its offset from 0 is the critic's bias,
+  in units of the return), ``act_share_k`` the share of the batch's rows that took k.
 * ``kl_final``: the approximate KL(old || new) ``E[(r - 1) - log r]`` over the whole batch after
   the update's last epoch (the trainer's ``approx_kl`` is the mean over minibatches during
   it); ``clip_frac``: the share of rows whose ratio r left ``[1 - clip, 1 + clip]``.
@@ -29,9 +31,11 @@ def explained_variance(ret: torch.Tensor, values: torch.Tensor) -> float:
 
 
 def advantage_by_action(adv: torch.Tensor, act: torch.Tensor, n_actions: int) -> dict:
-    """``adv_snr_k``, ``adv_mean_k`` and ``act_share_k`` (module docstring) of (B,) tensors;
-    the SNR and mean only for actions taken at least twice."""
-    adv, out = adv.double(), {}
+    """``adv_mean``, ``adv_snr_k``, ``adv_mean_k`` and ``act_share_k`` (module docstring) of
+    (B,) tensors; the SNR and mean of an action only where it was taken at least twice."""
+    adv = adv.double()
+    centre = float(adv.mean())
+    out = {"adv_mean": centre}
     for k in range(n_actions):
         a = adv[act == k]
         out[f"act_share_{k}"] = len(a) / max(len(adv), 1)
@@ -39,7 +43,8 @@ def advantage_by_action(adv: torch.Tensor, act: torch.Tensor, n_actions: int) ->
             continue
         mean, std = float(a.mean()), float(a.std())
         out[f"adv_mean_{k}"] = mean
-        out[f"adv_snr_{k}"] = mean / (std / np.sqrt(len(a))) if std > 0 else float("nan")
+        out[f"adv_snr_{k}"] = ((mean - centre) / (std / np.sqrt(len(a))) if std > 0
+                               else float("nan"))
     return out
 
 
