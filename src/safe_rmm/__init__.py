@@ -3,7 +3,11 @@
 Entry point::
 
     import safe_rmm
-    env = safe_rmm.make_env("intersection", noise="rand", seed=0)
+    env = safe_rmm.make_env("intersection", noise="rand", controller="robust_mpc", seed=0)
+
+Also here: ``CONTROLLERS``, ``NOISES``, ``METHODS`` (the registries) and the action names
+(``action_names(levels)``, ``KEEP_LANE_MAX``, ``CHANGE_LANE_LEFT``, ``CHANGE_LANE_RIGHT``,
+``FIRST_LEVEL``; ``env.action_names`` lists one environment's).
 """
 
 from __future__ import annotations
@@ -44,7 +48,9 @@ def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | Non
         scenario: ``"intersection"`` or ``"highway"``.
         noise: uncertainty model: ``none``, ``rand``, ``err_t`` or ``err_v``; or a dict of
             ``noise`` section fields, with the model name under ``"model"`` (default none).
-        controller: a :class:`safe_rmm.control.base.Controller` (default: lane keeping).
+        controller: a controller name from :data:`CONTROLLERS` (``"robust_mpc"``, ``"pid"``,
+            ...; built for this config), a :class:`safe_rmm.control.base.Controller`, or
+            None for lane keeping (``"simple"``); anything else is refused at once.
         seed: seed of the first episode.
         backend: ``"builtin"`` (default) or ``"sumo"``: HDVs driven by Eclipse SUMO
             (:mod:`safe_rmm.sumo`; needs the ``sumo`` extra); overrides ``env.backend``.
@@ -69,4 +75,35 @@ def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | Non
     elif backend is not None:
         config = load_config(scenario, overrides={"env": {"backend": backend}},
                              base=config.model_dump(mode="json"))
-    return CavEnv(config, noise=noise, controller=controller, seed=seed)
+    return CavEnv(config, noise=noise, controller=_controller(controller, config), seed=seed)
+
+
+def _controller(controller, config):
+    """A controller instance from a registry name, an instance or None."""
+    from safe_rmm.control.base import Controller
+    from safe_rmm.control.registry import make_controller
+
+    if controller is None or isinstance(controller, Controller):
+        return controller
+    if isinstance(controller, str):
+        return make_controller(controller, config)
+    raise TypeError(f"controller: expected a name from safe_rmm.CONTROLLERS or a Controller, "
+                    f"got {type(controller).__name__}")
+
+
+_LAZY = {"CONTROLLERS": "safe_rmm.control.registry", "NOISES": "safe_rmm.env.noise",
+         "METHODS": "safe_rmm.methods", "action_names": "safe_rmm.control.actions",
+         "KEEP_LANE_MAX": "safe_rmm.control.actions",
+         "CHANGE_LANE_LEFT": "safe_rmm.control.actions",
+         "CHANGE_LANE_RIGHT": "safe_rmm.control.actions",
+         "FIRST_LEVEL": "safe_rmm.control.actions"}
+
+
+def __getattr__(name: str):
+    """The registries and action names (``safe_rmm.CONTROLLERS``, ``safe_rmm.action_names``),
+    imported on first use so that ``import safe_rmm`` stays light."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'safe_rmm' has no attribute {name!r}")

@@ -4,7 +4,8 @@ Each component's config lives beside it (``VehicleConfig`` in ``sim``, scenario 
 ``scenarios``, ...); this module holds the common base class, the top-level :class:`Config`, and the
 loaders that fill it from defaults, a TOML file and ``--set key=value`` overrides. Every source goes
 through the same pydantic validation, so an unknown key or a bad value fails at once with an error
-that names the field (``scenario.hdv_speed_range: ...``).
+that names the field (``scenario.hdv_speed_range: ...``). Floats must be finite everywhere
+(``barrier.epsilon=nan`` or ``env.decision_period=inf`` fail here, not deep in a controller).
 """
 
 from __future__ import annotations
@@ -24,9 +25,11 @@ class ConfigError(ValueError):
 
 
 class Frozen(BaseModel):
-    """Base of every config record: immutable, unknown keys rejected, defaults validated."""
+    """Base of every config record: immutable, unknown keys rejected, defaults validated, and
+    every float finite (NaN and +-inf are refused, naming the field, in every section)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True,
+                              allow_inf_nan=False)
 
 
 def format_validation_error(err: ValidationError, prefix: str = "",

@@ -121,11 +121,27 @@ def load_config(scenario: str | None = None, config_file: str | None = None,
     if not isinstance(scen, dict):
         raise ConfigError("scenario: expected a table of scenario fields")
     if scenario is not None:
+        _check_scenario_name(scenario, config_file, overrides, sets)
         scen["name"] = scenario
     name = scen.setdefault("name", "intersection")
     if name not in SCENARIO_NAMES:
         raise ConfigError(f"scenario.name: unknown scenario {name!r}; choose from {SCENARIO_NAMES}")
     return validate(Config, data)
+
+
+def _check_scenario_name(scenario: str, config_file: str | None,
+                         overrides: Mapping[str, Any] | None, sets: Iterable[str]) -> None:
+    """Refuse a ``scenario.name`` from the file, ``overrides`` or ``--set`` that differs from
+    the scenario asked for explicitly (``--scenario``), instead of silently ignoring it."""
+    layers = [("--set", parse_sets(sets)), ("overrides", overrides or {})]
+    if config_file:
+        layers.append((f"config file {config_file}", read_toml(config_file)))
+    for where, layer in layers:
+        scen = layer.get("scenario")
+        name = scen.get("name") if isinstance(scen, Mapping) else None
+        if name is not None and name != scenario:
+            raise ConfigError(f"scenario.name: {where} asks for {name!r} but the scenario is "
+                              f"{scenario!r} (--scenario); give only one of them")
 
 
 def flat_overrides(cfg_fields: Mapping[str, Any]) -> dict[str, Any]:

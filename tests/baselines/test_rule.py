@@ -159,9 +159,10 @@ def test_only_allowed_actions_are_returned():
     obs, _ = env.reset(seed=3)
     pol = RulePolicy(env)
     for _ in range(30):
-        for ob in obs.values():
-            mask = (rng.random(8) < 0.4).astype(np.int8)
-            mask[rng.integers(8)] = 1
+        for ob in obs.values():  # a random subset of what the env allows (it refuses more)
+            real = ob["action_mask"]
+            mask = ((rng.random(8) < 0.4) & (real > 0)).astype(np.int8)
+            mask[rng.choice(np.flatnonzero(real))] = 1
             ob["action_mask"] = mask
         acts = pol.act(obs)
         assert all(obs[a]["action_mask"][u] for a, u in acts.items())

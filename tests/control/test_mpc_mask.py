@@ -37,10 +37,12 @@ def _unsafe_at_first_tick(env, seed: int, k: int, act: int, steps: int) -> bool:
         return out
 
     ctrl.target_lane_unsafe = spy
+    env.check_masks = False  # send it even where the mask refuses it
     try:
         env.step(acts)
     finally:
         del ctrl.target_lane_unsafe
+        env.check_masks = True
     assert seen, "the change was not under way at the first tick"
     return seen[0]
 

@@ -19,6 +19,7 @@ def _change(timeout: float, seconds: float, seed: int = 3):
     env = safe_rmm.make_env("highway", seed=seed, planner={"lc_timeout": timeout},
                             controller=make_controller("robust_mpc", plain.cfg))
     obs, _ = env.reset()
+    env.check_masks = False  # the change is asked for even where the controller's mask says no
     w, i = env.world, env.world.cav_idx[0]
     mask = env.planner.mask(w, 0)  # the planner's own: the controller's would refuse a held one
     act = CHANGE_LANE_LEFT if mask[CHANGE_LANE_LEFT] else CHANGE_LANE_RIGHT

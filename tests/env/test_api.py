@@ -95,24 +95,23 @@ def _lane_of(env, k):
     return int(env.world.lane[env.world.cav_idx[k]])
 
 
-def test_masked_lane_change_where_no_lane_exists_is_keep_lane():
-    """On a one-lane highway both lane changes are always masked; sending them anyway must not
-    fail and must act as KEEP_LANE_MAX (same trajectory, bit for bit)."""
-    runs = {}
-    for act in (KEEP_LANE_MAX, CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT):
-        env = safe_rmm.make_env("highway", seed=4, n_lanes=1, n_cavs=2, n_hdvs=2)
-        obs, _ = env.reset()
-        states = []
-        while env.agents:
-            for a in env.agents:
-                assert obs[a]["action_mask"][CHANGE_LANE_LEFT] == 0
-                assert obs[a]["action_mask"][CHANGE_LANE_RIGHT] == 0
-            obs, *_ = env.step({a: act for a in env.agents})
-            assert all(_lane_of(env, k) == 0 for k in range(len(env.possible_agents)))
-            states.append(env.world.state.copy())
-        runs[act] = np.array(states)
-    np.testing.assert_array_equal(runs[CHANGE_LANE_LEFT], runs[KEEP_LANE_MAX])
-    np.testing.assert_array_equal(runs[CHANGE_LANE_RIGHT], runs[KEEP_LANE_MAX])
+def test_masked_lane_change_where_no_lane_exists_is_refused():
+    """On a one-lane highway both lane changes are always masked; sending one anyway is refused
+    with an error naming the agent, the action and the allowed ones (it used to be taken as
+    KEEP_LANE_MAX silently), and the episode is not advanced."""
+    env = safe_rmm.make_env("highway", seed=4, n_lanes=1, n_cavs=2, n_hdvs=2)
+    obs, _ = env.reset()
+    for a in env.agents:
+        assert obs[a]["action_mask"][CHANGE_LANE_LEFT] == 0
+        assert obs[a]["action_mask"][CHANGE_LANE_RIGHT] == 0
+    state = env.world.state.copy()
+    for act, name in ((CHANGE_LANE_LEFT, "CHANGE_LANE_LEFT"),
+                      (CHANGE_LANE_RIGHT, "CHANGE_LANE_RIGHT")):
+        with pytest.raises(ValueError, match=rf"cav_0: action {act} \({name}\) is masked"):
+            env.step({a: act for a in env.agents})
+    np.testing.assert_array_equal(env.world.state, state)
+    env.step({a: KEEP_LANE_MAX for a in env.agents})
+    assert all(_lane_of(env, k) == 0 for k in range(len(env.possible_agents)))
 
 
 def test_mask_follows_the_road_and_allowed_change_moves_lane():
@@ -134,7 +133,7 @@ def test_mask_follows_the_road_and_allowed_change_moves_lane():
                     if obs[a]["action_mask"][CHANGE_LANE_LEFT] == 1)
     before = _lane_of(env, k)
     target = road.lanes[before].left
-    obs, *_ = env.step({agent: CHANGE_LANE_LEFT})  # the others: missing -> default action
+    obs, *_ = env.step({**{a: KEEP_LANE_MAX for a in env.agents}, agent: CHANGE_LANE_LEFT})
     assert _lane_of(env, k) == target
     # while the change runs, further changes are masked
     if agent in obs:

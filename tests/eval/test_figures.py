@@ -100,3 +100,29 @@ def test_validation_curves_from_validation_csv(tmp_path):
     _png(validation_curves(runs, tmp_path / "validation.png"))
     assert validation_curves({"safe_mm": runs["safe_mm"]}, tmp_path / "none.png") is None
     assert not (tmp_path / "none.png").exists()
+
+
+def _texts(monkeypatch, draw) -> str:
+    """Every text of the figure ``draw()`` makes (titles, labels, legend, footnotes)."""
+    from safe_rmm.eval import figures
+
+    seen = []
+    monkeypatch.setattr(figures, "_save", lambda fig, out: seen.append(fig) or out)
+    draw()
+    fig = seen[0]
+    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+    return " ".join(texts)
+
+
+def test_figures_say_what_they_show(monkeypatch, single_seed_cells, multi_seed_cells):
+    text = _texts(monkeypatch, lambda: noise_comparison(single_seed_cells, "x.png"))
+    assert "collision episodes (of 10)" in text  # the fixture cells hold 10 episodes
+    assert "bars: one training seed" in text and "Clopper-Pearson" in text
+    text = _texts(monkeypatch, lambda: noise_comparison(multi_seed_cells, "x.png"))
+    assert "bars: mean over training seeds" in text
+    one = {"mp": [[1.0, 2.0, 3.0]]}
+    text = _texts(monkeypatch, lambda: training_curves(one, "x.png", window=2))
+    assert "one training seed per method" in text and "band" not in text
+    three = {"mp": [[1.0, 2.0], [2.0, 3.0], [0.0, 1.0]]}
+    text = _texts(monkeypatch, lambda: training_curves(three, "x.png", window=2))
+    assert "band: min-max" in text and "MP (3 seeds)" in text

@@ -8,8 +8,13 @@ import pytest
 
 from safe_rmm.control.barrier import BarrierConfig, ellipse, worst_barrier
 from safe_rmm.env.render import (
+    CAPTION_PX,
+    CRASH_C,
     ELL_C,
+    ELL_FAINT,
+    PERC_C,
     ROBUST_C,
+    ROBUST_FAINT,
     _view,
     cav_ellipses,
     ellipse_points,
@@ -32,8 +37,19 @@ from safe_rmm.settings import load_config
 FULL = PolicySpec("scripted", "keep_lane_max")
 
 
-def _mask(frame: np.ndarray, colour) -> np.ndarray:
-    return np.all(frame == np.array(colour, dtype=np.uint8), axis=-1)
+def _mask(frame: np.ndarray, *colours) -> np.ndarray:
+    return np.any([np.all(frame == np.array(c, dtype=np.uint8), axis=-1) for c in colours],
+                  axis=0)
+
+
+def _rows(env) -> int:
+    xmin, xmax, ymin, ymax = _view(env)
+    return int(round((ymax - ymin) * 640 / (xmax - xmin)))
+
+
+def _scene(frame: np.ndarray, env) -> np.ndarray:
+    """The scene part of a 640 px frame: below the caption, above the legend."""
+    return frame[CAPTION_PX:CAPTION_PX + _rows(env)]
 
 
 @pytest.fixture(scope="module")
@@ -80,12 +96,12 @@ def test_cav_ellipses_use_the_lane_frame_and_ego_speed(highway_env):
 
 def test_frame_shows_ellipses_around_the_cavs(highway_env):
     env = highway_env
-    on, off = render_frame(env), render_frame(env, ellipses=False)
-    assert _mask(off, ELL_C).sum() == 0
-    ring = _mask(on, ELL_C)
+    on, off = _scene(render_frame(env), env), _scene(render_frame(env, ellipses=False), env)
+    assert _mask(off, ELL_C, ELL_FAINT).sum() == 0
+    ring = _mask(on, ELL_C, ELL_FAINT)
     assert ring.sum() > 50
-    assert _mask(on, ROBUST_C).sum() == 0
-    assert _mask(render_frame(env, robust=True), ROBUST_C).sum() > 50
+    assert _mask(on, ROBUST_C, ROBUST_FAINT).sum() == 0
+    assert _mask(_scene(render_frame(env, robust=True), env), ROBUST_C, ROBUST_FAINT).sum() > 50
     # the ellipse passes through its ends along the lane, ahead of and behind each CAV
     xmin, xmax, ymin, ymax = _view(env)
     scale = on.shape[1] / (xmax - xmin)
@@ -105,8 +121,9 @@ def test_frame_shows_ellipses_around_the_cavs(highway_env):
 def test_robust_controller_frames_show_the_inflated_set():
     env = EnvSpec(load_config("intersection"), "rand", "robust_mpc")()
     env.reset(seed=1)
-    frame = env.render()  # the env's own render: ellipses on by default
-    assert _mask(frame, ELL_C).sum() > 50 and _mask(frame, ROBUST_C).sum() > 50
+    frame = _scene(env.render(), env)  # the env's own render: ellipses on by default
+    assert _mask(frame, ELL_C, ELL_FAINT).sum() > 50
+    assert _mask(frame, ROBUST_C, ROBUST_FAINT).sum() > 50
 
 
 def test_min_cav_distance(highway_env):
@@ -159,3 +176,30 @@ def test_render_episode_flag_and_env_render_restored(tmp_path):
     env.reset(seed=0)
     play_frames(env, FULL(env), 0, ellipses=False)
     assert "render" not in vars(env)  # the instance override is removed again
+
+
+def test_binding_ellipses_are_bold_and_the_others_faint(highway_env):
+    env = highway_env
+    frame = _scene(render_frame(env), env)
+    flags = [cav_ellipses(env, k, with_binding=True)[3] for k in range(len(env.possible_agents))]
+    bold, faint = _mask(frame, ELL_C).sum(), _mask(frame, ELL_FAINT).sum()
+    assert (bold > 0) == any(any(f) for f in flags)
+    assert (faint > 0) == any(not x for f in flags for x in f)
+
+
+def test_frames_explain_themselves(tmp_path):
+    """Caption above, legend below, the observer ringed, a collision ringed in orange."""
+    cfg = load_config("intersection")
+    env = EnvSpec(cfg, "rand", "simple")()
+    env.reset(seed=0)
+    scene_rows = _rows(env)
+    frame = render_frame(env, caption="keep_lane_max over simple")
+    assert frame.shape[0] > CAPTION_PX + scene_rows + 16  # caption bar and legend rows
+    assert _mask(frame[CAPTION_PX + scene_rows:], PERC_C).any()  # the legend's swatch
+    assert not _mask(frame[CAPTION_PX:CAPTION_PX + scene_rows], CRASH_C).any()
+    while env.agents and not env.world.crashed.any():
+        env.step({a: 0 for a in env.agents})
+    assert env.world.crashed.any(), "seed 0 of full-throttle CAVs collides"
+    crashed = render_frame(env)
+    assert _mask(crashed[CAPTION_PX:CAPTION_PX + scene_rows], CRASH_C).sum() > 30
+    assert _mask(crashed[:CAPTION_PX], CRASH_C).any()  # COLLISION in the caption

@@ -32,7 +32,7 @@ SCRIPT = textwrap.dedent("""
                          kappa_max=0.5, reg_weight=0.1, epochs=2, hidden=32,
                          validate_every=4, validate_episodes=2)
         run = TrainingRun(tc, spec, sys.argv[1], 7, dims, noise_scale(cfg.observation),
-                          "fp-test", {"seed": 7}, progress=False)
+                          "fp-test", {"manifest.json": {"seed": 7}}, progress=False)
         if len(sys.argv) > 3:   # slow down each update so the parent can kill us mid-run
             import time
             orig = run.learner.update

@@ -28,6 +28,7 @@ from numba import njit
 from scipy import sparse
 
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData, cbf_values, step, step_jac
+from safe_rmm.errors import SolveInterrupted
 
 INF = 1e30  # == OSQP_INFTY
 CBF_ROW_NORM = 30.0
@@ -324,6 +325,8 @@ class QpSolver:
         """Solve; returns (status string, solved cleanly, z, largest row violation)."""
         self.solver.solve()
         info = self.solver.info
+        if info.status_val == osqp.SolverStatus.OSQP_SIGINT:  # OSQP caught a SIGINT
+            raise SolveInterrupted("OSQP: MPC solve interrupted by SIGINT")
         ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
         z = self.solver.solution.x
         resid = 0.0

@@ -45,6 +45,7 @@ from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Controller, ControlResult, Scene
 from safe_rmm.control.pid import PidConfig, PidController
+from safe_rmm.errors import SolveInterrupted
 from safe_rmm.sim.road import project_points
 
 
@@ -121,6 +122,8 @@ class _Qp:
         lo_b[:2], up_b[:2], lo_b[2:2 + m], up_b[2 + m:] = lo, hi, r[:, 2], r[:, 3]
         self.solver.update(q=q, Px=px, l=lo_b, u=up_b, Ax=self.dense[self.rows, self.cols])
         res = self.solver.solve(raise_error=False)
+        if res.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
+            raise SolveInterrupted("OSQP: shield solve interrupted by SIGINT")
         ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         return (np.asarray(res.x[:2]) if ok else np.asarray(cmd, float)), ok, res.info.status
 

@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
 from safe_rmm.control.closed_loop import FusedLoop, can_fuse
 from safe_rmm.control.lane_reports import lane_reports
@@ -32,6 +33,7 @@ from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env import observation as obs_mod
+from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.observation import agent_view, view_constants
 from safe_rmm.env.reward import step_terms, term_dict, weights
@@ -63,6 +65,7 @@ class CavEnv(ParallelEnv):
     """
 
     metadata = {"name": "safe_rmm_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
+    check_masks = True  # step refuses masked actions (False: a test sends one on purpose)
 
     def __init__(self, cfg: Config, noise: str = "none", controller: Controller | None = None,
                  seed: int | None = None, render_mode: str | None = "rgb_array",
@@ -79,6 +82,9 @@ class CavEnv(ParallelEnv):
         self.decision_period = cfg.env.decision_period
         self.n_vehicles = n_cav + cfg.scenario.n_hdvs
         self.n_actions = cfg.planner.n_actions
+        self.action_names = (  # index-aligned with the action space
+            coordinated_names(cfg.planner.throttle_levels, cfg.planner.intent_levels)
+            if cfg.planner.coordinated else action_names(cfg.planner.throttle_levels))
         self._obs_space = spaces.Dict({
             "observation": spaces.Box(-np.inf, np.inf, (obs_mod.n_features(cfg.observation),),
                                       np.float32),
@@ -97,10 +103,18 @@ class CavEnv(ParallelEnv):
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Space:
+        self._known(agent)
         return self._obs_space
 
     def action_space(self, agent: str) -> spaces.Space:
+        """``Discrete(n_actions)``; ``.sample(mask=obs[agent]["action_mask"])`` draws an
+        allowed action (``self.action_names`` names them)."""
+        self._known(agent)
         return self._act_space
+
+    def _known(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise ValueError(f"unknown agent {agent!r}; the agents are {self.possible_agents}")
 
     @property
     def sim_time(self) -> float:
@@ -149,9 +163,12 @@ class CavEnv(ParallelEnv):
 
     # ------------------------------------------------------------------- step
     def step(self, actions: dict):
-        done = self.done.tolist()
+        """One decision period; ``actions`` holds a valid, unmasked action index for every agent
+        in ``self.agents`` (checked: :mod:`safe_rmm.env.action_check`)."""
+        chosen = check_actions(actions, self.agents, self.possible_agents,
+                               self._masks if self.check_masks else None, self.action_names)
         for k, agent in enumerate(self.possible_agents):
-            self.planner.set_action(self.world, k, 0 if done[k] else int(actions.get(agent, 0)))
+            self.planner.set_action(self.world, k, chosen.get(agent, 0))
         law = self.controller.fast_law() if self.fused else None
         if law is not None and can_fuse(self.world):
             fallback, speed_sum, hits = self._ticks_fused(law)
@@ -280,6 +297,7 @@ class CavEnv(ParallelEnv):
             masks = self.planner.tile(np.asarray(masks))
         obs = {a: {"observation": feats[k], "action_mask": masks[k]}
                for k, a in enumerate(self.possible_agents) if not self.done[k]}
+        self._masks = {a: o["action_mask"] for a, o in obs.items()}
         return obs, errors
 
     def _lane_block(self, reports: np.ndarray) -> np.ndarray:

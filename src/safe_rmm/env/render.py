@@ -1,20 +1,25 @@
 """Headless rendering of an environment to an RGB array (Pillow), and GIF writing (imageio).
 
-Drawn: the road (lane surfaces, centre lines, stop lines in their signal colour), the true
-vehicles (CAVs green, HDVs red, crashed ones outlined in black), the perceived position of every
-other vehicle as seen by the first CAV still driving (yellow outlines), so a reader sees how
-wrong the CAV's view is, and (``ellipses=True``, the default) the safety ellipse of every CAV
-still driving (cyan), as in the paper's Figs. 1 and 4.
+A frame has three parts. On top, a caption: scenario, the ``caption`` text (method or policy and
+controller, noise, seed; :func:`safe_rmm.eval.render.play_frames` passes it), the time, and
+COLLISION once a vehicle has crashed. In the middle the scene: the road (lane surfaces, centre
+lines, stop lines in their signal colour), the true vehicles with their ids (CAVs green ``C0``..,
+HDVs red ``H0``..; a crashed one keeps its colour under a black cross inside an orange ring), the
+*observing* CAV (the first one still driving, ringed in yellow) and every other vehicle as that
+CAV perceives it (yellow outlines), so a reader sees how wrong its view is, and
+(``ellipses=True``) the safety ellipses of the CAVs still driving. At the bottom, a legend.
 
-The ellipse is the zero level set of the barrier of :mod:`safe_rmm.control.barrier`: centred on
-the CAV, axes along / across its lane's heading at the CAV (the controller's frame), semi-axes
-``a (v + v0)`` and ``b (v + v0)``. The parameters are those of the neighbour cases the MPC-CBF
-constrains the CAV by this tick (:func:`safe_rmm.control.neighbours.select` on the CAV's
-perceived state, so one ellipse per active case: preceding, lane change, crossing); with no
-constrained neighbour, the preceding-vehicle case (i). Another vehicle's centre inside an ellipse
-means a negative barrier. For a robust controller (epsilon > 0) the worst-case set is drawn too
-(light cyan): the ellipse grown by the epsilon box, i.e. where a *perceived* centre makes the
-robust barrier negative.
+Ellipses, as in the paper's Figs. 1 and 4: the zero level set of the barrier of
+:mod:`safe_rmm.control.barrier`, centred on the CAV, axes along / across its lane's heading at
+the CAV (the controller's frame), semi-axes ``a (v + v0)`` and ``b (v + v0)``, one per neighbour
+case the MPC-CBF constrains the CAV by this tick (:func:`safe_rmm.control.neighbours.select` on
+the CAV's perceived state; with none, the preceding-vehicle case (i)). Another vehicle's centre
+inside an ellipse means a negative barrier. An ellipse is *binding* when a constrained
+neighbour's perceived centre is within ``BINDING`` times its size (``X^2/a^2 + Y^2/b^2 <
+BINDING^2``): drawn bold (cyan); the others thin and faint, so they do not hide the scene. For a
+robust controller (epsilon > 0) the worst-case set is drawn too (light cyan, faint unless
+binding): the ellipse grown by the epsilon box, i.e. where a *perceived* centre makes the robust
+barrier negative. The highway window is tall and wide enough for the ellipses at the speed limit.
 """
 
 from __future__ import annotations
@@ -22,9 +27,21 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-BG, ROAD, LINE = (94, 140, 84), (70, 70, 74), (200, 200, 200)
-CAV_C, HDV_C, PERC_C = (40, 200, 90), (220, 50, 50), (250, 220, 40)
-ELL_C, ROBUST_C = (0, 200, 255), (150, 230, 255)
+from safe_rmm.env.render_style import (  # noqa: F401  (re-exported: the colours of a frame)
+    BG,
+    BINDING,
+    CAPTION_PX,
+    CAV_C,
+    CRASH_C,
+    ELL_C,
+    ELL_FAINT,
+    HDV_C,
+    LINE,
+    PERC_C,
+    ROAD,
+    ROBUST_C,
+    ROBUST_FAINT,
+)
 
 
 def _box(x, y, psi, length, width):
@@ -35,28 +52,44 @@ def _box(x, y, psi, length, width):
 
 
 def _view(env) -> tuple[float, float, float, float]:
-    """World window (xmin, xmax, ymin, ymax) [m]: the whole road, or around the CAVs."""
+    """World window (xmin, xmax, ymin, ymax) [m]: the whole road, or around the CAVs; the same
+    size in every frame of an episode (a GIF's frames share one shape)."""
     xmin, xmax, ymin, ymax = env.world.road.bounds(8.0)
     if env.layout.signal is not None:  # intersection: the box and the last 40 m of each arm
         half = env.cfg.scenario.half_box + 40.0
         return -half, half, -half, half
-    if xmax - xmin > 200:  # long highway: follow the CAVs
-        cx = float(np.mean(env.world.state[env.world.cav_idx, 0]))
-        xmin, xmax = cx - 60, cx + 90
-    if ymax - ymin < 0.25 * (xmax - xmin):
-        cy = 0.5 * (ymin + ymax)
-        half = 0.125 * (xmax - xmin)
-        ymin, ymax = cy - half, cy + half
-    return xmin, xmax, ymin, ymax
+    long_reach, lat_reach = _ellipse_reach(env)
+    if xmax - xmin > 200:  # long highway: follow the CAVs, their ellipses inside the window
+        width = 150.0 + 2 * long_reach
+        xs = env.world.state[env.world.cav_idx, 0]
+        cx = 0.5 * (float(xs.min()) + float(xs.max())) + 15.0
+        xmin, xmax = cx - width / 2, cx + width / 2
+    cy, half = 0.5 * (ymin + ymax), max(0.125 * (xmax - xmin), 0.5 * (ymax - ymin))
+    half = max(half, lat_reach + 2.0)
+    return xmin, xmax, cy - half, cy + half
+
+
+def _ellipse_reach(env) -> tuple[float, float]:
+    """Largest (longitudinal, lateral) extent [m] of a CAV's ellipse at the road's speed limit,
+    epsilon box included: the margins that keep them in the picture."""
+    bc = env.cfg.barrier
+    v = max(lane.speed_limit for lane in env.world.road.lanes)
+    cases = (bc.preceding, bc.lane_change, bc.crossing)
+    eps = max(bc.epsilon[:2])
+    return (max(c.a * (v + c.v0) for c in cases) + eps, max(c.b * (v + c.v0) for c in cases)
+            + eps)
 
 
 def render_frame(env, width_px: int = 640, ellipses: bool = True,
-                 robust: bool | None = None) -> np.ndarray:
-    """RGB frame of the current state, shape (H, W, 3) uint8.
+                 robust: bool | None = None, caption: str = "") -> np.ndarray:
+    """RGB frame of the current state, shape (H, W, 3) uint8 (caption, scene, legend).
 
     ``ellipses``: draw the CAVs' safety ellipses; ``robust``: also their epsilon-inflated
-    worst-case set (default: when the controller is a robust MPC-CBF).
+    worst-case set (default: when the controller is a robust MPC-CBF); ``caption``: what is
+    shown (method or policy, controller, noise, seed), after the scenario name.
     """
+    from safe_rmm.env.render_legend import draw_caption, legend_strip
+
     world = env.world
     xmin, xmax, ymin, ymax = _view(env)
     scale = width_px / (xmax - xmin)
@@ -67,6 +100,21 @@ def render_frame(env, width_px: int = 640, ellipses: bool = True,
     def px(pts):
         return [((x - xmin) * scale, (ymax - y) * scale) for x, y in pts]
 
+    _draw_road(env, draw, px, scale)
+    if ellipses:
+        _draw_ellipses(env, draw, px, robust)
+    observer = _draw_perceived(env, draw, px)
+    _draw_vehicles(env, draw, px, scale, observer)
+    legend = legend_strip(width_px, ellipses, env.noise_name != "none")
+    out = Image.new("RGB", (width_px, CAPTION_PX + height_px + legend.height), (25, 25, 25))
+    out.paste(img, (0, CAPTION_PX))
+    out.paste(legend, (0, CAPTION_PX + height_px))
+    draw_caption(ImageDraw.Draw(out), width_px, env, caption, bool(world.crashed.any()))
+    return np.asarray(out)
+
+
+def _draw_road(env, draw, px, scale: float) -> None:
+    world = env.world
     for lane in world.road.lanes:
         draw.line(px(lane.points), fill=ROAD, width=max(1, int(lane.width * scale)))
     for lane in world.road.lanes:
@@ -79,24 +127,37 @@ def render_frame(env, width_px: int = 640, ellipses: bool = True,
             s = sig.stop_s[lane_id]
             ends = [lane.position(s, -lane.width / 2), lane.position(s, lane.width / 2)]
             draw.line(px(ends), fill=colour, width=3)
-    if ellipses:
-        _draw_ellipses(env, draw, px, robust)
-    _draw_perceived(env, draw, px)
+
+
+def _draw_vehicles(env, draw, px, scale: float, observer: int | None) -> None:
+    """True vehicles with ids; crashed ones crossed out and ringed; the observer ringed."""
+    world = env.world
+    cav_pos = {int(i): k for k, i in enumerate(world.cav_idx)}
+    hdv_no = {int(j): n for n, j in enumerate(i for i in range(world.n) if i not in cav_pos)}
     for i in range(world.n):
         x, y, psi = world.state[i, :3]
-        fill = CAV_C if world.kind[i] == 0 else HDV_C
-        outline = (0, 0, 0) if world.crashed[i] else None
-        draw.polygon(px(_box(x, y, psi, world.length[i], world.width[i])), fill=fill,
-                     outline=outline, width=2)
-    draw.text((6, 4), f"t = {world.time:5.2f} s  noise = {env.noise_name}", fill=(255, 255, 255))
-    return np.asarray(img)
+        corners = px(_box(x, y, psi, world.length[i], world.width[i]))
+        draw.polygon(corners, fill=CAV_C if i in cav_pos else HDV_C)
+        (cx, cy), r = px([(x, y)])[0], 0.6 * world.length[i] * scale
+        if world.crashed[i]:
+            draw.line([corners[0], corners[2]], fill=(0, 0, 0), width=3)
+            draw.line([corners[1], corners[3]], fill=(0, 0, 0), width=3)
+            draw.ellipse([cx - 1.6 * r, cy - 1.6 * r, cx + 1.6 * r, cy + 1.6 * r],
+                         outline=CRASH_C, width=3)
+        if observer is not None and i == observer:
+            draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=PERC_C, width=2)
+        label = f"C{cav_pos[i]}" if i in cav_pos else f"H{hdv_no[i]}"
+        draw.text((cx + 0.55 * r, cy - 0.55 * r - 10), label, fill=(255, 255, 255),
+                  stroke_width=1, stroke_fill=(0, 0, 0))
 
 
-def _draw_perceived(env, draw, px) -> None:
+def _draw_perceived(env, draw, px) -> int | None:
+    """Outline every other vehicle where the first CAV still driving perceives it; returns that
+    CAV's world index (None when every CAV is done or there is no perception error)."""
     world = env.world
     active = [k for k in range(len(world.cav_idx)) if not env.done[k]]
     if not active or not np.any(env.error):
-        return
+        return None
     k = active[0]
     for j in range(world.n):
         if j == world.cav_idx[k]:
@@ -105,6 +166,7 @@ def _draw_perceived(env, draw, px) -> None:
         psi = np.arctan2(vy, vx) if np.hypot(vx, vy) > 0.5 else world.state[j, 2]
         draw.polygon(px(_box(x, y, psi, world.length[j], world.width[j])), outline=PERC_C,
                      width=2)
+    return int(world.cav_idx[k])
 
 
 def ellipse_points(centre, theta: float, semi_long: float, semi_lat: float,
@@ -123,9 +185,10 @@ def ellipse_points(centre, theta: float, semi_long: float, semi_lat: float,
     return np.stack([centre[0] + ct * u - st * w, centre[1] + st * u + ct * w], axis=-1)
 
 
-def cav_ellipses(env, k: int, robust: bool | None = None
-                 ) -> tuple[float, list[tuple[float, float]], tuple[float, float]]:
-    """(theta, [(semi_long, semi_lat)] per active case, epsilon box (long, lat)) of CAV ``k``.
+def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = False):
+    """(theta, [(semi_long, semi_lat)] per active case, epsilon box (long, lat)) of CAV ``k``,
+    and with ``with_binding`` whether each ellipse is binding (a constrained neighbour's
+    perceived centre within ``BINDING`` times it; module doc).
 
     Neighbour selection as the MPC-CBF makes it (perceived state, commit bits, lane change under
     way); see the module doc. Semi-axes and box in [m], theta in [rad]. The box is the barrier's
@@ -152,33 +215,49 @@ def cav_ellipses(env, k: int, robust: bool | None = None
                  changing, env.perceived[k], world.kind, world.road, sel_cfg, world.vehicle,
                  commits)
     v = max(float(world.state[i, 3]), 0.0)
-    axes = []
+    axes, binding = [], []
     for nb in sel.neighbours or []:
         scale = (nb.fixed_speed if nb.fixed_speed >= 0 else v) + nb.params.v0
         ax = (nb.params.a * scale, nb.params.b * scale)
+        fx, fy = sel.frame(np.asarray(nb.z[:2], float))
+        hot = (fx / ax[0]) ** 2 + (fy / ax[1]) ** 2 < BINDING**2
         if ax not in axes:
             axes.append(ax)
+            binding.append(hot)
+        elif hot:
+            binding[axes.index(ax)] = True
     if not axes:
         p = bc.preceding
         axes.append((p.a * (v + p.v0), p.b * (v + p.v0)))
+        binding.append(False)
     eps = bc.epsilon if (robust_ctrl if robust is None else robust) else (0.0,) * 4
     c, s = abs(np.cos(sel.theta)), abs(np.sin(sel.theta))
     box = (c * eps[0] + s * eps[1], s * eps[0] + c * eps[1])
-    return sel.theta, axes, box
+    return (sel.theta, axes, box, binding) if with_binding else (sel.theta, axes, box)
 
 
 def _draw_ellipses(env, draw, px, robust: bool | None) -> None:
-    world = env.world
+    """Faint ellipses first, binding ones on top (module doc)."""
+    world, bold = env.world, []
     for k, i in enumerate(world.cav_idx):
         if env.done[k] or world.crashed[i]:
             continue
-        theta, axes, box = cav_ellipses(env, k, robust)
+        theta, axes, box, binding = cav_ellipses(env, k, robust, with_binding=True)
         centre = world.state[i, :2]
-        for semi in axes:
-            if box[0] > 0 or box[1] > 0:
-                pts = ellipse_points(centre, theta, *semi, inflate=box)
-                draw.polygon(px(pts), outline=ROBUST_C, width=1)
-            draw.polygon(px(ellipse_points(centre, theta, *semi)), outline=ELL_C, width=2)
+        for semi, hot in zip(axes, binding, strict=True):
+            if hot:
+                bold.append((centre, theta, semi, box))
+            else:
+                _ellipse(draw, px, centre, theta, semi, box, ELL_FAINT, ROBUST_FAINT, 1)
+    for centre, theta, semi, box in bold:
+        _ellipse(draw, px, centre, theta, semi, box, ELL_C, ROBUST_C, 2)
+
+
+def _ellipse(draw, px, centre, theta, semi, box, colour, robust_colour, width: int) -> None:
+    if box[0] > 0 or box[1] > 0:
+        pts = ellipse_points(centre, theta, *semi, inflate=box)
+        draw.polygon(px(pts), outline=robust_colour, width=1)
+    draw.polygon(px(ellipse_points(centre, theta, *semi)), outline=colour, width=width)
 
 
 def write_gif(frames: list[np.ndarray], path: str, fps: float) -> None:

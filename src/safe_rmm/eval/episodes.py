@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
 
 from safe_rmm.env.render import write_gif
 from safe_rmm.eval.envspec import EnvSpec
@@ -89,15 +88,6 @@ def pick_conflict_seed(cfg, noise: str, seeds: Sequence[int], policy: PolicySpec
     return probes[order[0]]
 
 
-def _label(frames: list[np.ndarray], text: str) -> list[np.ndarray]:
-    out = []
-    for f in frames:
-        img = Image.fromarray(f)
-        ImageDraw.Draw(img).text((6, img.height - 14), text, fill=(255, 255, 255))
-        out.append(np.asarray(img))
-    return out
-
-
 def conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Sequence[int], out,
                      noise: str = "err_v", label: str | None = None,
                      probe_policy: PolicySpec = PROBE_POLICY,
@@ -113,21 +103,20 @@ def conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Sequence[i
         out: the GIF path (parents created), e.g. ``episodes/<method>_<scenario>.gif``.
         noise: noise model of the rendered episode and of the probe (default ``err_v``, so the
             frames show perceived positions that are consistently wrong, as in Fig. 1).
-        label: text at the bottom of every frame, before the seed (default: the method's
+        label: caption of every frame, before the noise and seed (default: the method's
             display name when ``out``'s name starts with a method key, else the file stem).
         probe_policy, probe_controller: the method-independent probe that picks the seed.
         ellipses: draw the safety ellipses.
     """
     probe = pick_conflict_seed(cfg, noise, seeds, probe_policy, probe_controller)
     env = EnvSpec(cfg, noise, controller)()
-    record, frames = play_frames(env, policy(env), probe.seed, ellipses,
-                                 lambda e: true_min_barrier(e.world, cfg.barrier))
     out = Path(out)
-    text = f"{_default_label(out) if label is None else label}  noise {noise}  seed {probe.seed}"
-    if record.collided:
-        text += "  COLLISION"
+    text = f"{_default_label(out) if label is None else label}  |  noise {noise}  |  " \
+           f"seed {probe.seed}"
+    record, frames = play_frames(env, policy(env), probe.seed, ellipses,
+                                 lambda e: true_min_barrier(e.world, cfg.barrier), caption=text)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_gif(_label(frames, text), str(out), fps=1.0 / cfg.env.decision_period)
+    write_gif(frames, str(out), fps=1.0 / cfg.env.decision_period)
     return ConflictEpisode(out, probe.seed, probe, record)
 
 

@@ -11,8 +11,12 @@ switch), so they are safe in worker processes and headless machines.
   each run's kept best policy marked.
 * :func:`training_figures`: one such figure per scenario, ``training_<scenario>.png``, and
   ``validation_<scenario>.png`` where the runs validated.
-* :func:`noise_comparison`: grouped bars of collision episodes and efficiency return per noise
-  model and method, one column of panels per scenario, with 95 % intervals.
+* :func:`noise_comparison`: grouped bars of collision episodes (of the N evaluation episodes
+  of a cell) and efficiency return per noise model and method, one column of panels per
+  scenario, with 95 % intervals; a footnote says what the bars and error bars are.
+
+A band or "mean over seeds" is claimed only when some method has more than one training seed;
+legends sit outside the axes.
 """
 
 from __future__ import annotations
@@ -133,9 +137,10 @@ def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
         window: moving-average window [episodes]; band: ``"minmax"`` or ``"std"`` over seeds.
         metric: the log field plotted (default the discounted efficiency return).
     """
-    fig = Figure(figsize=(6.4, 4.0))
+    fig = Figure(figsize=(7.6, 4.0))
     ax = fig.add_subplot()
     methods = [m for m in METHOD_ORDER if m in runs] + [m for m in runs if m not in METHOD_ORDER]
+    seeds = 0
     for k, m in enumerate(methods):
         series = [episode_series(r, metric) for r in runs[m]]
         if not series or not any(np.isfinite(s).any() for s in series):
@@ -145,18 +150,25 @@ def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
         c = colour(m, k)
         label = method_name(m) + (f" ({len(series)} seeds)" if len(series) > 1 else "")
         ax.plot(ep, mean, color=c, lw=1.6, label=label)
+        seeds = max(seeds, len(series))
         if len(series) > 1:
             ax.fill_between(ep, lo, hi, color=c, alpha=0.2, lw=0)
     ax.set_xlabel("training episode")
     ax.set_ylabel("discounted efficiency return" if metric == "efficiency_return" else metric)
     spread = "min-max" if band == "minmax" else "±1 std"
-    ax.set_title(f"{title or 'Training'} ({window}-episode moving average, band: {spread} "
-                 "over training seeds)", fontsize=9)
+    what = (f"mean over training seeds, band: {spread}" if seeds > 1
+            else "one training seed per method")
+    ax.set_title(f"{title or 'Training'}\n{window}-episode moving average, {what}", fontsize=9)
     ax.grid(alpha=0.3)
-    if ax.lines:
-        ax.legend(loc="lower right", fontsize=8)
+    _legend_outside(ax)
     fig.tight_layout()
     return _save(fig, out_path)
+
+
+def _legend_outside(ax) -> None:
+    """The legend to the right of the axes, where it cannot hide a curve."""
+    if ax.lines:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
 
 
 def validation_series(run) -> tuple[np.ndarray, np.ndarray, int | None]:
@@ -177,14 +189,16 @@ def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None 
                       ) -> Path | None:
     """Plot the validation curves of every method in ``runs`` (method -> run folders) to the
     PNG ``out_path``; None (nothing written) when no run has a ``validation.csv``."""
-    fig = Figure(figsize=(6.4, 4.0))
+    fig = Figure(figsize=(7.6, 4.0))
     ax = fig.add_subplot()
     methods = [m for m in METHOD_ORDER if m in runs] + [m for m in runs if m not in METHOD_ORDER]
+    seeds = 0
     for k, m in enumerate(methods):
         got = [validation_series(r) for r in runs[m]]
         got = [g for g in got if g[0].size]
         if not got:
             continue
+        seeds = max(seeds, len(got))
         common = sorted(set.intersection(*(set(g[0].tolist()) for g in got)))
         mat = np.array([[g[1][list(g[0]).index(e)] for e in common] for g in got])
         c = colour(m, k)
@@ -199,10 +213,11 @@ def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None 
         return None
     ax.set_xlabel("training episode")
     ax.set_ylabel("discounted efficiency return (greedy)")
+    what = "mean over training seeds, band: min-max" if seeds > 1 else "one training seed"
     ax.set_title(f"{title or 'Validation'}: the greedy policy on held-out episodes\n"
-                 "band: min-max over training seeds, *: kept policy", fontsize=9)
+                 f"{what}, *: kept policy", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    _legend_outside(ax)
     fig.tight_layout()
     return _save(fig, out_path)
 
@@ -257,13 +272,24 @@ def noise_comparison(cells: Sequence[dict], out_path, seed: int = 0) -> Path:
         for ax in axes[:, c]:
             ax.set_xticks(x, [NOISE_LABEL.get(n, NOISE_MD.get(n, n)) for n in noises])
             ax.grid(axis="y", alpha=0.3)
-    axes[0, 0].set_ylabel("collision episodes")
+    axes[0, 0].set_ylabel(f"collision episodes (of {_per_cell(sums.values())})")
     axes[1, 0].set_ylabel("mean discounted efficiency return")
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.tight_layout(rect=(0, 0.05, 1, 0.93))
     if methods:
         handles, labels = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper center", ncol=len(methods), fontsize=8)
+    seeds = max((s.n_seeds for s in sums.values()), default=1)
+    bars = "mean over training seeds" if seeds > 1 else "one training seed"
+    fig.text(0.5, 0.01, f"bars: {bars} (RULE: no training); error bars: 95 % intervals "
+             "(Clopper-Pearson for collision episodes, bootstrap for the return)",
+             ha="center", fontsize=8)
     return _save(fig, out_path)
+
+
+def _per_cell(summaries) -> str:
+    """The evaluation episodes per cell and training seed: ``50``, or ``10-50`` if mixed."""
+    per = sorted({int(round(s.episodes / max(s.n_seeds, 1))) for s in summaries})
+    return "?" if not per else str(per[0]) if len(per) == 1 else f"{per[0]}-{per[-1]}"
 
 
 def _bars(got):

@@ -304,7 +304,8 @@ def render_episodes(plan: Plan, runs: dict, noise: str = "err_v") -> list[Path]:
         for method in todo:
             _, cfg, policy, _ = next(_targets(plan, scenario, method, runs))
             path = plan.out / "episodes" / f"{method}_{scenario}.gif"
-            got = conflict_episode(cfg, policy, get_method(method).controller, [seed], path,
-                                   noise=noise, label=f"{method} | {scenario} | {noise}")
+            controller = get_method(method).controller
+            got = conflict_episode(cfg, policy, controller, [seed], path, noise=noise,
+                                   label=f"{method} over {controller}")
             out.append(got.path)
     return out

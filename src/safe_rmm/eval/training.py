@@ -6,56 +6,108 @@ import hashlib
 import json
 from pathlib import Path
 
+from safe_rmm.config import ConfigError, validate
 from safe_rmm.env.observation import n_features, noise_scale
 from safe_rmm.eval.envspec import EnvSpec
+from safe_rmm.eval.run_folder import check_flag, check_overwrite, check_resume, recorded
 from safe_rmm.marl.run import TrainingRun
 from safe_rmm.methods import get_method
 from safe_rmm.provenance import versions
-from safe_rmm.settings import load_config
+from safe_rmm.settings import Config, load_config
 
 
-def method_config(method: str, scenario: str, config_file=None, sets=(), overrides=None):
+def method_config(method: str, scenario: str | None, config_file=None, sets=(), overrides=None):
     """The run config of ``method`` on ``scenario``: method defaults < file < overrides < sets."""
     m = get_method(method)
     return load_config(scenario, config_file, sets, overrides, base={"train": m.train})
 
 
 def fingerprint(method: str, seed: int, cfg) -> str:
-    """Identity of a training run: method, seed and the resolved config (workers excluded)."""
+    """Identity of a training run and its budget: method, seed and the resolved config (workers
+    excluded). What ``reproduce`` keys its cells on; checkpoints carry :func:`run_key`."""
+    return _digest(method, seed, cfg, ("workers", "ray_address"))
+
+
+def run_key(method: str, seed: int, cfg) -> str:
+    """Identity of a training run regardless of its budget (``train.episodes`` excluded too),
+    so that a run can be extended; written into every checkpoint."""
+    return _digest(method, seed, cfg, ("workers", "ray_address", "episodes"))
+
+
+def accepted_keys(method: str, seed: int, cfg) -> tuple[str, str]:
+    """The checkpoint identities a run accepts: :func:`run_key`, and :func:`fingerprint` of
+    runs written before checkpoints carried the key."""
+    return run_key(method, seed, cfg), fingerprint(method, seed, cfg)
+
+
+def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     data = cfg.model_dump(mode="json")
-    data["train"].pop("workers", None)
-    data["train"].pop("ray_address", None)
+    for name in drop:
+        data["train"].pop(name, None)
     blob = json.dumps({"method": method, "seed": seed, "config": data}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def train(method: str, cfg, seed: int, out, resume: bool = False, progress: bool = True) -> Path:
-    """Train ``method`` with config ``cfg`` into ``out``; returns the run folder."""
+def resolve_training(out, method: str | None, scenario: str | None, seed: int | None,
+                     config_file=None, sets=(), resume: bool = False):
+    """(method, config, seed) of ``safe-rmm train``: with ``resume`` and a run in ``out``, the
+    run's recorded ones, and any flag given must agree (refused naming it and both values);
+    otherwise the method's defaults < file < sets (scenario intersection and seed 0 unless
+    given)."""
+    record = recorded(out) if resume else None
+    if record is None:
+        if method is None:
+            where = f"{out} holds no run to resume; " if resume else ""
+            raise ConfigError(f"--method: required ({where}choose from the learned methods)")
+        return method, method_config(method, scenario, config_file, sets), \
+            0 if seed is None else seed
+    check_flag("--method", method, record["method"], out)
+    check_flag("--seed", seed, record["seed"], out)
+    name = record["config"].get("scenario", {}).get("name")
+    check_flag("--scenario", scenario, name, out)
+    cfg = load_config(name, config_file, sets, base=record["config"])
+    return record["method"], cfg, record["seed"]
+
+
+def train(method: str, cfg, seed: int, out, resume: bool = False, force: bool = False,
+          progress: bool = True) -> Path:
+    """Train ``method`` with config ``cfg`` into ``out``; returns the run folder.
+
+    Every check runs before the folder is touched: an existing run is refused without
+    ``resume`` or ``force`` (:func:`~safe_rmm.eval.run_folder.check_overwrite`), a resume with
+    settings other than the run's is refused naming each field, and the checkpoint to resume
+    from is verified; only then are ``config.json`` and ``manifest.json`` (re)written.
+    """
     m = get_method(method)
     if not m.learned:
         raise ValueError(f"method {method!r} has no training (it is rule-based)")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    record = recorded(out) if resume else None
+    if record is not None:
+        check_resume(record, method, seed, cfg)
+    check_overwrite(out, resume, force)
     spec = EnvSpec(cfg, "none", m.controller)
     env = spec()
     dims = (n_features(cfg.observation), env.state_space.shape[0], env.n_actions)
-    (out / "config.json").write_text(json.dumps(
-        {"method": method, "seed": seed, "config": cfg.model_dump(mode="json")}, indent=1))
-    meta = {"method": method, "scenario": cfg.scenario.name, "seed": seed,
-            "fingerprint": fingerprint(method, seed, cfg), "versions": versions()}
-    run = TrainingRun(cfg.train, spec, out, seed, dims, noise_scale(cfg.observation),
-                      meta["fingerprint"], meta, gamma=cfg.env.gamma, progress=progress)
+    key = run_key(method, seed, cfg)
+    accept = [key, fingerprint(method, seed, cfg)]
+    if record is not None:
+        accept.append(fingerprint(method, seed, validate(Config, record["config"])))
+    files = {"config.json": {"method": method, "seed": seed,
+                             "config": cfg.model_dump(mode="json")},
+             "manifest.json": {"method": method, "scenario": cfg.scenario.name, "seed": seed,
+                               "fingerprint": key, "versions": versions()}}
+    run = TrainingRun(cfg.train, spec, out, seed, dims, noise_scale(cfg.observation), key,
+                      files, gamma=cfg.env.gamma, progress=progress, accept=tuple(accept))
     return run.run(resume=resume)
 
 
 def load_run(run_dir, which: str = "best"):
     """(method name, config, LearnedPolicy) of a trained run: its best validated checkpoint
     (``which="best"``, when the run validated), else its newest good one (``"last"``)."""
-    from safe_rmm.config import validate
     from safe_rmm.marl import checkpoint
     from safe_rmm.marl.networks import Actor
     from safe_rmm.marl.policy import LearnedPolicy
-    from safe_rmm.settings import Config
 
     run_dir = Path(run_dir)
     try:
@@ -63,7 +115,7 @@ def load_run(run_dir, which: str = "best"):
     except (OSError, json.JSONDecodeError) as exc:
         raise checkpoint.CheckpointError(f"{run_dir}: not a training run ({exc})") from None
     cfg = validate(Config, record["config"])
-    fp = fingerprint(record["method"], record["seed"], cfg)
+    fp = accepted_keys(record["method"], record["seed"], cfg)
     found = checkpoint.best(run_dir / "checkpoints", fp) if which == "best" else None
     found = found or checkpoint.latest_good(run_dir / "checkpoints", fp)
     if found is None:

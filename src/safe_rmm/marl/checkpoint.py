@@ -87,8 +87,10 @@ def save(folder: Path, episode: int, tensors: dict, record: dict, keep: int) -> 
     return js
 
 
-def load(json_path: Path, fingerprint: str) -> tuple[dict, dict]:
-    """Read and verify one checkpoint; returns (tensors, record) or raises CheckpointError."""
+def load(json_path: Path, fingerprint: str | tuple[str, ...]) -> tuple[dict, dict]:
+    """Read and verify one checkpoint; returns (tensors, record) or raises CheckpointError.
+    ``fingerprint``: the run identity the record must carry (or a tuple of accepted ones)."""
+    accepted = (fingerprint,) if isinstance(fingerprint, str) else tuple(fingerprint)
     try:
         record = json.loads(Path(json_path).read_text())
     except (OSError, json.JSONDecodeError) as exc:
@@ -98,10 +100,10 @@ def load(json_path: Path, fingerprint: str) -> tuple[dict, dict]:
         raise CheckpointError(f"{json_path}: tensor file {st_path.name} is missing")
     if _sha256(st_path) != record.get("sha256"):
         raise CheckpointError(f"{st_path}: sha256 mismatch, the file is corrupt")
-    if record.get("fingerprint") != fingerprint:
+    if record.get("fingerprint") not in accepted:
         raise CheckpointError(
             f"{json_path}: checkpoint belongs to a different run configuration "
-            f"(fingerprint {record.get('fingerprint')!r}, this run {fingerprint!r})")
+            f"(fingerprint {record.get('fingerprint')!r}, this run {accepted[0]!r})")
     try:
         tensors = load_file(str(st_path))
     except (SafetensorError, OSError) as exc:
@@ -121,13 +123,13 @@ def save_best(folder: Path, episode: int, tensors: dict, record: dict) -> Path:
     return js
 
 
-def best(folder: Path, fingerprint: str) -> tuple[dict, dict] | None:
+def best(folder: Path, fingerprint: str | tuple[str, ...]) -> tuple[dict, dict] | None:
     """The best validated checkpoint of ``folder`` (verified), or None when there is none."""
     js = Path(folder) / "best.json"
     return load(js, fingerprint) if js.exists() else None
 
 
-def latest_good(folder: Path, fingerprint: str) -> tuple[dict, dict] | None:
+def latest_good(folder: Path, fingerprint: str | tuple[str, ...]) -> tuple[dict, dict] | None:
     """The newest checkpoint in ``folder`` that verifies, or None; reasons for skipped ones
     are raised only when every checkpoint fails (so a corrupt newest falls back to older)."""
     errors = []

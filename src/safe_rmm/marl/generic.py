@@ -47,7 +47,7 @@ def train(env_fn, cfg: TrainConfig, out: str | Path, seed: int, gamma: float = 0
                        "train": cfg.model_dump(mode="json")}, sort_keys=True)
     fingerprint = hashlib.sha256(blob.encode()).hexdigest()[:16]
     meta = {"env": repr(env_fn), "seed": seed, "fingerprint": fingerprint}
-    run = TrainingRun(cfg, env_fn, out, seed, dims, scale, fingerprint, meta, gamma=gamma,
-                      progress=progress)
+    run = TrainingRun(cfg, env_fn, out, seed, dims, scale, fingerprint,
+                      {"manifest.json": meta}, gamma=gamma, progress=progress)
     run.run()
     return run

@@ -9,6 +9,7 @@ holds one environment and actor (:func:`init_worker`) and plays with :func:`play
 
 from __future__ import annotations
 
+import signal
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,6 +118,9 @@ _WORKER: dict = {}
 
 def init_worker(env_fn, actor_shape) -> None:
     """Build this process's environment and actor (one torch thread)."""
+    # the terminal's Ctrl-C reaches the workers too: the parent decides when to stop (a solve
+    # that OSQP interrupts anyway raises SolveInterrupted, which the parent receives)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)
     _WORKER["env"] = env_fn()
     _WORKER["actor"] = Actor(*actor_shape)

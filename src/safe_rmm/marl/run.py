@@ -11,22 +11,26 @@ the greedy policy plays the same ``validate_episodes`` held-out episodes
 TensorBoard, and the best policy so far is kept as ``checkpoints/best`` (what evaluation loads).
 The initial policy takes part, so a run whose training never beats it keeps it.
 ``resume=True`` restarts from the newest checkpoint that verifies, truncates the logs to it,
-and continues; the result equals that of an uninterrupted run.
+and continues; the result equals that of an uninterrupted run. SIGINT/SIGTERM stop the run at
+the next safe point with a checkpoint (:meth:`TrainingRun.run`).
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import signal
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
+from safe_rmm.errors import Interrupted, SolveInterrupted
 from safe_rmm.marl import checkpoint
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.executors import make_executor
+from safe_rmm.marl.stop import StopSignals
 from safe_rmm.marl.trainer import Learner
 
 LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "collided",
@@ -62,24 +66,29 @@ class TrainingRun:
 
     Args:
         dims: (obs_dim, state_dim, n_actions); eps_scale: (F,) see :class:`Learner`.
-        fingerprint: identifies the configuration; checkpoints of another one are refused.
-        meta: written once to ``manifest.json`` (seed, versions, commit, method...).
+        fingerprint: identifies the run; written into every checkpoint.
+        files: JSON records written into the folder (``config.json``, ``manifest.json``) once
+            the checkpoint to resume from has been verified, never before.
+        accept: the identities of checkpoints this run may resume from (default: fingerprint).
     """
 
     def __init__(self, cfg: TrainConfig, env_fn, out: str | Path, seed: int, dims, eps_scale,
-                 fingerprint: str, meta: dict, gamma: float = 0.99,
-                 progress: bool = True) -> None:
+                 fingerprint: str, files: dict, gamma: float = 0.99,
+                 progress: bool = True, accept: tuple[str, ...] = ()) -> None:
         self.cfg, self.env_fn, self.out, self.seed = cfg, env_fn, Path(out), seed
-        self.fingerprint, self.meta, self.progress = fingerprint, meta, progress
+        self.fingerprint, self.files, self.progress = fingerprint, files, progress
+        self.accept = accept or (fingerprint,)
         torch.set_num_threads(cfg.torch_threads)
         self.learner = Learner(cfg, *dims, eps_scale, seed, gamma)
         self.episode = 0
         self.best: dict | None = None  # {"episode", "efficiency_return"} of checkpoints/best
+        self.due_validation = False  # a validation of self.episode is still to be played
+        self.due_save = False
 
     # ------------------------------------------------------------- resume
     def restore(self) -> bool:
         """Load the newest good checkpoint; False when there is none."""
-        found = checkpoint.latest_good(self.out / "checkpoints", self.fingerprint)
+        found = checkpoint.latest_good(self.out / "checkpoints", self.accept)
         if found is None:
             return False
         tensors, record = found
@@ -92,6 +101,7 @@ class TrainingRun:
         learner.updates = record["updates"]
         self.episode = record["episode"]
         self.best = record.get("best")
+        self.due_validation = bool(record.get("validation_due", False))
         self._truncate_logs(self.episode)
         return True
 
@@ -110,7 +120,8 @@ class TrainingRun:
     def _save(self) -> None:
         tensors, record = self._tensors()
         checkpoint.save(self.out / "checkpoints", self.episode, tensors,
-                        {**record, "best": self.best}, self.cfg.keep_checkpoints)
+                        {**record, "best": self.best, "validation_due": self.due_validation},
+                        self.cfg.keep_checkpoints)
 
     def _validate(self, executor, writer) -> None:
         """Play the validation episodes greedily; keep the policy as best when it beats the
@@ -170,43 +181,95 @@ class TrainingRun:
 
     # ----------------------------------------------------------------- run
     def run(self, resume: bool = False) -> Path:
-        """Train to ``cfg.episodes`` episodes; returns the run folder."""
+        """Train to ``cfg.episodes`` episodes; returns the run folder.
+
+        SIGINT or SIGTERM stop it at the next safe point (after the update in progress, or
+        at once when a solver was interrupted: that batch is discarded and replayed on resume,
+        so the result still equals the uninterrupted run's): a checkpoint is written and
+        :class:`~safe_rmm.errors.Interrupted` says how to resume.
+        """
         from torch.utils.tensorboard import SummaryWriter
 
-        self.out.mkdir(parents=True, exist_ok=True)
-        if not (resume and self.restore()):
+        resumed = resume and self.restore()
+        if not resumed:
             self.episode, self.best = 0, None
+            self.due_validation = bool(self.cfg.validate_every)
             self._truncate_logs(0)
             (self.out / "checkpoints" / "best.json").unlink(missing_ok=True)
-        (self.out / "manifest.json").write_text(json.dumps(self.meta, indent=1))
-        cfg, learner = self.cfg, self.learner
-        executor = make_executor(self.env_fn, learner.actor_shape, cfg.workers, cfg.ray_address)
+        self.out.mkdir(parents=True, exist_ok=True)
+        for name, record in self.files.items():
+            (self.out / name).write_text(json.dumps(record, indent=1))
+        cfg = self.cfg
+        if self.episode >= cfg.episodes and not self.due_validation:
+            print(f"{self.out}: already complete ({self.episode} of {cfg.episodes} episodes); "
+                  "nothing to do (--episodes N --resume with a larger N extends it)")
+            return self.out
+        executor = make_executor(self.env_fn, self.learner.actor_shape, cfg.workers,
+                                 cfg.ray_address)
         writer = SummaryWriter(str(self.out / "tb"), purge_step=self.episode)
-        bar = tqdm(total=cfg.episodes, initial=self.episode, desc="train",
-                   disable=not self.progress)
+        bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not self.progress)
+        prefix = f"resumed@{self.episode} " if resumed else ""
         try:
-            if cfg.validate_every and self.episode == 0:
-                self._validate(executor, writer)  # the initial policy
-            while self.episode < cfg.episodes:
-                n = min(cfg.episodes_per_update, cfg.episodes - self.episode)
-                seeds = [training_seed(self.seed, self.episode + k) for k in range(n)]
-                weights = {k: v.clone() for k, v in learner.actor.state_dict().items()}
-                results = executor.run(weights, seeds, learner.gamma)
-                stats = learner.update(results, self.episode)
-                rows = [{"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
-                        for k, r in enumerate(results)]
-                self._log(rows, writer, stats)
-                self.episode += n
-                bar.update(n)
-                eff = np.mean([r.stats["efficiency_return"] for r in results])
-                bar.set_postfix(eff=f"{eff:.2f}")
-                if cfg.validate_every and (self.episode % cfg.validate_every < n
-                                           or self.episode == cfg.episodes):
-                    self._validate(executor, writer)
-                if self.episode % cfg.checkpoint_every < n or self.episode == cfg.episodes:
-                    self._save()
+            with StopSignals() as stop:
+                self._loop(executor, writer, bar, stop, prefix)
         finally:
             bar.close()
             writer.close()
             executor.close()
         return self.out
+
+    def _loop(self, executor, writer, bar, stop: StopSignals, prefix: str) -> None:
+        cfg = self.cfg
+        while True:
+            if self.due_validation:
+                bar.set_description(f"{prefix}validate ({cfg.validate_episodes} episodes)")
+                self._guarded(stop, self._validate, executor, writer)
+                self.due_validation = False
+            if self.due_save:
+                self._save()
+                self.due_save = False
+            if stop.signum:
+                self._interrupted(stop.signum)
+            if self.episode >= cfg.episodes:
+                return
+            bar.set_description(f"{prefix}train")
+            self._guarded(stop, self._batch, executor, writer, bar)
+
+    def _batch(self, executor, writer, bar) -> None:
+        """Play one batch of episodes and update on it; schedule validation and checkpoint."""
+        cfg, learner = self.cfg, self.learner
+        n = min(cfg.episodes_per_update, cfg.episodes - self.episode)
+        seeds = [training_seed(self.seed, self.episode + k) for k in range(n)]
+        weights = {k: v.clone() for k, v in learner.actor.state_dict().items()}
+        results = executor.run(weights, seeds, learner.gamma)
+        stats = learner.update(results, self.episode)
+        rows = [{"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
+                for k, r in enumerate(results)]
+        self._log(rows, writer, stats)
+        self.episode += n
+        bar.update(n)
+        bar.set_postfix(eff=f"{np.mean([r.stats['efficiency_return'] for r in results]):.2f}")
+        last = self.episode == cfg.episodes
+        self.due_validation = bool(cfg.validate_every) and (
+            self.episode % cfg.validate_every < n or last)
+        self.due_save = self.episode % cfg.checkpoint_every < n or last
+
+    def _guarded(self, stop: StopSignals, step, *args) -> None:
+        """Run ``step``; an interrupted solve (or a failure after a stop signal, e.g. of a
+        worker that got the terminal's SIGINT too) stops the run with nothing of it kept."""
+        try:
+            step(*args)
+        except (SolveInterrupted, KeyboardInterrupt):
+            self._interrupted(stop.signum or signal.SIGINT)
+        except Exception:
+            if not stop.signum:
+                raise
+            self._interrupted(stop.signum)
+
+    def _interrupted(self, signum: int) -> None:
+        """Write a checkpoint of the last completed update and raise :class:`Interrupted`."""
+        self._save()
+        raise Interrupted(
+            f"{signal.Signals(signum).name}: stopped at episode {self.episode} of "
+            f"{self.cfg.episodes}; checkpoint written. Resume with:\n"
+            f"  safe-rmm train --out {self.out} --resume", int(signum))
