@@ -181,7 +181,8 @@ SECTION_CHANGES = {
     "vehicle": {"a_max": 3.0}, "drivers": {"idm_b": 2.5}, "planner": {"lc_timeout": 5.0},
     "observation": {"n_neighbours": 3}, "reward": {"own_weight": 0.5},
     "train": {"lr_actor": 1e-4}, "mpc": {"horizon": 5}, "barrier": {"gamma": 0.3},
-    "pid": {"kp": 1.2}, "shield": {"tau": 0.5},
+    "pid": {"kp": 1.2}, "shield": {"tau": 0.5}, "simple": {"speed_gain": 2.0},
+    "rule": {"phi_s": 1.0},
 }
 
 
@@ -347,3 +348,20 @@ def test_config_file_errors(tmp_path):
 
 def test_config_error_is_a_value_error():
     assert issubclass(ConfigError, ValueError)
+
+
+def test_rule_and_simple_sections_reach_their_components():
+    """``--set rule.*`` / ``simple.*`` reach the rule policy and the lane-keeping controller
+    (the env's default one and the registry's); the defaults are the components' own."""
+    from safe_rmm.baselines.rule import RuleConfig
+    from safe_rmm.control.registry import make_controller
+    from safe_rmm.control.simple import SimpleConfig
+    from safe_rmm.eval.policies import PolicySpec
+
+    default = load_config("highway")
+    assert default.rule == RuleConfig() and default.simple == SimpleConfig()
+    cfg = load_config("highway", sets=["rule.epsilon=3.0", "simple.speed_gain=2.0"])
+    env = safe_rmm.make_env("highway", config=cfg)
+    assert env.controller.cfg.speed_gain == 2.0
+    assert make_controller("simple", cfg).cfg.speed_gain == 2.0
+    assert PolicySpec("rule")(env).cfg.epsilon == 3.0

@@ -13,12 +13,14 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
+from safe_rmm.baselines.rule import RuleConfig
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig
 from safe_rmm.control.shield import ShieldConfig
+from safe_rmm.control.simple import SimpleConfig
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import ObservationConfig
 from safe_rmm.env.reward import RewardConfig
@@ -72,6 +74,8 @@ class Config(Frozen):
     barrier: BarrierConfig = BarrierConfig()
     pid: PidConfig = PidConfig()
     shield: ShieldConfig = ShieldConfig()
+    simple: SimpleConfig = SimpleConfig()
+    rule: RuleConfig = RuleConfig()
     observation: ObservationConfig = ObservationConfig()
     reward: RewardConfig = RewardConfig()
     train: TrainConfig = TrainConfig()
@@ -146,14 +150,16 @@ def _check_scenario_name(scenario: str, config_file: str | None,
 
 def flat_overrides(cfg_fields: Mapping[str, Any]) -> dict[str, Any]:
     """Map ``make_env(**kw)`` keywords to sections: a section name takes a dict, and a bare
-    field name goes to the one section that has it (``n_lanes=4`` -> ``scenario.n_lanes``)."""
+    field name goes to the one section that has it (``n_lanes=4`` -> ``scenario.n_lanes``).
+    The rule policy's section (not the environment's) takes only a dict (``rule={...}``)."""
     sections = {name: f.annotation for name, f in Config.model_fields.items()}
     out: dict[str, Any] = {}
     for key, value in cfg_fields.items():
         if key in sections:
             out = deep_merge(out, {key: value})
             continue
-        owners = [s for s in sections if s != "scenario" and key in _fields_of(sections[s])]
+        owners = [s for s in sections
+                  if s not in ("scenario", "rule") and key in _fields_of(sections[s])]
         if key in IntersectionConfig.model_fields or key in HighwayConfig.model_fields:
             owners.append("scenario")
         if len(owners) != 1:

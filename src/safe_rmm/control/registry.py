@@ -40,7 +40,7 @@ def _pid_shield(cfg) -> Controller:
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    "simple": lambda cfg: LaneKeepingController(),
+    "simple": lambda cfg: LaneKeepingController(cfg.simple),
     "robust_mpc": _robust_mpc,
     "mpc": _mpc,
     "nonlinear_mpc": _nonlinear_mpc,

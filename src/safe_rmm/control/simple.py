@@ -26,6 +26,8 @@ LANE_KEEPING = 0  # FastLaw.code of this controller
 
 
 class SimpleConfig(Frozen):
+    """The lane-keeping (``simple``) controller."""
+
     speed_gain: float = Field(1.5, gt=0, description="pull toward v_ref [1/s]")
 
 

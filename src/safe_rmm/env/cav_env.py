@@ -72,7 +72,7 @@ class CavEnv(ParallelEnv):
                  fused: bool = True) -> None:
         self.cfg, self.noise_name, self.fused = cfg, noise, fused
         self.noise = make_noise(noise, cfg.noise)
-        self.controller = controller or LaneKeepingController()
+        self.controller = controller or LaneKeepingController(cfg.simple)
         self.render_mode = render_mode
         self.layout = _layout(cfg.scenario)
         self.scenario = SCENARIOS[cfg.scenario.name]

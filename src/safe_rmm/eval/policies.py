@@ -21,9 +21,9 @@ class PolicySpec:
 
             return SCRIPTED[self.name](env)
         if self.kind == "rule":
-            from safe_rmm.baselines.rule import RuleConfig, RulePolicy
+            from safe_rmm.baselines.rule import RulePolicy
 
-            return RulePolicy(env, RuleConfig())
+            return RulePolicy(env, env.cfg.rule)
         if self.kind == "learned":
             from safe_rmm.eval.training import load_run
 

@@ -41,7 +41,12 @@ def accepted_keys(method: str, seed: int, cfg) -> tuple[str, str]:
 
 
 def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
+    """sha256 of method, seed and the config less ``drop`` (train fields) and what no learned
+    method reads: the rule policy's and the simple controller's sections (so runs made before
+    those sections existed keep their identity)."""
     data = cfg.model_dump(mode="json")
+    data.pop("rule", None)
+    data.pop("simple", None)
     for name in drop:
         data["train"].pop(name, None)
     blob = json.dumps({"method": method, "seed": seed, "config": data}, sort_keys=True)
