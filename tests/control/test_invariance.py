@@ -93,18 +93,32 @@ def _violated(res) -> bool:
 
 def _assert_safe(c, res) -> None:
     """No collision, and the true barrier kept (or a flagged fallback that stopped)."""
-    if res is None:
-        return  # the start is outside the safe set
     out, v_end = res
     assert not out["collisions"], (c, out["collisions"])
     assert not _violated(res), (c, out["min_true_b"], out["fallbacks"], v_end)
 
 
-@settings(max_examples=20, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
-@given(case)
-def test_robust_mpc_keeps_the_true_barrier_nonnegative(c):
-    _assert_safe(c, _outcome(c, robust=True))
+def _checked_starts(strategy, examples: int, stop_h: bool = False) -> int:
+    """Run the safety property on ``examples`` drawn cases; returns how many of them started
+    inside the safe set and were really checked (the others return early, unchecked)."""
+    checked = set()
+
+    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+    @given(strategy)
+    def prop(c):
+        res = _outcome(c, robust=True, stop_h=stop_h)
+        if res is not None:  # else the start is outside the safe set
+            _assert_safe(c, res)
+            checked.add(repr(sorted(c.items())))
+
+    prop()
+    return len(checked)
+
+
+def test_robust_mpc_keeps_the_true_barrier_nonnegative():
+    # 19 of the 20 derandomized cases start inside the safe set (hypothesis 6.173.2)
+    assert _checked_starts(case, 20) >= 15
 
 
 def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
@@ -117,11 +131,9 @@ def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
     assert violated(found)
 
 
-@settings(max_examples=15, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
-@given(fast)
-def test_robust_mpc_stops_behind_a_hard_braking_leader_from_high_speed(c):
-    _assert_safe(c, _outcome(c, robust=True, stop_h=True))
+def test_robust_mpc_stops_behind_a_hard_braking_leader_from_high_speed():
+    # 10 of the 15 derandomized cases start inside both barriers (hypothesis 6.173.2)
+    assert _checked_starts(fast, 15, stop_h=True) >= 8
 
 
 def test_negative_control_without_the_stopping_barrier_is_violated_from_high_speed():
