@@ -19,19 +19,16 @@ class TrainConfig(Frozen):
     workers: int = Field(2, ge=1, description="parallel rollout processes")
     ray_address: str | None = Field(None, description="run rollouts on Ray: auto, local, host:port")
     hidden: int = Field(64, ge=8, description="width of the two hidden layers")
-    lr_actor: float = Field(2e-3, ge=0, description="5e-4 moved the policy too little "
-                            "(approx. KL ~0.003 per update) to learn within 200 episodes; "
-                            "0 freezes the actor")
+    lr_actor: float = Field(2e-3, ge=0, description="actor learning rate; 0 freezes the actor "
+                            "(docs/history.md)")
     lr_critic: float = Field(1e-3, gt=0)
     lr_q: float = Field(1e-3, gt=0)
     lr_schedule: Literal["constant", "linear"] = Field(
         "constant", description="linear: every learning rate falls linearly to 0 at the last "
         "episode (MAPPO's linear decay), so that late updates stop moving a good policy")
     keep_max_bias: float = Field(1.5, description="initial logit of action 0 (KEEP_LANE_MAX) "
-                                 "above the others' [nats]; 0: a uniform first policy. A "
-                                 "lower throttle level changes the return only while the CAV "
-                                 "is below its speed cap, so its advantage is mostly noise "
-                                 "and a uniform start drifts onto them")
+                                 "above the others' [nats]; 0: a uniform first policy "
+                                 "(docs/history.md)")
     epochs: int = Field(8, ge=1, description="PPO epochs per update")
     minibatches: int = Field(2, ge=1)
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
@@ -53,7 +50,8 @@ class TrainConfig(Frozen):
     reg_steps: int = Field(5, ge=1, description="signed-gradient steps of the KL maximiser")
     wq_target: Literal["ibp", "all"] = Field("ibp", description="worst-case action set")
     tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
-    q_epochs: int = Field(4, ge=1)
+    q_epochs: int = Field(4, ge=1, description="unused (never read); kept because saved run "
+                          "configs and their fingerprints include it")
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints")
     validate_every: int = Field(20, ge=0, description="episodes between greedy validations of "
                                 "the policy on held-out episodes; the best one is kept as "
