@@ -16,6 +16,7 @@ from pydantic import Field, model_validator
 from safe_rmm.baselines.rule import RuleConfig
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
 from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.base import CONTROL_TICK
 from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig
@@ -38,7 +39,7 @@ class EnvConfig(Frozen):
     """Time scales of the hierarchy (SPEC 1), the efficiency discount and the simulator."""
 
     decision_period: float = Field(0.2, gt=0, description="policy decision period [s]")
-    control_period: float = Field(0.05, gt=0, description="controller tick [s]")
+    control_period: float = Field(CONTROL_TICK, gt=0, description="controller tick [s]")
     substep: float = Field(0.01, gt=0, le=0.01, description="physics substep [s] (<= 0.01)")
     gamma: float = Field(0.99, gt=0, le=1, description="discount of the efficiency return")
     backend: Literal["builtin", "sumo"] = Field(

@@ -131,9 +131,9 @@ def test_robust_command_keeps_the_barrier_condition_at_the_true_state(gap, v, v_
     u, ok = robust.certify(seen, 0, (a_cmd, 0.0))
     if not ok:
         return
-    for g_a, g_phi, rhs, z_max, _, _, _ in nominal.rows(truth, 0, int(truth.ego_lane[0])):
-        if np.isfinite(z_max):
-            assert g_a * u[0] + g_phi * u[1] >= rhs - z_max - 1e-3
+    for row in nominal.rows(truth, 0, int(truth.ego_lane[0])):
+        if np.isfinite(row.zeta_max):
+            assert row.g_a * u[0] + row.g_phi * u[1] >= row.rhs - row.zeta_max - 1e-3
 
 
 def test_negative_control_nominal_shield_violates_the_true_barrier_under_noise():
@@ -144,7 +144,8 @@ def test_negative_control_nominal_shield_violates_the_true_barrier_under_noise()
     seen = scene_of(env, {})
     seen.others = truth.others.copy()
     seen.others[0, 1] += np.array([1.0, 0.0, 1.0, 0.0]) * PERCEPTION_BOUND
-    g_a, _, rhs, z_max, *_ = CbfShield().rows(truth, 0, 0)[0]
+    row = CbfShield().rows(truth, 0, 0)[0]
+    g_a, rhs, z_max = row.g_a, row.rhs, row.zeta_max
     (a_nom, _), ok_nom = CbfShield().certify(seen, 0, (3.9, 0.0))
     (a_rob, _), ok_rob = CbfShield(ROBUST).certify(seen, 0, (3.9, 0.0))
     assert ok_nom and g_a * a_nom < rhs - z_max - 1.0

@@ -64,6 +64,7 @@ from numba import njit
 from pydantic import Field, field_validator, model_validator
 
 from safe_rmm.config import Frozen
+from safe_rmm.sim.dynamics import BODY_LENGTH, BODY_WIDTH
 
 PERCEPTION_BOUND = 5.5
 """Default robust bound eps [m, m/s] on each perceived component (x, y, vx, vy): the largest
@@ -98,7 +99,7 @@ class CaseParams(Frozen):
     other_heading_max: float = Field(np.pi / 2, ge=0, le=np.pi / 2,
                                      description="assumed |other heading - lane heading| [rad]")
 
-    def coverage(self, length: float = 4.5, width: float = 1.8) -> float:
+    def coverage(self, length: float = BODY_LENGTH, width: float = BODY_WIDTH) -> float:
         """``X^2/(a v0)^2 + Y^2/(b v0)^2``: < 1 iff b >= 0 excludes overlap (module doc)."""
         hxi, hyi = _half_extents(self.ego_heading_max, length / 2, width / 2)
         hxj, hyj = _half_extents(self.other_heading_max, length / 2, width / 2)
@@ -148,8 +149,9 @@ class BarrierConfig(Frozen):
                                "body length [m]")
     no_reverse: bool = Field(True, description="same-direction vehicles never move backward")
     recovery: bool = Field(True, description="if b < 0 already, require b not to decrease")
-    length: float = Field(4.5, gt=0, description="body length the coverage is checked for [m]")
-    width: float = Field(1.8, gt=0, description="body width the coverage is checked for [m]")
+    length: float = Field(BODY_LENGTH, gt=0,
+                          description="body length the coverage is checked for [m]")
+    width: float = Field(BODY_WIDTH, gt=0, description="body width the coverage is checked for [m]")
 
     @field_validator("epsilon", mode="before")
     @classmethod

@@ -21,6 +21,9 @@ import numpy as np
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 
+CONTROL_TICK = 0.05
+"""Default controller tick [s] (``EnvConfig.control_period``; the paper authors' CARLA tick)."""
+
 
 @dataclass(frozen=True)
 class Reference:

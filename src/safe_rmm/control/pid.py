@@ -27,7 +27,7 @@ import numpy as np
 from pydantic import Field
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
+from safe_rmm.control.base import CONTROL_TICK, Controller, ControlResult, Reference, Scene
 from safe_rmm.sim.tracking import pursuit_steer
 
 
@@ -40,7 +40,8 @@ class PidConfig(Frozen):
     integral_limit: float = Field(2.0, ge=0, description="bound on |ki * I| [m/s^2]")
     anti_windup: bool = Field(True, description="conditional integration + integrator clamp")
     target_lead: float = Field(2.0, gt=0, description="max v_target - v [m/s] (reference leash)")
-    dt: float = Field(0.05, gt=0, description="tick [s] used when the scene time gives none")
+    dt: float = Field(CONTROL_TICK, gt=0,
+                      description="tick [s] used when the scene time gives none")
 
 
 class PidController(Controller):

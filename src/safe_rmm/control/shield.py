@@ -34,6 +34,7 @@ behind a stopped obstacle above v = tau b / (1 - kappa): 3.9 m/s for 0.4) and d0
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -81,6 +82,24 @@ class ShieldConfig(Frozen):
         return bound if self.robust else 0.0
 
 
+class BarrierRow(NamedTuple):
+    """One barrier row of the filter QP: ``g_a a + g_phi phi + zeta >= rhs`` with the slack
+    ``0 <= zeta <= zeta_max`` at cost ``rho`` (hard rows: ``zeta_max = slack_max``; soft ones:
+    inf); ``h`` is the barrier value now, ``tag`` names the row (``front:j``, ``rear:j``,
+    ``rear!:j`` on a lane being entered, ``first:j@lane``, ``yield:j@lane``)."""
+
+    g_a: float
+    g_phi: float
+    rhs: float
+    zeta_max: float
+    rho: float
+    h: float
+    tag: str
+
+
+NO_ROW = BarrierRow(0.0, 0.0, 0.0, 0.0, 0.0, np.inf, "")
+
+
 class _Qp:
     """The filter QP with ``m`` barrier rows, set up once; ``solve`` only updates its data.
 
@@ -106,13 +125,13 @@ class _Qp:
                           verbose=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=4000,
                           polishing=True)
 
-    def solve(self, rows: list[tuple], cmd, lo, hi) -> tuple[np.ndarray, bool, str]:
-        """rows: (g_a, g_phi, rhs, zeta_max, rho) each; returns ((a, phi), ok, status)."""
+    def solve(self, rows: list[BarrierRow], cmd, lo, hi) -> tuple[np.ndarray, bool, str]:
+        """The filtered command: returns ((a, phi), ok, status); the first ``m`` rows are used."""
         m, k = self.m, min(len(rows), self.m)
         r = np.zeros((m, 5))
         r[:, 2] = -np.inf
         if k:
-            r[:k] = np.array(rows[:k], dtype=float)
+            r[:k] = np.array([row[:5] for row in rows[:k]], dtype=float)
         self.dense[2:2 + m, :2] = r[:, :2]
         rho = np.where(np.isfinite(r[:, 2]), r[:, 4], 0.0)
         q, px = np.zeros(2 + m), np.empty(2 + m)
@@ -151,7 +170,7 @@ class CbfShield:
         """
         t0 = time.perf_counter()
         rows = self.rows(scene, k, scene.refs[k].lane if lane is None else lane)
-        rows.sort(key=lambda r: (r[3] > self.cfg.slack_max, r[5]))  # hard first, then lowest h
+        rows.sort(key=lambda r: (r.zeta_max > self.cfg.slack_max, r.h))  # hard first, lowest h
         vc, band = scene.vehicle, self.cfg.steer_band
         cmd = np.clip(np.asarray(command, float), [vc.a_min, -vc.steer_max],
                       [vc.a_max, vc.steer_max])
@@ -159,10 +178,10 @@ class CbfShield:
               max(cmd[1] - band, -vc.steer_max)]
         hi = [vc.a_max, min(cmd[1] + band, vc.steer_max)]
         cmd[0] = max(cmd[0], lo[0])
-        u, ok, status = self.qp.solve([r[:5] for r in rows], cmd, lo, hi)
-        worst = min(rows, key=lambda r: r[5], default=(0, 0, 0, 0, 0, np.inf, ""))
-        self.last = {"status": status, "n_barriers": len(rows), "h_min": float(worst[5]),
-                     "critical": worst[6], "solve_time": time.perf_counter() - t0,
+        u, ok, status = self.qp.solve(rows, cmd, lo, hi)
+        worst = min(rows, key=lambda r: r.h, default=NO_ROW)
+        self.last = {"status": status, "n_barriers": len(rows), "h_min": float(worst.h),
+                     "critical": worst.tag, "solve_time": time.perf_counter() - t0,
                      "engaged": bool(ok and np.abs(u - cmd).max() > 1e-3)}
         return u, ok
 
@@ -171,9 +190,10 @@ class CbfShield:
         return self.certify(scene, k, (0.0, 0.0), lane, a_floor)[1]
 
     # ------------------------------------------------------------------ barriers
-    def rows(self, scene: Scene, k: int, lane: int) -> list[tuple]:
-        """Barrier rows (g_a, g_phi, rhs, zeta_max, rho, h, tag) of CAV ``k`` on ``lane``."""
-        road, best = scene.road, {}
+    def rows(self, scene: Scene, k: int, lane: int) -> list[BarrierRow]:
+        """Barrier rows of CAV ``k`` on ``lane``."""
+        road = scene.road
+        best: dict[str, BarrierRow] = {}
         self._b = -scene.vehicle.a_min  # braking capability b of every vehicle [m/s^2]
         self._view = self._seen(scene, k)  # used by _ego_on and _track during this call
         self.h_enter = np.inf  # smallest barrier on a lane being entered (for the mask)
@@ -184,9 +204,9 @@ class CbfShield:
                 continue  # the body does not overlap lane j along it
             entering = j == lane and abs(ego[1]) > 0.5
             for r in self._lane_rows(scene, k, j, ego, entering):
-                self.h_enter = min(self.h_enter, r[5]) if entering else self.h_enter
-                if r[6] not in best or r[5] < best[r[6]][5]:
-                    best[r[6]] = r  # the same vehicle seen on overlapping lanes: keep the worst
+                self.h_enter = min(self.h_enter, r.h) if entering else self.h_enter
+                if r.tag not in best or r.h < best[r.tag].h:
+                    best[r.tag] = r  # the same vehicle seen on overlapping lanes: keep the worst
         return list(best.values()) + self._conflict_rows(scene, k, lane)
 
     def _ego_on(self, scene: Scene, k: int, lane: int) -> tuple[float, ...]:
@@ -250,7 +270,7 @@ class CbfShield:
             g, drift = (kap * v_front / b, -ego[3]), ego[2] - v_back
         return g[0], g[1], -(drift + cfg.eta * h), h
 
-    def _lane_rows(self, scene, k, lane, ego, entering) -> list[tuple]:
+    def _lane_rows(self, scene, k, lane, ego, entering) -> list[BarrierRow]:
         cfg, rows, length = self.cfg, [], scene.length
         idx, s, v, sc = self._track(scene, k, lane)
         v_e, half_e = float(scene.ego[k, 3]), 0.5 * length[scene.ego_index[k]]
@@ -259,17 +279,19 @@ class CbfShield:
             f = np.argmin(np.where(ahead, s, np.inf))
             gap = s[f] - sc[f] - ego[0] - half_e - 0.5 * length[idx[f]]
             g_a, g_p, rhs, h = self._pair(gap, v_e, max(v[f] - sc[f], 0.0), True, ego, cfg.d0)
-            rows.append((g_a, g_p, rhs, cfg.slack_max, cfg.slack_weight, h, f"front:{idx[f]}"))
+            rows.append(BarrierRow(g_a, g_p, rhs, cfg.slack_max, cfg.slack_weight, h,
+                                   f"front:{idx[f]}"))
         behind = (s < ego[0]) & (ego[0] - s < cfg.horizon)
         if behind.any():
             r = np.argmax(np.where(behind, s, -np.inf))
             gap = ego[0] - s[r] - sc[r] - half_e - 0.5 * length[idx[r]]
             g_a, g_p, rhs, h = self._pair(gap, max(v[r] + sc[r], 0.0), v_e, False, ego, cfg.d0)
             hard = (cfg.slack_max, cfg.slack_weight) if entering else (np.inf, cfg.soft_weight)
-            rows.append((g_a, g_p, rhs, *hard, h, f"rear{'!' if entering else ''}:{idx[r]}"))
+            rows.append(BarrierRow(g_a, g_p, rhs, *hard, h,
+                                   f"rear{'!' if entering else ''}:{idx[r]}"))
         return rows
 
-    def _conflict_rows(self, scene: Scene, k: int, lane: int) -> list[tuple]:
+    def _conflict_rows(self, scene: Scene, k: int, lane: int) -> list[BarrierRow]:
         cfg, road = self.cfg, scene.road
         ego = self._ego_on(scene, k, lane)
         i_e, v_e, b = scene.ego_index[k], float(scene.ego[k, 3]), -scene.vehicle.a_min
@@ -296,11 +318,12 @@ class CbfShield:
                     if mine < theirs:
                         continue  # the other CAV yields to us
                 elif committed or first[3] >= 0.0:
-                    rows.append((*first[:3], cfg.slack_max, cfg.slack_weight, first[3],
-                                 f"first:{j}@{other}"))
+                    rows.append(BarrierRow(*first[:3], cfg.slack_max, cfg.slack_weight,
+                                           first[3], f"first:{j}@{other}"))
                     continue
                 y = self._pair(d_e - c_e, v_e, 0.0, True, ego, cfg.d0_conflict)
-                rows.append((*y[:3], cfg.slack_max, cfg.slack_weight, y[3], f"yield:{j}@{other}"))
+                rows.append(BarrierRow(*y[:3], cfg.slack_max, cfg.slack_weight, y[3],
+                                       f"yield:{j}@{other}"))
         return rows
 
     def _first(self, d_o: float, v_o: float, d_clear: float, v_e: float) -> tuple:

@@ -19,12 +19,15 @@ from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
 
+BODY_LENGTH, BODY_WIDTH = 4.5, 1.8
+"""Default body size of every vehicle [m] (``VehicleConfig.length``, ``width``)."""
+
 
 class VehicleConfig(Frozen):
     """Physical parameters and actuator limits of every vehicle (SI units)."""
 
-    length: float = Field(4.5, gt=0, description="body length [m]")
-    width: float = Field(1.8, gt=0, description="body width [m]")
+    length: float = Field(BODY_LENGTH, gt=0, description="body length [m]")
+    width: float = Field(BODY_WIDTH, gt=0, description="body width [m]")
     wheelbase: float = Field(2.0, gt=0, description="l_f + l_r [m] (paper: 1 + 1)")
     a_max: float = Field(3.924, gt=0, description="max acceleration [m/s^2] (0.4 g)")
     a_min: float = Field(-5.886, lt=0, description="max braking, negative [m/s^2] (-0.6 g)")
