@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # the collision referee of tests/referee, without its dependencies (see pyproject.toml's test extra)
 REFEREE := commonroad-drivability-checker==2025.4.0
 
-.PHONY: venv bytecode demo test test-slow lint bench lock clean
+.PHONY: venv bytecode demo test test-slow lint format-check typecheck check bench lock clean
 
 venv: $(STAMP)
 
@@ -50,6 +50,16 @@ test-slow: venv bytecode
 lint: venv
 	$(PY) -m ruff check src tests bench
 	$(VENV)/bin/lint-imports
+
+format-check: venv
+	$(PY) -m ruff format --check src tests bench
+
+# mypy on the modules without numba kernels ([tool.mypy] in pyproject.toml says which and why).
+typecheck: venv
+	$(VENV)/bin/mypy
+
+# What CI enforces, fastest first: the format, lint and import contracts, types, the tests.
+check: format-check lint typecheck test
 
 bench: venv
 	$(PY) bench/sim.py --json results/bench/sim.json

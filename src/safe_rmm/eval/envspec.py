@@ -6,13 +6,14 @@ from dataclasses import dataclass
 
 from safe_rmm.control.registry import make_controller
 from safe_rmm.env.cav_env import CavEnv
+from safe_rmm.settings import Config
 
 
 @dataclass(frozen=True)
 class EnvSpec:
     """Everything needed to rebuild an environment in another process."""
 
-    cfg: object
+    cfg: Config
     noise: str = "none"
     controller: str = "simple"
 

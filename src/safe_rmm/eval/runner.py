@@ -12,6 +12,7 @@ from safe_rmm.eval.evaluate import episode_seeds, summarise
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.pool import run_tasks
 from safe_rmm.provenance import versions
+from safe_rmm.settings import Config
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,7 @@ class Job:
     """One evaluation: ``policy`` over ``controller`` with ``cfg``, one cell per noise model,
     on the episode seeds of ``seed`` (identical for every job); ``labels`` go into each cell."""
 
-    cfg: object
+    cfg: Config
     noises: tuple[str, ...]
     policy: PolicySpec
     controller: str

@@ -51,7 +51,7 @@ def gae(rew: np.ndarray, values: np.ndarray, gamma: float, lam: float) -> np.nda
 
 def build_batch(trajs: list[AgentTrajectory], value_fn, gamma: float, lam: float) -> Batch:
     """Batch of all trajectories; ``value_fn(critic_in (N, S+F)) -> (N,)`` denormalised values."""
-    parts = {k: [] for k in Batch.__dataclass_fields__}
+    parts: dict[str, list] = {k: [] for k in Batch.__dataclass_fields__}
     for tr in trajs:
         crit = np.concatenate([tr.state, tr.obs], axis=1)
         final = np.concatenate([tr.final_state, tr.final_obs])[None]

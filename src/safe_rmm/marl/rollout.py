@@ -60,8 +60,9 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
     """
     gen = torch.Generator().manual_seed(int(seed))
     obs, _ = env.reset(seed=int(seed))
-    rec = {a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
-           for a in env.possible_agents}
+    rec: dict[str, dict[str, list]] = {
+        a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
+        for a in env.possible_agents}
     last, ended = {}, {}
     eff = dict.fromkeys(env.possible_agents, 0.0)
     ret = dict.fromkeys(env.possible_agents, 0.0)
@@ -84,8 +85,11 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
         nxt = env.state()
         for i, a in enumerate(agents):
             r = rec[a]
-            r["obs"].append(o[i]), r["mask"].append(m[i]), r["state"].append(state)
-            r["act"].append(int(act[i])), r["logp"].append(float(logp[i]))
+            r["obs"].append(o[i])
+            r["mask"].append(m[i])
+            r["state"].append(state)
+            r["act"].append(int(act[i]))
+            r["logp"].append(float(logp[i]))
             r["rew"].append(float(rewards[a]))
             t = infos[a].get("reward_terms")  # the driving env's efficiency terms
             eff[a] += disc * (t["velocity"] + t["destination"] if t else rewards[a])

@@ -41,6 +41,7 @@ class Learner:
                  eps_scale: np.ndarray, seed: int, gamma: float = 0.99) -> None:
         torch.manual_seed(seed)
         self.cfg, self.seed, self.gamma = cfg, seed, gamma
+        self.obs_dim, self.n_actions = obs_dim, n_actions
         self.actor = Actor(obs_dim, n_actions, cfg.hidden, cfg.keep_max_bias)
         self.critic = Critic(state_dim + obs_dim, cfg.hidden)
         self.q = WorstQ(obs_dim, n_actions, cfg.hidden)
@@ -57,7 +58,7 @@ class Learner:
 
     @property
     def actor_shape(self) -> tuple[int, int, int]:
-        return self.actor.net[0].in_features, self.actor.net[-1].out_features, self.cfg.hidden
+        return self.obs_dim, self.n_actions, self.cfg.hidden
 
     def modules(self) -> dict[str, nn.Module]:
         return {"actor": self.actor, "critic": self.critic, "q": self.q,
