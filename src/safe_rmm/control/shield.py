@@ -259,7 +259,8 @@ class CbfShield:
         idx = np.nonzero(member[lane])[0]
         return idx, s[lane, idx], v[lane, idx], scale[lane, idx]
 
-    def _pair(self, gap, v_back, v_front, ego_back, ego, d0) -> tuple:
+    def _pair(self, gap, v_back, v_front, ego_back, ego, d0
+              ) -> tuple[float, float, float, float]:
         """Row of ``h = gap - SD(v_back, v_front)``; ``ego`` = (s, d, ds/dt, k_phi)."""
         cfg, b, kap = self.cfg, self._b, self.cfg.kappa
         h = gap - (cfg.tau * v_back + kap * (v_back**2 - v_front**2) / (2 * b) + d0)
@@ -326,7 +327,8 @@ class CbfShield:
                                        f"yield:{j}@{other}"))
         return rows
 
-    def _first(self, d_o: float, v_o: float, d_clear: float, v_e: float) -> tuple:
+    def _first(self, d_o: float, v_o: float, d_clear: float, v_e: float
+               ) -> tuple[float, float, float, float]:
         """Go-first row: j (``d_o`` m from the entry at ``v_o``) arrives after the ego clears."""
         cfg, v = self.cfg, max(v_e, 0.5)
         h = d_o - v_o * (d_clear / v + cfg.tau) - cfg.d0_conflict
