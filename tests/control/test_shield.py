@@ -120,7 +120,7 @@ def test_mask_removes_lane_changes_whose_qp_is_infeasible():
 @given(gap=st.floats(12.0, 60.0), v=st.floats(0.0, 20.0), v_f=st.floats(0.0, 20.0),
        a_cmd=st.floats(-5.8, 3.9), w=st.tuples(*[st.floats(-1.0, 1.0)] * 4))
 def test_robust_command_keeps_the_barrier_condition_at_the_true_state(gap, v, v_f, a_cmd, w):
-    """ALGORITHM-NOTES 5.4: when the robust QP succeeds on the perceived state, its command
+    """docs/algorithm-notes.md §5.4: when the robust QP succeeds on the perceived state, its command
     satisfies the (non-robust) barrier condition at the true state, for any error in the box."""
     env = hard_brake_env()
     truth = scene_of(env, {0: {"s": 60.0, "v": v}, 1: {"s": 60.0 + gap, "v": v_f}})

@@ -1,4 +1,4 @@
-"""CBF safety shield on the PID command: the low level of MCP (ALGORITHM-NOTES 3.1).
+"""CBF safety shield on the PID command: the low level of MCP (docs/algorithm-notes.md §3.1).
 
 For CAV k, once per tick, a QP filter over (a [m/s^2], phi [rad], one slack per barrier)::
 
