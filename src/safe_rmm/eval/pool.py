@@ -54,7 +54,7 @@ def _init() -> None:
 
 
 def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str = "eval",
-              ray_address: str | None = None) -> list[EpisodeRecord]:
+              ray_address: str | None = None) -> list[EpisodeRecord | SpawnFailure]:
     """Play every (env_spec, policy_spec, seed) task; results in task order.
 
     ``ray_address`` (``"auto"``, ``"local"`` or host:port) sends the tasks to Ray instead of
@@ -80,7 +80,8 @@ def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str
         bar.close()
 
 
-def _run_ray(tasks: list[tuple], workers: int, address: str, bar) -> list[EpisodeRecord]:
+def _run_ray(tasks: list[tuple], workers: int, address: str, bar
+             ) -> list[EpisodeRecord | SpawnFailure]:
     """The tasks as Ray remote calls of :func:`play` (one CPU each)."""
     from safe_rmm.marl.ray_executor import connect
 
@@ -94,6 +95,7 @@ def _run_ray(tasks: list[tuple], workers: int, address: str, bar) -> list[Episod
     return ray.get(futures)
 
 
-def _ray_play(env_spec, policy_spec, seed: int, export: str | None = None) -> EpisodeRecord:
+def _ray_play(env_spec, policy_spec, seed: int, export: str | None = None
+              ) -> EpisodeRecord | SpawnFailure:
     _init()
     return play(env_spec, policy_spec, seed, export)
