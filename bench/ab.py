@@ -41,13 +41,18 @@ def run_worker(script: Path, args: list[str], src: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src))
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.json"
-        subprocess.run([sys.executable, str(script), "--worker", str(out), *args], env=env,
-                       check=True, cwd=ROOT)
+        subprocess.run(
+            [sys.executable, str(script), "--worker", str(out), *args],
+            env=env,
+            check=True,
+            cwd=ROOT,
+        )
         return json.loads(out.read_text())
 
 
-def alternate(script: Path, args: list[str], trees: dict[str, Path], repeats: int
-              ) -> dict[str, list[dict]]:
+def alternate(
+    script: Path, args: list[str], trees: dict[str, Path], repeats: int
+) -> dict[str, list[dict]]:
     """``repeats`` rounds over ``trees`` (name -> src folder), ABBA order; results per name."""
     names = list(trees)
     out: dict[str, list[dict]] = {n: [] for n in names}

@@ -49,8 +49,9 @@ def _episode(env, policy, seed: int) -> tuple[float, int, int]:
     return float(env.world.time), fallbacks, hits
 
 
-def measure(scenario: str, episodes: int, episode_time: float | None = None,
-            solver: str | None = None) -> dict:
+def measure(
+    scenario: str, episodes: int, episode_time: float | None = None, solver: str | None = None
+) -> dict:
     import safe_rmm
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.mpc import RobustMpcCbf
@@ -68,15 +69,23 @@ def measure(scenario: str, episodes: int, episode_time: float | None = None,
             sim, fallbacks, hits = sim + s, fallbacks + f, hits + h
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     env.close()
-    return {"sim_s": sim, "wall_s": wall, "cpu_s": cpu, "sim_per_wall": sim / wall,
-            "sim_per_cpu": sim / cpu, "fallback_decisions": int(fallbacks),
-            "cav_collisions": int(hits), "episodes": episodes * len(POLICIES)}
+    return {
+        "sim_s": sim,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "sim_per_wall": sim / wall,
+        "sim_per_cpu": sim / cpu,
+        "fallback_decisions": int(fallbacks),
+        "cav_collisions": int(hits),
+        "episodes": episodes * len(POLICIES),
+    }
 
 
 def worker(out: Path, episodes: int, episode_time: float | None, solver: str | None) -> None:
     pin_one_core()
-    out.write_text(json.dumps({sc: measure(sc, episodes, episode_time, solver)
-                               for sc in SCENARIOS}))
+    out.write_text(
+        json.dumps({sc: measure(sc, episodes, episode_time, solver) for sc in SCENARIOS})
+    )
 
 
 def peer(seconds: float) -> dict:
@@ -90,22 +99,29 @@ def peer(seconds: float) -> dict:
 def table(results: dict[str, list[dict]]) -> dict:
     """Totals over the rounds of each version (name -> list of worker results)."""
     report = {}
-    print(f"{'version':10s} {'scenario':13s} {'sim-s/wall-s':>13s} {'sim-s/CPU-s':>12s} "
-          f"{'rounds (sim-s/wall-s)':>30s}")
+    print(
+        f"{'version':10s} {'scenario':13s} {'sim-s/wall-s':>13s} {'sim-s/CPU-s':>12s} "
+        f"{'rounds (sim-s/wall-s)':>30s}"
+    )
     for name, rounds in results.items():
         report[name] = {}
         for sc in SCENARIOS:
             rs = [r[sc] for r in rounds]
             tot = {k: sum(r[k] for r in rs) for k in ("sim_s", "wall_s", "cpu_s")}
-            entry = {"sim_per_wall": tot["sim_s"] / tot["wall_s"],
-                     "sim_per_cpu": tot["sim_s"] / tot["cpu_s"],
-                     "rounds_sim_per_wall": [r["sim_per_wall"] for r in rs],
-                     "cav_collisions": sum(r["cav_collisions"] for r in rs),
-                     "fallback_decisions": sum(r["fallback_decisions"] for r in rs), **tot}
+            entry = {
+                "sim_per_wall": tot["sim_s"] / tot["wall_s"],
+                "sim_per_cpu": tot["sim_s"] / tot["cpu_s"],
+                "rounds_sim_per_wall": [r["sim_per_wall"] for r in rs],
+                "cav_collisions": sum(r["cav_collisions"] for r in rs),
+                "fallback_decisions": sum(r["fallback_decisions"] for r in rs),
+                **tot,
+            }
             report[name][sc] = entry
             rounds_txt = ", ".join(f"{x:.1f}" for x in entry["rounds_sim_per_wall"])
-            print(f"{name:10s} {sc:13s} {entry['sim_per_wall']:13.1f} "
-                  f"{entry['sim_per_cpu']:12.1f} {rounds_txt:>30s}")
+            print(
+                f"{name:10s} {sc:13s} {entry['sim_per_wall']:13.1f} "
+                f"{entry['sim_per_cpu']:12.1f} {rounds_txt:>30s}"
+            )
     print(f"target: >= {TARGET:g} simulated seconds per wall second (one core)")
     return report
 
@@ -116,12 +132,23 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
     ap.add_argument("--baseline", type=Path, help="before/after: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=2, help="rounds per version")
-    ap.add_argument("--episode-time", type=float,
-                    help="shorter episodes [s] (smoke tests); default the scenario's")
-    ap.add_argument("--solvers", nargs="+", choices=("osqp", "daqp"),
-                    help="before/after over QP solvers (mpc.solver) of this tree")
-    ap.add_argument("--peer-seconds", type=float, default=10.0,
-                    help="wall budget of highway-env's intersection-v0 beside (0: skip)")
+    ap.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter episodes [s] (smoke tests); default the scenario's",
+    )
+    ap.add_argument(
+        "--solvers",
+        nargs="+",
+        choices=("osqp", "daqp"),
+        help="before/after over QP solvers (mpc.solver) of this tree",
+    )
+    ap.add_argument(
+        "--peer-seconds",
+        type=float,
+        default=10.0,
+        help="wall budget of highway-env's intersection-v0 beside (0: skip)",
+    )
     ap.add_argument("--solver", choices=("osqp", "daqp"), help=argparse.SUPPRESS)
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -142,13 +169,19 @@ def main(argv=None) -> int:
         if args.baseline:
             trees = {"baseline": args.baseline.resolve(), **trees}
         res = alternate(Path(__file__), passed, trees, args.repeats if args.baseline else 1)
-    out = {"results": table(res), "trees": {k: str(v) for k, v in trees.items()},
-           "episodes_per_round": args.episodes * len(POLICIES), "target": TARGET}
+    out = {
+        "results": table(res),
+        "trees": {k: str(v) for k, v in trees.items()},
+        "episodes_per_round": args.episodes * len(POLICIES),
+        "target": TARGET,
+    }
     if args.peer_seconds > 0:
         out["peer"] = {"intersection-v0": peer(args.peer_seconds)}
-        print(f"{'highway-env':10s} {'intersection-v0':13s} "
-              f"{out['peer']['intersection-v0']['sim_s_per_s']:13.1f}  (3 controlled "
-              "vehicles, no controller)")
+        print(
+            f"{'highway-env':10s} {'intersection-v0':13s} "
+            f"{out['peer']['intersection-v0']['sim_s_per_s']:13.1f}  (3 controlled "
+            "vehicles, no controller)"
+        )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))

@@ -63,8 +63,9 @@ def record(episodes: int, episode_time: float | None = None) -> list[tuple[str, 
             inner = ctrl.control
             for seed in range(episodes):
                 scenes: list = []
-                ctrl.control = lambda s, _in=inner, _sc=scenes: (_sc.append(copy.copy(s)),
-                                                                 _in(s))[1]
+                ctrl.control = lambda s, _in=inner, _sc=scenes: (_sc.append(copy.copy(s)), _in(s))[
+                    1
+                ]
                 obs, _ = env.reset(seed=seed)
                 pol = SCRIPTED[policy]()
                 pol.reset(seed)
@@ -91,8 +92,12 @@ def stats(times_s, fallbacks=None) -> dict:
     t = np.asarray(times_s, dtype=float) * 1e3
     if not len(t):
         return {"n": 0}
-    out = {"median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
-           "p99_ms": float(np.percentile(t, 99)), "n": int(len(t))}
+    out = {
+        "median_ms": float(np.median(t)),
+        "p90_ms": float(np.percentile(t, 90)),
+        "p99_ms": float(np.percentile(t, 99)),
+        "n": int(len(t)),
+    }
     if fallbacks is not None:
         out["fallback_rate"] = float(np.mean(fallbacks))
     return out
@@ -101,9 +106,16 @@ def stats(times_s, fallbacks=None) -> dict:
 def summarise(name: str, horizon: int, m: int, rows: list) -> dict:
     sel = [r for r in rows if r[2] == m]
     s = stats([r[0] for r in sel], [r[1] for r in sel])
-    return {"controller": name, "horizon": horizon, "neighbours": m,
-            "median_ms": s.get("median_ms"), "p90_ms": s.get("p90_ms"), "p99_ms": s.get("p99_ms"),
-            "fallback_rate": s.get("fallback_rate"), "n": s["n"]}
+    return {
+        "controller": name,
+        "horizon": horizon,
+        "neighbours": m,
+        "median_ms": s.get("median_ms"),
+        "p90_ms": s.get("p90_ms"),
+        "p99_ms": s.get("p99_ms"),
+        "fallback_rate": s.get("fallback_rate"),
+        "n": s["n"],
+    }
 
 
 def load_or_record(path: Path | None, episodes: int, episode_time: float | None = None) -> list:
@@ -131,6 +143,7 @@ def worker(out: Path, scenes: Path, solver: str | None = None) -> None:
         ctrl = RobustMpcCbf()
     else:
         from safe_rmm.control.mpc_model import MpcConfig
+
         ctrl = RobustMpcCbf(cfg=MpcConfig(solver=solver))
     replay(ctrl, runs[:1], limit=200)  # JIT and caches
     c0, w0 = time.process_time(), time.perf_counter()
@@ -146,8 +159,10 @@ def ab_report(results: dict[str, list[dict]]) -> dict:
     report = {}
     for name, rounds in results.items():
         n_rows = sum(len(r["rows"]) for r in rounds)
-        entry = {"cpu_ms_per_tick": 1e3 * sum(r["cpu_s"] for r in rounds) / n_rows,
-                 "rounds_cpu_ms_per_tick": [1e3 * r["cpu_s"] / len(r["rows"]) for r in rounds]}
+        entry = {
+            "cpu_ms_per_tick": 1e3 * sum(r["cpu_s"] for r in rounds) / n_rows,
+            "rounds_cpu_ms_per_tick": [1e3 * r["cpu_s"] / len(r["rows"]) for r in rounds],
+        }
         for clock, key in (("wall", "rows"), ("cpu", "cpu_rows")):
             rows = [r for res in rounds for r in res[key]]
             for sc in SCENARIOS + ("all",):
@@ -157,15 +172,21 @@ def ab_report(results: dict[str, list[dict]]) -> dict:
                     nb = [r for r in mine if r[2] == m]
                     entry[f"{clock}/{sc}_{m}nb"] = stats([r[0] for r in nb], [r[1] for r in nb])
         report[name] = entry
-    print(f"{'version':10s} {'clock/case':24s} {'median ms':>10s} {'p90 ms':>8s} {'p99 ms':>8s} "
-          f"{'fallback':>9s} {'n':>7s}")
+    print(
+        f"{'version':10s} {'clock/case':24s} {'median ms':>10s} {'p90 ms':>8s} {'p99 ms':>8s} "
+        f"{'fallback':>9s} {'n':>7s}"
+    )
     for name, entry in report.items():
         for key, s in entry.items():
             if isinstance(s, dict) and s.get("n"):
-                print(f"{name:10s} {key:24s} {s['median_ms']:10.3f} {s['p90_ms']:8.3f} "
-                      f"{s['p99_ms']:8.3f} {s['fallback_rate']:9.4f} {s['n']:7d}")
-        print(f"{name:10s} CPU per CAV-tick {entry['cpu_ms_per_tick']:.3f} ms "
-              f"(rounds {', '.join(f'{x:.3f}' for x in entry['rounds_cpu_ms_per_tick'])})")
+                print(
+                    f"{name:10s} {key:24s} {s['median_ms']:10.3f} {s['p90_ms']:8.3f} "
+                    f"{s['p99_ms']:8.3f} {s['fallback_rate']:9.4f} {s['n']:7d}"
+                )
+        print(
+            f"{name:10s} CPU per CAV-tick {entry['cpu_ms_per_tick']:.3f} ms "
+            f"(rounds {', '.join(f'{x:.3f}' for x in entry['rounds_cpu_ms_per_tick'])})"
+        )
     return report
 
 
@@ -173,16 +194,27 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--episodes", type=int, default=2, help="episodes per scenario x policy")
-    ap.add_argument("--nlp-ticks", type=int, default=1200,
-                    help="CAV-ticks replayed by IPOPT, spread over half of the recorded runs")
+    ap.add_argument(
+        "--nlp-ticks",
+        type=int,
+        default=1200,
+        help="CAV-ticks replayed by IPOPT, spread over half of the recorded runs",
+    )
     ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
     ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
     ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
-    ap.add_argument("--solvers", nargs="+", choices=("osqp", "daqp"),
-                    help="A/B mode over QP solvers (mpc.solver) of this tree, e.g. osqp daqp")
+    ap.add_argument(
+        "--solvers",
+        nargs="+",
+        choices=("osqp", "daqp"),
+        help="A/B mode over QP solvers (mpc.solver) of this tree, e.g. osqp daqp",
+    )
     ap.add_argument("--solver", choices=("osqp", "daqp"), help=argparse.SUPPRESS)
-    ap.add_argument("--episode-time", type=float,
-                    help="shorter recorded episodes [s] (smoke tests); default the scenario's")
+    ap.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter recorded episodes [s] (smoke tests); default the scenario's",
+    )
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -216,8 +248,9 @@ def solver_ab(args) -> int:
     for r in range(args.repeats):
         for s in args.solvers if r % 2 == 0 else args.solvers[::-1]:
             print(f"  round {r + 1}/{args.repeats}: {s}", file=sys.stderr, flush=True)
-            res[s].append(run_worker(Path(__file__), ["--scenes", str(scenes), "--solver", s],
-                                     ROOT / "src"))
+            res[s].append(
+                run_worker(Path(__file__), ["--scenes", str(scenes), "--solver", s], ROOT / "src")
+            )
     out = ab_report(res)
     base, *rest = args.solvers
     for other in rest:
@@ -242,8 +275,9 @@ def full(args) -> int:
     cases = []
     for horizon in (1, 5, 10):
         for m in (1, 2, 3):
-            ctrl = RobustMpcCbf(cfg=MpcConfig(horizon=horizon),
-                                barrier=BarrierConfig(max_neighbours=m))
+            ctrl = RobustMpcCbf(
+                cfg=MpcConfig(horizon=horizon), barrier=BarrierConfig(max_neighbours=m)
+            )
             replay(ctrl, runs[:1], limit=200)  # JIT and caches
             cases.append(summarise("robust_mpc", horizon, m, replay(ctrl, runs)))
     nlp = NonlinearMpcCbf(cfg=MpcConfig(horizon=10))
@@ -251,38 +285,56 @@ def full(args) -> int:
     per_run = max(args.nlp_ticks // len(picked), 1)
     rows = [r for run in picked for r in replay(nlp, [run], limit=per_run)]
     cases += [summarise("nonlinear_mpc", 10, m, rows) for m in (1, 2, 3)]
-    same = same_states(rows, [r for run in picked
-                              for r in replay(RobustMpcCbf(), [run], limit=per_run)])
-    print(f"{'controller':15s} {'N':>3s} {'nb':>3s} {'median ms':>10s} {'p90 ms':>8s} "
-          f"{'p99 ms':>9s} {'fallback':>9s} {'n':>6s}")
+    same = same_states(
+        rows, [r for run in picked for r in replay(RobustMpcCbf(), [run], limit=per_run)]
+    )
+    print(
+        f"{'controller':15s} {'N':>3s} {'nb':>3s} {'median ms':>10s} {'p90 ms':>8s} "
+        f"{'p99 ms':>9s} {'fallback':>9s} {'n':>6s}"
+    )
     for c in cases:
-        v = {k: f"{c[k]:.3f}" if c["n"] else "-"
-             for k in ("median_ms", "p90_ms", "p99_ms", "fallback_rate")}
-        print(f"{c['controller']:15s} {c['horizon']:3d} {c['neighbours']:3d} "
-              f"{v['median_ms']:>10s} {v['p90_ms']:>8s} {v['p99_ms']:>9s} "
-              f"{v['fallback_rate']:>9s} {c['n']:6d}")
-    print(f"same states (N = 10, >= 1 neighbour, n = {same['n']}): IPOPT median "
-          f"{same['nlp_median_ms']:.3f} ms, QP {same['qp_median_ms']:.3f} ms, median per-tick "
-          f"speed-up {same['speedup_median']:.1f}x")
+        v = {
+            k: f"{c[k]:.3f}" if c["n"] else "-"
+            for k in ("median_ms", "p90_ms", "p99_ms", "fallback_rate")
+        }
+        print(
+            f"{c['controller']:15s} {c['horizon']:3d} {c['neighbours']:3d} "
+            f"{v['median_ms']:>10s} {v['p90_ms']:>8s} {v['p99_ms']:>9s} "
+            f"{v['fallback_rate']:>9s} {c['n']:6d}"
+        )
+    print(
+        f"same states (N = 10, >= 1 neighbour, n = {same['n']}): IPOPT median "
+        f"{same['nlp_median_ms']:.3f} ms, QP {same['qp_median_ms']:.3f} ms, median per-tick "
+        f"speed-up {same['speedup_median']:.1f}x"
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"cases": cases, "same_states": same,
-                                         "python": sys.version.split()[0]}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {"cases": cases, "same_states": same, "python": sys.version.split()[0]}, indent=2
+            )
+        )
     return 0
 
 
 def same_states(nlp_rows: list, qp_rows: list) -> dict:
     """IPOPT against the default QP controller on the very same CAV-ticks (those with a
     constrained neighbour in both): medians and the median of the per-tick time ratio."""
-    pairs = [(a[0], b[0]) for a, b in zip(nlp_rows, qp_rows, strict=True)
-             if a[2] > 0 and b[2] > 0]
+    pairs = [(a[0], b[0]) for a, b in zip(nlp_rows, qp_rows, strict=True) if a[2] > 0 and b[2] > 0]
     t = np.asarray(pairs, dtype=float).reshape(-1, 2) * 1e3
     if not len(t):
-        return {"n": 0, "nlp_median_ms": float("nan"), "qp_median_ms": float("nan"),
-                "speedup_median": float("nan")}
-    return {"n": int(len(t)), "nlp_median_ms": float(np.median(t[:, 0])),
-            "qp_median_ms": float(np.median(t[:, 1])),
-            "speedup_median": float(np.median(t[:, 0] / t[:, 1]))}
+        return {
+            "n": 0,
+            "nlp_median_ms": float("nan"),
+            "qp_median_ms": float("nan"),
+            "speedup_median": float("nan"),
+        }
+    return {
+        "n": int(len(t)),
+        "nlp_median_ms": float(np.median(t[:, 0])),
+        "qp_median_ms": float(np.median(t[:, 1])),
+        "speedup_median": float(np.median(t[:, 0] / t[:, 1])),
+    }
 
 
 if __name__ == "__main__":

@@ -113,9 +113,10 @@ def first_stage_feasible(pd, j: int, ctrl) -> bool:
     qp = ctrl.solvers[0]
     qp.load(pd, ctrl.cst, ctrl.w)
     first = 4 + 13 * qp.n + j * qp.n
-    qp.lo[first + 1: first + qp.n] = -INF
-    qp._cond = condense(qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu,
-                        qp.ac, qp.bl, qp.bu)
+    qp.lo[first + 1 : first + qp.n] = -INF
+    qp._cond = condense(
+        qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu, qp.ac, qp.bl, qp.bu
+    )
     return bool(qp.solve()[1])
 
 
@@ -136,8 +137,10 @@ def conflict(pd, ctrl) -> list[str]:
         ctrl.reset(1)
         if ctrl.solve(0, trial)[1] is None:
             first = first_stage_feasible(trial, j, ctrl)
-            found.append(f"{slot_case(pd, j)} alone, " + (
-                "later stages only" if first else "already its first stage"))
+            found.append(
+                f"{slot_case(pd, j)} alone, "
+                + ("later stages only" if first else "already its first stage")
+            )
     if found:
         return found
     trial = copy.deepcopy(pd)
@@ -149,8 +152,11 @@ def conflict(pd, ctrl) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
-    ap.add_argument("--episode-time", type=float,
-                    help="shorter episodes [s] (smoke tests); default the scenario's")
+    ap.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter episodes [s] (smoke tests); default the scenario's",
+    )
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     pin_one_core()
@@ -174,9 +180,14 @@ def main(argv=None) -> int:
                     cases = conflict(pd, probe)
                     sufficient.update(set(cases))
                     exclusive[" + ".join(sorted(set(cases)))] += 1
-        report[sc] = {"ticks_by_constrained": dict(ticks), "fallbacks_by_constrained": dict(fb),
-                      "statuses": dict(statuses), "infeasible_qps": n_inf,
-                      "sufficient_case": dict(sufficient), "repairing_sets": dict(exclusive)}
+        report[sc] = {
+            "ticks_by_constrained": dict(ticks),
+            "fallbacks_by_constrained": dict(fb),
+            "statuses": dict(statuses),
+            "infeasible_qps": n_inf,
+            "sufficient_case": dict(sufficient),
+            "repairing_sets": dict(exclusive),
+        }
         print(f"== {sc}: fallback rate by constrained vehicles")
         for m in sorted(ticks):
             print(f"   {m} constrained: {fb[m]:5d} / {ticks[m]:6d} = {fb[m] / ticks[m]:.3f}")

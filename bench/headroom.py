@@ -39,8 +39,10 @@ def config(scenario: str, sets: list[str]):
     if scenario == "highway":
         return load_config(scenario, sets=sets)
     n = load_config(scenario, sets=sets).scenario.n_cavs
-    return load_config(scenario, sets=["planner.action_set=coordinated",
-                                       f"planner.intent_levels={max(n, 2)}", *sets])
+    return load_config(
+        scenario,
+        sets=["planner.action_set=coordinated", f"planner.intent_levels={max(n, 2)}", *sets],
+    )
 
 
 def paired(diff: np.ndarray) -> tuple[float, float, float]:
@@ -52,14 +54,29 @@ def paired(diff: np.ndarray) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
-def measure(scenario: str, noises: list[str], policies: tuple[str, ...], episodes: int,
-            seed: int, workers: int, sets: list[str], done=None) -> list[dict]:
+def measure(
+    scenario: str,
+    noises: list[str],
+    policies: tuple[str, ...],
+    episodes: int,
+    seed: int,
+    workers: int,
+    sets: list[str],
+    done=None,
+) -> list[dict]:
     """Cells of every policy (keep_lane_max first); ``done(rows)`` after each policy."""
     cfg = config(scenario, sets)
     rows = []
     for name in policies:
-        job = Job(cfg, tuple(noises), PolicySpec("scripted", name), "robust_mpc", episodes,
-                  seed, {"policy": name})
+        job = Job(
+            cfg,
+            tuple(noises),
+            PolicySpec("scripted", name),
+            "robust_mpc",
+            episodes,
+            seed,
+            {"policy": name},
+        )
         t0 = time.perf_counter()
         cells = run_jobs([job], workers, progress=False, desc=name)[0]
         wall = time.perf_counter() - t0
@@ -79,29 +96,53 @@ def compare(rows: list[dict]) -> list[dict]:
     for r in rows:
         b = base[(r["scenario"], r["noise"])]
         assert r["episode_seeds"] == b["episode_seeds"]
-        diff = (np.array([x["efficiency_return"] for x in r["records"]])
-                - np.array([x["efficiency_return"] for x in b["records"]]))
+        diff = np.array([x["efficiency_return"] for x in r["records"]]) - np.array(
+            [x["efficiency_return"] for x in b["records"]]
+        )
         m, lo, hi = paired(diff)
         ref = b["efficiency_return_mean"]
-        out.append({k: r[k] for k in ("scenario", "noise", "policy", "episodes",
-                                      "collision_episodes", "efficiency_return_mean",
-                                      "min_true_barrier", "fallback_rate", "success_rate",
-                                      "seconds_per_episode")}
-                   | {"diff": m, "diff_low": lo, "diff_high": hi, "share": m / ref,
-                      "share_low": lo / ref, "share_high": hi / ref})
+        out.append(
+            {
+                k: r[k]
+                for k in (
+                    "scenario",
+                    "noise",
+                    "policy",
+                    "episodes",
+                    "collision_episodes",
+                    "efficiency_return_mean",
+                    "min_true_barrier",
+                    "fallback_rate",
+                    "success_rate",
+                    "seconds_per_episode",
+                )
+            }
+            | {
+                "diff": m,
+                "diff_low": lo,
+                "diff_high": hi,
+                "share": m / ref,
+                "share_low": lo / ref,
+                "share_high": hi / ref,
+            }
+        )
     return out
 
 
 def table(out: list[dict]) -> str:
-    head = (f"{'scenario':<19}{'noise':<7}{'policy':<14}{'eps':>4}{'coll':>5}{'eff.ret':>9}"
-            f"{'diff to KLM [95% CI]':>30}{'share [95% CI]':>24}{'s/ep':>7}")
+    head = (
+        f"{'scenario':<19}{'noise':<7}{'policy':<14}{'eps':>4}{'coll':>5}{'eff.ret':>9}"
+        f"{'diff to KLM [95% CI]':>30}{'share [95% CI]':>24}{'s/ep':>7}"
+    )
     lines = [head, "-" * len(head)]
     for r in out:
         ci = f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]"
         sh = f"{100 * r['share']:+.1f}% [{100 * r['share_low']:+.1f}, {100 * r['share_high']:+.1f}]"
-        lines.append(f"{r['scenario']:<19}{r['noise']:<7}{r['policy']:<14}{r['episodes']:>4}"
-                     f"{r['collision_episodes']:>5}{r['efficiency_return_mean']:>9.3f}"
-                     f"{ci:>30}{sh:>24}{r['seconds_per_episode']:>7.1f}")
+        lines.append(
+            f"{r['scenario']:<19}{r['noise']:<7}{r['policy']:<14}{r['episodes']:>4}"
+            f"{r['collision_episodes']:>5}{r['efficiency_return_mean']:>9.3f}"
+            f"{ci:>30}{sh:>24}{r['seconds_per_episode']:>7.1f}"
+        )
     return "\n".join(lines)
 
 
@@ -126,16 +167,18 @@ def main(argv: list[str] | None = None) -> None:
     def write(more: list[dict]) -> list[dict]:
         out = compare(rows + more)
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
-                                        "rows": out}, indent=1))
+        args.out.write_text(
+            json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": out}, indent=1)
+        )
         return out
 
     for scen in args.scenarios:
         pols = tuple(args.policies or (HIGHWAY if scen == "highway" else CROSSING))
         if "keep_lane_max" not in pols:
             pols = ("keep_lane_max", *pols)
-        rows += measure(scen, args.noises, pols, args.episodes, args.seed, args.workers,
-                        args.set, write)
+        rows += measure(
+            scen, args.noises, pols, args.episodes, args.seed, args.workers, args.set, write
+        )
     print(table(write([])))
     print(f"wrote {args.out}")
 

@@ -73,8 +73,7 @@ def _timed(
     }
 
 
-def bench_ours(scenario: str, budget: float, episode_time: float | None = None
-               ) -> dict[str, float]:
+def bench_ours(scenario: str, budget: float, episode_time: float | None = None) -> dict[str, float]:
     import safe_rmm
 
     extra = {} if episode_time is None else {"episode_time": episode_time}
@@ -131,8 +130,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall budget per case")
     parser.add_argument("--json", type=Path, default=Path("results/bench/sim.json"))
     parser.add_argument("--only", choices=("ours", "peer", "both"), default="both")
-    parser.add_argument("--episode-time", type=float,
-                        help="shorter episodes of ours [s] (smoke tests); default the scenario's")
+    parser.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter episodes of ours [s] (smoke tests); default the scenario's",
+    )
     args = parser.parse_args(argv)
     pin_one_core()
 

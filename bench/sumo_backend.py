@@ -49,8 +49,7 @@ def _env(scenario: str, controller: str, case: str, episode_time: float | None =
     if episode_time is not None:
         sets.append(f"scenario.episode_time={episode_time}")
     cfg = load_config(scenario, sets=sets)
-    return CavEnv(cfg, controller=make_controller(controller, cfg),
-                  fused=case != "builtin_generic")
+    return CavEnv(cfg, controller=make_controller(controller, cfg), fused=case != "builtin_generic")
 
 
 def _episode(env, seed: int) -> tuple[float, int, bool]:
@@ -63,8 +62,9 @@ def _episode(env, seed: int) -> tuple[float, int, bool]:
     return env.world.time, decisions, bool(env.world.collisions)
 
 
-def bench_case(scenario: str, controller: str, case: str, budget: float,
-               episode_time: float | None = None) -> dict[str, Any]:
+def bench_case(
+    scenario: str, controller: str, case: str, budget: float, episode_time: float | None = None
+) -> dict[str, Any]:
     env = _env(scenario, controller, case, episode_time)
     _episode(env, 0)  # warm-up
     sim, decisions, episodes, collided = 0.0, 0, 0, 0
@@ -74,8 +74,14 @@ def bench_case(scenario: str, controller: str, case: str, budget: float,
         sim, decisions, episodes, collided = sim + s, decisions + d, episodes + 1, collided + c
     wall = time.perf_counter() - t0
     env.close()
-    return {"sim_s_per_s": sim / wall, "decisions_per_s": decisions / wall, "episodes": episodes,
-            "collision_episodes": collided, "sim_s": sim, "wall_s": wall}
+    return {
+        "sim_s_per_s": sim / wall,
+        "decisions_per_s": decisions / wall,
+        "episodes": episodes,
+        "collision_episodes": collided,
+        "sim_s": sim,
+        "wall_s": wall,
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -84,35 +90,50 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--json", type=Path, default=Path("results/bench/sumo.json"))
     parser.add_argument("--scenario", choices=SCENARIOS, action="append")
     parser.add_argument("--controller", choices=CONTROLLERS, action="append")
-    parser.add_argument("--episode-time", type=float,
-                        help="shorter episodes [s] (smoke tests); default the scenario's")
+    parser.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter episodes [s] (smoke tests); default the scenario's",
+    )
     args = parser.parse_args(argv)
     pin_one_core()
 
     result: dict[str, Any] = {"cases": {}, "ratios": {}}
     for scenario in args.scenario or SCENARIOS:
         for controller in args.controller or CONTROLLERS:
-            cases = ("builtin", "builtin_generic", "sumo") if controller == "simple" else (
-                "builtin", "sumo")  # robust_mpc never fuses: builtin is the generic path
+            cases = (
+                ("builtin", "builtin_generic", "sumo")
+                if controller == "simple"
+                else ("builtin", "sumo")
+            )  # robust_mpc never fuses: builtin is the generic path
             for case in cases:
                 name = f"{scenario}/{controller}/{case}"
                 print(f"running {name} for {args.seconds:g} s ...", file=sys.stderr, flush=True)
-                result["cases"][name] = bench_case(scenario, controller, case, args.seconds,
-                                                       args.episode_time)
+                result["cases"][name] = bench_case(
+                    scenario, controller, case, args.seconds, args.episode_time
+                )
             key = f"{scenario}/{controller}"
             sumo = result["cases"][f"{key}/sumo"]["sim_s_per_s"]
             result["ratios"][key] = {
                 f"sumo/{c}": sumo / result["cases"][f"{key}/{c}"]["sim_s_per_s"]
-                for c in cases if c != "sumo"}
-    result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
-                         "cpu_count": os.cpu_count(), "cores_used": 1}
-    result["versions"] = {d: dist_version(d) for d in ("safe-rmm", "eclipse-sumo", "libsumo",
-                                                   "numpy", "numba")}
+                for c in cases
+                if c != "sumo"
+            }
+    result["machine"] = {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu_count": os.cpu_count(),
+        "cores_used": 1,
+    }
+    result["versions"] = {
+        d: dist_version(d) for d in ("safe-rmm", "eclipse-sumo", "libsumo", "numpy", "numba")
+    }
 
     print(f"{'case':<40}{'sim-s / wall-s':>16}{'decisions / s':>16}{'episodes':>10}")
     for name, r in result["cases"].items():
-        print(f"{name:<40}{r['sim_s_per_s']:>16.1f}{r['decisions_per_s']:>16.1f}"
-              f"{r['episodes']:>10d}")
+        print(
+            f"{name:<40}{r['sim_s_per_s']:>16.1f}{r['decisions_per_s']:>16.1f}{r['episodes']:>10d}"
+        )
     for key, ratios in result["ratios"].items():
         print(f"ratio {key}: " + ", ".join(f"{k} {v:.3f}" for k, v in ratios.items()))
 

@@ -25,14 +25,24 @@ from safe_rmm.methods import LEARNED
 from safe_rmm.provenance import versions
 
 
-def measure(method: str, scenario: str, episodes: int, workers: int,
-            validate_episodes: int | None = None, episode_time: float | None = None,
-            extra_sets: tuple[str, ...] = ()) -> dict:
+def measure(
+    method: str,
+    scenario: str,
+    episodes: int,
+    workers: int,
+    validate_episodes: int | None = None,
+    episode_time: float | None = None,
+    extra_sets: tuple[str, ...] = (),
+) -> dict:
     """Train ``episodes`` episodes of ``method`` on ``scenario`` and time it."""
     from safe_rmm.marl import run, trainer
 
-    sets = [f"train.episodes={episodes}", f"train.workers={workers}",
-            f"train.checkpoint_every={episodes}", f"train.validate_every={episodes}"]
+    sets = [
+        f"train.episodes={episodes}",
+        f"train.workers={workers}",
+        f"train.checkpoint_every={episodes}",
+        f"train.validate_every={episodes}",
+    ]
     if validate_episodes is not None:
         sets.append(f"train.validate_episodes={validate_episodes}")
     if episode_time is not None:
@@ -76,12 +86,21 @@ def measure(method: str, scenario: str, episodes: int, workers: int,
     validations = 1 + -(-200 // every) if every else 0  # the initial policy's, then every
     per_episode = sum(val_s) / max(len(val_s), 1) / cfg.train.validate_episodes
     val_total = validations * default.validate_episodes * per_episode
-    return {"method": method, "scenario": scenario, "episodes": episodes, "workers": workers,
-            "startup_s": warm, "total_s": total, "agent_steps_per_s": steps / wall,
-            "updates_per_s": len(rest) / upd if upd else float("nan"),
-            "update_share": upd / wall, "episodes_per_s": eps_per_s,
-            "validation_s": sum(val_s), "projected_validation_200_s": val_total,
-            "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s + val_total}
+    return {
+        "method": method,
+        "scenario": scenario,
+        "episodes": episodes,
+        "workers": workers,
+        "startup_s": warm,
+        "total_s": total,
+        "agent_steps_per_s": steps / wall,
+        "updates_per_s": len(rest) / upd if upd else float("nan"),
+        "update_share": upd / wall,
+        "episodes_per_s": eps_per_s,
+        "validation_s": sum(val_s),
+        "projected_validation_200_s": val_total,
+        "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s + val_total,
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -91,29 +110,63 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--methods", nargs="*", default=list(LEARNED))
     ap.add_argument("--scenarios", nargs="*", default=["intersection", "highway"])
     ap.add_argument("--json", default="results/bench/train.json")
-    ap.add_argument("--validate-episodes", type=int,
-                    help="episodes per validation (the projection scales to the default)")
-    ap.add_argument("--episode-time", type=float,
-                    help="shorter episodes [s] (smoke tests); default the scenario's")
-    ap.add_argument("--set", action="append", default=[], dest="sets",
-                    help="a config override section.field=value (e.g. mpc.solver=osqp)")
+    ap.add_argument(
+        "--validate-episodes",
+        type=int,
+        help="episodes per validation (the projection scales to the default)",
+    )
+    ap.add_argument(
+        "--episode-time",
+        type=float,
+        help="shorter episodes [s] (smoke tests); default the scenario's",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="sets",
+        help="a config override section.field=value (e.g. mpc.solver=osqp)",
+    )
     args = ap.parse_args(argv)
-    rows = [measure(m, s, args.episodes, args.workers, args.validate_episodes,
-                    args.episode_time, tuple(args.sets))
-            for m in args.methods for s in args.scenarios]
-    head = (f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}"
-            f"{'ep/min':>8}{'200 ep [s]':>12}")
+    rows = [
+        measure(
+            m,
+            s,
+            args.episodes,
+            args.workers,
+            args.validate_episodes,
+            args.episode_time,
+            tuple(args.sets),
+        )
+        for m in args.methods
+        for s in args.scenarios
+    ]
+    head = (
+        f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}"
+        f"{'ep/min':>8}{'200 ep [s]':>12}"
+    )
     print(head + "\n" + "-" * len(head))
     for r in rows:
-        print(f"{r['method']:<10}{r['scenario']:<14}{r['agent_steps_per_s']:>9.0f}"
-              f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
-              f"{60 * r['episodes_per_s']:>8.1f}"
-              f"{r['projected_200_episodes_s']:>12.0f}")
+        print(
+            f"{r['method']:<10}{r['scenario']:<14}{r['agent_steps_per_s']:>9.0f}"
+            f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
+            f"{60 * r['episodes_per_s']:>8.1f}"
+            f"{r['projected_200_episodes_s']:>12.0f}"
+        )
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"cases": rows, "sets": args.sets, "target_200_episodes_s": 120,
-                               "machine": {"platform": platform.platform()},
-                               "versions": versions()}, indent=1))
+    out.write_text(
+        json.dumps(
+            {
+                "cases": rows,
+                "sets": args.sets,
+                "target_200_episodes_s": 120,
+                "machine": {"platform": platform.platform()},
+                "versions": versions(),
+            },
+            indent=1,
+        )
+    )
     print(f"wrote {out}")
 
 

@@ -60,12 +60,18 @@ def test_bad_paths_are_refused_before_any_work(tmp_path, capsys):
         (["evaluate", "--out", str(a_file / "sub")], "is a file, not a directory"),
         (["render", "--out", str(tmp_path)], "is a directory (expected a .gif file path)"),
         (["render", "--out", str(tmp_path / "ep.png")], "expected a .gif file path"),
-        (["evaluate", "--out", str(tmp_path / "e"), "--config", str(tmp_path)],
-         "--config " + str(tmp_path) + ": is a directory"),
-        (["evaluate", "--out", str(tmp_path / "e"), "--config", str(tmp_path / "no.toml")],
-         "does not exist"),
-        (["evaluate", "--out", str(tmp_path / "e"), "--run", str(tmp_path / "none")],
-         "--run " + str(tmp_path / "none") + ": not a directory"),
+        (
+            ["evaluate", "--out", str(tmp_path / "e"), "--config", str(tmp_path)],
+            "--config " + str(tmp_path) + ": is a directory",
+        ),
+        (
+            ["evaluate", "--out", str(tmp_path / "e"), "--config", str(tmp_path / "no.toml")],
+            "does not exist",
+        ),
+        (
+            ["evaluate", "--out", str(tmp_path / "e"), "--run", str(tmp_path / "none")],
+            "--run " + str(tmp_path / "none") + ": not a directory",
+        ),
     ]
     for argv, message in cases:
         assert main(argv) == 2, argv
@@ -74,12 +80,15 @@ def test_bad_paths_are_refused_before_any_work(tmp_path, capsys):
 
 
 def test_argument_errors_come_before_the_heavy_imports(tmp_path):
-    code = ("import sys; from safe_rmm.cli import main; "
-            f"rc = main(['evaluate', '--out', {str(tmp_path)!r}, '--config', {str(tmp_path)!r}]);"
-            " heavy = [m for m in ('numpy', 'torch', 'numba', 'pydantic') if m in sys.modules];"
-            " print(rc, heavy)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
+    code = (
+        "import sys; from safe_rmm.cli import main; "
+        f"rc = main(['evaluate', '--out', {str(tmp_path)!r}, '--config', {str(tmp_path)!r}]);"
+        " heavy = [m for m in ('numpy', 'torch', 'numba', 'pydantic') if m in sys.modules];"
+        " print(rc, heavy)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "2 []"
 
 
@@ -102,8 +111,7 @@ def test_version_and_defaults_in_help(capsys):
 def test_scenario_name_from_set_is_honoured_without_scenario_flag():
     from safe_rmm.cli import _config, build_parser
 
-    args = build_parser().parse_args(["render", "--out", "x.gif", "--set",
-                                      "scenario.name=highway"])
+    args = build_parser().parse_args(["render", "--out", "x.gif", "--set", "scenario.name=highway"])
     assert _config(args, args.scenario).scenario.name == "highway"
     args = build_parser().parse_args(["evaluate", "--out", "o"])
     assert _config(args, args.scenario).scenario.name == "intersection"

@@ -77,7 +77,8 @@ def test_defaults_validate(scenario):
         if name != "scenario":
             assert getattr(cfg, name) == field.annotation()
     assert cfg.env.ticks_per_decision * cfg.env.control_period == pytest.approx(
-        cfg.env.decision_period)
+        cfg.env.decision_period
+    )
     env = safe_rmm.make_env(scenario)
     assert env.cfg == cfg
 
@@ -107,10 +108,20 @@ def test_ticks_per_decision(dp, cp, ticks):
 
 # ---------------------------------------------------------------------------------------- --set
 def test_parse_sets_types():
-    out = parse_sets(["scenario.hdv_speed_range=[8,11]", " env.gamma = 0.9 ",
-                      "scenario.stop_go=false", "scenario.name=highway", "a.b.c=x=y"])
-    assert out == {"scenario": {"hdv_speed_range": [8, 11], "stop_go": False, "name": "highway"},
-                   "env": {"gamma": 0.9}, "a": {"b": {"c": "x=y"}}}
+    out = parse_sets(
+        [
+            "scenario.hdv_speed_range=[8,11]",
+            " env.gamma = 0.9 ",
+            "scenario.stop_go=false",
+            "scenario.name=highway",
+            "a.b.c=x=y",
+        ]
+    )
+    assert out == {
+        "scenario": {"hdv_speed_range": [8, 11], "stop_go": False, "name": "highway"},
+        "env": {"gamma": 0.9},
+        "a": {"b": {"c": "x=y"}},
+    }
     assert parse_value("3") == 3 and isinstance(parse_value("3"), int)
     assert parse_value("word") == "word"
 
@@ -124,8 +135,11 @@ def test_parse_sets_errors():
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_set_items_apply(scenario):
-    sets = ["scenario.hdv_speed_range=[8,11]", "env.decision_period=0.1",
-            "observation.n_neighbours=3"]
+    sets = [
+        "scenario.hdv_speed_range=[8,11]",
+        "env.decision_period=0.1",
+        "observation.n_neighbours=3",
+    ]
     cfg = load_config(scenario, sets=sets)
     assert cfg.scenario.hdv_speed_range == (8.0, 11.0)
     assert cfg.env.decision_period == 0.1
@@ -137,9 +151,16 @@ def test_set_items_apply(scenario):
 
 
 def test_toml_file(tmp_path):
-    path = _write_toml(tmp_path / "run.toml", {
-        "scenario.name": "highway", "scenario.n_lanes": 5, "scenario.hdv_speed_range": [8, 11],
-        "env.decision_period": 0.1, "reward.own_weight": 0.5})
+    path = _write_toml(
+        tmp_path / "run.toml",
+        {
+            "scenario.name": "highway",
+            "scenario.n_lanes": 5,
+            "scenario.hdv_speed_range": [8, 11],
+            "env.decision_period": 0.1,
+            "reward.own_weight": 0.5,
+        },
+    )
     cfg = load_config(config_file=path)
     assert cfg.scenario.name == "highway"
     assert cfg.scenario.n_lanes == 5
@@ -154,10 +175,15 @@ def test_toml_file(tmp_path):
 
 def test_precedence_file_overrides_sets(tmp_path):
     """Defaults < TOML file < overrides < --set."""
-    path = _write_toml(tmp_path / "p.toml", {"scenario.n_cavs": 2, "scenario.n_hdvs": 1,
-                                              "env.gamma": 0.5})
-    cfg = load_config("highway", path, sets=["scenario.n_cavs=4"],
-                      overrides={"scenario": {"n_cavs": 3, "n_hdvs": 2}})
+    path = _write_toml(
+        tmp_path / "p.toml", {"scenario.n_cavs": 2, "scenario.n_hdvs": 1, "env.gamma": 0.5}
+    )
+    cfg = load_config(
+        "highway",
+        path,
+        sets=["scenario.n_cavs=4"],
+        overrides={"scenario": {"n_cavs": 3, "n_hdvs": 2}},
+    )
     assert cfg.scenario.n_cavs == 4  # --set wins
     assert cfg.scenario.n_hdvs == 2  # overrides beat the file
     assert cfg.env.gamma == 0.5  # the file beats the defaults
@@ -167,21 +193,33 @@ def test_precedence_file_overrides_sets(tmp_path):
 
 
 def test_make_env_bare_and_section_overrides():
-    env = safe_rmm.make_env("highway", n_lanes=5, decision_period=0.1,
-                            observation={"n_neighbours": 2})
+    env = safe_rmm.make_env(
+        "highway", n_lanes=5, decision_period=0.1, observation={"n_neighbours": 2}
+    )
     assert env.cfg.scenario.n_lanes == 5
     assert env.cfg.env.decision_period == 0.1
     assert env.cfg.observation.n_neighbours == 2
     assert flat_overrides({"n_lanes": 4, "substep": 0.005}) == {
-        "scenario": {"n_lanes": 4}, "env": {"substep": 0.005}}
+        "scenario": {"n_lanes": 4},
+        "env": {"substep": 0.005},
+    }
 
 
 SECTION_CHANGES = {
-    "scenario": {"n_cavs": 2}, "env": {"gamma": 0.9}, "noise": {"err_t_duration": 3.0},
-    "vehicle": {"a_max": 3.0}, "drivers": {"idm_b": 2.5}, "planner": {"lc_timeout": 5.0},
-    "observation": {"n_neighbours": 3}, "reward": {"own_weight": 0.5},
-    "train": {"lr_actor": 1e-4}, "mpc": {"horizon": 5}, "barrier": {"gamma": 0.3},
-    "pid": {"kp": 1.2}, "shield": {"tau": 0.5}, "simple": {"speed_gain": 2.0},
+    "scenario": {"n_cavs": 2},
+    "env": {"gamma": 0.9},
+    "noise": {"err_t_duration": 3.0},
+    "vehicle": {"a_max": 3.0},
+    "drivers": {"idm_b": 2.5},
+    "planner": {"lc_timeout": 5.0},
+    "observation": {"n_neighbours": 3},
+    "reward": {"own_weight": 0.5},
+    "train": {"lr_actor": 1e-4},
+    "mpc": {"horizon": 5},
+    "barrier": {"gamma": 0.3},
+    "pid": {"kp": 1.2},
+    "shield": {"tau": 0.5},
+    "simple": {"speed_gain": 2.0},
     "rule": {"phi_s": 1.0},
 }
 
@@ -231,13 +269,16 @@ def test_inputs_are_not_modified(tmp_path):
 
 
 # ------------------------------------------------------------------------------ unknown keys
-@pytest.mark.parametrize(("scenario", "key", "value", "named"), [
-    ("highway", "scenario.bogus_key", 1, "scenario.bogus_key"),
-    ("intersection", "scenario.n_lanes", 4, "scenario.n_lanes"),  # a highway-only field
-    ("highway", "env.bogus", 1.0, "env.bogus"),
-    ("highway", "bogus_section.x", 1, "bogus_section"),
-    ("highway", "highway.n_lanes", 4, "highway"),  # a scenario name is no section
-])
+@pytest.mark.parametrize(
+    ("scenario", "key", "value", "named"),
+    [
+        ("highway", "scenario.bogus_key", 1, "scenario.bogus_key"),
+        ("intersection", "scenario.n_lanes", 4, "scenario.n_lanes"),  # a highway-only field
+        ("highway", "env.bogus", 1.0, "env.bogus"),
+        ("highway", "bogus_section.x", 1, "bogus_section"),
+        ("highway", "highway.n_lanes", 4, "highway"),  # a scenario name is no section
+    ],
+)
 def test_unknown_keys_rejected(tmp_path, scenario, key, value, named):
     item = {key: value}
     with pytest.raises(ConfigError, match=rf"(?m)^  {re.escape(named)}: Extra inputs"):
@@ -301,8 +342,11 @@ def test_bad_values_rejected_identically_from_every_source(tmp_path, scenario, k
 
 
 def test_good_values_identical_from_every_source(tmp_path):
-    item = {"scenario.hdv_speed_range": [8, 11], "env.decision_period": 0.1,
-            "noise.rand_bound": [1, 2, 3, 4]}
+    item = {
+        "scenario.hdv_speed_range": [8, 11],
+        "env.decision_period": 0.1,
+        "noise.rand_bound": [1, 2, 3, 4],
+    }
     a = load_config("highway", sets=_sets(item))
     b = load_config("highway", config_file=_write_toml(tmp_path / "ok.toml", item))
     c = load_config("highway", overrides=_nested(item))
@@ -319,8 +363,9 @@ def test_unknown_scenario(tmp_path, source):
         elif source == "set":
             load_config(sets=["scenario.name=roundabout"])
         else:
-            load_config(config_file=_write_toml(tmp_path / "s.toml",
-                                                {"scenario.name": "roundabout"}))
+            load_config(
+                config_file=_write_toml(tmp_path / "s.toml", {"scenario.name": "roundabout"})
+            )
     assert "roundabout" in str(err.value)
     with pytest.raises(ConfigError, match="scenario.name"):
         safe_rmm.make_env("roundabout")

@@ -65,8 +65,7 @@ def test_the_walk_finds_the_fields_of_every_section():
     assert len(paths) > 120
     for section in Config.model_fields:
         assert any(p.startswith(section + ".") for p in paths), section
-    assert {"barrier.epsilon", "noise.rand_bound", "env.decision_period",
-            "train.episodes"} <= paths
+    assert {"barrier.epsilon", "noise.rand_bound", "env.decision_period", "train.episodes"} <= paths
 
 
 @pytest.mark.parametrize(("scenario", "path", "n"), FIELDS, ids=[f"{s}:{p}" for s, p, _ in FIELDS])

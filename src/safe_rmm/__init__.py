@@ -39,9 +39,19 @@ def _numba_cache_dir() -> str:
 os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
 
 
-def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | None = None,
-             backend: str | None = None, config=None, config_file: str | None = None, sets=(),
-             **overrides):
+def make_env(
+    scenario: str,
+    /,
+    *,
+    noise="none",
+    controller=None,
+    seed: int | None = None,
+    backend: str | None = None,
+    config=None,
+    config_file: str | None = None,
+    sets=(),
+    **overrides,
+):
     """Build the PettingZoo ``ParallelEnv`` of ``scenario`` (SPEC 3).
 
     Args:
@@ -73,8 +83,9 @@ def make_env(scenario: str, /, *, noise="none", controller=None, seed: int | Non
     elif config.scenario.name != scenario:
         raise ValueError(f"config is for {config.scenario.name!r}, not {scenario!r}")
     elif backend is not None:
-        config = load_config(scenario, overrides={"env": {"backend": backend}},
-                             base=config.model_dump(mode="json"))
+        config = load_config(
+            scenario, overrides={"env": {"backend": backend}}, base=config.model_dump(mode="json")
+        )
     return CavEnv(config, noise=noise, controller=_controller(controller, config), seed=seed)
 
 
@@ -87,16 +98,22 @@ def _controller(controller, config):
         return controller
     if isinstance(controller, str):
         return make_controller(controller, config)
-    raise TypeError(f"controller: expected a name from safe_rmm.CONTROLLERS or a Controller, "
-                    f"got {type(controller).__name__}")
+    raise TypeError(
+        f"controller: expected a name from safe_rmm.CONTROLLERS or a Controller, "
+        f"got {type(controller).__name__}"
+    )
 
 
-_LAZY = {"CONTROLLERS": "safe_rmm.control.registry", "NOISES": "safe_rmm.env.noise",
-         "METHODS": "safe_rmm.methods", "action_names": "safe_rmm.control.actions",
-         "KEEP_LANE_MAX": "safe_rmm.control.actions",
-         "CHANGE_LANE_LEFT": "safe_rmm.control.actions",
-         "CHANGE_LANE_RIGHT": "safe_rmm.control.actions",
-         "FIRST_LEVEL": "safe_rmm.control.actions"}
+_LAZY = {
+    "CONTROLLERS": "safe_rmm.control.registry",
+    "NOISES": "safe_rmm.env.noise",
+    "METHODS": "safe_rmm.methods",
+    "action_names": "safe_rmm.control.actions",
+    "KEEP_LANE_MAX": "safe_rmm.control.actions",
+    "CHANGE_LANE_LEFT": "safe_rmm.control.actions",
+    "CHANGE_LANE_RIGHT": "safe_rmm.control.actions",
+    "FIRST_LEVEL": "safe_rmm.control.actions",
+}
 
 
 def __getattr__(name: str):

@@ -28,12 +28,14 @@ class Frozen(BaseModel):
     """Base of every config record: immutable, unknown keys rejected, defaults validated, and
     every float finite (NaN and +-inf are refused, naming the field, in every section)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True,
-                              allow_inf_nan=False)
+    model_config = ConfigDict(
+        frozen=True, extra="forbid", validate_default=True, allow_inf_nan=False
+    )
 
 
-def format_validation_error(err: ValidationError, prefix: str = "",
-                            model: type[BaseModel] | None = None) -> str:
+def format_validation_error(
+    err: ValidationError, prefix: str = "", model: type[BaseModel] | None = None
+) -> str:
     """Render a pydantic error as ``field.path: message`` lines (the scenario union's tag dropped).
 
     A cross-field check of a section (a model validator) is reported by pydantic at the section;
@@ -74,8 +76,12 @@ def _fields_at(model: type[BaseModel], loc: tuple) -> set[str]:
     """Field names of the model(s) found at error location ``loc`` below ``model``."""
     models = [model]
     for i, part in enumerate(loc):
-        inner = [m for c in models if part in c.model_fields
-                 for m in _models_in(c.model_fields[part].annotation)]
+        inner = [
+            m
+            for c in models
+            if part in c.model_fields
+            for m in _models_in(c.model_fields[part].annotation)
+        ]
         if inner:
             models = inner
         elif not _is_union_tag(loc, i):

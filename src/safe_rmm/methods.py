@@ -39,8 +39,7 @@ class Method:
 
 
 METHODS: dict[str, Method] = {
-    "safe_rmm": Method("safe_rmm", "mappo", "robust_mpc",
-                       {"kappa_max": 0.5, "reg_weight": 0.1}),
+    "safe_rmm": Method("safe_rmm", "mappo", "robust_mpc", {"kappa_max": 0.5, "reg_weight": 0.1}),
     "safe_mm": Method("safe_mm", "mappo", "robust_mpc"),
     "mcp": Method("mcp", "mappo", "pid_shield"),
     "mp": Method("mp", "mappo", "pid"),

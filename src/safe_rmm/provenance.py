@@ -7,8 +7,18 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-PACKAGES = ("safe-rmm", "numpy", "numba", "scipy", "osqp", "casadi", "pettingzoo", "gymnasium",
-            "pydantic", "torch")
+PACKAGES = (
+    "safe-rmm",
+    "numpy",
+    "numba",
+    "scipy",
+    "osqp",
+    "casadi",
+    "pettingzoo",
+    "gymnasium",
+    "pydantic",
+    "torch",
+)
 
 
 def versions() -> dict[str, str]:
@@ -27,8 +37,13 @@ def git_commit() -> str:
     """HEAD of the source checkout (with ``-dirty`` when it has local changes), or 'unknown'."""
     root = Path(__file__).resolve().parents[2]
     try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=5, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
         status = ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"]
         dirty = subprocess.run(status, capture_output=True, text=True, timeout=5).stdout.strip()
         return head + ("-dirty" if dirty else "")

@@ -43,8 +43,10 @@ class EnvConfig(Frozen):
     substep: float = Field(0.01, gt=0, le=0.01, description="physics substep [s] (<= 0.01)")
     gamma: float = Field(0.99, gt=0, le=1, description="discount of the efficiency return")
     backend: Literal["builtin", "sumo"] = Field(
-        "builtin", description="simulator of the HDVs: builtin, or sumo (co-simulation with "
-        "Eclipse SUMO, safe_rmm.sumo); CAVs always follow our truth model")
+        "builtin",
+        description="simulator of the HDVs: builtin, or sumo (co-simulation with "
+        "Eclipse SUMO, safe_rmm.sumo); CAVs always follow our truth model",
+    )
     sumo: SumoConfig = Field(SumoConfig(), description="options of the sumo backend")
 
     @model_validator(mode="after")
@@ -64,8 +66,9 @@ class EnvConfig(Frozen):
 class Config(Frozen):
     """Everything that defines an environment run."""
 
-    scenario: Annotated[IntersectionConfig | HighwayConfig | IntersectionDenseConfig,
-                        Field(discriminator="name")]
+    scenario: Annotated[
+        IntersectionConfig | HighwayConfig | IntersectionDenseConfig, Field(discriminator="name")
+    ]
     env: EnvConfig = EnvConfig()
     noise: NoiseConfig = NoiseConfig()
     vehicle: VehicleConfig = VehicleConfig()
@@ -88,19 +91,25 @@ class Config(Frozen):
         configuration sets ``observation.conflict_features`` itself."""
         if isinstance(data, dict):
             planner = data.get("planner") or {}
-            coordinated = (planner.get("action_set") if isinstance(planner, dict)
-                           else getattr(planner, "action_set", None)) == "coordinated"
+            coordinated = (
+                planner.get("action_set")
+                if isinstance(planner, dict)
+                else getattr(planner, "action_set", None)
+            ) == "coordinated"
             obs = data.get("observation")
-            if coordinated and (obs is None or (isinstance(obs, dict)
-                                                and "conflict_features" not in obs)):
+            if coordinated and (
+                obs is None or (isinstance(obs, dict) and "conflict_features" not in obs)
+            ):
                 data = {**data, "observation": {**(obs or {}), "conflict_features": True}}
         return data
 
     @model_validator(mode="after")
     def _check(self) -> Config:
         if self.mpc.heading_bound and self.mpc.heading_margin >= self.barrier.ego_heading_max:
-            raise ValueError(f"mpc.heading_margin ({self.mpc.heading_margin}) must be below the "
-                             f"barrier's ego_heading_max ({self.barrier.ego_heading_max})")
+            raise ValueError(
+                f"mpc.heading_margin ({self.mpc.heading_margin}) must be below the "
+                f"barrier's ego_heading_max ({self.barrier.ego_heading_max})"
+            )
         clipped = clipped_fields(self.scenario, self.vehicle, self.drivers)
         if clipped:
             raise ValueError("; ".join(clipped))
@@ -111,9 +120,13 @@ PAPER_SCENARIOS = ("intersection", "highway")  # Table I; what ``reproduce`` run
 SCENARIO_NAMES = (*PAPER_SCENARIOS, "intersection_dense")
 
 
-def load_config(scenario: str | None = None, config_file: str | None = None,
-                sets: Iterable[str] = (), overrides: Mapping[str, Any] | None = None,
-                base: Mapping[str, Any] | None = None) -> Config:
+def load_config(
+    scenario: str | None = None,
+    config_file: str | None = None,
+    sets: Iterable[str] = (),
+    overrides: Mapping[str, Any] | None = None,
+    base: Mapping[str, Any] | None = None,
+) -> Config:
     """Defaults < ``base`` (e.g. a method's) < TOML file < ``overrides`` < ``--set`` items,
     validated once."""
     data: dict[str, Any] = deep_merge({}, base or {})
@@ -134,8 +147,9 @@ def load_config(scenario: str | None = None, config_file: str | None = None,
     return validate(Config, data)
 
 
-def _check_scenario_name(scenario: str, config_file: str | None,
-                         overrides: Mapping[str, Any] | None, sets: Iterable[str]) -> None:
+def _check_scenario_name(
+    scenario: str, config_file: str | None, overrides: Mapping[str, Any] | None, sets: Iterable[str]
+) -> None:
     """Refuse a ``scenario.name`` from the file, ``overrides`` or ``--set`` that differs from
     the scenario asked for explicitly (``--scenario``), instead of silently ignoring it."""
     layers = [("--set", parse_sets(sets)), ("overrides", overrides or {})]
@@ -145,8 +159,10 @@ def _check_scenario_name(scenario: str, config_file: str | None,
         scen = layer.get("scenario")
         name = scen.get("name") if isinstance(scen, Mapping) else None
         if name is not None and name != scenario:
-            raise ConfigError(f"scenario.name: {where} asks for {name!r} but the scenario is "
-                              f"{scenario!r} (--scenario); give only one of them")
+            raise ConfigError(
+                f"scenario.name: {where} asks for {name!r} but the scenario is "
+                f"{scenario!r} (--scenario); give only one of them"
+            )
 
 
 def flat_overrides(cfg_fields: Mapping[str, Any]) -> dict[str, Any]:
@@ -159,8 +175,9 @@ def flat_overrides(cfg_fields: Mapping[str, Any]) -> dict[str, Any]:
         if key in sections:
             out = deep_merge(out, {key: value})
             continue
-        owners = [s for s in sections
-                  if s not in ("scenario", "rule") and key in _fields_of(sections[s])]
+        owners = [
+            s for s in sections if s not in ("scenario", "rule") and key in _fields_of(sections[s])
+        ]
         if key in IntersectionConfig.model_fields or key in HighwayConfig.model_fields:
             owners.append("scenario")
         if len(owners) != 1:

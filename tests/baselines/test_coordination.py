@@ -25,7 +25,7 @@ def _obs(cfg, ego_v, ego_dist, others):
     for r, (hdv, conf, dist, v) in enumerate(others):
         s, c = N_EGO + PER_OTHER * r, n_lane_end(o) + PER_CONFLICT * r
         x[s], x[s + 3], x[s + 4], x[s + 5] = 1.0, -ego_v / o.vel_scale, v / o.vel_scale, hdv
-        x[c:c + 4] = conf, ego_dist / o.pos_scale, dist / o.pos_scale, 1.0
+        x[c : c + 4] = conf, ego_dist / o.pos_scale, dist / o.pos_scale, 1.0
     return x
 
 
@@ -52,10 +52,13 @@ def test_ranks_realise_the_order():
 
 
 def test_oracle_is_never_below_the_index_order_and_replays_its_value():
-    cfg = load_config("intersection", sets=[*COORD, "planner.intent_levels=2",
-                                            "scenario.n_cavs=2", "scenario.episode_time=5"])
-    env = safe_rmm.make_env("intersection", config=cfg,
-                            controller=make_controller("robust_mpc", cfg))
+    cfg = load_config(
+        "intersection",
+        sets=[*COORD, "planner.intent_levels=2", "scenario.n_cavs=2", "scenario.episode_time=5"],
+    )
+    env = safe_rmm.make_env(
+        "intersection", config=cfg, controller=make_controller("robust_mpc", cfg)
+    )
     oracle = OrderOracle(env)
     seed = 12
     rec = run_episode(env, oracle, seed)  # searches at reset, then plays the best order

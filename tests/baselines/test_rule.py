@@ -27,8 +27,9 @@ LEVELS = [A_MAX, 0.8 * A_MAX, 0.6 * A_MAX, 0.4 * A_MAX, 0.2 * A_MAX, 0.0]  # KLM
 
 
 def profiles(s0=0.0, v0=10.0, a_refs=LEVELS, cap=15.0):
-    return ego_profiles(s0, v0, a_refs, np.array([0.0, 1e4]), np.array([cap, cap]), 1.5,
-                        A_MIN, A_MAX, 10.0, 0.1)
+    return ego_profiles(
+        s0, v0, a_refs, np.array([0.0, 1e4]), np.array([cap, cap]), 1.5, A_MIN, A_MAX, 10.0, 0.1
+    )
 
 
 def test_reach_time_closed_forms():
@@ -89,12 +90,21 @@ def test_worst_case_is_more_conservative_than_nominal():
     strict = RuleConfig(nominal_fallback=False)
     for _ in range(300):  # the worst-case choice is never faster than the nominal one
         t, s, v = profiles(s0=0.0, v0=rng.uniform(0, 15))
-        cs = [Conflict(rng.uniform(10, 80), rng.uniform(-5, 120), rng.uniform(0, 15),
-                       rng.choice([0.0, A_MAX]), 15.0, bool(rng.random() < 0.8))
-              for _ in range(rng.integers(1, 4))]
+        cs = [
+            Conflict(
+                rng.uniform(10, 80),
+                rng.uniform(-5, 120),
+                rng.uniform(0, 15),
+                rng.choice([0.0, A_MAX]),
+                15.0,
+                bool(rng.random() < 0.8),
+            )
+            for _ in range(rng.integers(1, 4))
+        ]
         worst = [Conflict(**{**c.__dict__, "eps_s": 5.5, "eps_v": 5.5}) for c in cs]
-        assert choose(t, s, v, worst, strict, CLEAR, False) >= choose(t, s, v, cs, strict,
-                                                                      CLEAR, False)
+        assert choose(t, s, v, worst, strict, CLEAR, False) >= choose(
+            t, s, v, cs, strict, CLEAR, False
+        )
 
 
 # ------------------------------------------------------------------ the policy on hand-made scenes
@@ -108,14 +118,23 @@ def scene(scenario: str, vehicles, mask=None):
         state[j, :2], state[j, 2], state[j, 3] = ln.position(s), ln.heading(s), v
     kind = np.array([k for *_, k in vehicles])
     cav_idx = np.flatnonzero(kind == 0)
-    truth = np.c_[state[:, :2], state[:, 3] * np.cos(state[:, 2]),
-                  state[:, 3] * np.sin(state[:, 2])]
-    world = SimpleNamespace(state=state, kind=kind, cav_idx=cav_idx,
-                            lane=np.array([v[0] for v in vehicles]),
-                            s=np.array([v[1] for v in vehicles], dtype=float))
-    fake = SimpleNamespace(world=world, perceived=np.repeat(truth[None], len(cav_idx), 0),
-                           layout=env.layout, cfg=env.cfg,
-                           possible_agents=[f"cav_{k}" for k in range(len(cav_idx))])
+    truth = np.c_[
+        state[:, :2], state[:, 3] * np.cos(state[:, 2]), state[:, 3] * np.sin(state[:, 2])
+    ]
+    world = SimpleNamespace(
+        state=state,
+        kind=kind,
+        cav_idx=cav_idx,
+        lane=np.array([v[0] for v in vehicles]),
+        s=np.array([v[1] for v in vehicles], dtype=float),
+    )
+    fake = SimpleNamespace(
+        world=world,
+        perceived=np.repeat(truth[None], len(cav_idx), 0),
+        layout=env.layout,
+        cfg=env.cfg,
+        possible_agents=[f"cav_{k}" for k in range(len(cav_idx))],
+    )
     mask = np.ones(8, dtype=np.int8) if mask is None else np.asarray(mask, dtype=np.int8)
     return RulePolicy(fake), {a: {"action_mask": mask} for a in fake.possible_agents}
 
@@ -176,8 +195,9 @@ def cav_collisions(policy_of, seeds, controller=None) -> tuple[int, int]:
     """(collision onsets involving a CAV, episodes with one) over ``seeds``."""
     total = episodes = 0
     for seed in seeds:
-        env = safe_rmm.make_env("intersection", seed=seed,
-                                controller=controller() if controller else None)
+        env = safe_rmm.make_env(
+            "intersection", seed=seed, controller=controller() if controller else None
+        )
         obs, _ = env.reset(seed=seed)
         policy = policy_of(env)
         policy.reset(seed)
@@ -198,8 +218,10 @@ def test_rule_collides_far_less_than_keep_lane_max_on_the_intersection():
     scenario cannot be avoided at this level; the MPC-CBF does the braking."""
     klm, klm_eps = cav_collisions(lambda env: KeepLaneMax(), range(30))
     rule, rule_eps = cav_collisions(RulePolicy, range(30))
-    print(f"\nCAV collisions over 30 seeds: keep_lane_max {klm} ({klm_eps} episodes), "
-          f"RULE {rule} ({rule_eps} episodes)")
+    print(
+        f"\nCAV collisions over 30 seeds: keep_lane_max {klm} ({klm_eps} episodes), "
+        f"RULE {rule} ({rule_eps} episodes)"
+    )
     assert klm >= 20  # the scenario really contains conflicts
     assert rule <= 0.75 * klm
 

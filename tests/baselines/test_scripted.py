@@ -24,7 +24,7 @@ def _obs(env, own, left, right):
     x = np.zeros(n_base(cfg) + 9, dtype=np.float32)
     for k, free in enumerate((own, left, right)):
         if free is not None:
-            x[n_base(cfg) + 3 * k: n_base(cfg) + 3 * k + 3] = (1.0, free / 50, free / 50)
+            x[n_base(cfg) + 3 * k : n_base(cfg) + 3 * k + 3] = (1.0, free / 50, free / 50)
     return x
 
 

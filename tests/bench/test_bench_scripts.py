@@ -23,19 +23,50 @@ LIBRARIES = {"ab.py"}  # helpers imported by the scripts, not scripts
 # script -> (arguments of its smallest budget, a line its printed table must contain)
 SMOKE: dict[str, tuple[list[str], str]] = {
     "sim.py": (["--seconds", "0.2", "--episode-time", "1"], "ratio intersection"),
-    "sumo_backend.py": (["--seconds", "0.2", "--episode-time", "1"],
-                        "ratio intersection/robust_mpc"),
-    "closed_loop.py": (["--episodes", "1", "--episode-time", "1", "--peer-seconds", "0.2"],
-                       "intersection-v0"),
-    "controller.py": (["--episodes", "1", "--episode-time", "1", "--nlp-ticks", "20"],
-                      "nonlinear_mpc"),
+    "sumo_backend.py": (
+        ["--seconds", "0.2", "--episode-time", "1"],
+        "ratio intersection/robust_mpc",
+    ),
+    "closed_loop.py": (
+        ["--episodes", "1", "--episode-time", "1", "--peer-seconds", "0.2"],
+        "intersection-v0",
+    ),
+    "controller.py": (
+        ["--episodes", "1", "--episode-time", "1", "--nlp-ticks", "20"],
+        "nonlinear_mpc",
+    ),
     "fallbacks.py": (["--episodes", "1", "--episode-time", "2"], "fallback rate"),
     "scaling.py": (["--cavs", "1", "8", "--episodes", "1", "--episode-time", "1"], "CAVs"),
-    "train.py": (["--episodes", "4", "--workers", "1", "--methods", "safe_rmm", "--scenarios",
-                  "intersection", "--validate-episodes", "1", "--episode-time", "2"],
-                 "200 ep [s]"),
-    "headroom.py": (["--episodes", "2", "--episode-time", "2", "--noises", "none",
-                     "--scenarios", "intersection"], "order_oracle"),
+    "train.py": (
+        [
+            "--episodes",
+            "4",
+            "--workers",
+            "1",
+            "--methods",
+            "safe_rmm",
+            "--scenarios",
+            "intersection",
+            "--validate-episodes",
+            "1",
+            "--episode-time",
+            "2",
+        ],
+        "200 ep [s]",
+    ),
+    "headroom.py": (
+        [
+            "--episodes",
+            "2",
+            "--episode-time",
+            "2",
+            "--noises",
+            "none",
+            "--scenarios",
+            "intersection",
+        ],
+        "order_oracle",
+    ),
 }
 
 
@@ -49,8 +80,14 @@ def test_script_runs_and_prints_its_table(script, tmp_path):
     args, expected = SMOKE[script]
     out = tmp_path / "result.json"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([sys.executable, str(BENCH / script), *args, "--json", str(out)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / script), *args, "--json", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert expected in proc.stdout, proc.stdout[-2000:]
     assert json.loads(out.read_text())  # a non-empty JSON result

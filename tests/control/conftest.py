@@ -44,9 +44,17 @@ class ClosedLoop:
         a_ref, v_ref: the CAV's reference; error: ``f(t, truth (n, 4)) -> error (n, 4)``.
     """
 
-    def __init__(self, road, ego, others, a_ref: float = 3.924, v_ref: float = 20.0,
-                 stop_go=(1.0, 6.0, 0.5, 1.5, 2.0), error: Callable | None = None,
-                 vehicle: VehicleConfig | None = None) -> None:
+    def __init__(
+        self,
+        road,
+        ego,
+        others,
+        a_ref: float = 3.924,
+        v_ref: float = 20.0,
+        stop_go=(1.0, 6.0, 0.5, 1.5, 2.0),
+        error: Callable | None = None,
+        vehicle: VehicleConfig | None = None,
+    ) -> None:
         self.road, self.vehicle = road, vehicle or VehicleConfig()
         lanes = [ego[0]] + [o[0] for o in others]
         state = np.zeros((len(lanes), 6))
@@ -55,10 +63,16 @@ class ClosedLoop:
             state[k, :2], state[k, 2], state[k, 3] = lane.position(s), lane.heading(s), v
         kind = np.array([CAV] + [HDV] * len(others))
         beh = np.array([BEHAVIOURS[o[3]] for o in others], dtype=np.int64)
-        drivers = HdvDrivers(np.arange(1, len(lanes)), beh, np.array([o[2] for o in others]),
-                             StopGo(*stop_go), DriverConfig())
-        self.world = World(road, self.vehicle, state, kind, np.array(lanes), drivers, 0.01,
-                           road.lanes[0].width)
+        drivers = HdvDrivers(
+            np.arange(1, len(lanes)),
+            beh,
+            np.array([o[2] for o in others]),
+            StopGo(*stop_go),
+            DriverConfig(),
+        )
+        self.world = World(
+            road, self.vehicle, state, kind, np.array(lanes), drivers, 0.01, road.lanes[0].width
+        )
         self.ref = Reference(int(ego[0]), a_ref, v_ref)
         self.error = error
 
@@ -68,12 +82,26 @@ class ClosedLoop:
         err = np.zeros_like(truth) if self.error is None else self.error(w.time, truth)
         err[0] = 0.0
         idx = w.cav_idx
-        return Scene(w.state[idx].copy(), idx, w.lane[idx], w.s[idx], w.d[idx],
-                     (truth + err)[None], w.kind, w.length, w.width, [self.ref], w.road,
-                     w.time, self.vehicle, lane_reports(w))
+        return Scene(
+            w.state[idx].copy(),
+            idx,
+            w.lane[idx],
+            w.s[idx],
+            w.d[idx],
+            (truth + err)[None],
+            w.kind,
+            w.length,
+            w.width,
+            [self.ref],
+            w.road,
+            w.time,
+            self.vehicle,
+            lane_reports(w),
+        )
 
-    def run(self, controller: Controller, seconds: float, barrier: BarrierConfig | None = None
-            ) -> dict:
+    def run(
+        self, controller: Controller, seconds: float, barrier: BarrierConfig | None = None
+    ) -> dict:
         """Simulate; returns min true barrier, collisions, fallback count and statuses."""
         controller.reset(1)
         min_b, fallbacks, statuses = np.inf, 0, []
@@ -83,8 +111,12 @@ class ClosedLoop:
             statuses.append(res.status)
             self.world.step(res.u[None], 0.05)
             min_b = min(min_b, true_min_barrier(self.world, barrier))
-        return {"min_true_b": min_b, "collisions": list(self.world.collisions),
-                "fallbacks": fallbacks, "statuses": statuses}
+        return {
+            "min_true_b": min_b,
+            "collisions": list(self.world.collisions),
+            "fallbacks": fallbacks,
+            "statuses": statuses,
+        }
 
 
 @pytest.fixture

@@ -88,8 +88,9 @@ def test_robust_cbf_condition_bounds_every_true_state(mode):
         u = rng.uniform([-5, -0.3], [3, 0.3])
         got = robust_cbf_condition(x, u, z, eps, 0.0, CFG.crossing, 2.0, mode)
         w = _box_samples(rng, np.zeros(4), eps)
-        lf, lg = lie_derivatives(x[None], z[None, :2] - w[:, :2], z[None, 2:] - w[:, 2:], 0.0,
-                                 CFG.crossing, VC.wheelbase)
+        lf, lg = lie_derivatives(
+            x[None], z[None, :2] - w[:, :2], z[None, 2:] - w[:, 2:], 0.0, CFG.crossing, VC.wheelbase
+        )
         vals = lf + lg @ u + 2.0 * ellipse(x[None], z[None, :2] - w[:, :2], 0.0, CFG.crossing)
         assert got <= vals.min() + 1e-9
         if mode == "vertex":  # exact on a frame-aligned box: dense samples approach it
@@ -111,8 +112,9 @@ def test_nonnegative_barrier_means_disjoint_rectangles(name):
         if ellipse(x, xj, theta, case) < 0:
             continue
         hits += 1
-        assert not rect_overlap(0.0, 0.0, pi, VC.length, VC.width, xj[0], xj[1], pj,
-                                VC.length, VC.width)
+        assert not rect_overlap(
+            0.0, 0.0, pi, VC.length, VC.width, xj[0], xj[1], pj, VC.length, VC.width
+        )
     assert hits > 1000
 
 
@@ -132,8 +134,9 @@ def _select(scene, cfg=CFG):
 
 def test_case_i_picks_nearest_ahead_in_lane_only():
     cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
-    sc = _highway_scene([(20, 3.75, 8, 0), (40, 3.75, 8, 0), (-15, 3.75, 8, 0), (10, 0.0, 8, 0),
-                         (15, 3.9, -8, 0)])
+    sc = _highway_scene(
+        [(20, 3.75, 8, 0), (40, 3.75, 8, 0), (-15, 3.75, 8, 0), (10, 0.0, 8, 0), (15, 3.9, -8, 0)]
+    )
     got = [(n.index, n.case) for n in _select(sc, cfg0).neighbours]
     assert got == [(1, PRECEDING)]  # 2 shielded, 3 behind, 4 other lane, 5 oncoming
 
@@ -147,8 +150,12 @@ def test_case_i_robust_includes_vehicles_that_may_be_in_lane():
 def test_case_ii_front_and_rear_in_target_lane():
     cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
     # ego just started a change into lane 2 (y = 7.5): it is at d = -3.75 on the new lane
-    sc = _highway_scene([(15, 7.5, 8, 0), (-10, 7.5, 9, 0), (-30, 7.5, 9, 0), (12, 3.75, 8, 0)],
-                        lane=2, changing=True, d=-3.75)
+    sc = _highway_scene(
+        [(15, 7.5, 8, 0), (-10, 7.5, 9, 0), (-30, 7.5, 9, 0), (12, 3.75, 8, 0)],
+        lane=2,
+        changing=True,
+        d=-3.75,
+    )
     got = sorted((n.index, n.case) for n in _select(sc, cfg0).neighbours)
     assert got == [(1, LANE_FRONT), (2, LANE_REAR), (4, PRECEDING)]
     rear = [n for n in _select(sc, cfg0).neighbours if n.case == LANE_REAR][0]
@@ -173,8 +180,9 @@ def _intersection_scene(ego_lane_name, ego_s, others, cfg=CFG, kind=None):
 def test_case_iii_crossing_vehicle_until_it_passes():
     cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
     # S0-straight crosses E0/E1-straight near s = 90; an E runner approaching, one past
-    sel, road = _intersection_scene("S0-straight", 50.0, [("E0-straight", 70.0, 10.0),
-                                                          ("E1-straight", 110.0, 10.0)], cfg0)
+    sel, road = _intersection_scene(
+        "S0-straight", 50.0, [("E0-straight", 70.0, 10.0), ("E1-straight", 110.0, 10.0)], cfg0
+    )
     assert [(n.index, n.case) for n in sel.neighbours] == [(1, CROSSING)]
     assert not sel.hurry
 
@@ -200,6 +208,5 @@ def test_held_lane_change_constrains_the_lane_the_ego_is_in():
     sc = _highway_scene([(3.0, 0.0, 8, 0), (20.0, 3.75, 8, 0)], lane=0, d=3.75)
     held = sorted((n.index, n.case) for n in _select(sc, cfg0).neighbours)
     assert held == [(2, PRECEDING)]  # the car beside it in lane 0 is not in its path
-    moving = _highway_scene([(3.0, 0.0, 8, 0), (20.0, 3.75, 8, 0)], lane=0, changing=True,
-                            d=3.75)
+    moving = _highway_scene([(3.0, 0.0, 8, 0), (20.0, 3.75, 8, 0)], lane=0, changing=True, d=3.75)
     assert (1, LANE_FRONT) in [(n.index, n.case) for n in _select(moving, cfg0).neighbours]

@@ -32,20 +32,43 @@ def _world(s, v):
     for k in range(n):
         lane = ROAD.lanes[LANES[k]]
         state[k, :2], state[k, 2], state[k, 3] = lane.position(s[k]), lane.heading(s[k]), v[k]
-    drivers = HdvDrivers(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0),
-                         None, DriverConfig())
-    return World(ROAD, VehicleConfig(), state, np.full(n, CAV), np.array(LANES[:n]), drivers,
-                 0.01, ROAD.lanes[0].width)
+    drivers = HdvDrivers(
+        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), None, DriverConfig()
+    )
+    return World(
+        ROAD,
+        VehicleConfig(),
+        state,
+        np.full(n, CAV),
+        np.array(LANES[:n]),
+        drivers,
+        0.01,
+        ROAD.lanes[0].width,
+    )
 
 
 def _scene(w, intent):
     idx = w.cav_idx
     truth = np.concatenate([w.state[:, :2], w.velocity()], axis=1)
     refs = [Reference(int(w.lane[i]), 3.924, 15.0) for i in idx]
-    return Scene(w.state[idx].copy(), idx, w.lane[idx], w.s[idx], w.d[idx],
-                 np.repeat(truth[None], len(idx), 0), w.kind, w.length, w.width, refs, w.road,
-                 w.time, VehicleConfig(), lane_reports(w),
-                 None if intent is None else np.asarray(intent), 2)
+    return Scene(
+        w.state[idx].copy(),
+        idx,
+        w.lane[idx],
+        w.s[idx],
+        w.d[idx],
+        np.repeat(truth[None], len(idx), 0),
+        w.kind,
+        w.length,
+        w.width,
+        refs,
+        w.road,
+        w.time,
+        VehicleConfig(),
+        lane_reports(w),
+        None if intent is None else np.asarray(intent),
+        2,
+    )
 
 
 def _tick(s, v, intent):
@@ -81,8 +104,12 @@ def test_a_go_inside_the_crossing_ellipse_is_refused():
     assert res[1].info["intent"] == "refused"
 
 
-REFUSED = [(80.0, 84.0, 1.0, 1.0), (80.0, 88.0, 1.0, 1.0), (80.0, 80.0, 4.0, 4.0),
-           (80.0, 84.0, 0.3, 3.0)]
+REFUSED = [
+    (80.0, 84.0, 1.0, 1.0),
+    (80.0, 88.0, 1.0, 1.0),
+    (80.0, 80.0, 4.0, 4.0),
+    (80.0, 84.0, 0.3, 3.0),
+]
 
 
 def test_the_refused_examples_are_refused():
@@ -131,8 +158,14 @@ def _closed_loop(s, v, intent, seconds, eps, seed):
 
 
 @settings(max_examples=8, deadline=None)
-@given(st.floats(55.0, 80.0), st.floats(55.0, 80.0), st.floats(2.0, 8.0), st.floats(2.0, 8.0),
-       st.sampled_from([[1, 0], [0, 1], [0, 0], [1, 1]]), st.integers(0, 2**31))
+@given(
+    st.floats(55.0, 80.0),
+    st.floats(55.0, 80.0),
+    st.floats(2.0, 8.0),
+    st.floats(2.0, 8.0),
+    st.sampled_from([[1, 0], [0, 1], [0, 0], [1, 1]]),
+    st.integers(0, 2**31),
+)
 def test_invariance_under_the_coordinated_order(s0, s1, v0, v1, intent, seed):
     """No contact for any intent pair, and the true barrier stays >= 0 unless a fallback was
     flagged (the criterion of test_invariance); starts with both barriers >= 0."""

@@ -52,22 +52,34 @@ def _sharp_change(mpc: MpcConfig, controller=RobustMpcCbf):
     return loop, controller(VehicleConfig(), mpc, BarrierConfig())
 
 
-@pytest.mark.parametrize("controller,solver", [(RobustMpcCbf, "osqp"), (RobustMpcCbf, "daqp"),
-                                               (NonlinearMpcCbf, "osqp")])
+@pytest.mark.parametrize(
+    "controller,solver", [(RobustMpcCbf, "osqp"), (RobustMpcCbf, "daqp"), (NonlinearMpcCbf, "osqp")]
+)
 def test_the_plan_keeps_the_heading_below_the_limit(controller, solver):
     """The first plan of a sharp change stays within the limit (the QP's own, linearised
     states, solved tightly; their nonlinear rollout within the margin); without the bound the
     same problem's plan goes past ``ego_heading_max`` (the bound is what holds it)."""
     worst = {}
     for bound in (True, False):
-        tight = {"osqp_eps": 1e-6, "osqp_max_iter": 20000,  # the QP to its constraints' accuracy
-                 "solver": solver}
+        tight = {
+            "osqp_eps": 1e-6,
+            "osqp_max_iter": 20000,  # the QP to its constraints' accuracy
+            "solver": solver,
+        }
         loop, ctrl = _sharp_change(MpcConfig(heading_bound=bound, **tight), controller)
         ctrl.reset(1)
         scene = loop.scene()
-        pd = prepare(scene.ego[0], scene.refs[0], ctrl.selections(scene)[0],
-                     ctrl.nominal(0, scene, scene.refs[0]), scene.road, ctrl.cfg, ctrl.barrier,
-                     scene.vehicle, ctrl.slots())
+        pd = prepare(
+            scene.ego[0],
+            scene.refs[0],
+            ctrl.selections(scene)[0],
+            ctrl.nominal(0, scene, scene.refs[0]),
+            scene.road,
+            ctrl.cfg,
+            ctrl.barrier,
+            scene.vehicle,
+            ctrl.slots(),
+        )
         status, us, _ = ctrl.solve(0, pd)
         assert us is not None, status
         h = np.arctan2(-pd.refs[:, 2], pd.refs[:, 3])  # a straight lane: one heading
@@ -111,8 +123,9 @@ def test_random_play_at_the_intersection_keeps_the_heading():
         obs, _ = env.reset(seed=seed)
         rng, w = np.random.default_rng(seed), env.world
         while env.agents:
-            obs, *_ = env.step({a: int(rng.choice(np.flatnonzero(o["action_mask"])))
-                                for a, o in obs.items()})
+            obs, *_ = env.step(
+                {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+            )
             c = w.cav_idx
             worst = max(worst, float(np.abs(wrap(w.state[c, 2] - w.lane_heading[c])).max()))
     assert LIMIT - 0.05 < worst <= ALPHA  # the bound was reached, and held

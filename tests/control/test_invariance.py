@@ -27,22 +27,34 @@ EPS = np.array(BARRIER.epsilon)
 DELTA = 0.05
 ROAD = highway_road(3)
 
-case = st.fixed_dictionaries({
-    "v_ego": st.floats(4.0, 16.0), "v_lead": st.floats(0.0, 12.0),
-    "gap": st.floats(15.0, 60.0), "behaviour": st.sampled_from(["idm", "stop_go"]),
-    "t_brake": st.floats(0.3, 3.0), "lead_lane": st.sampled_from([1, 1, 0, 2]),
-    "noise": st.sampled_from(["random", "vertex"]), "noise_seed": st.integers(0, 2**31),
-    "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
-})
+case = st.fixed_dictionaries(
+    {
+        "v_ego": st.floats(4.0, 16.0),
+        "v_lead": st.floats(0.0, 12.0),
+        "gap": st.floats(15.0, 60.0),
+        "behaviour": st.sampled_from(["idm", "stop_go"]),
+        "t_brake": st.floats(0.3, 3.0),
+        "lead_lane": st.sampled_from([1, 1, 0, 2]),
+        "noise": st.sampled_from(["random", "vertex"]),
+        "noise_seed": st.integers(0, 2**31),
+        "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
+    }
+)
 
 
-fast = st.fixed_dictionaries({
-    "v_ego": st.floats(16.0, 24.0), "v_lead": st.floats(0.0, 10.0),
-    "gap": st.floats(20.0, 90.0), "behaviour": st.just("stop_go"),
-    "t_brake": st.floats(0.0, 2.0), "lead_lane": st.just(1),
-    "noise": st.sampled_from(["random", "vertex"]), "noise_seed": st.integers(0, 2**31),
-    "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
-})
+fast = st.fixed_dictionaries(
+    {
+        "v_ego": st.floats(16.0, 24.0),
+        "v_lead": st.floats(0.0, 10.0),
+        "gap": st.floats(20.0, 90.0),
+        "behaviour": st.just("stop_go"),
+        "t_brake": st.floats(0.0, 2.0),
+        "lead_lane": st.just(1),
+        "noise": st.sampled_from(["random", "vertex"]),
+        "noise_seed": st.integers(0, 2**31),
+        "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
+    }
+)
 
 
 def _true_stop_h(c) -> float:
@@ -61,18 +73,21 @@ def _error(c):
         if c["noise"] == "vertex":
             return np.tile(signs * EPS, (len(truth), 1))
         return rng.uniform(-1.0, 1.0, truth.shape) * EPS
+
     return err
 
 
 def _loop(c) -> ClosedLoop:
     ego = (1, 60.0, c["v_ego"])
     lead = (c["lead_lane"], 60.0 + c["gap"], c["v_lead"], c["behaviour"])
-    return ClosedLoop(ROAD, ego, [lead], stop_go=(c["t_brake"], 6.0, 0.5, 1.5, 2.0),
-                      error=_error(c))
+    return ClosedLoop(
+        ROAD, ego, [lead], stop_go=(c["t_brake"], 6.0, 0.5, 1.5, 2.0), error=_error(c)
+    )
 
 
-def _outcome(c, robust: bool, barrier: BarrierConfig = BARRIER, stop_h: bool = False
-             ) -> tuple[dict, float] | None:
+def _outcome(
+    c, robust: bool, barrier: BarrierConfig = BARRIER, stop_h: bool = False
+) -> tuple[dict, float] | None:
     loop = _loop(c)
     b0 = true_min_barrier(loop.world, BARRIER)
     if not b0 >= DELTA or (stop_h and not _true_stop_h(c) >= DELTA):
@@ -103,8 +118,13 @@ def _checked_starts(strategy, examples: int, stop_h: bool = False) -> int:
     inside the safe set and were really checked (the others return early, unchecked)."""
     checked = set()
 
-    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
+    )
     @given(strategy)
     def prop(c):
         res = _outcome(c, robust=True, stop_h=stop_h)
@@ -126,8 +146,11 @@ def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
         res = _outcome(c, robust=False)
         return res is not None and _violated(res)
 
-    found = find(case, violated, settings=settings(max_examples=200, deadline=None,
-                                                   derandomize=True, database=None))
+    found = find(
+        case,
+        violated,
+        settings=settings(max_examples=200, deadline=None, derandomize=True, database=None),
+    )
     assert violated(found)
 
 
@@ -144,6 +167,9 @@ def test_negative_control_without_the_stopping_barrier_is_violated_from_high_spe
         res = _outcome(c, robust=True, barrier=off, stop_h=True)
         return res is not None and _violated(res)
 
-    found = find(fast, violated, settings=settings(max_examples=200, deadline=None,
-                                                   derandomize=True, database=None))
+    found = find(
+        fast,
+        violated,
+        settings=settings(max_examples=200, deadline=None, derandomize=True, database=None),
+    )
     assert violated(found)

@@ -18,13 +18,15 @@ from safe_rmm.control.registry import make_controller
 
 def _contacts(**mpc) -> list:
     plain = safe_rmm.make_env("intersection", mpc=mpc)
-    env = safe_rmm.make_env("intersection", controller=make_controller("robust_mpc", plain.cfg),
-                            mpc=mpc)
+    env = safe_rmm.make_env(
+        "intersection", controller=make_controller("robust_mpc", plain.cfg), mpc=mpc
+    )
     obs, _ = env.reset(seed=1837749766)
     rng = np.random.default_rng(5)  # random masked actions, as a random policy takes them
     while env.agents and env.world.time < 3.0:
-        obs, *_ = env.step({a: int(rng.choice(np.flatnonzero(o["action_mask"])))
-                            for a, o in obs.items()})
+        obs, *_ = env.step(
+            {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        )
     return env.world.collisions
 
 

@@ -21,9 +21,14 @@ VC = VehicleConfig()
 def test_hdv_on_a_shared_approach_matches_every_movement():
     road, _ = intersection_road()
     names = {ln.name: ln.id for ln in road.lanes}
-    loop = ClosedLoop(road, (names["S1-straight"], 20.0, 5.0),
-                      [(names["W0-straight"], 30.0, 10.0, "runner"),
-                       (names["W0-straight"], 120.0, 10.0, "runner")])
+    loop = ClosedLoop(
+        road,
+        (names["S1-straight"], 20.0, 5.0),
+        [
+            (names["W0-straight"], 30.0, 10.0, "runner"),
+            (names["W0-straight"], 120.0, 10.0, "runner"),
+        ],
+    )
     rep = lane_reports(loop.world)
     on = {road.lanes[k].name for k in np.nonzero(rep[1])[0]}
     assert on == {"W0-straight", "W0-left"}  # the turn is not known on the approach
@@ -73,15 +78,33 @@ def test_a_reported_vehicle_in_the_ego_lane_stays_constrained():
     z = np.array([[0.0, 3.75, 10.0, 0.0]] + [list(o) for o in others], dtype=float)
     reports = np.zeros((2, len(road.lanes)))
     reports[:, 1] = CENTRED
-    sel = select(np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0]), 0, 1, 50.0, 0.0, False, z,
-                 np.array([0, 1]), road, BarrierConfig(), VC, None, reports)
+    sel = select(
+        np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0]),
+        0,
+        1,
+        50.0,
+        0.0,
+        False,
+        z,
+        np.array([0, 1]),
+        road,
+        BarrierConfig(),
+        VC,
+        None,
+        reports,
+    )
     assert [(n.index, n.case) for n in sel.neighbours] == [(1, PRECEDING)]
 
 
 @settings(max_examples=200, deadline=None)
-@given(lane=st.integers(0, 15), s=st.floats(0.0, 150.0), d=st.floats(-2.0, 2.0),
-       w=st.tuples(*[st.floats(-5.5, 5.5)] * 2), ego_lane=st.integers(0, 15),
-       ego_s=st.floats(0.0, 150.0))
+@given(
+    lane=st.integers(0, 15),
+    s=st.floats(0.0, 150.0),
+    d=st.floats(-2.0, 2.0),
+    w=st.tuples(*[st.floats(-5.5, 5.5)] * 2),
+    ego_lane=st.integers(0, 15),
+    ego_s=st.floats(0.0, 150.0),
+)
 def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
     """Sound: a vehicle truly on its reported lane, perceived within eps, keeps its true
     offset on the ego lane inside the clipped interval (intersection: curved lanes)."""
@@ -94,8 +117,9 @@ def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
     reports = np.zeros((1, len(road.lanes)))
     reports[0, lane] = max(abs(d), 1e-3)
     s_p, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
-    dc, ec = _clip_to_reports(road, ego_lane, z, reports, np.array([True]), d_p.copy(),
-                              ed.copy(), eps)
+    dc, ec = _clip_to_reports(
+        road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
+    )
     _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
     in_box = d_p[0] - ed[0] - 1e-9 <= d_true[0] <= d_p[0] + ed[0] + 1e-9
     if in_box:  # (the enclosing box of a rotated frame may not hold the projection)
@@ -132,9 +156,17 @@ def test_band_kernel_equals_the_numpy_form(scenario):
     assert checked > 100
 
 
-def _clip_numpy(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
-                used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps,
-                step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def _clip_numpy(
+    road: Road,
+    lane: int,
+    others: np.ndarray,
+    reports: np.ndarray,
+    used: np.ndarray,
+    d: np.ndarray,
+    ed: np.ndarray,
+    eps,
+    step: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """The plain numpy form of ``neighbours._clip_to_reports`` (its reference)."""
     radius = float(np.hypot(eps[0], eps[1]))
     lo, hi = d - ed, d + ed
@@ -143,8 +175,9 @@ def _clip_numpy(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
         b_lo, b_hi = np.inf, -np.inf
         for other in np.nonzero(reports[j])[0]:
             ln = road.lanes[other]
-            s_j = project_points(np.ascontiguousarray(others[j : j + 1, :2]), ln.points,
-                                 ln.cum_s)[0][0]
+            s_j = project_points(np.ascontiguousarray(others[j : j + 1, :2]), ln.points, ln.cum_s)[
+                0
+            ][0]
             ss = np.clip(np.arange(s_j - radius, s_j + radius + step, step), 0.0, ln.length)
             _, dd, _ = project_points(ln.position(ss), ego_ln.points, ego_ln.cum_s)
             half = float(reports[j, other])

@@ -31,8 +31,10 @@ def test_gap_check_ego_far_ahead_or_follower_far_behind():
 
 
 def test_gap_check_is_monotone_in_the_follower_distance():
-    ok = [merge_gap_ok(-5.0, 6.0, 6.0, 20.0, 2.0, -g, 12.0, 7.0, 4.15, 4.0)
-          for g in np.linspace(0.0, 120.0, 61)]
+    ok = [
+        merge_gap_ok(-5.0, 6.0, 6.0, 20.0, 2.0, -g, 12.0, 7.0, 4.15, 4.0)
+        for g in np.linspace(0.0, 120.0, 61)
+    ]
     first = ok.index(True)
     assert not any(ok[:first]) and all(ok[first:])
 
@@ -41,7 +43,7 @@ def test_wait_point_is_where_the_lanes_are_apart():
     road, _ = intersection_road()
     names = {ln.name: ln.id for ln in road.lanes}
     lane = names["S1-right"]
-    (other, s_e, _, wait), = [c for c in lane_conflicts(road, lane) if c[3] == c[3]]
+    ((other, s_e, _, wait),) = [c for c in lane_conflicts(road, lane) if c[3] == c[3]]
     assert road.lanes[other].name == "W1-straight" and wait < s_e
     _, d = road.lanes[other].to_frenet(road.lanes[lane].position(np.array([wait, wait + 0.5])))
     assert abs(d[0]) >= MERGE_APART > abs(d[1])
@@ -54,11 +56,18 @@ def _scene(runner_s, runner_v, kind_other=1, ego_s=70.0, ego_v=5.0):
     xy = ego_ln.position(ego_s)
     ego = np.array([xy[0], xy[1], ego_ln.heading(ego_s), ego_v, 0.0, 0.0])
     h = float(run_ln.heading(runner_s))
-    z = np.array([[xy[0], xy[1], 0, 0], [*run_ln.position(runner_s), runner_v * np.cos(h),
-                                         runner_v * np.sin(h)]])
+    z = np.array(
+        [
+            [xy[0], xy[1], 0, 0],
+            [*run_ln.position(runner_s), runner_v * np.cos(h), runner_v * np.sin(h)],
+        ]
+    )
     cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
-    return select(ego, 0, ego_ln.id, ego_s, 0.0, False, z, np.array([0, kind_other]), road,
-                  cfg0, VC), road, ego_ln
+    return (
+        select(ego, 0, ego_ln.id, ego_s, 0.0, False, z, np.array([0, kind_other]), road, cfg0, VC),
+        road,
+        ego_ln,
+    )
 
 
 def test_ego_waits_for_a_close_fast_hdv():
@@ -82,8 +91,9 @@ def test_ego_goes_first_ahead_of_a_far_hdv_and_never_waits_for_a_cav():
 def test_virtual_stop_is_not_a_vehicle_in_the_true_barrier():
     road, _ = intersection_road()
     names = {ln.name: ln.id for ln in road.lanes}
-    loop = ClosedLoop(road, (names["S1-right"], 70.0, 5.0),
-                      [(names["W1-straight"], 75.0, 10.0, "runner")])
+    loop = ClosedLoop(
+        road, (names["S1-right"], 70.0, 5.0), [(names["W1-straight"], 75.0, 10.0, "runner")]
+    )
     assert any(nb.virtual for nb in select_from_world(loop.world, 0, CFG).neighbours)
     b = true_min_barrier(loop.world, CFG)
     assert np.isfinite(b)  # the runner, not the virtual point (which sits 6 m + ahead)

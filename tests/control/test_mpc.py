@@ -15,8 +15,15 @@ from safe_rmm.sim.dynamics import VehicleConfig, bicycle_xdot
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
 
 VC = VehicleConfig()
-INFO_KEYS = {"status", "fallback", "solve_time", "active_constraints", "min_predicted_b",
-             "min_predicted_stop", "n_constrained"}
+INFO_KEYS = {
+    "status",
+    "fallback",
+    "solve_time",
+    "active_constraints",
+    "min_predicted_b",
+    "min_predicted_stop",
+    "n_constrained",
+}
 
 
 def test_step_is_the_bicycle_and_its_jacobian_is_exact():
@@ -48,8 +55,17 @@ def _following_problem(gap=25.0, v=12.0, mpc=None, horizon=10):
     ctrl.reset(1)
     scene = loop.scene()
     sel = ctrl.selections(scene)[0]
-    pd = prepare(scene.ego[0], scene.refs[0], sel, ctrl.nominal(0, scene, scene.refs[0]),
-                 scene.road, ctrl.cfg, ctrl.barrier, VC, ctrl.slots())
+    pd = prepare(
+        scene.ego[0],
+        scene.refs[0],
+        sel,
+        ctrl.nominal(0, scene, scene.refs[0]),
+        scene.road,
+        ctrl.cfg,
+        ctrl.barrier,
+        VC,
+        ctrl.slots(),
+    )
     return ctrl, scene, pd
 
 
@@ -76,8 +92,13 @@ def test_infeasible_problem_falls_back_to_full_braking():
     assert set(res.info) == INFO_KEYS and res.info["fallback"]
 
 
-@pytest.mark.parametrize("limits", [{"solver": "osqp", "osqp_max_iter": 10, "osqp_eps": 1e-9},
-                                    {"solver": "daqp", "daqp_iter_limit": 2}])
+@pytest.mark.parametrize(
+    "limits",
+    [
+        {"solver": "osqp", "osqp_max_iter": 10, "osqp_eps": 1e-9},
+        {"solver": "daqp", "daqp_iter_limit": 2},
+    ],
+)
 def test_iteration_limit_counts_as_failure(limits):
     ctrl = RobustMpcCbf(cfg=MpcConfig(**limits))
     loop = ClosedLoop(highway_road(), (1, 20.0, 12.0), [(1, 45.0, 6.0, "idm")])
@@ -100,8 +121,12 @@ def _cross_check_states():
         out += _record(loop, RobustMpcCbf(), ticks=(0, 10, 20, 30))
     road, _ = intersection_road()
     names = {ln.name: ln.id for ln in road.lanes}
-    loop = ClosedLoop(road, (names["S0-straight"], 45.0, 8.0),
-                      [(names["E0-straight"], 60.0, 10.0, "runner")], v_ref=15.0)
+    loop = ClosedLoop(
+        road,
+        (names["S0-straight"], 45.0, 8.0),
+        [(names["E0-straight"], 60.0, 10.0, "runner")],
+        v_ref=15.0,
+    )
     out += _record(loop, RobustMpcCbf(), ticks=(0, 10, 20, 30))
     return out
 
@@ -113,9 +138,19 @@ def _record(loop, ctrl, ticks):
         scene = loop.scene()
         if t in ticks:
             sel = ctrl.selections(scene)[0]
-            out.append(prepare(scene.ego[0], scene.refs[0], sel,
-                               ctrl.nominal(0, scene, scene.refs[0]), scene.road, ctrl.cfg,
-                               ctrl.barrier, VC, ctrl.slots()))
+            out.append(
+                prepare(
+                    scene.ego[0],
+                    scene.refs[0],
+                    sel,
+                    ctrl.nominal(0, scene, scene.refs[0]),
+                    scene.road,
+                    ctrl.cfg,
+                    ctrl.barrier,
+                    VC,
+                    ctrl.slots(),
+                )
+            )
         res = ctrl.control(scene)[0]
         loop.world.step(res.u[None], 0.05)
     return out

@@ -42,8 +42,9 @@ def _recorded(scenario: str, seed: int, episode_time: float = 4.0) -> list:
         return status, us, extra
 
     ctrl.solve = solve
-    env = safe_rmm.make_env(scenario, controller=ctrl, noise="rand", seed=seed,
-                            episode_time=episode_time)
+    env = safe_rmm.make_env(
+        scenario, controller=ctrl, noise="rand", seed=seed, episode_time=episode_time
+    )
     policy = SCRIPTED["random"]()
     policy.reset(seed)
     obs, _ = env.reset(seed=seed)
@@ -57,9 +58,17 @@ def _infeasible() -> list:
     ctrl = RobustMpcCbf(cfg=MpcConfig(solver="osqp"))
     ctrl.reset(1)
     scene = loop.scene()
-    pd = prepare(scene.ego[0], scene.refs[0], ctrl.selections(scene)[0],
-                 ctrl.nominal(0, scene, scene.refs[0]), scene.road, ctrl.cfg, ctrl.barrier,
-                 scene.vehicle, ctrl.slots())
+    pd = prepare(
+        scene.ego[0],
+        scene.refs[0],
+        ctrl.selections(scene)[0],
+        ctrl.nominal(0, scene, scene.refs[0]),
+        scene.road,
+        ctrl.cfg,
+        ctrl.barrier,
+        scene.vehicle,
+        ctrl.slots(),
+    )
     return [(pd, "primal infeasible")]
 
 
@@ -101,8 +110,9 @@ def _feasible_relaxed(pd, tol: float) -> bool:
     ineq = np.arange(qp.nr) >= qp.nx
     qp.lo[ineq & (qp.lo > -INF / 2)] -= tol
     qp.hi[ineq & (qp.hi < INF / 2)] += tol
-    qp._cond = condense(qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu,
-                        qp.ac, qp.bl, qp.bu)
+    qp._cond = condense(
+        qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu, qp.ac, qp.bl, qp.bu
+    )
     return qp.solve()[1]
 
 

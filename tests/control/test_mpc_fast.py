@@ -19,8 +19,11 @@ def _lane_change_scenes(ticks: int = 40):
     """Scenes of a CAV changing lanes beside and behind other vehicles, and its selections."""
     from safe_rmm.control.base import Reference
 
-    loop = ClosedLoop(highway_road(), (1, 30.0, 12.0),
-                      [(0, 26.0, 12.0, "idm"), (0, 45.0, 9.0, "idm"), (1, 52.0, 8.0, "idm")])
+    loop = ClosedLoop(
+        highway_road(),
+        (1, 30.0, 12.0),
+        [(0, 26.0, 12.0, "idm"), (0, 45.0, 9.0, "idm"), (1, 52.0, 8.0, "idm")],
+    )
     lane_w = loop.road.lanes[0].width
     loop.world.set_lane(0, 0)  # the planner re-targets the lane at once (d = +lane_w)
     ctrl = RobustMpcCbf()
@@ -42,10 +45,20 @@ def test_prepared_b0_is_the_worst_case_barrier_now():
     for ctrl, scene, sel in _lane_change_scenes():
         if not sel.neighbours:
             continue
-        pd = prepare(scene.ego[0], scene.refs[0], sel, ctrl.nominal(0, scene, scene.refs[0]),
-                     scene.road, ctrl.cfg, ctrl.barrier, VC, ctrl.slots())
-        ref = sel.worst_values(np.asarray(scene.ego[0, :4], float), ctrl.barrier.epsilon,
-                               ctrl.barrier.mode)
+        pd = prepare(
+            scene.ego[0],
+            scene.refs[0],
+            sel,
+            ctrl.nominal(0, scene, scene.refs[0]),
+            scene.road,
+            ctrl.cfg,
+            ctrl.barrier,
+            VC,
+            ctrl.slots(),
+        )
+        ref = sel.worst_values(
+            np.asarray(scene.ego[0, :4], float), ctrl.barrier.epsilon, ctrl.barrier.mode
+        )
         np.testing.assert_allclose(pd.b0[: len(ref)], ref, rtol=1e-12, atol=1e-12)
         seen += 1
         cases |= {nb.case for nb in sel.neighbours}
@@ -57,9 +70,17 @@ def test_residual_is_the_sparse_product():
     ctrl = RobustMpcCbf(cfg=MpcConfig(solver="osqp"))  # the sparse form's CSC data
     ctrl.reset(1)
     scene = loop.scene()
-    pd = prepare(scene.ego[0], scene.refs[0], ctrl.selections(scene)[0],
-                 ctrl.nominal(0, scene, scene.refs[0]), scene.road, ctrl.cfg, ctrl.barrier, VC,
-                 ctrl.slots())
+    pd = prepare(
+        scene.ego[0],
+        scene.refs[0],
+        ctrl.selections(scene)[0],
+        ctrl.nominal(0, scene, scene.refs[0]),
+        scene.road,
+        ctrl.cfg,
+        ctrl.barrier,
+        VC,
+        ctrl.slots(),
+    )
     qp = ctrl.solvers[0]
     qp.warm(pd)
     qp.load(pd, ctrl.cst, ctrl.w)
@@ -83,13 +104,15 @@ def test_nominal_is_clipped_physical_and_bounds_the_steering():
     scene = loop.scene()
     sel = ctrl.selections(scene)[0]
     ubar = np.column_stack([np.full(10, -20.0), np.full(10, 0.3)])
-    pd = prepare(scene.ego[0], scene.refs[0], sel, ubar, scene.road, ctrl.cfg, ctrl.barrier,
-                 VC, ctrl.slots())
+    pd = prepare(
+        scene.ego[0], scene.refs[0], sel, ubar, scene.road, ctrl.cfg, ctrl.barrier, VC, ctrl.slots()
+    )
     assert (pd.ubar[:, 0] >= VC.a_min).all() and (pd.ubar[:, 0] <= VC.a_max).all()
     assert pd.xbar[:, 3].min() >= -1e-12
     np.testing.assert_allclose(pd.xbar, rollout(pd.x0, pd.ubar, ctrl.cfg.dt, VC.wheelbase))
-    expect = np.minimum(VC.steer_max, ctrl.cfg.lat_accel_max * VC.wheelbase
-                        / np.maximum(pd.xbar[:10, 3], 1.0) ** 2)
+    expect = np.minimum(
+        VC.steer_max, ctrl.cfg.lat_accel_max * VC.wheelbase / np.maximum(pd.xbar[:10, 3], 1.0) ** 2
+    )
     np.testing.assert_allclose(pd.phimax, expect)
     v, a = speed_profile(2.0, scene.refs[0], 10, 0.1, 3.0, 3.0)
     assert v[0] == 2.0 and np.all(np.diff(v) > 0)

@@ -41,8 +41,7 @@ def test_order_is_consistent_for_every_intent_combination_small():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 7), st.sampled_from([CAV, HDV])),
-                min_size=2, max_size=12))
+@given(st.lists(st.tuples(st.integers(0, 7), st.sampled_from([CAV, HDV])), min_size=2, max_size=12))
 def test_order_is_consistent_beyond(vehicles):
     _check_order([q for q, _ in vehicles], [k for _, k in vehicles])
 
@@ -74,19 +73,39 @@ def _pair_scene(s0, s1, v0=6.0, v1=6.0):
         lane = ROAD.lanes[ln]
         h = float(lane.heading(s))
         state[k, :2], state[k, 2], state[k, 3] = lane.position(s), h, v
-    others = np.concatenate([state[:, :2], state[:, 3:4] * np.stack(
-        [np.cos(state[:, 2]), np.sin(state[:, 2])], 1)], 1)
+    others = np.concatenate(
+        [state[:, :2], state[:, 3:4] * np.stack([np.cos(state[:, 2]), np.sin(state[:, 2])], 1)], 1
+    )
     return lanes, state, others
 
 
 def _constrains(k, lanes, state, others, rank):
     """True when CAV k holds a crossing constraint on the other CAV."""
-    s = [float(project_points(state[q:q + 1, :2], ROAD.lanes[ln].points,
-                              ROAD.lanes[ln].cum_s)[0][0]) for q, ln in enumerate(lanes)]
-    commits = {q: committed_lanes(ROAD, lanes[q], s[q], float(state[q, 3]), BC, VC)
-               for q in range(2)}
-    sel = select(np.r_[state[k], 0.0, 0.0], k, lanes[k], s[k], 0.0, False, others,
-                 np.array([CAV, CAV]), ROAD, BC, VC, commits, None, rank)
+    s = [
+        float(
+            project_points(state[q : q + 1, :2], ROAD.lanes[ln].points, ROAD.lanes[ln].cum_s)[0][0]
+        )
+        for q, ln in enumerate(lanes)
+    ]
+    commits = {
+        q: committed_lanes(ROAD, lanes[q], s[q], float(state[q, 3]), BC, VC) for q in range(2)
+    }
+    sel = select(
+        np.r_[state[k], 0.0, 0.0],
+        k,
+        lanes[k],
+        s[k],
+        0.0,
+        False,
+        others,
+        np.array([CAV, CAV]),
+        ROAD,
+        BC,
+        VC,
+        commits,
+        None,
+        rank,
+    )
     return any(nb.index == 1 - k and nb.case == CROSSING for nb in sel.neighbours)
 
 

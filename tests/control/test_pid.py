@@ -28,8 +28,21 @@ def closed_loop(ctrl, v0: float, ref: Reference, seconds: float, bias=lambda t: 
         s, d = ROAD.lanes[0].to_frenet(state[:, :2])
         x, y, psi, v = state[0, :4]
         seen = np.array([[[x, y, v * np.cos(psi), v * np.sin(psi)]]])
-        scene = Scene(state.copy(), np.array([0]), np.array([0]), s, d, seen, np.array([0]),
-                      np.array([VC.length]), np.array([VC.width]), [ref], ROAD, t, VC)
+        scene = Scene(
+            state.copy(),
+            np.array([0]),
+            np.array([0]),
+            s,
+            d,
+            seen,
+            np.array([0]),
+            np.array([VC.length]),
+            np.array([VC.width]),
+            [ref],
+            ROAD,
+            t,
+            VC,
+        )
         u = ctrl.control(scene)[0].u
         for _ in range(int(round(TICK / SUB))):
             truth_substep(state, 0, u[0], u[1], VC.truth_params(), SUB)
@@ -90,8 +103,9 @@ def run_env(env, action_of, seconds: float):
 
 
 def single_cav_highway(**kw):
-    env = safe_rmm.make_env("highway", controller=PidController(), seed=1, n_cavs=1, n_hdvs=0,
-                            stop_go=False, **kw)
+    env = safe_rmm.make_env(
+        "highway", controller=PidController(), seed=1, n_cavs=1, n_hdvs=0, stop_go=False, **kw
+    )
     env.reset(seed=1)
     return env
 

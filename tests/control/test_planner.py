@@ -16,8 +16,12 @@ def _change(timeout: float, seconds: float, seed: int = 3):
     its lane for ``seconds``; returns (env, lane before, target lane, per step the lane,
     offset [m] and changing flag of CAV 0)."""
     plain = safe_rmm.make_env("highway", planner={"lc_timeout": timeout})
-    env = safe_rmm.make_env("highway", seed=seed, planner={"lc_timeout": timeout},
-                            controller=make_controller("robust_mpc", plain.cfg))
+    env = safe_rmm.make_env(
+        "highway",
+        seed=seed,
+        planner={"lc_timeout": timeout},
+        controller=make_controller("robust_mpc", plain.cfg),
+    )
     obs, _ = env.reset()
     env.check_masks = False  # the change is asked for even where the controller's mask says no
     w, i = env.world, env.world.cav_idx[0]

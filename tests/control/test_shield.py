@@ -17,8 +17,15 @@ from safe_rmm.env.noise import NoiseConfig
 
 ROBUST = ShieldConfig(robust=True)
 # highway, one lane: a CAV at 15 m/s behind a vehicle at 15 m/s that brakes hard to a stop at 1 s
-HARD_BRAKE = dict(n_lanes=1, n_cavs=1, n_hdvs=1, cav_speed_range=[15, 15],
-                  hdv_speed_range=[15, 15], hdv_spawn_range=[45, 50], stop_go_time_range=[1, 1])
+HARD_BRAKE = dict(
+    n_lanes=1,
+    n_cavs=1,
+    n_hdvs=1,
+    cav_speed_range=[15, 15],
+    hdv_speed_range=[15, 15],
+    hdv_spawn_range=[45, 50],
+    stop_go_time_range=[1, 1],
+)
 # intersection: one CAV going straight, one red-light runner timed to meet it at the conflict
 RUNNER = dict(n_cavs=1, n_hdvs=1, cav_moves=["straight"], conflict_jitter=0.0)
 
@@ -33,16 +40,23 @@ def cav_collisions(scenario: str, controller, seed: int, noise: str = "none", **
     return sum(c.i in cav or c.j in cav for c in env.world.collisions)
 
 
-@pytest.mark.parametrize(("scenario", "kw", "seed"), [("highway", HARD_BRAKE, 0),
-                                                      ("intersection", RUNNER, 0)])
+@pytest.mark.parametrize(
+    ("scenario", "kw", "seed"), [("highway", HARD_BRAKE, 0), ("intersection", RUNNER, 0)]
+)
 def test_pid_alone_collides_and_the_shield_prevents_it(scenario, kw, seed):
     assert cav_collisions(scenario, PidController(), seed, **kw) >= 1  # the conflict is real
     assert cav_collisions(scenario, ShieldedPid(), seed, **kw) == 0
 
 
-@pytest.mark.parametrize(("scenario", "kw", "seed", "noise"), [
-    ("highway", HARD_BRAKE, 0, "rand"), ("highway", HARD_BRAKE, 1, "err_v"),
-    ("intersection", RUNNER, 1, "rand"), ("intersection", RUNNER, 2, "err_v")])
+@pytest.mark.parametrize(
+    ("scenario", "kw", "seed", "noise"),
+    [
+        ("highway", HARD_BRAKE, 0, "rand"),
+        ("highway", HARD_BRAKE, 1, "err_v"),
+        ("intersection", RUNNER, 1, "rand"),
+        ("intersection", RUNNER, 2, "err_v"),
+    ],
+)
 def test_robust_shield_prevents_collisions_under_noise(scenario, kw, seed, noise):
     assert cav_collisions(scenario, PidController(), seed, noise, **kw) >= 1
     assert cav_collisions(scenario, ShieldedPid(ROBUST), seed, noise, **kw) == 0
@@ -66,9 +80,21 @@ def scene_of(env, edits: dict[int, dict[str, float]]) -> Scene:
     v, psi = w.state[:, 3], w.state[:, 2]
     truth = np.stack([w.state[:, 0], w.state[:, 1], v * np.cos(psi), v * np.sin(psi)], axis=1)
     idx = w.cav_idx
-    return Scene(w.state[idx].copy(), idx, w.lane[idx].copy(), w.s[idx].copy(), w.d[idx].copy(),
-                 np.repeat(truth[None], len(idx), axis=0), w.kind, w.length, w.width,
-                 env.planner.references(w), w.road, w.time, env.cfg.vehicle)
+    return Scene(
+        w.state[idx].copy(),
+        idx,
+        w.lane[idx].copy(),
+        w.s[idx].copy(),
+        w.d[idx].copy(),
+        np.repeat(truth[None], len(idx), axis=0),
+        w.kind,
+        w.length,
+        w.width,
+        env.planner.references(w),
+        w.road,
+        w.time,
+        env.cfg.vehicle,
+    )
 
 
 def hard_brake_env(**kw):
@@ -117,8 +143,13 @@ def test_mask_removes_lane_changes_whose_qp_is_infeasible():
 
 
 @settings(max_examples=40, deadline=None)
-@given(gap=st.floats(12.0, 60.0), v=st.floats(0.0, 20.0), v_f=st.floats(0.0, 20.0),
-       a_cmd=st.floats(-5.8, 3.9), w=st.tuples(*[st.floats(-1.0, 1.0)] * 4))
+@given(
+    gap=st.floats(12.0, 60.0),
+    v=st.floats(0.0, 20.0),
+    v_f=st.floats(0.0, 20.0),
+    a_cmd=st.floats(-5.8, 3.9),
+    w=st.tuples(*[st.floats(-1.0, 1.0)] * 4),
+)
 def test_robust_command_keeps_the_barrier_condition_at_the_true_state(gap, v, v_f, a_cmd, w):
     """docs/algorithm-notes.md §5.4: when the robust QP succeeds on the perceived state, its command
     satisfies the (non-robust) barrier condition at the true state, for any error in the box."""

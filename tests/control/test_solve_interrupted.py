@@ -13,8 +13,7 @@ from safe_rmm.control.registry import make_controller
 from safe_rmm.errors import SolveInterrupted
 from safe_rmm.settings import load_config
 
-INTERRUPTED = SimpleNamespace(status="interrupted",
-                              status_val=osqp.SolverStatus.OSQP_SIGINT)
+INTERRUPTED = SimpleNamespace(status="interrupted", status_val=osqp.SolverStatus.OSQP_SIGINT)
 
 
 class _Interrupted:

@@ -21,10 +21,14 @@ def test_gradient_matches_finite_differences(v):
     rl, wall, lag, beta, scale, h = 3.0, 40.0, 0.3, 5.0, 5.5, 1e-6
     val, g_rl, g_v = stop_barrier(rl, v, wall, lag, beta, scale)
     assert val == pytest.approx((wall - rl - lag * v - v * v / (2 * beta)) / scale)
-    num_rl = (stop_barrier(rl + h, v, wall, lag, beta, scale)[0]
-              - stop_barrier(rl - h, v, wall, lag, beta, scale)[0]) / (2 * h)
-    num_v = (stop_barrier(rl, v + h, wall, lag, beta, scale)[0]
-             - stop_barrier(rl, v - h, wall, lag, beta, scale)[0]) / (2 * h)
+    num_rl = (
+        stop_barrier(rl + h, v, wall, lag, beta, scale)[0]
+        - stop_barrier(rl - h, v, wall, lag, beta, scale)[0]
+    ) / (2 * h)
+    num_v = (
+        stop_barrier(rl, v + h, wall, lag, beta, scale)[0]
+        - stop_barrier(rl, v - h, wall, lag, beta, scale)[0]
+    ) / (2 * h)
     assert g_rl == pytest.approx(num_rl, rel=1e-6)
     assert g_v == pytest.approx(num_v, rel=1e-6)
 

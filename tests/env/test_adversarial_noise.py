@@ -47,8 +47,9 @@ def test_error_is_the_box_vertex_farthest_from_each_observer():
 
 
 def test_adv_bound_is_configurable_and_validated():
-    err = _adv(np.array([[0.0, 0, 0, 0, 0, 0], [10, -5, 0, 0, 0, 0]]), [0],
-               NoiseConfig(adv_bound=2.0)).error(0.0)
+    err = _adv(
+        np.array([[0.0, 0, 0, 0, 0, 0], [10, -5, 0, 0, 0, 0]]), [0], NoiseConfig(adv_bound=2.0)
+    ).error(0.0)
     assert np.allclose(err[0, 1], [2.0, -2.0, 2.0, -2.0])
     with pytest.raises(ValueError):
         NoiseConfig(adv_bound=-1.0)
@@ -64,9 +65,12 @@ def test_adv_ctrl_in_the_environment_follows_the_truth():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="robust_mpc is not robust to adv_ctrl at eps = 5.5: CAV 2 "
-                   "hits runner 3 at 4.9 s (11.7 m/s) from a spawn inside the safe set (its "
-                   "smallest true barrier 4.41); found by issue 18's adversary, not yet mended")
+@pytest.mark.xfail(
+    strict=True,
+    reason="robust_mpc is not robust to adv_ctrl at eps = 5.5: CAV 2 "
+    "hits runner 3 at 4.9 s (11.7 m/s) from a spawn inside the safe set (its "
+    "smallest true barrier 4.41); found by issue 18's adversary, not yet mended",
+)
 def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode

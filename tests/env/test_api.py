@@ -105,8 +105,10 @@ def test_masked_lane_change_where_no_lane_exists_is_refused():
         assert obs[a]["action_mask"][CHANGE_LANE_LEFT] == 0
         assert obs[a]["action_mask"][CHANGE_LANE_RIGHT] == 0
     state = env.world.state.copy()
-    for act, name in ((CHANGE_LANE_LEFT, "CHANGE_LANE_LEFT"),
-                      (CHANGE_LANE_RIGHT, "CHANGE_LANE_RIGHT")):
+    for act, name in (
+        (CHANGE_LANE_LEFT, "CHANGE_LANE_LEFT"),
+        (CHANGE_LANE_RIGHT, "CHANGE_LANE_RIGHT"),
+    ):
         with pytest.raises(ValueError, match=rf"cav_0: action {act} \({name}\) is masked"):
             env.step({a: act for a in env.agents})
     np.testing.assert_array_equal(env.world.state, state)
@@ -129,8 +131,11 @@ def test_mask_follows_the_road_and_allowed_change_moves_lane():
         checked += 1
     assert checked == len(env.possible_agents)
     # an available change re-targets the lane; the masked one of another CAV does nothing
-    k, agent = next((k, a) for k, a in enumerate(env.possible_agents)
-                    if obs[a]["action_mask"][CHANGE_LANE_LEFT] == 1)
+    k, agent = next(
+        (k, a)
+        for k, a in enumerate(env.possible_agents)
+        if obs[a]["action_mask"][CHANGE_LANE_LEFT] == 1
+    )
     before = _lane_of(env, k)
     target = road.lanes[before].left
     obs, *_ = env.step({**{a: KEEP_LANE_MAX for a in env.agents}, agent: CHANGE_LANE_LEFT})

@@ -26,23 +26,33 @@ def test_a_controller_by_registry_name():
 def test_action_names_are_exported():
     env = safe_rmm.make_env("highway", seed=0)
     assert env.action_names == safe_rmm.action_names(env.cfg.planner.throttle_levels)
-    assert env.action_names[:4] == ["KEEP_LANE_MAX", "CHANGE_LANE_LEFT", "CHANGE_LANE_RIGHT",
-                                    "KL_0"]
+    assert env.action_names[:4] == [
+        "KEEP_LANE_MAX",
+        "CHANGE_LANE_LEFT",
+        "CHANGE_LANE_RIGHT",
+        "KL_0",
+    ]
     assert len(env.action_names) == env.action_space("cav_0").n
-    assert (safe_rmm.KEEP_LANE_MAX, safe_rmm.CHANGE_LANE_LEFT, safe_rmm.CHANGE_LANE_RIGHT,
-            safe_rmm.FIRST_LEVEL) == (0, 1, 2, 3)
+    assert (
+        safe_rmm.KEEP_LANE_MAX,
+        safe_rmm.CHANGE_LANE_LEFT,
+        safe_rmm.CHANGE_LANE_RIGHT,
+        safe_rmm.FIRST_LEVEL,
+    ) == (0, 1, 2, 3)
 
 
 def test_bad_actions_are_refused():
     env = safe_rmm.make_env("highway", seed=0)
     env.reset(seed=0)
     good = {a: 0 for a in env.agents}
-    cases = [({**good, "bogus": 0}, r"unknown agent\(s\) \['bogus'\]"),
-             ({a: 0 for a in env.agents[1:]}, r"no action for \['cav_0'\]"),
-             ({**good, "cav_0": 99}, r"cav_0: action 99 outside 0\.\.7"),
-             ({**good, "cav_0": -1}, "outside"),
-             ({**good, "cav_0": 1.5}, "not an integer action index"),
-             ({**good, "cav_0": "left"}, "not an action index")]
+    cases = [
+        ({**good, "bogus": 0}, r"unknown agent\(s\) \['bogus'\]"),
+        ({a: 0 for a in env.agents[1:]}, r"no action for \['cav_0'\]"),
+        ({**good, "cav_0": 99}, r"cav_0: action 99 outside 0\.\.7"),
+        ({**good, "cav_0": -1}, "outside"),
+        ({**good, "cav_0": 1.5}, "not an integer action index"),
+        ({**good, "cav_0": "left"}, "not an action index"),
+    ]
     for actions, message in cases:
         with pytest.raises(ValueError, match=message):
             env.step(actions)
@@ -54,14 +64,12 @@ def test_bad_actions_are_refused():
 def test_a_masked_action_is_refused_and_sampling_respects_the_mask():
     env = safe_rmm.make_env("highway", seed=0)
     obs, _ = env.reset(seed=0)
-    agent, mask = next((a, o["action_mask"]) for a, o in obs.items()
-                       if not o["action_mask"].all())
+    agent, mask = next((a, o["action_mask"]) for a, o in obs.items() if not o["action_mask"].all())
     masked = int(np.flatnonzero(mask == 0)[0])
     with pytest.raises(ValueError, match=rf"{agent}: action {masked} \(\w+\) is masked out now"):
         env.step({**{a: 0 for a in env.agents}, agent: masked})
     space = env.action_space(agent)
     draws = {int(space.sample(mask=mask)) for _ in range(200)}
     assert draws <= set(np.flatnonzero(mask).tolist()) and len(draws) > 1
-    env.step({a: int(env.action_space(a).sample(mask=obs[a]["action_mask"]))
-              for a in env.agents})
+    env.step({a: int(env.action_space(a).sample(mask=obs[a]["action_mask"])) for a in env.agents})
     assert env.steps == 1

@@ -77,8 +77,9 @@ def test_conflict_block_is_exact_but_for_the_distance_and_within_its_ibp_bound()
     w, ocfg = env.world, cfg.observation
     truth = env.truth
     k = ocfg.n_neighbours
-    dist = np.hypot(truth[None, :, 0] - truth[w.cav_idx, None, 0],
-                    truth[None, :, 1] - truth[w.cav_idx, None, 1])
+    dist = np.hypot(
+        truth[None, :, 0] - truth[w.cav_idx, None, 0], truth[None, :, 1] - truth[w.cav_idx, None, 1]
+    )
     dist[np.arange(len(w.cav_idx)), w.cav_idx] = np.inf
     slots = np.argsort(dist, axis=1, kind="stable")[:, :k]
     on = lane_reports(w) > 0.0
@@ -86,7 +87,7 @@ def test_conflict_block_is_exact_but_for_the_distance_and_within_its_ibp_bound()
     args = (on, intent, 3, ocfg.pos_scale, 4.15, cfg.barrier.cross_range)
     exact = conflict_block(w, slots, np.repeat(truth[None], len(w.cav_idx), 0), *args)
     assert exact[:, 0::PER_CONFLICT].sum() > 0  # some shared conflicts ahead
-    scale = noise_scale(ocfg)[n_lane_end(ocfg):]
+    scale = noise_scale(ocfg)[n_lane_end(ocfg) :]
     rng = np.random.default_rng(0)
     e = 1.3
     for _ in range(20):

@@ -90,9 +90,14 @@ def rollout(script):
 
 def _start(script, seed, hash_seed):
     env = {**os.environ, "PYTHONHASHSEED": str(hash_seed)}
-    return subprocess.Popen([sys.executable, str(script), str(seed), *SCENARIOS],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            cwd=script.parent)
+    return subprocess.Popen(
+        [sys.executable, str(script), str(seed), *SCENARIOS],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=script.parent,
+    )
 
 
 def _result(proc):

@@ -26,8 +26,14 @@ def _count_fused(env) -> list[int]:
     return count
 
 
-def _rollout(scenario: str, noise: str, fused: bool, episodes: int = 3,
-             expect_fused: bool | None = None, **kw) -> list:
+def _rollout(
+    scenario: str,
+    noise: str,
+    fused: bool,
+    episodes: int = 3,
+    expect_fused: bool | None = None,
+    **kw,
+) -> list:
     """Trajectories of ``episodes`` episodes; asserts that every decision step took the fused
     path, or none did (``expect_fused``, by default ``fused``)."""
     env = safe_rmm.make_env(scenario, noise=noise, seed=11, **kw)
@@ -42,10 +48,22 @@ def _rollout(scenario: str, noise: str, fused: bool, episodes: int = 3,
             acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
             obs, rew, term, trunc, infos = env.step(acts)
             steps += 1
-            out.append((obs, rew, term, trunc, infos, env.world.state.copy(), env.state(),
-                        env.world.s.copy(), env.world.leader.copy(), env.world.time,
-                        [(c.i, c.j, c.time, c.rel_speed) for c in env.world.collisions],
-                        [r.u.tolist() for r in env.last_results]))
+            out.append(
+                (
+                    obs,
+                    rew,
+                    term,
+                    trunc,
+                    infos,
+                    env.world.state.copy(),
+                    env.state(),
+                    env.world.s.copy(),
+                    env.world.leader.copy(),
+                    env.world.time,
+                    [(c.i, c.j, c.time, c.rel_speed) for c in env.world.collisions],
+                    [r.u.tolist() for r in env.last_results],
+                )
+            )
     want = fused if expect_fused is None else expect_fused
     assert steps > 0 and fused_steps[0] == (steps if want else 0), (fused_steps[0], steps)
     return out
@@ -85,8 +103,10 @@ def test_fused_path_is_used_and_can_be_refused():
 
 def test_mobil_falls_back_to_the_generic_path():
     # MOBIL runs in Python between ticks, so the fused loop must not be used; results still agree
-    _same(_rollout("highway", "rand", True, expect_fused=False, drivers={"mobil": True}),
-          _rollout("highway", "rand", False, drivers={"mobil": True}))
+    _same(
+        _rollout("highway", "rand", True, expect_fused=False, drivers={"mobil": True}),
+        _rollout("highway", "rand", False, drivers={"mobil": True}),
+    )
 
 
 def test_fused_equals_generic_when_lane_changes_are_aborted():

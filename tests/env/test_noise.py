@@ -216,8 +216,9 @@ def test_jitter_is_independent_per_component(name):
         corr = np.corrcoef(dev[:, v].T)
         off = corr[~np.eye(4, dtype=bool)]
         assert np.all(np.abs(off) < 0.4), f"components of vehicle {vehicles[v]} move together"
-    np.testing.assert_allclose(dev.reshape(-1, 4).std(axis=0), cfg.target_jitter / np.sqrt(3),
-                               rtol=0.15)
+    np.testing.assert_allclose(
+        dev.reshape(-1, 4).std(axis=0), cfg.target_jitter / np.sqrt(3), rtol=0.15
+    )
 
 
 def test_err_v_redrawn_across_episodes():

@@ -29,8 +29,9 @@ MODELS = ("none", "rand", "err_t", "err_v")
 
 def _truth(world):
     st = world.state
-    return np.stack([st[:, 0], st[:, 1], st[:, 3] * np.cos(st[:, 2]),
-                     st[:, 3] * np.sin(st[:, 2])], axis=1)
+    return np.stack(
+        [st[:, 0], st[:, 1], st[:, 3] * np.cos(st[:, 2]), st[:, 3] * np.sin(st[:, 2])], axis=1
+    )
 
 
 def _expected_others(env, k, perception_error):
@@ -47,9 +48,14 @@ def _expected_others(env, k, perception_error):
     order = np.argsort(np.where(keep, dist, np.inf), kind="stable")[: int(keep.sum())]
     block = np.zeros((cfg.n_neighbours, PER_OTHER))
     for slot, r in enumerate(order[: cfg.n_neighbours]):
-        block[slot] = [1.0, rel[r, 0] / cfg.pos_scale, rel[r, 1] / cfg.pos_scale,
-                       rel[r, 2] / cfg.vel_scale, rel[r, 3] / cfg.vel_scale,
-                       float(world.kind[ids[r]] == HDV)]
+        block[slot] = [
+            1.0,
+            rel[r, 0] / cfg.pos_scale,
+            rel[r, 1] / cfg.pos_scale,
+            rel[r, 2] / cfg.vel_scale,
+            rel[r, 3] / cfg.vel_scale,
+            float(world.kind[ids[r]] == HDV),
+        ]
     return block
 
 
@@ -68,7 +74,7 @@ def test_shapes_and_neighbours_as_perceived(scenario, noise):
                 continue
             vec = obs[a]["observation"]
             assert vec.shape == (n_features(env.cfg.observation),) and vec.dtype == np.float32
-            got = vec[N_EGO:N_EGO + PER_OTHER * k_nb].reshape(k_nb, PER_OTHER)
+            got = vec[N_EGO : N_EGO + PER_OTHER * k_nb].reshape(k_nb, PER_OTHER)
             want = _expected_others(env, k, infos[a]["perception_error"])
             np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         if not env.agents:
@@ -79,8 +85,9 @@ def test_shapes_and_neighbours_as_perceived(scenario, noise):
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_padding_when_fewer_vehicles_than_k(scenario):
-    env = safe_rmm.make_env(scenario, seed=1,
-                            observation={"n_neighbours": 8, "sense_range": 5000.0})
+    env = safe_rmm.make_env(
+        scenario, seed=1, observation={"n_neighbours": 8, "sense_range": 5000.0}
+    )
     obs, _ = env.reset()
     n_other = env.n_vehicles - 1
     assert n_other < 8
@@ -88,7 +95,7 @@ def test_padding_when_fewer_vehicles_than_k(scenario):
         for o in obs.values():
             vec = o["observation"]
             assert vec.shape == (n_features(env.cfg.observation),)
-            slots = vec[N_EGO:N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
+            slots = vec[N_EGO : N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
             np.testing.assert_array_equal(slots[:n_other, 0], 1.0)
             np.testing.assert_array_equal(slots[n_other:], 0.0)
             # nearest first
@@ -109,7 +116,7 @@ def test_presence_flags_are_a_prefix(scenario):
     n_other = env.n_vehicles - 1
     for _ in range(10):
         for o in obs.values():
-            slots = o["observation"][N_EGO:N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
+            slots = o["observation"][N_EGO : N_EGO + PER_OTHER * 8].reshape(8, PER_OTHER)
             m = int(slots[:, 0].sum())
             assert m <= n_other
             np.testing.assert_array_equal(slots[:m, 0], 1.0)
@@ -123,7 +130,7 @@ def test_out_of_range_vehicles_are_absent():
     env = safe_rmm.make_env("highway", seed=1, observation={"sense_range": 1e-3})
     obs, _ = env.reset()
     for o in obs.values():
-        np.testing.assert_array_equal(o["observation"][N_EGO:n_base(env.cfg.observation)], 0.0)
+        np.testing.assert_array_equal(o["observation"][N_EGO : n_base(env.cfg.observation)], 0.0)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -141,11 +148,13 @@ def test_ego_features_and_truth_unaffected_by_noise(scenario, noise):
     while True:
         assert set(o_ref) == set(o_noi)
         for a in o_ref:
-            np.testing.assert_array_equal(o_noi[a]["observation"][:N_EGO],
-                                          o_ref[a]["observation"][:N_EGO])
+            np.testing.assert_array_equal(
+                o_noi[a]["observation"][:N_EGO], o_ref[a]["observation"][:N_EGO]
+            )
             np.testing.assert_array_equal(o_noi[a]["action_mask"], o_ref[a]["action_mask"])
-            neighbour_diff |= not np.array_equal(o_noi[a]["observation"][N_EGO:],
-                                                 o_ref[a]["observation"][N_EGO:])
+            neighbour_diff |= not np.array_equal(
+                o_noi[a]["observation"][N_EGO:], o_ref[a]["observation"][N_EGO:]
+            )
         np.testing.assert_array_equal(env.world.state, ref.world.state)
         np.testing.assert_array_equal(env.state(), ref.state())
         if not ref.agents or steps == 50:
@@ -170,9 +179,14 @@ def test_ego_features_match_the_true_state(scenario):
                 continue
             ego = obs[a]["observation"][:N_EGO]
             x, y, psi, v, acc = world.state[world.cav_idx[k], :5]
-            want_idx = {3: v * np.cos(psi) / vs, 4: v * np.sin(psi) / vs,
-                        5: acc / env.cfg.vehicle.a_max, 6: np.cos(psi), 7: np.sin(psi),
-                        11: world.time / env.cfg.scenario.episode_time}
+            want_idx = {
+                3: v * np.cos(psi) / vs,
+                4: v * np.sin(psi) / vs,
+                5: acc / env.cfg.vehicle.a_max,
+                6: np.cos(psi),
+                7: np.sin(psi),
+                11: world.time / env.cfg.scenario.episode_time,
+            }
             for i, want in want_idx.items():
                 assert ego[i] == pytest.approx(want, rel=1e-5, abs=1e-6), f"ego feature {i}"
             assert 0.0 <= ego[0] <= 1.0
@@ -199,7 +213,7 @@ def test_noise_scale_layout():
     assert scale.shape == (n_features(cfg),)
     np.testing.assert_array_equal(scale[:N_EGO], 0.0)
     for slot in range(3):
-        s = scale[N_EGO + PER_OTHER * slot: N_EGO + PER_OTHER * (slot + 1)]
+        s = scale[N_EGO + PER_OTHER * slot : N_EGO + PER_OTHER * (slot + 1)]
         np.testing.assert_allclose(s, [0, 1 / 40, 1 / 40, 1 / 25, 1 / 25, 0], rtol=1e-6)
 
 
@@ -233,8 +247,16 @@ def test_noise_scale_maps_a_unit_error_to_the_right_features():
                 # j's slot: where presence is set and dx, dy match j's relative position
                 rel = perceived[obs_k, j] - truth[ego_index[obs_k]]
                 slots = base[obs_k, N_EGO:].reshape(-1, PER_OTHER)
-                hit = np.flatnonzero(np.all(np.isclose(slots[:, 1:5], np.r_[
-                    rel[:2] / cfg.pos_scale, rel[2:] / cfg.vel_scale], atol=1e-6), axis=1))
+                hit = np.flatnonzero(
+                    np.all(
+                        np.isclose(
+                            slots[:, 1:5],
+                            np.r_[rel[:2] / cfg.pos_scale, rel[2:] / cfg.vel_scale],
+                            atol=1e-6,
+                        ),
+                        axis=1,
+                    )
+                )
                 if len(hit) == 0:
                     assert len(changed) == 0  # j not among the k nearest
                     skipped += 1
@@ -283,20 +305,40 @@ def test_agent_view_equals_its_parts(scenario, noise):
         np.testing.assert_array_equal(env.perceived, perceived)
         masks = env.planner.masks(world)
         cfg = env.cfg
-        ego = ego_features(world.state, world.s, world.d, world.lane, idx, env.spawn.start_s,
-                           env.spawn.dest_s, env.planner.changing, env.lanes.speed_limit,
-                           env._stop_s, env.layout.signal is not None, world.lane_width,
-                           cfg.observation.pos_scale, cfg.observation.vel_scale,
-                           cfg.vehicle.a_max, world.time / cfg.scenario.episode_time)
+        ego = ego_features(
+            world.state,
+            world.s,
+            world.d,
+            world.lane,
+            idx,
+            env.spawn.start_s,
+            env.spawn.dest_s,
+            env.planner.changing,
+            env.lanes.speed_limit,
+            env._stop_s,
+            env.layout.signal is not None,
+            world.lane_width,
+            cfg.observation.pos_scale,
+            cfg.observation.vel_scale,
+            cfg.vehicle.a_max,
+            world.time / cfg.scenario.episode_time,
+        )
         np.testing.assert_array_equal(env.progress, ego[:, 0])
-        feats = observe(cfg.observation, truth[idx], idx, perceived,
-                        (world.kind == HDV).astype(float), ego)
+        feats = observe(
+            cfg.observation, truth[idx], idx, perceived, (world.kind == HDV).astype(float), ego
+        )
         own = world.lane[idx]
         lanes = np.stack([own, env.lanes.left[own], env.lanes.right[own]], 1).astype(np.int64)
         psi = world.state[idx, 2]
-        block = lane_features(cfg.observation, truth[idx], idx,
-                              np.stack([np.cos(psi), np.sin(psi)], 1), perceived,
-                              lane_reports(world) > 0.0, lanes)
+        block = lane_features(
+            cfg.observation,
+            truth[idx],
+            idx,
+            np.stack([np.cos(psi), np.sin(psi)], 1),
+            perceived,
+            lane_reports(world) > 0.0,
+            lanes,
+        )
         feats = np.concatenate([feats, block], axis=1)
         for k, a in enumerate(env.possible_agents):
             if a in obs:
@@ -317,8 +359,14 @@ def test_ego_frame_turns_offsets_into_the_ego_heading():
     heading = rng.uniform(-np.pi, np.pi, len(ego_index))
     extra[:, 6], extra[:, 7] = np.cos(heading), np.sin(heading)
     got = observe(cfg, truth[ego_index], ego_index, perceived, is_hdv, extra)
-    world = observe(cfg.model_copy(update={"frame": "world"}), truth[ego_index], ego_index,
-                    perceived, is_hdv, extra)
+    world = observe(
+        cfg.model_copy(update={"frame": "world"}),
+        truth[ego_index],
+        ego_index,
+        perceived,
+        is_hdv,
+        extra,
+    )
     for k, h in enumerate(heading):
         c, s = np.cos(h), np.sin(h)
         a = got[k, N_EGO:].reshape(-1, PER_OTHER).astype(np.float64)
@@ -332,7 +380,7 @@ def test_ego_frame_turns_offsets_into_the_ego_heading():
 def test_ego_frame_noise_scale_encloses_every_error_in_the_box():
     """A perceived error with |w|_inf <= e moves each ego-frame feature by <= e * noise_scale."""
     cfg = ObservationConfig(n_neighbours=4, frame="ego", sense_range=1000.0)
-    scale = noise_scale(cfg)[:n_base(cfg)].astype(np.float64)
+    scale = noise_scale(cfg)[: n_base(cfg)].astype(np.float64)
     rng = np.random.default_rng(7)
     truth, ego_index, perceived, is_hdv, extra = _scene(rng)
     truth[:, 0] = 12.0 * np.arange(len(truth)) ** 1.5  # no reordering under a unit error

@@ -59,8 +59,13 @@ def test_mix_is_the_mu_weighted_sum():
 
 
 def test_own_terms_follow_the_weights():
-    cfg = RewardConfig(w_velocity=0.2, w_destination=2.0, arrival_bonus=1.5,
-                       collision_penalty=7.0, mpc_penalty=0.25)
+    cfg = RewardConfig(
+        w_velocity=0.2,
+        w_destination=2.0,
+        arrival_bonus=1.5,
+        collision_penalty=7.0,
+        mpc_penalty=0.25,
+    )
     speed = np.array([0.5, 1.0, 0.0])
     gain = np.array([0.1, 0.0, 0.05])
     arrived = np.array([False, True, False])
@@ -88,8 +93,9 @@ def test_numpy_sum_is_numpys_sum_bit_for_bit():
 
 
 def test_term_dict_names_the_terms_in_order():
-    assert list(term_dict([1.0, 2.0, 3.0, 4.0]).items()) == list(zip(TERMS, [1.0, 2.0, 3.0, 4.0],
-                                                                     strict=True))
+    assert list(term_dict([1.0, 2.0, 3.0, 4.0]).items()) == list(
+        zip(TERMS, [1.0, 2.0, 3.0, 4.0], strict=True)
+    )
 
 
 def test_step_terms_kernel_equals_own_terms_then_mix():
@@ -97,31 +103,52 @@ def test_step_terms_kernel_equals_own_terms_then_mix():
     rng = np.random.default_rng(1)
     for trial in range(300):
         m = int(rng.integers(1, 9))
-        cfg = RewardConfig(w_velocity=rng.uniform(0, 1), w_destination=rng.uniform(0, 5),
-                           arrival_bonus=rng.uniform(0, 2), collision_penalty=rng.uniform(0, 20),
-                           mpc_penalty=rng.uniform(0, 1),
-                           own_weight=float(rng.choice([0.0, 0.8, 1.0, rng.uniform()])))
+        cfg = RewardConfig(
+            w_velocity=rng.uniform(0, 1),
+            w_destination=rng.uniform(0, 5),
+            arrival_bonus=rng.uniform(0, 2),
+            collision_penalty=rng.uniform(0, 20),
+            mpc_penalty=rng.uniform(0, 1),
+            own_weight=float(rng.choice([0.0, 0.8, 1.0, rng.uniform()])),
+        )
         n, ticks = m + 3, int(rng.integers(1, 6))
         cav_idx = rng.permutation(n)[:m]
         lane = rng.integers(0, 4, n)
         limit = rng.uniform(5, 25, 4)
         last = rng.uniform(0, 1, m)
-        progress = np.where(rng.random(m) < 0.3, 1.0, np.minimum(last + rng.uniform(-.1, .2, m),
-                                                                  1.0))
+        progress = np.where(
+            rng.random(m) < 0.3, 1.0, np.minimum(last + rng.uniform(-0.1, 0.2, m), 1.0)
+        )
         done = rng.random(m) < 0.3
         speed_sum = rng.uniform(0, 20 * ticks, m)
         hits = rng.integers(0, 3, m).astype(float) * (rng.random(m) < 0.3)
         fallback = rng.integers(0, ticks + 1, m) / ticks * (trial % 2)
         arrived = np.zeros(m, dtype=bool)
-        got = step_terms(progress, last, done, arrived, speed_sum, ticks, limit, lane, cav_idx,
-                         hits, fallback, weights(cfg))
+        got = step_terms(
+            progress,
+            last,
+            done,
+            arrived,
+            speed_sum,
+            ticks,
+            limit,
+            lane,
+            cav_idx,
+            hits,
+            fallback,
+            weights(cfg),
+        )
         # the reference: the per-step inputs as the env defined them, then the dict functions
         live = ~done
         speed = np.where(live, speed_sum / ticks / limit[lane[cav_idx]], 0.0)
         gain = np.where(live, np.maximum(progress - last, 0.0), 0.0)
         new = np.where(live & (progress >= 1.0), 1.0, 0.0)
-        want = mix(cfg, own_terms(cfg, speed, gain, new, np.where(live, hits, 0.0),
-                                  np.where(live, fallback, 0.0)))
+        want = mix(
+            cfg,
+            own_terms(
+                cfg, speed, gain, new, np.where(live, hits, 0.0), np.where(live, fallback, 0.0)
+            ),
+        )
         for t, name in enumerate(TERMS):
             assert _bits(got[:, t]) == _bits(want[name]), (trial, name)
         np.testing.assert_array_equal(arrived, new == 1.0)
@@ -206,8 +233,9 @@ def test_team_shares_a_collision():
     """With own_weight < 1, the CAVs that did not crash also feel a crash (the team term)."""
     found = False
     for seed in range(4):
-        _, steps = _rollout("intersection", seed, policy=0, noise="none",
-                            reward={"own_weight": 0.5})
+        _, steps = _rollout(
+            "intersection", seed, policy=0, noise="none", reward={"own_weight": 0.5}
+        )
         for n, _ in _first_crashes(steps):
             rew, _, infos, _ = steps[n]
             shares = {infos[b]["reward_terms"]["collision"] for b in rew if not infos[b]["crashed"]}
@@ -262,8 +290,14 @@ class _AlwaysFallback(Controller):
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_mpc_fallback_penalty(scenario):
     pen = RewardConfig().mpc_penalty
-    _, steps = _rollout(scenario, 1, policy=3, noise="none", controller=_AlwaysFallback(),
-                        reward={"own_weight": 1.0})
+    _, steps = _rollout(
+        scenario,
+        1,
+        policy=3,
+        noise="none",
+        controller=_AlwaysFallback(),
+        reward={"own_weight": 1.0},
+    )
     assert steps
     for rew, _, infos, _ in steps:
         for a in rew:
@@ -283,8 +317,9 @@ def test_velocity_term_tracks_speed():
     limit = env.cfg.scenario.speed_limit
     ticks = env.cfg.env.ticks_per_decision
     # a twin with decision_period = control_period samples the speed at every tick
-    twin = safe_rmm.make_env("highway", seed=2, reward={"own_weight": 1.0},
-                             decision_period=env.cfg.env.control_period)
+    twin = safe_rmm.make_env(
+        "highway", seed=2, reward={"own_weight": 1.0}, decision_period=env.cfg.env.control_period
+    )
     twin.reset()
     for _ in range(5):
         _, rew, _, _, infos = env.step({a: 5 for a in env.agents})  # KL_2: speed changes
@@ -298,4 +333,5 @@ def test_velocity_term_tracks_speed():
         for k, a in enumerate(env.possible_agents):
             if a in rew:
                 assert infos[a]["reward_terms"]["velocity"] == pytest.approx(
-                    cfg.w_velocity * mean[k] / limit, rel=1e-9)
+                    cfg.w_velocity * mean[k] / limit, rel=1e-9
+                )

@@ -16,14 +16,14 @@ def single_seed_cells() -> list[dict]:
         for noise in ("none", "rand", "err_v", "err_t"):
             for method, (coll, ret) in BASE.items():
                 if (method == "rule" and scenario == "highway") or (
-                        method == "mcp" and scenario == "intersection" and noise == "err_t"):
+                    method == "mcp" and scenario == "intersection" and noise == "err_t"
+                ):
                     continue
                 if scenario == "intersection" and noise == "rand" and method == "mp":
                     ret = 3.5
                 if scenario == "highway" and noise == "err_v" and method == "safe_mm":
                     coll = 1
-                cells.append(make_cell(scenario, noise, method, coll, ret,
-                                       seed=len(cells)))
+                cells.append(make_cell(scenario, noise, method, coll, ret, seed=len(cells)))
     return cells
 
 
@@ -36,6 +36,15 @@ def multi_seed_cells() -> list[dict]:
             seeds = [None] if method == "rule" else [0, 1, 2]
             for ts in seeds:
                 bump = 0 if ts is None else ts
-                cells.append(make_cell("intersection", noise, method, coll + bump % 2,
-                                       ret + 0.1 * bump, train_seed=ts, seed=bump))
+                cells.append(
+                    make_cell(
+                        "intersection",
+                        noise,
+                        method,
+                        coll + bump % 2,
+                        ret + 0.1 * bump,
+                        train_seed=ts,
+                        seed=bump,
+                    )
+                )
     return cells

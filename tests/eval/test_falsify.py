@@ -23,9 +23,13 @@ def test_body_gap_is_the_distance_between_rectangles():
     box = np.array([[1.0, 0.5], [1.0, -0.5], [-1.0, -0.5], [-1.0, 0.5]])
     assert _poly_gap(box, box + [3.0, 0.0]) == pytest.approx(1.0)
     assert _poly_gap(box, box + [3.0, 4.0]) == pytest.approx(np.hypot(1.0, 3.0))
-    world = SimpleNamespace(state=np.array([[0.0, 0, 0, 0], [7.5, 0, 0, 0], [0, 10, 0, 0]]),
-                            n=3, length=np.full(3, 4.5), width=np.full(3, 1.8),
-                            cav_idx=np.array([0]))
+    world = SimpleNamespace(
+        state=np.array([[0.0, 0, 0, 0], [7.5, 0, 0, 0], [0, 10, 0, 0]]),
+        n=3,
+        length=np.full(3, 4.5),
+        width=np.full(3, 1.8),
+        cav_idx=np.array([0]),
+    )
     assert body_gap(SimpleNamespace(world=world)) == pytest.approx(3.0)
 
 
@@ -37,8 +41,9 @@ def test_decode_maps_the_cube_onto_the_documented_ranges(name):
     base = scen.spawn(cfg.scenario, layout, np.random.default_rng(1), cfg.vehicle)
     rng, n_ok = np.random.default_rng(0), 0
     for _ in range(30):
-        sp = decode(cfg.scenario, layout, base, rng.uniform(size=dimension(cfg.scenario)),
-                    cfg.vehicle)
+        sp = decode(
+            cfg.scenario, layout, base, rng.uniform(size=dimension(cfg.scenario)), cfg.vehicle
+        )
         if sp is None:
             continue
         n_ok += 1
@@ -51,8 +56,9 @@ def test_decode_maps_the_cube_onto_the_documented_ranges(name):
 
 def test_falsify_finds_and_replays_the_collisions_of_a_blind_controller(tmp_path, capsys):
     cfg = load_config("intersection", sets=["scenario.episode_time=6.0"])
-    s = falsify(Target(cfg, KLM, "simple", "none", "klm"), 8, tmp_path, restart_every=8,
-                progress=False)
+    s = falsify(
+        Target(cfg, KLM, "simple", "none", "klm"), 8, tmp_path, restart_every=8, progress=False
+    )
     assert s["evaluations"] == 8 and s["collisions"] >= 1
     assert s["avoidable"] + s["unavoidable_at_spawn"] == s["collisions"]
     assert s["best_objective"] < 0 < INVALID
@@ -65,9 +71,25 @@ def test_falsify_finds_and_replays_the_collisions_of_a_blind_controller(tmp_path
 
 def test_small_budget_finds_no_avoidable_collision_for_rule(tmp_path):
     """The suite's small budget (the documented long run is in the README)."""
-    assert main(["falsify", "--method", "rule", "--scenario", "highway", "--budget", "3",
-                 "--out", str(tmp_path), "--no-progress",
-                 "--set", "scenario.episode_time=4.0"]) == 0
+    assert (
+        main(
+            [
+                "falsify",
+                "--method",
+                "rule",
+                "--scenario",
+                "highway",
+                "--budget",
+                "3",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+                "--set",
+                "scenario.episode_time=4.0",
+            ]
+        )
+        == 0
+    )
     s = json.loads((tmp_path / "falsify.json").read_text())
     assert s["evaluations"] == 3 and s["avoidable"] == 0
     assert s["best_objective"] > 0  # the bodies never touched

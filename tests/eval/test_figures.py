@@ -65,11 +65,15 @@ def test_training_curves_from_run_folders_and_lists(tmp_path):
     h, w = _png(out)
     assert w > h > 100
     # loaded per-episode lists (rows or plain numbers), a single seed, band = std
-    lists = {"safe_rmm": [load_log(runs["safe_rmm"][0])], "safe_mm": [[0.1 * k for k in range(30)]],
-             "mp": [tmp_path / "no_such_run"]}  # a run without a log is skipped
+    lists = {
+        "safe_rmm": [load_log(runs["safe_rmm"][0])],
+        "safe_mm": [[0.1 * k for k in range(30)]],
+        "mp": [tmp_path / "no_such_run"],
+    }  # a run without a log is skipped
     assert episode_series(tmp_path / "no_such_run").size == 0
-    paths = training_figures({"highway": lists, "intersection": runs}, tmp_path / "figs",
-                             band="std")
+    paths = training_figures(
+        {"highway": lists, "intersection": runs}, tmp_path / "figs", band="std"
+    )
     assert [p.name for p in paths] == ["training_highway.png", "training_intersection.png"]
     for p in paths:
         _png(p)
@@ -90,8 +94,10 @@ def test_validation_curves_from_validation_csv(tmp_path):
         vals = [4.0 + 0.1 * s, 4.5, 4.4 + 0.05 * s]
         best = int(np.argmax(vals))
         lines = ["episode,efficiency_return,return,collisions,fallback_rate,best"]
-        lines += [f"{20 * (k + 1)},{v},{v},0,0,{k <= best and v == max(vals[:k + 1])}"
-                  for k, v in enumerate(vals)]
+        lines += [
+            f"{20 * (k + 1)},{v},{v},0,0,{k <= best and v == max(vals[: k + 1])}"
+            for k, v in enumerate(vals)
+        ]
         (d / "validation.csv").write_text("\n".join(lines) + "\n")
         runs["safe_rmm"].append(d)
     ep, val, best = validation_series(runs["safe_rmm"][2])

@@ -46,11 +46,19 @@ def head(tmp_path_factory):
     token.write_text(secrets.token_hex(32))
     token.chmod(0o600)
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
-    env_args = ["--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=2",
-                "--include-dashboard=false", f"--temp-dir={tmp}", "--disable-usage-stats"]
+    env_args = [
+        "--head",
+        "--node-ip-address=127.0.0.1",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--include-dashboard=false",
+        f"--temp-dir={tmp}",
+        "--disable-usage-stats",
+    ]
     for _ in range(2):  # a head stopped just before may still hold its ports
-        got = subprocess.run([ray_cli, "start", *env_args], capture_output=True, text=True,
-                             timeout=180)
+        got = subprocess.run(
+            [ray_cli, "start", *env_args], capture_output=True, text=True, timeout=180
+        )
         if got.returncode == 0:
             break
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
@@ -73,8 +81,10 @@ def _cfg():
 
 def test_evaluation_on_ray_equals_local(head):
     cfg = _cfg()
-    tasks = [(EnvSpec(cfg, noise, "robust_mpc"), PolicySpec("scripted", "random"), s)
-             for noise, s in (("rand", 3), ("rand", 4), ("err_t", 4))]
+    tasks = [
+        (EnvSpec(cfg, noise, "robust_mpc"), PolicySpec("scripted", "random"), s)
+        for noise, s in (("rand", 3), ("rand", 4), ("err_t", 4))
+    ]
     local = run_tasks(tasks, 1, progress=False)
     remote = run_tasks(tasks, 2, progress=False, ray_address=head)
     assert [r.to_dict() for r in remote] == [r.to_dict() for r in local]

@@ -38,8 +38,7 @@ FULL = PolicySpec("scripted", "keep_lane_max")
 
 
 def _mask(frame: np.ndarray, *colours) -> np.ndarray:
-    return np.any([np.all(frame == np.array(c, dtype=np.uint8), axis=-1) for c in colours],
-                  axis=0)
+    return np.any([np.all(frame == np.array(c, dtype=np.uint8), axis=-1) for c in colours], axis=0)
 
 
 def _rows(env) -> int:
@@ -49,7 +48,7 @@ def _rows(env) -> int:
 
 def _scene(frame: np.ndarray, env) -> np.ndarray:
     """The scene part of a 640 px frame: below the caption, above the legend."""
-    return frame[CAPTION_PX:CAPTION_PX + _rows(env)]
+    return frame[CAPTION_PX : CAPTION_PX + _rows(env)]
 
 
 @pytest.fixture(scope="module")
@@ -66,15 +65,28 @@ def test_ellipse_points_are_the_barrier_zero_level_set():
     pts = ellipse_points(centre, theta, case.a * s, case.b * s)
     ego = np.array([centre[0], centre[1], theta, v])
     assert ellipse(np.broadcast_to(ego, (len(pts), 4)), pts, theta, case) == pytest.approx(
-        0.0, abs=1e-9)
+        0.0, abs=1e-9
+    )
     # the inflated curve: the worst case over the epsilon box around each point is b = 0
     box = (1.5, 0.8)
     c, s_ = np.cos(theta), np.sin(theta)
     for q in ellipse_points(centre, theta, case.a * s, case.b * s, inflate=box, n=37):
         dx, dy = q - centre
         ql, qt = c * dx + s_ * dy, -s_ * dx + c * dy  # other's frame position, ego at origin
-        b, *_ = worst_barrier(0.0, 0.0, v, ql - box[0], ql + box[0], qt - box[1], qt + box[1],
-                              case.a, case.b, case.v0, -1.0, 0)
+        b, *_ = worst_barrier(
+            0.0,
+            0.0,
+            v,
+            ql - box[0],
+            ql + box[0],
+            qt - box[1],
+            qt + box[1],
+            case.a,
+            case.b,
+            case.v0,
+            -1.0,
+            0,
+        )
         assert b == pytest.approx(0.0, abs=1e-9)
 
 
@@ -87,8 +99,10 @@ def test_cav_ellipses_use_the_lane_frame_and_ego_speed(highway_env):
         lane = world.road.lanes[int(world.lane[i])]
         assert theta == pytest.approx(float(lane.heading(world.s[i])))
         v = world.state[i, 3]
-        allowed = {(p.a * (v + p.v0), p.b * (v + p.v0)) for p in
-                   (bc.preceding, bc.lane_change, bc.crossing)}
+        allowed = {
+            (p.a * (v + p.v0), p.b * (v + p.v0))
+            for p in (bc.preceding, bc.lane_change, bc.crossing)
+        }
         assert all(any(np.allclose(ax, a) for a in allowed) for ax in axes) and axes
         assert box == (0.0, 0.0)  # the simple controller is not robust
         assert cav_ellipses(env, k, robust=True)[2][0] > 0
@@ -129,20 +143,30 @@ def test_robust_controller_frames_show_the_inflated_set():
 def test_min_cav_distance(highway_env):
     world = highway_env.world
     xy = world.state[:, :2]
-    ref = min(np.hypot(*(xy[i] - xy[j])) for i in world.cav_idx for j in range(world.n)
-              if j != i)
+    ref = min(np.hypot(*(xy[i] - xy[j])) for i in world.cav_idx for j in range(world.n) if j != i)
     assert min_cav_distance(highway_env) == pytest.approx(ref)
 
 
 def test_pick_prefers_hdv_collisions_then_collisions_then_closeness(monkeypatch):
-    probes = [ConflictProbe(5, False, 0.5), ConflictProbe(6, True, 1.0, False),
-              ConflictProbe(7, True, 2.0, True), ConflictProbe(8, True, 0.1, True)]
+    probes = [
+        ConflictProbe(5, False, 0.5),
+        ConflictProbe(6, True, 1.0, False),
+        ConflictProbe(7, True, 2.0, True),
+        ConflictProbe(8, True, 0.1, True),
+    ]
     monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: probes)
     assert pick_conflict_seed(None, "none", [5, 6, 7, 8]).seed == 7
     monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: probes[:2])
     assert pick_conflict_seed(None, "none", [5, 6]).seed == 6
-    monkeypatch.setattr(ep_mod, "probe_conflicts", lambda *a, **k: [
-        ConflictProbe(1, False, 4.0), ConflictProbe(2, False, 3.0), ConflictProbe(3, False, 3.0)])
+    monkeypatch.setattr(
+        ep_mod,
+        "probe_conflicts",
+        lambda *a, **k: [
+            ConflictProbe(1, False, 4.0),
+            ConflictProbe(2, False, 3.0),
+            ConflictProbe(3, False, 3.0),
+        ],
+    )
     assert pick_conflict_seed(None, "none", [1, 2, 3]).seed == 2
     with pytest.raises(ValueError):
         pick_conflict_seed(None, "none", [])
@@ -157,8 +181,9 @@ def test_conflict_episode_gif_for_a_tiny_episode(tmp_path):
     frames = iio.imread(out)
     assert frames.shape[0] == res.record.steps + 1 == 6
     assert frames[0].std() > 0
-    path = render_conflict_episode(cfg, FULL, "simple", [0, 1, 2], tmp_path / "again.gif",
-                                   noise="none", label="MP")
+    path = render_conflict_episode(
+        cfg, FULL, "simple", [0, 1, 2], tmp_path / "again.gif", noise="none", label="MP"
+    )
     assert path.exists()
     assert pick_conflict_seed(cfg, "err_v", [0, 1, 2]).seed == res.seed  # deterministic
     assert _default_label(out) == "MP" and _default_label(tmp_path / "safe_mm_x.gif") == "Safe-MM"
@@ -195,11 +220,11 @@ def test_frames_explain_themselves(tmp_path):
     scene_rows = _rows(env)
     frame = render_frame(env, caption="keep_lane_max over simple")
     assert frame.shape[0] > CAPTION_PX + scene_rows + 16  # caption bar and legend rows
-    assert _mask(frame[CAPTION_PX + scene_rows:], PERC_C).any()  # the legend's swatch
-    assert not _mask(frame[CAPTION_PX:CAPTION_PX + scene_rows], CRASH_C).any()
+    assert _mask(frame[CAPTION_PX + scene_rows :], PERC_C).any()  # the legend's swatch
+    assert not _mask(frame[CAPTION_PX : CAPTION_PX + scene_rows], CRASH_C).any()
     while env.agents and not env.world.crashed.any():
         env.step({a: 0 for a in env.agents})
     assert env.world.crashed.any(), "seed 0 of full-throttle CAVs collides"
     crashed = render_frame(env)
-    assert _mask(crashed[CAPTION_PX:CAPTION_PX + scene_rows], CRASH_C).sum() > 30
+    assert _mask(crashed[CAPTION_PX : CAPTION_PX + scene_rows], CRASH_C).sum() > 30
     assert _mask(crashed[:CAPTION_PX], CRASH_C).any()  # COLLISION in the caption

@@ -6,8 +6,19 @@ import json
 
 from safe_rmm.cli import main
 
-ARGS = ["reproduce", "--quick", "--train-episodes", "2", "--episodes", "1", "--workers", "1",
-        "--set", "scenario.episode_time=1", "--no-progress"]
+ARGS = [
+    "reproduce",
+    "--quick",
+    "--train-episodes",
+    "2",
+    "--episodes",
+    "1",
+    "--workers",
+    "1",
+    "--set",
+    "scenario.episode_time=1",
+    "--no-progress",
+]
 
 
 def test_reproduce_writes_everything_and_resumes(tmp_path, capsys):
@@ -19,10 +30,19 @@ def test_reproduce_writes_everything_and_resumes(tmp_path, capsys):
     got = {(c["scenario"], c["method"], c["noise"]) for c in cells}
     assert len(got) == len(cells) == 2 * 5 * 4
     assert all(c["episode_seeds"] == cells[0]["episode_seeds"] for c in cells)
-    for name in ("table.md", "table.csv", "table.tex", "table_details.md",
-                 "figures/training_intersection.png", "figures/training_highway.png",
-                 "figures/noise_comparison.png", "episodes/safe_rmm_intersection.gif",
-                 "episodes/rule_highway.gif", "reproduce.json", "timing.json"):
+    for name in (
+        "table.md",
+        "table.csv",
+        "table.tex",
+        "table_details.md",
+        "figures/training_intersection.png",
+        "figures/training_highway.png",
+        "figures/noise_comparison.png",
+        "episodes/safe_rmm_intersection.gif",
+        "episodes/rule_highway.gif",
+        "reproduce.json",
+        "timing.json",
+    ):
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert len(rows) == 40
@@ -36,4 +56,5 @@ def test_reproduce_writes_everything_and_resumes(tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in out.glob("cells/*/*.json")} == stamp
     again = json.loads((out / "results.json").read_text())["cells"]
     assert [c["efficiency_return_mean"] for c in again] == [
-        c["efficiency_return_mean"] for c in cells]
+        c["efficiency_return_mean"] for c in cells
+    ]

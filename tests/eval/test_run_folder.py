@@ -13,21 +13,51 @@ from safetensors.torch import load_file
 
 from safe_rmm.cli import main
 
-TINY = ["--set", "scenario.episode_time=3", "--set", "scenario.n_cavs=2",
-        "--set", "train.checkpoint_every=2", "--set", "train.epochs=1",
-        "--set", "train.validate_every=2", "--set", "train.validate_episodes=1",
-        "--set", "train.hidden=16", "--no-progress"]
+TINY = [
+    "--set",
+    "scenario.episode_time=3",
+    "--set",
+    "scenario.n_cavs=2",
+    "--set",
+    "train.checkpoint_every=2",
+    "--set",
+    "train.epochs=1",
+    "--set",
+    "train.validate_every=2",
+    "--set",
+    "train.validate_episodes=1",
+    "--set",
+    "train.hidden=16",
+    "--no-progress",
+]
 
 
 def _train(out, episodes, *extra):
-    return main(["train", "--method", "mp", "--scenario", "highway", "--episodes",
-                 str(episodes), "--workers", "1", "--seed", "0", "--out", str(out), *TINY,
-                 *extra])
+    return main(
+        [
+            "train",
+            "--method",
+            "mp",
+            "--scenario",
+            "highway",
+            "--episodes",
+            str(episodes),
+            "--workers",
+            "1",
+            "--seed",
+            "0",
+            "--out",
+            str(out),
+            *TINY,
+            *extra,
+        ]
+    )
 
 
 def _snapshot(folder):
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file()}
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +70,23 @@ def run4(tmp_path_factory):
 def test_refused_resumes_touch_nothing_and_name_the_field(run4, capsys):
     before = _snapshot(run4)
     cases = [
-        (["--scenario", "intersection"],
-         "--scenario: the run in", "has 'highway', this command gives 'intersection'"),
+        (
+            ["--scenario", "intersection"],
+            "--scenario: the run in",
+            "has 'highway', this command gives 'intersection'",
+        ),
         (["--method", "mcp"], "--method: the run in", "has 'mp', this command gives 'mcp'"),
         (["--seed", "3"], "--seed: the run in", "has 0, this command gives 3"),
-        (["--set", "train.lr_actor=0.01"], "train.lr_actor: the run has 0.002",
-         "this command gives 0.01"),
-        (["--episodes", "2"], "train.episodes: the run has 4, this command gives 2",
-         "extended, not shortened"),
+        (
+            ["--set", "train.lr_actor=0.01"],
+            "train.lr_actor: the run has 0.002",
+            "this command gives 0.01",
+        ),
+        (
+            ["--episodes", "2"],
+            "train.episodes: the run has 4, this command gives 2",
+            "extended, not shortened",
+        ),
     ]
     for extra, *messages in cases:
         assert main(["train", "--out", str(run4), "--resume", "--no-progress", *extra]) == 2
@@ -89,8 +128,7 @@ def test_a_larger_episodes_extends_the_run_like_training_that_long(run4, tmp_pat
     for name, data in _snapshot(run4).items():
         (ext / name).parent.mkdir(parents=True, exist_ok=True)
         (ext / name).write_bytes(data)
-    assert main(["train", "--out", str(ext), "--resume", "--episodes", "6",
-                 "--no-progress"]) == 0
+    assert main(["train", "--out", str(ext), "--resume", "--episodes", "6", "--no-progress"]) == 0
     full = tmp_path / "full"
     assert _train(full, 6) == 0
     rows = lambda f: [json.loads(x) for x in (f / "log.jsonl").read_text().splitlines()]  # noqa: E731
@@ -102,12 +140,28 @@ def test_a_larger_episodes_extends_the_run_like_training_that_long(run4, tmp_pat
 
 
 def test_evaluate_run_refuses_contradicting_flags(run4, tmp_path, capsys):
-    cases = [(["--scenario", "intersection"], "--scenario intersection: contradicts the run's"),
-             (["--controller", "robust_mpc"], "contradicts the run's (method mp) 'pid'"),
-             (["--method", "safe_rmm"], "--method safe_rmm: contradicts the run's 'mp'"),
-             (["--policy", "random"], "--policy random: contradicts")]
+    cases = [
+        (["--scenario", "intersection"], "--scenario intersection: contradicts the run's"),
+        (["--controller", "robust_mpc"], "contradicts the run's (method mp) 'pid'"),
+        (["--method", "safe_rmm"], "--method safe_rmm: contradicts the run's 'mp'"),
+        (["--policy", "random"], "--policy random: contradicts"),
+    ]
     for extra, message in cases:
-        assert main(["evaluate", "--run", str(run4), "--episodes", "1", "--out",
-                     str(tmp_path / "e"), "--no-progress", *extra]) == 2
+        assert (
+            main(
+                [
+                    "evaluate",
+                    "--run",
+                    str(run4),
+                    "--episodes",
+                    "1",
+                    "--out",
+                    str(tmp_path / "e"),
+                    "--no-progress",
+                    *extra,
+                ]
+            )
+            == 2
+        )
         assert message in capsys.readouterr().err
     assert not (tmp_path / "e").exists()

@@ -44,8 +44,9 @@ def test_hdv_hdv_collisions_are_counted_apart_from_the_cav_ones():
     assert all(kind[i] == 1 and kind[j] == 1 for i, j, *_ in rec.hdv_collisions)
     assert all(kind[i] == 0 or kind[j] == 0 for i, j, *_ in rec.collisions)
     assert rec.collision_events + rec.hdv_collision_events == len(env.world.collisions)
-    cell = summarise([rec], scenario="intersection", noise="none", controller="simple",
-                     policy="klm")
+    cell = summarise(
+        [rec], scenario="intersection", noise="none", controller="simple", policy="klm"
+    )
     assert cell["hdv_collision_episodes"] == 1 and cell["hdv_collision_events"] >= 1
     assert "hdv-hdv" in format_table([cell])
 
@@ -67,4 +68,3 @@ def test_a_seed_that_cannot_spawn_does_not_abort_the_cell(monkeypatch):
     assert cell["episodes"] == 2 and len(cell["records"]) == 2
     assert [f["error"] for f in cell["spawn_failures"]] == ["scenario.n_cavs: cannot spawn (test)"]
     assert np.isfinite(cell["efficiency_return_mean"])
-

@@ -19,8 +19,22 @@ from safe_rmm.eval.stats import (
 from .cells import make_cell
 
 
-@pytest.mark.parametrize("k,n", [(0, 1), (1, 1), (0, 50), (1, 50), (3, 50), (25, 50), (49, 50),
-                                 (50, 50), (7, 13), (0, 200), (200, 200)])
+@pytest.mark.parametrize(
+    "k,n",
+    [
+        (0, 1),
+        (1, 1),
+        (0, 50),
+        (1, 50),
+        (3, 50),
+        (25, 50),
+        (49, 50),
+        (50, 50),
+        (7, 13),
+        (0, 200),
+        (200, 200),
+    ],
+)
 def test_clopper_pearson_matches_scipy_exact(k, n):
     ref = st.binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
     lo, hi = clopper_pearson(k, n)
@@ -52,8 +66,14 @@ def test_bootstrap_matches_scipy_percentile(seed):
     independent estimates) -- and a far smaller difference if both draw the same resamples."""
     x = np.random.default_rng(100 + seed).exponential(2.0, 40)
     se = x.std(ddof=1) / np.sqrt(x.size)
-    ref = st.bootstrap((x,), np.mean, n_resamples=2000, method="percentile",
-                       confidence_level=0.95, rng=np.random.default_rng(seed))
+    ref = st.bootstrap(
+        (x,),
+        np.mean,
+        n_resamples=2000,
+        method="percentile",
+        confidence_level=0.95,
+        rng=np.random.default_rng(seed),
+    )
     lo, hi = bootstrap_mean_ci(x, seed=seed, n_resamples=2000)
     assert lo == pytest.approx(ref.confidence_interval.low, abs=0.5 * se)
     assert hi == pytest.approx(ref.confidence_interval.high, abs=0.5 * se)

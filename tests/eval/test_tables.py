@@ -18,8 +18,14 @@ NAMES = ["Safe-RMM", "Safe-MM", "MCP", "MP", "RULE"]
 
 def _files(cells, tmp_path, **kw) -> dict[str, str]:
     paths = write_tables(cells, tmp_path, **kw)
-    assert [p.name for p in paths] == ["table.md", "table.csv", "table.tex", "table_details.md",
-                                       "table_details.csv", "table_details.tex"]
+    assert [p.name for p in paths] == [
+        "table.md",
+        "table.csv",
+        "table.tex",
+        "table_details.md",
+        "table_details.csv",
+        "table_details.tex",
+    ]
     return {p.name: p.read_text(encoding="utf-8") for p in paths}
 
 
@@ -37,14 +43,17 @@ def test_paper_layout_and_best_marks(single_seed_cells, tmp_path):
     rows = _md_rows(md)
     assert rows[0] == ["Method", "None", "e^rand", "ERR^V", "ERR^T"]
     assert [r[0] for r in rows[1:]] == ["*Intersection*", *NAMES, "*Highway*", *NAMES]
-    body = {("intersection" if k < 6 else "highway", r[0]): r[1:]
-            for k, r in enumerate(rows[1:]) if not r[0].startswith("*")}
+    body = {
+        ("intersection" if k < 6 else "highway", r[0]): r[1:]
+        for k, r in enumerate(rows[1:])
+        if not r[0].startswith("*")
+    }
     # fewest collisions bold (ties all bold), highest return bold
     assert body[("intersection", "Safe-RMM")][0] == "**0**, **3.20**"
     assert body[("intersection", "Safe-MM")][0] == "**0**, 3.10"
-    assert body[("intersection", "MP")][1] == "7, **3.50**"      # MP best return under rand
+    assert body[("intersection", "MP")][1] == "7, **3.50**"  # MP best return under rand
     assert body[("intersection", "Safe-RMM")][1] == "**0**, 3.20"
-    assert body[("highway", "Safe-MM")][2] == "1, 3.10"          # one collision: not best
+    assert body[("highway", "Safe-MM")][2] == "1, 3.10"  # one collision: not best
     assert body[("intersection", "RULE")][0] == "1, 2.40"
     # missing cells
     assert body[("intersection", "MCP")][3] == "n/a"
@@ -58,7 +67,7 @@ def test_wide_layout(single_seed_cells, tmp_path):
     assert len(rows[0]) == 9 and rows[0][1] == "Intersection: None"
     assert rows[0][8] == "Highway: ERR^T"
     assert [r[0] for r in rows[1:]] == NAMES
-    assert rows[5][5:] == ["n/a"] * 4   # RULE on highway
+    assert rows[5][5:] == ["n/a"] * 4  # RULE on highway
     _check_tex(files["table.tex"])
     with pytest.raises(ValueError):
         write_tables(single_seed_cells, tmp_path, layout="tall")
@@ -137,10 +146,12 @@ def test_several_training_seeds(multi_seed_cells, tmp_path):
     # MP: collisions 7, 8, 7 over seeds 0, 1, 2; returns 2.9 + 0.1 * seed
     assert rows["MP"][0] == "7.3 ± 0.6 (Σ22), 3.00 ± 0.10"
     assert rows["Safe-RMM"][0] == "**0.3 ± 0.6 (Σ1)**, **3.30 ± 0.10**"
-    assert rows["RULE"][0] == "1, 2.40"        # no training seeds: plain values
+    assert rows["RULE"][0] == "1, 2.40"  # no training seeds: plain values
     assert "over 3 training seeds" in files["table.md"]
-    det = {(r["noise"], r["method"]): r for r in csv.DictReader(
-        io.StringIO(files["table_details.csv"]))}
+    det = {
+        (r["noise"], r["method"]): r
+        for r in csv.DictReader(io.StringIO(files["table_details.csv"]))
+    }
     assert det[("none", "mp")]["n_seeds"] == "3"
     assert det[("none", "mp")]["collision_episodes"] == "22"
     assert det[("none", "mp")]["episodes"] == "30"
@@ -160,8 +171,8 @@ def test_missing_values_and_empty_input(tmp_path):
     rows = {r[0]: r[1:] for r in _md_rows(files["table.md"])}
     assert rows["MP"] == ["n/a", "n/a, n/a"]
     det = _md_rows(files["table_details.md"])
-    assert det[1][:2] == ["None", "Safe-RMM"] and det[1][9] == "n/a"   # barrier
-    assert det[1][6] == "n/a"   # no records: no bootstrap interval
+    assert det[1][:2] == ["None", "Safe-RMM"] and det[1][9] == "n/a"  # barrier
+    assert det[1][6] == "n/a"  # no records: no bootstrap interval
     for text in _files([], tmp_path / "b").values():
         assert text  # headers and notes, no rows
     _check_tex(files["table.tex"])
@@ -184,7 +195,10 @@ def test_infinite_barrier_and_escaping(tmp_path):
 def test_tex_checker_catches_broken_tables():
     good = "\\begin{tabular}{lc}\n\\hline\nA & B \\\\\n\\end{tabular}"
     _check_tex(good)
-    for bad in (good.replace("A & B", "A & B & C"), good.replace("{lc}", "{lc"),
-                good.replace("\\end{tabular}", "")):
+    for bad in (
+        good.replace("A & B", "A & B & C"),
+        good.replace("{lc}", "{lc"),
+        good.replace("\\end{tabular}", ""),
+    ):
         with pytest.raises((AssertionError, AttributeError, IndexError)):
             _check_tex(bad)

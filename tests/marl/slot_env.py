@@ -41,20 +41,34 @@ class SlotEnv(ParallelEnv):
 
     metadata = {"name": "slot_v0", "render_modes": []}
 
-    def __init__(self, n: int = 3, decay: float = 0.5, collision_cost: float = 0.5,
-                 jitter: float = 0.1, gamma: float = 0.99) -> None:
+    def __init__(
+        self,
+        n: int = 3,
+        decay: float = 0.5,
+        collision_cost: float = 0.5,
+        jitter: float = 0.1,
+        gamma: float = 0.99,
+    ) -> None:
         if not 2 <= n <= 4:
             raise ValueError(f"n must be 2..4, got {n}")
-        self.n, self.decay, self.cost, self.jitter, self.gamma = n, decay, collision_cost, \
-            jitter, gamma
+        self.n, self.decay, self.cost, self.jitter, self.gamma = (
+            n,
+            decay,
+            collision_cost,
+            jitter,
+            gamma,
+        )
         self.horizon = n + 1
         self._orders = (np.arange(n)[:, None] + np.arange(n)[None]) % n  # (n, n): i, i+1, ...
         self.possible_agents = [f"agent_{i}" for i in range(n)]
         self.agents: list[str] = []
         dim = 2 * n + 1
-        self._obs_space = spaces.Dict({
-            "observation": spaces.Box(-np.inf, np.inf, (dim,), np.float32),
-            "action_mask": spaces.Box(0, 1, (2,), np.int8)})
+        self._obs_space = spaces.Dict(
+            {
+                "observation": spaces.Box(-np.inf, np.inf, (dim,), np.float32),
+                "action_mask": spaces.Box(0, 1, (2,), np.int8),
+            }
+        )
         self._act_space = spaces.Discrete(2)
         self.state_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
         self.n_actions = 2
@@ -78,8 +92,11 @@ class SlotEnv(ParallelEnv):
         return self._observe(), {a: {} for a in self.agents}
 
     def step(self, actions: dict):
-        go = [i for i, a in enumerate(self.possible_agents)
-              if not self.passed[i] and int(actions[a]) == GO]
+        go = [
+            i
+            for i, a in enumerate(self.possible_agents)
+            if not self.passed[i] and int(actions[a]) == GO
+        ]
         if len(go) == 1:
             reward = float(self.w[go[0]] * self.decay**self.t)
             self.passed[go[0]] = True
@@ -93,8 +110,13 @@ class SlotEnv(ParallelEnv):
         agents = list(self.agents)
         if end:
             self.agents = []
-        return (obs, dict.fromkeys(agents, reward), dict.fromkeys(agents, end),
-                dict.fromkeys(agents, False), {a: {} for a in agents})
+        return (
+            obs,
+            dict.fromkeys(agents, reward),
+            dict.fromkeys(agents, end),
+            dict.fromkeys(agents, False),
+            {a: {} for a in agents},
+        )
 
     def _observe(self) -> dict:
         pairs = np.stack([self.w, self.passed], axis=1).astype(np.float32)  # (n, 2)
@@ -103,8 +125,10 @@ class SlotEnv(ParallelEnv):
         obs[:, -1] = self.t / self.horizon
         masks = np.ones((self.n, 2), np.int8)
         masks[:, GO] = ~self.passed
-        return {a: {"observation": obs[i], "action_mask": masks[i]}
-                for i, a in enumerate(self.possible_agents)}
+        return {
+            a: {"observation": obs[i], "action_mask": masks[i]}
+            for i, a in enumerate(self.possible_agents)
+        }
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.w, self.passed, [self.t / self.horizon]]).astype(np.float32)
@@ -113,14 +137,20 @@ class SlotEnv(ParallelEnv):
         """The best discounted team return of this episode: max over the orders of passing
         one agent per step (collisions and idle steps only lose)."""
         d = self.decay * self.gamma
-        return max(sum(self.w[i] * d**k for k, i in enumerate(order))
-                   for order in itertools.permutations(range(self.n)))
+        return max(
+            sum(self.w[i] * d**k for k, i in enumerate(order))
+            for order in itertools.permutations(range(self.n))
+        )
 
     def episode_stats(self) -> dict:
         """Summary of the episode so far (the rollout adds it to its statistics)."""
-        return {"collisions": self.collisions, "collided": self.collisions > 0,
-                "success": float(self.passed.mean()), "score": self.score,
-                "optimum": self.optimum()}
+        return {
+            "collisions": self.collisions,
+            "collided": self.collisions > 0,
+            "success": float(self.passed.mean()),
+            "score": self.score,
+            "optimum": self.optimum(),
+        }
 
 
 @dataclass(frozen=True)

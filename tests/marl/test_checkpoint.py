@@ -73,10 +73,14 @@ def test_round_trip_and_refusals(tmp_path):
 
 def test_keeps_last_and_falls_back_to_older_good(tmp_path):
     for ep in (2, 4, 6, 8):
-        checkpoint.save(tmp_path, ep, {"x": torch.full((2,), float(ep))}, {"fingerprint": "f"},
-                        keep=3)
+        checkpoint.save(
+            tmp_path, ep, {"x": torch.full((2,), float(ep))}, {"fingerprint": "f"}, keep=3
+        )
     assert sorted(p.name for p in tmp_path.glob("*.json")) == [
-        "ckpt_000004.json", "ckpt_000006.json", "ckpt_000008.json"]
+        "ckpt_000004.json",
+        "ckpt_000006.json",
+        "ckpt_000008.json",
+    ]
     (tmp_path / "ckpt_000008.safetensors").write_bytes(b"garbage")
     tensors, rec = checkpoint.latest_good(tmp_path, "f")
     assert rec["episode"] == 6 and float(tensors["x"][0]) == 6.0

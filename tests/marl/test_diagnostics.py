@@ -62,21 +62,39 @@ def test_policy_shift_is_zero_for_the_behaviour_policy_and_grows_with_a_move():
 def _results(n_actions: int, seed: int = 0) -> list[EpisodeResult]:
     rng = np.random.default_rng(seed)
     T, F, S = 30, 6, 4
-    trajs = [AgentTrajectory(
-        rng.normal(size=(T, F)).astype(np.float32), np.ones((T, n_actions), np.int8),
-        rng.normal(size=(T, S)).astype(np.float32), rng.integers(0, n_actions, T),
-        np.full(T, -np.log(n_actions), np.float32), rng.normal(size=T).astype(np.float32),
-        np.zeros(F, np.float32), np.ones(n_actions, np.int8), np.zeros(S, np.float32), True)
-        for _ in range(3)]
+    trajs = [
+        AgentTrajectory(
+            rng.normal(size=(T, F)).astype(np.float32),
+            np.ones((T, n_actions), np.int8),
+            rng.normal(size=(T, S)).astype(np.float32),
+            rng.integers(0, n_actions, T),
+            np.full(T, -np.log(n_actions), np.float32),
+            rng.normal(size=T).astype(np.float32),
+            np.zeros(F, np.float32),
+            np.ones(n_actions, np.int8),
+            np.zeros(S, np.float32),
+            True,
+        )
+        for _ in range(3)
+    ]
     return [EpisodeResult(0, trajs)]
 
 
 def test_update_reports_every_diagnostic():
     learner = Learner(TrainConfig(keep_max_bias=0.0), 6, 4, 3, np.zeros(6), seed=0)
     out = learner.update(_results(3), 0)
-    for key in ("explained_variance", "explained_variance_after", "kl_final", "clip_frac",
-                "approx_kl", "entropy", "batch_rows", "adv_snr_0", "adv_mean_2",
-                "act_share_1"):
+    for key in (
+        "explained_variance",
+        "explained_variance_after",
+        "kl_final",
+        "clip_frac",
+        "approx_kl",
+        "entropy",
+        "batch_rows",
+        "adv_snr_0",
+        "adv_mean_2",
+        "act_share_1",
+    ):
         assert key in out, key
     assert out["batch_rows"] == 90
     assert sum(out[f"act_share_{k}"] for k in range(3)) == pytest.approx(1.0)
@@ -89,8 +107,9 @@ def test_advantage_sign_reverses_the_actor_step():
     """With the sign flipped the first actor step goes the opposite way (same batch, seed)."""
     steps = {}
     for sign in (1, -1):
-        cfg = TrainConfig(keep_max_bias=0.0, epochs=1, minibatches=1, advantage_sign=sign,
-                          entropy=0.0)
+        cfg = TrainConfig(
+            keep_max_bias=0.0, epochs=1, minibatches=1, advantage_sign=sign, entropy=0.0
+        )
         learner = Learner(cfg, 6, 4, 3, np.zeros(6), seed=0)
         before = learner.actor.net[-1].bias.detach().clone()
         learner.update(_results(3), 0)

@@ -20,11 +20,16 @@ def _setup():
 
 
 def _same(a, b) -> bool:
-    return all(x.stats == y.stats and all(
-        np.array_equal(p.obs, q.obs) and np.array_equal(p.act, q.act)
-        and np.array_equal(p.rew, q.rew) for p, q in zip(x.trajectories, y.trajectories,
-                                                         strict=True))
-        for x, y in zip(a, b, strict=True))
+    return all(
+        x.stats == y.stats
+        and all(
+            np.array_equal(p.obs, q.obs)
+            and np.array_equal(p.act, q.act)
+            and np.array_equal(p.rew, q.rew)
+            for p, q in zip(x.trajectories, y.trajectories, strict=True)
+        )
+        for x, y in zip(a, b, strict=True)
+    )
 
 
 def _run(spec, shape, weights, workers, address=None):

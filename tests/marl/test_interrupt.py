@@ -18,12 +18,34 @@ from safetensors.torch import load_file
 from safe_rmm.cli import main
 
 EPISODES = 16
-ARGS = ["train", "--method", "safe_mm", "--scenario", "highway", "--episodes", str(EPISODES),
-        "--workers", "1", "--seed", "0", "--no-progress",
-        "--set", "scenario.episode_time=3", "--set", "scenario.n_cavs=2",
-        "--set", "train.checkpoint_every=100", "--set", "train.epochs=1",
-        "--set", "train.hidden=16", "--set", "train.validate_every=4",
-        "--set", "train.validate_episodes=1"]
+ARGS = [
+    "train",
+    "--method",
+    "safe_mm",
+    "--scenario",
+    "highway",
+    "--episodes",
+    str(EPISODES),
+    "--workers",
+    "1",
+    "--seed",
+    "0",
+    "--no-progress",
+    "--set",
+    "scenario.episode_time=3",
+    "--set",
+    "scenario.n_cavs=2",
+    "--set",
+    "train.checkpoint_every=100",
+    "--set",
+    "train.epochs=1",
+    "--set",
+    "train.hidden=16",
+    "--set",
+    "train.validate_every=4",
+    "--set",
+    "train.validate_episodes=1",
+]
 
 
 def _rows(folder):
@@ -38,13 +60,13 @@ def reference(tmp_path_factory):
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_training_with_a_checkpoint_and_resume_matches(tmp_path, reference,
-                                                                      signum):
+def test_a_signal_stops_training_with_a_checkpoint_and_resume_matches(tmp_path, reference, signum):
     cut = tmp_path / "cut"
     argv = [*ARGS, "--out", str(cut)]
     code = f"import sys; from safe_rmm.cli import main; sys.exit(main({argv!r}))"
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     log, deadline = cut / "log.jsonl", time.time() + 300
     while not (log.exists() and len(log.read_text().splitlines()) >= 2):
         assert proc.poll() is None and time.time() < deadline, proc.communicate()

@@ -18,16 +18,30 @@ from safe_rmm.settings import load_config
 def episodes():
     cfg = load_config("intersection", sets=["scenario.episode_time=2"])
     env = EnvSpec(cfg, "none", "simple")()
-    learner = Learner(TrainConfig(), env.observation_space("cav_0")["observation"].shape[0],
-                      env.state_space.shape[0], env.n_actions, np.zeros(1), 0, 0.99)
+    learner = Learner(
+        TrainConfig(),
+        env.observation_space("cav_0")["observation"].shape[0],
+        env.state_space.shape[0],
+        env.n_actions,
+        np.zeros(1),
+        0,
+        0.99,
+    )
     return [play_episode(env, learner.actor, s, 0.99) for s in (1, 2)], env
 
 
 def _learner(env, **kw) -> Learner:
     obs_dim = env.observation_space("cav_0")["observation"].shape[0]
     kw = {"lr_actor": 0.05, **kw}
-    return Learner(TrainConfig(**kw), obs_dim, env.state_space.shape[0], env.n_actions,
-                   np.zeros(obs_dim), 0, 0.99)
+    return Learner(
+        TrainConfig(**kw),
+        obs_dim,
+        env.state_space.shape[0],
+        env.n_actions,
+        np.zeros(obs_dim),
+        0,
+        0.99,
+    )
 
 
 def _rates(learner: Learner) -> dict[str, float]:
@@ -82,4 +96,3 @@ def test_a_tiny_target_kl_stops_after_the_first_epoch(episodes):
     results, env = episodes
     out = _learner(env, target_kl=1e-9).update(results, 0)
     assert out["epochs"] == 1
-

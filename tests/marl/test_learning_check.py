@@ -28,8 +28,13 @@ from safe_rmm.marl.run import validation_seeds
 
 AGENTS = 2
 UPDATES = 30  # 95 % was first reached after 12, 10 and 4 updates (seeds 0, 1, 2)
-SETTINGS = {"lr_actor": 5e-4, "episodes_per_update": 16, "epochs": 15, "minibatches": 1,
-            "entropy": 0.01}  # about 80 agent-steps per update
+SETTINGS = {
+    "lr_actor": 5e-4,
+    "episodes_per_update": 16,
+    "epochs": 15,
+    "minibatches": 1,
+    "entropy": 0.01,
+}  # about 80 agent-steps per update
 TARGET = 0.95
 VALIDATION_EPISODES = 64
 
@@ -39,9 +44,14 @@ def _check(out, seed: int, **overrides) -> dict:
     logged diagnostics of the first and last update."""
     settings = {**SETTINGS, **overrides}
     episodes = UPDATES * settings["episodes_per_update"]
-    cfg = TrainConfig(episodes=episodes, workers=1, validate_every=episodes,
-                      validate_episodes=VALIDATION_EPISODES, checkpoint_every=episodes,
-                      **settings)
+    cfg = TrainConfig(
+        episodes=episodes,
+        workers=1,
+        validate_every=episodes,
+        validate_episodes=VALIDATION_EPISODES,
+        checkpoint_every=episodes,
+        **settings,
+    )
     train(SlotSpec(AGENTS), cfg, out, seed)
     env = SlotEnv(AGENTS)
     optimum = []
@@ -65,14 +75,17 @@ def check(tmp_path_factory):
         if key not in _RUNS:
             _RUNS[key] = _check(tmp_path_factory.mktemp("slot"), seed, **overrides)
         return _RUNS[key]
+
     return run
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_trainer_reaches_95_percent_of_the_optimum(check, seed):
     res = check(seed)
-    print(f"seed {seed}: {res['initial']:.3f} of the optimum before training, "
-          f"{res['final']:.3f} after {UPDATES} updates")
+    print(
+        f"seed {seed}: {res['initial']:.3f} of the optimum before training, "
+        f"{res['final']:.3f} after {UPDATES} updates"
+    )
     assert res["initial"] < 0  # it starts in the greedy trap
     assert res["final"] >= TARGET
 

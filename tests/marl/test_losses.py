@@ -18,12 +18,19 @@ def _batch(seed=0) -> Batch:
     g = torch.Generator().manual_seed(seed)
     mask = (torch.rand(B, A, generator=g) > 0.3).to(torch.int8)
     mask[:, 0] = 1
-    return Batch(obs=torch.randn(B, F, generator=g), mask=mask,
-                 critic_in=torch.randn(B, S + F, generator=g),
-                 act=torch.zeros(B, dtype=torch.int64), logp=-torch.rand(B, generator=g) - 1,
-                 rew=torch.randn(B, generator=g), next_obs=torch.randn(B, F, generator=g),
-                 next_mask=mask.clone(), done=(torch.rand(B, generator=g) > 0.9).float(),
-                 adv=torch.randn(B, generator=g) * 3 + 1, ret=torch.randn(B, generator=g))
+    return Batch(
+        obs=torch.randn(B, F, generator=g),
+        mask=mask,
+        critic_in=torch.randn(B, S + F, generator=g),
+        act=torch.zeros(B, dtype=torch.int64),
+        logp=-torch.rand(B, generator=g) - 1,
+        rew=torch.randn(B, generator=g),
+        next_obs=torch.randn(B, F, generator=g),
+        next_mask=mask.clone(),
+        done=(torch.rand(B, generator=g) > 0.9).float(),
+        adv=torch.randn(B, generator=g) * 3 + 1,
+        ret=torch.randn(B, generator=g),
+    )
 
 
 def _plain_mappo_loss(actor, mb, clip, ent_coef):
@@ -44,8 +51,9 @@ def test_kappa_and_reg_zero_give_exactly_the_mappo_loss():
     mb = _batch()
     mb.act = torch.distributions.Categorical(logits=learner.actor.logits(mb.obs, mb.mask)).sample()
     adv = losses.robust_advantage(mb.adv, torch.randn(B), kappa=0.0)
-    ours, _ = losses.policy_loss(learner.actor, mb.obs, mb.mask, mb.act, mb.logp, adv,
-                                 cfg.clip, cfg.entropy)
+    ours, _ = losses.policy_loss(
+        learner.actor, mb.obs, mb.mask, mb.act, mb.logp, adv, cfg.clip, cfg.entropy
+    )
     ref = _plain_mappo_loss(learner.actor, mb, cfg.clip, cfg.entropy)
     assert torch.equal(adv, losses.normalise(mb.adv))  # the robust terms add exactly nothing
     # same loss as an independent implementation, up to float32 rounding of the entropy
@@ -92,16 +100,19 @@ def test_worst_case_target_never_above_nominal():
     scale = torch.full((F,), 0.2)
     mb = _batch(1)
     for mode in ("ibp", "all"):
-        y = losses.worst_case_target(q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done,
-                                     0.99, 2.0, scale, mode)
+        y = losses.worst_case_target(
+            q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done, 0.99, 2.0, scale, mode
+        )
         with torch.no_grad():
             greedy = actor.logits(mb.next_obs, mb.next_mask).argmax(1)
             nominal = mb.rew + 0.99 * (1 - mb.done) * q_t(mb.next_obs)[torch.arange(B), greedy]
         assert (y <= nominal + 1e-6).all()
-    y_ibp = losses.worst_case_target(q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done,
-                                     0.99, 2.0, scale, "ibp")
-    y_all = losses.worst_case_target(q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done,
-                                     0.99, 2.0, scale, "all")
+    y_ibp = losses.worst_case_target(
+        q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done, 0.99, 2.0, scale, "ibp"
+    )
+    y_all = losses.worst_case_target(
+        q_t, actor, mb.next_obs, mb.next_mask, mb.rew, mb.done, 0.99, 2.0, scale, "all"
+    )
     assert (y_all <= y_ibp + 1e-6).all()  # min over a superset
 
 

@@ -26,8 +26,10 @@ def test_parallel_api(n):
 @pytest.mark.parametrize("n", [2, 3, 4])
 def test_the_optimum_the_order_trap_and_the_greedy_trap(n):
     env = SlotEnv(n)
-    runs = {p.__name__: np.array([play(env, p, s) for s in range(100)])
-            for p in (by_weight, by_index, all_go)}
+    runs = {
+        p.__name__: np.array([play(env, p, s) for s in range(100)])
+        for p in (by_weight, by_index, all_go)
+    }
     score = {k: v[:, 0].mean() / v[:, 1].mean() for k, v in runs.items()}
     # by weight, from the observations alone, is the brute-force optimum in every episode
     np.testing.assert_allclose(runs["by_weight"][:, 0], runs["by_weight"][:, 1], rtol=1e-12)
@@ -40,8 +42,9 @@ def test_a_passed_agent_may_only_wait_and_the_episode_ends_when_all_passed():
     env = SlotEnv(3)
     obs, _ = env.reset(seed=4)
     heaviest = int(np.argmax(env.w))
-    obs, rew, term, trunc, _ = env.step({a: int(i != heaviest) for i, a in
-                                         enumerate(env.possible_agents)})
+    obs, rew, term, trunc, _ = env.step(
+        {a: int(i != heaviest) for i, a in enumerate(env.possible_agents)}
+    )
     assert rew["agent_0"] == pytest.approx(env.w[heaviest]) and not any(term.values())
     assert obs[f"agent_{heaviest}"]["action_mask"].tolist() == [0, 1]
     for _ in range(2):
@@ -50,9 +53,17 @@ def test_a_passed_agent_may_only_wait_and_the_episode_ends_when_all_passed():
     assert env.episode_stats()["success"] == 1.0 and env.episode_stats()["collisions"] == 0
 
 
-DRIVING = ("safe_rmm.sim", "safe_rmm.scenarios", "safe_rmm.control", "safe_rmm.env",
-           "safe_rmm.eval", "safe_rmm.baselines", "safe_rmm.sumo", "safe_rmm.settings",
-           "safe_rmm.methods")
+DRIVING = (
+    "safe_rmm.sim",
+    "safe_rmm.scenarios",
+    "safe_rmm.control",
+    "safe_rmm.env",
+    "safe_rmm.eval",
+    "safe_rmm.baselines",
+    "safe_rmm.sumo",
+    "safe_rmm.settings",
+    "safe_rmm.methods",
+)
 
 _PROBE = """
 import sys, tempfile
@@ -70,10 +81,18 @@ print(" ".join(sorted(m for m in sys.modules if m.startswith("safe_rmm"))))
 def test_marl_trains_the_toy_without_importing_driving_code():
     """A fresh interpreter trains two updates of the slot game through ``marl.generic`` (the
     run folder, validations and checkpoints included) and never loads a driving module."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get(
-        "PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, "-c", _PROBE], env=env,
-                          capture_output=True, text=True, timeout=600, check=False)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]),
+    }
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     loaded = done.stdout.split()
     assert "safe_rmm.marl.trainer" in loaded and "safe_rmm.marl.run" in loaded

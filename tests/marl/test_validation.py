@@ -26,10 +26,21 @@ def test_validation_episodes_are_held_out():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("val") / "run"
-    cfg = method_config("safe_mm", "highway", None, [
-        "scenario.episode_time=3", "train.episodes=8", "train.workers=1", "train.epochs=1",
-        "train.checkpoint_every=4", "train.validate_every=2", "train.validate_episodes=3",
-        "train.lr_actor=0.05"])
+    cfg = method_config(
+        "safe_mm",
+        "highway",
+        None,
+        [
+            "scenario.episode_time=3",
+            "train.episodes=8",
+            "train.workers=1",
+            "train.epochs=1",
+            "train.checkpoint_every=4",
+            "train.validate_every=2",
+            "train.validate_episodes=3",
+            "train.lr_actor=0.05",
+        ],
+    )
     train("safe_mm", cfg, 5, out, progress=False)
     return out, cfg
 
@@ -62,10 +73,21 @@ def test_evaluation_reproduces_the_best_validation_value(run):
 def test_a_run_that_never_improves_keeps_the_initial_policy(tmp_path):
     """The initial policy is validated before the first update; with a negligible learning rate
     every validation ties with it and the earliest, episode 0, is kept."""
-    cfg = method_config("safe_mm", "highway", None, [
-        "scenario.episode_time=3", "train.episodes=4", "train.workers=1", "train.epochs=1",
-        "train.checkpoint_every=4", "train.validate_every=2", "train.validate_episodes=2",
-        "train.lr_actor=1e-12"])
+    cfg = method_config(
+        "safe_mm",
+        "highway",
+        None,
+        [
+            "scenario.episode_time=3",
+            "train.episodes=4",
+            "train.workers=1",
+            "train.epochs=1",
+            "train.checkpoint_every=4",
+            "train.validate_every=2",
+            "train.validate_episodes=2",
+            "train.lr_actor=1e-12",
+        ],
+    )
     out = tmp_path / "run"
     train("safe_mm", cfg, 2, out, progress=False)
     rows = list(csv.DictReader(open(out / "validation.csv")))

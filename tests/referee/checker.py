@@ -23,8 +23,9 @@ def _corners(pose: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndar
     return np.stack([x, y], axis=-1)
 
 
-def _near(pose: np.ndarray, length: np.ndarray, width: np.ndarray, i: int, j: int,
-          slack: float = 1.0) -> np.ndarray:
+def _near(
+    pose: np.ndarray, length: np.ndarray, width: np.ndarray, i: int, j: int, slack: float = 1.0
+) -> np.ndarray:
     """(T,) frames at which bodies i, j are within their circumscribed circles plus ``slack``."""
     r = 0.5 * (np.hypot(length[i], width[i]) + np.hypot(length[j], width[j])) + slack
     return np.hypot(*(pose[:, i, :2] - pose[:, j, :2]).T) <= r

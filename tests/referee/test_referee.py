@@ -26,8 +26,9 @@ KLM = PolicySpec("scripted", "keep_lane_max")
 
 
 def _same(a, b, tol=1e-6) -> bool:
-    return len(a) == len(b) and all(x[:2] == y[:2] and abs(x[2] - y[2]) < tol
-                                    for x, y in zip(a, b, strict=True))
+    return len(a) == len(b) and all(
+        x[:2] == y[:2] and abs(x[2] - y[2]) < tol for x, y in zip(a, b, strict=True)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +37,9 @@ def exported(tmp_path_factory):
     collide, some do not."""
     out = tmp_path_factory.mktemp("traj")
     cfg = load_config("intersection", sets=["scenario.episode_time=6.0"])
-    cell = evaluate(cfg, ["rand"], KLM, "pid", 6, 0, {"policy": "klm"}, progress=False,
-                    export=str(out))[0]
+    cell = evaluate(
+        cfg, ["rand"], KLM, "pid", 6, 0, {"policy": "klm"}, progress=False, export=str(out)
+    )[0]
     files = sorted(out.glob("*.npz"))
     return cell, [read_trajectory(f) for f in files]
 

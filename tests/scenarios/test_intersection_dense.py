@@ -15,8 +15,9 @@ from safe_rmm.sim.dynamics import VehicleConfig
 def _spawns(cfg, n=30):
     scen = SCENARIOS["intersection_dense"]
     layout = scen.layout(cfg)
-    return layout, [scen.spawn(cfg, layout, np.random.default_rng(s), VehicleConfig())
-                    for s in range(n)]
+    return layout, [
+        scen.spawn(cfg, layout, np.random.default_rng(s), VehicleConfig()) for s in range(n)
+    ]
 
 
 def test_cavs_come_from_every_arm_and_hdvs_never_follow_a_cav():
@@ -39,8 +40,12 @@ def test_the_negative_control_finds_hdvs_behind_cavs_without_the_redraw():
     cfg = IntersectionDenseConfig(n_hdvs=4)
     layout = SCENARIOS["intersection_dense"].layout(cfg)
     approach = {lane: (arm, i) for (arm, i, _), lane in layout.index.items()}
-    raw = [intersection.spawn(cfg, layout.road, layout.index, np.random.default_rng(s), 4.5,
-                              1.8, 3.924) for s in range(40)]
+    raw = [
+        intersection.spawn(
+            cfg, layout.road, layout.index, np.random.default_rng(s), 4.5, 1.8, 3.924
+        )
+        for s in range(40)
+    ]
     assert any(hdv_behind_cav(layout.road, sp, approach, cfg.n_cavs) for sp in raw)
 
 

@@ -132,7 +132,10 @@ def test_highway_spawn_contents():
         assert cfg.stop_go_time_range[0] <= sg.t_brake <= cfg.stop_go_time_range[1]
         assert cfg.stop_go_hold_range[0] <= sg.hold <= cfg.stop_go_hold_range[1]
         assert (sg.decel, sg.v_stop, sg.reaccel) == (
-            cfg.stop_go_decel, cfg.stop_go_min_speed, cfg.stop_go_reaccel)
+            cfg.stop_go_decel,
+            cfg.stop_go_min_speed,
+            cfg.stop_go_reaccel,
+        )
         np.testing.assert_allclose(sp.dest_s, OFF + cfg.destination)
         np.testing.assert_allclose(sp.start_s, s[:n_c])
 
@@ -179,8 +182,12 @@ def test_intersection_spawn_contents():
     for seed in range(200):
         sp = spawn(scen, cfg, layout, seed)
         np.testing.assert_array_equal(sp.kind, [0] * n_c + [1] * n_h)
-        s = np.array([float(road.lanes[ln].to_frenet(xy)[0])
-                      for ln, xy in zip(sp.lane, sp.state[:, :2], strict=True)])
+        s = np.array(
+            [
+                float(road.lanes[ln].to_frenet(xy)[0])
+                for ln, xy in zip(sp.lane, sp.state[:, :2], strict=True)
+            ]
+        )
         v = sp.state[:, 3]
         for c in range(n_c):
             arm, i, move = key_of[int(sp.lane[c])]
@@ -191,7 +198,8 @@ def test_intersection_spawn_contents():
             assert cfg.cav_speed_range[0] <= v[c] <= cfg.cav_speed_range[1]
             lane = road.lanes[int(sp.lane[c])]
             assert sp.dest_s[c] == pytest.approx(
-                lane.length - cfg.exit_length + cfg.destination_after_box)
+                lane.length - cfg.exit_length + cfg.destination_after_box
+            )
             assert sp.start_s[c] == pytest.approx(s[c])
         assert np.all(sp.behaviour == RUNNER)
         np.testing.assert_array_equal(sp.v_des, v[n_c:])
@@ -205,15 +213,19 @@ def test_intersection_spawn_contents():
             c = sp.info["runner_targets"][h]
             if c < 0:
                 continue
-            conflicts = [(sc, sh) for other, sc, sh in road.conflicts_of(int(sp.lane[c]))
-                         if other == int(sp.lane[n_c + h])]
+            conflicts = [
+                (sc, sh)
+                for other, sc, sh in road.conflicts_of(int(sp.lane[c]))
+                if other == int(sp.lane[n_c + h])
+            ]
             assert conflicts, "the target's lane must conflict with the runner's"
             if not 0.0 < s[n_c + h] < cfg.arm_length - 2.0:
                 continue  # spawn position clipped, timing not exact
             t_h = [(sh - s[n_c + h]) / v[n_c + h] for _, sh in conflicts]
             t_c = [arrival_time(sc - s[c], v[c], VC.a_max, cfg.speed_limit) for sc, _ in conflicts]
             assert min(abs(a - b) for a, b in zip(t_h, t_c, strict=True)) <= (
-                cfg.conflict_jitter + 1e-6)
+                cfg.conflict_jitter + 1e-6
+            )
             timed += 1
     assert timed > 100  # most runners really are timed against a CAV
 
@@ -248,9 +260,10 @@ def test_signal_phases():
 @pytest.mark.parametrize("n_lanes", [1, 2, 3])
 @pytest.mark.parametrize("lanes_per_direction", [1, 3])
 def test_other_layouts_spawn(n_lanes, lanes_per_direction):
-    for name, cfg in [("highway", HighwayConfig(n_lanes=n_lanes, n_cavs=2, n_hdvs=2)),
-                      ("intersection", IntersectionConfig(lanes_per_direction=lanes_per_direction,
-                                                          n_cavs=4))]:
+    for name, cfg in [
+        ("highway", HighwayConfig(n_lanes=n_lanes, n_cavs=2, n_hdvs=2)),
+        ("intersection", IntersectionConfig(lanes_per_direction=lanes_per_direction, n_cavs=4)),
+    ]:
         scen = SCENARIOS[name]
         layout = scen.layout(cfg)
         for seed in range(10):
@@ -261,21 +274,24 @@ def test_other_layouts_spawn(n_lanes, lanes_per_direction):
 
 
 # ------------------------------------------------------------------------ invalid configs
-@pytest.mark.parametrize(("cls", "kwargs", "field"), [
-    (HighwayConfig, {"hdv_speed_range": (9, 7)}, "hdv_speed_range"),
-    (HighwayConfig, {"cav_spawn_range": (-1.0, 5.0)}, "cav_spawn_range"),
-    (HighwayConfig, {"cav_speed_range": (8.0, 30.0)}, "speed_range"),
-    (HighwayConfig, {"destination": 700.0}, "destination"),
-    (HighwayConfig, {"n_hdvs": 0}, "n_hdvs"),
-    (HighwayConfig, {"n_lanes": 0}, "n_lanes"),
-    (HighwayConfig, {"stop_go_hold_range": (3.0, 1.0)}, "stop_go_hold_range"),
-    (IntersectionConfig, {"cav_spawn_range": (12.0, 80.0)}, "cav_spawn_range"),
-    (IntersectionConfig, {"hdv_speed_range": (11.0, 9.0)}, "hdv_speed_range"),
-    (IntersectionConfig, {"cav_arms": ("S", "X")}, "cav_arms"),
-    (IntersectionConfig, {"cav_moves": ("u-turn",)}, "cav_moves"),
-    (IntersectionConfig, {"destination_after_box": 60.0}, "destination_after_box"),
-    (IntersectionConfig, {"cav_speed_range": (6.0, 20.0)}, "cav_speed_range"),
-])
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "field"),
+    [
+        (HighwayConfig, {"hdv_speed_range": (9, 7)}, "hdv_speed_range"),
+        (HighwayConfig, {"cav_spawn_range": (-1.0, 5.0)}, "cav_spawn_range"),
+        (HighwayConfig, {"cav_speed_range": (8.0, 30.0)}, "speed_range"),
+        (HighwayConfig, {"destination": 700.0}, "destination"),
+        (HighwayConfig, {"n_hdvs": 0}, "n_hdvs"),
+        (HighwayConfig, {"n_lanes": 0}, "n_lanes"),
+        (HighwayConfig, {"stop_go_hold_range": (3.0, 1.0)}, "stop_go_hold_range"),
+        (IntersectionConfig, {"cav_spawn_range": (12.0, 80.0)}, "cav_spawn_range"),
+        (IntersectionConfig, {"hdv_speed_range": (11.0, 9.0)}, "hdv_speed_range"),
+        (IntersectionConfig, {"cav_arms": ("S", "X")}, "cav_arms"),
+        (IntersectionConfig, {"cav_moves": ("u-turn",)}, "cav_moves"),
+        (IntersectionConfig, {"destination_after_box": 60.0}, "destination_after_box"),
+        (IntersectionConfig, {"cav_speed_range": (6.0, 20.0)}, "cav_speed_range"),
+    ],
+)
 def test_invalid_config_names_the_field(cls, kwargs, field):
     with pytest.raises(ValidationError, match=field):
         cls(**kwargs)
@@ -290,11 +306,21 @@ def test_unknown_scenario_field_rejected():
         HighwayConfig(n_lanez=3)
 
 
-@pytest.mark.parametrize(("name", "kwargs"), [
-    ("highway", {"n_lanes": 1, "n_cavs": 8, "cav_spawn_range": (5.0, 6.0)}),
-    ("intersection", {"lanes_per_direction": 1, "n_cavs": 8, "cav_arms": ("S",),
-                      "cav_spawn_range": (12.0, 13.0)}),
-])
+@pytest.mark.parametrize(
+    ("name", "kwargs"),
+    [
+        ("highway", {"n_lanes": 1, "n_cavs": 8, "cav_spawn_range": (5.0, 6.0)}),
+        (
+            "intersection",
+            {
+                "lanes_per_direction": 1,
+                "n_cavs": 8,
+                "cav_arms": ("S",),
+                "cav_spawn_range": (12.0, 13.0),
+            },
+        ),
+    ],
+)
 def test_impossible_spawn_raises_config_error(name, kwargs):
     cfg = SCENARIOS[name].config_cls(**kwargs)
     scen = SCENARIOS[name]
@@ -375,12 +401,17 @@ def test_intersection_followers_start_a_headway_behind():
     pairs = 0
     for seed in range(300):
         sp = spawn(scen, cfg, layout, seed)
-        s = [float(road.lanes[ln].to_frenet(xy)[0])
-             for ln, xy in zip(sp.lane, sp.state[:, :2], strict=True)]
+        s = [
+            float(road.lanes[ln].to_frenet(xy)[0])
+            for ln, xy in zip(sp.lane, sp.state[:, :2], strict=True)
+        ]
         for a in range(len(s)):
             for b in range(len(s)):
-                if a != b and approach[int(sp.lane[a])] == approach[int(sp.lane[b])] \
-                        and s[a] < s[b]:
+                if (
+                    a != b
+                    and approach[int(sp.lane[a])] == approach[int(sp.lane[b])]
+                    and s[a] < s[b]
+                ):
                     pairs += 1
                     need = VC.length + cfg.spawn_margin + cfg.spawn_headway * sp.state[a, 3]
                     assert s[b] - s[a] >= need - 1e-9

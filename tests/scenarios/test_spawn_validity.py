@@ -36,9 +36,14 @@ def test_every_cap_spawns_for_50_seeds(name):
     if name == "intersection":  # followers a headway behind on every shared approach
         approach = {lane: (arm, i) for (arm, i, _), lane in layout.index.items()}
         s = [layout.road.lanes[ln].to_frenet(sp.state[k, :2])[0] for k, ln in enumerate(sp.lane)]
-        assert check_headway([approach[int(ln)] for ln in sp.lane], [float(x) for x in s],
-                             list(sp.state[:, 3]), VC.length, cfg.spawn_margin,
-                             cfg.spawn_headway)
+        assert check_headway(
+            [approach[int(ln)] for ln in sp.lane],
+            [float(x) for x in s],
+            list(sp.state[:, 3]),
+            VC.length,
+            cfg.spawn_margin,
+            cfg.spawn_headway,
+        )
 
 
 @pytest.mark.parametrize("name", sorted(CAPS))
@@ -68,24 +73,29 @@ def test_defaults_never_use_the_fallback(name, monkeypatch):
 def test_impossible_spawn_is_a_spawn_error():
     cfg = SCENARIOS["highway"].config_cls(n_lanes=1, n_cavs=8, cav_spawn_range=(5.0, 6.0))
     with pytest.raises(SpawnError, match=r"scenario\.n_cavs"):
-        SCENARIOS["highway"].spawn(cfg, SCENARIOS["highway"].layout(cfg),
-                                   np.random.default_rng(0), VC)
+        SCENARIOS["highway"].spawn(
+            cfg, SCENARIOS["highway"].layout(cfg), np.random.default_rng(0), VC
+        )
 
 
-@pytest.mark.parametrize(("sets", "field"), [
-    (["scenario.stop_go_decel=6.0"], "scenario.stop_go_decel"),
-    (["scenario.stop_go_reaccel=4.5"], "scenario.stop_go_reaccel"),
-    (["scenario.speed_limit=26", "vehicle.v_max=25"], "scenario.speed_limit"),
-    (["drivers.idm_a_max=4.0"], "drivers.idm_a_max"),
-])
+@pytest.mark.parametrize(
+    ("sets", "field"),
+    [
+        (["scenario.stop_go_decel=6.0"], "scenario.stop_go_decel"),
+        (["scenario.stop_go_reaccel=4.5"], "scenario.stop_go_reaccel"),
+        (["scenario.speed_limit=26", "vehicle.v_max=25"], "scenario.speed_limit"),
+        (["drivers.idm_a_max=4.0"], "drivers.idm_a_max"),
+    ],
+)
 def test_parameters_the_truth_model_would_clip_are_refused(sets, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         load_config("highway", sets=sets)
 
 
 def test_parameters_at_the_limits_are_accepted():
-    cfg = load_config("highway", sets=["scenario.stop_go_decel=5.886",
-                                       "scenario.stop_go_reaccel=3.924"])
+    cfg = load_config(
+        "highway", sets=["scenario.stop_go_decel=5.886", "scenario.stop_go_reaccel=3.924"]
+    )
     assert cfg.scenario.stop_go_decel == -cfg.vehicle.a_min
     # a harder stop-and-go is possible once the truth model allows it
     cfg = load_config("highway", sets=["scenario.stop_go_decel=7", "vehicle.a_min=-7"])

@@ -50,8 +50,10 @@ def reference_overlap(ra, rb) -> tuple[bool, float]:
     rectangle or two edges cross. Also returns the smallest corner-to-edge distance, used to skip
     cases too close to contact to call."""
     pa, pb = corners(*ra), corners(*rb)
-    margin = min(min(_seg_dist(p, q[k], q[(k + 1) % 4]) for k in range(4))
-                 for p, q in [(p, pb) for p in pa] + [(p, pa) for p in pb])
+    margin = min(
+        min(_seg_dist(p, q[k], q[(k + 1) % 4]) for k in range(4))
+        for p, q in [(p, pb) for p in pa] + [(p, pa) for p in pb]
+    )
     if any(_inside(p, pb) for p in pa) or any(_inside(p, pa) for p in pb):
         return True, margin
     for i in range(4):
@@ -90,8 +92,13 @@ def test_corner_to_corner_touch():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-np.pi, np.pi), st.floats(0.5, 6.0), st.floats(0.3, 2.5),
-       st.floats(-50, 50), st.floats(-50, 50))
+@given(
+    st.floats(-np.pi, np.pi),
+    st.floats(0.5, 6.0),
+    st.floats(0.3, 2.5),
+    st.floats(-50, 50),
+    st.floats(-50, 50),
+)
 def test_corner_to_corner_touch_any_orientation(psi, length, width, x, y):
     """Same-heading diagonal neighbours touching at one corner, at any heading and size."""
     c, s = np.cos(psi), np.sin(psi)
@@ -121,8 +128,12 @@ def test_rotated_bounding_circles_overlap_but_bodies_do_not():
     # mirror images about x = 0 at 45 and 135 degrees ("/\\"): their nearest corners are
     # 2 (dx - 3.15 / sqrt 2) apart, their circles overlap while 2 dx < 2 r
     reach = 0.5 * (L + W) / np.sqrt(2)
-    for dx, expected in [(reach + 0.1, False), (reach + 0.005, False), (reach, True),
-                         (reach - 0.1, True)]:
+    for dx, expected in [
+        (reach + 0.1, False),
+        (reach + 0.005, False),
+        (reach, True),
+        (reach - 0.1, True),
+    ]:
         assert 2 * dx < 2 * r
         a, b = (-dx, 0.0, q, L, W), (dx, 0.0, 3 * q, L, W)
         assert hit(a, b) is expected, dx
@@ -140,8 +151,14 @@ def test_axis_aligned_boxes_overlap_but_oriented_bodies_do_not():
 
 @settings(max_examples=300, deadline=None)
 @given(
-    st.floats(-6, 6), st.floats(-6, 6), st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi),
-    st.floats(0.5, 6.0), st.floats(0.3, 2.5), st.floats(0.5, 6.0), st.floats(0.3, 2.5),
+    st.floats(-6, 6),
+    st.floats(-6, 6),
+    st.floats(-np.pi, np.pi),
+    st.floats(-np.pi, np.pi),
+    st.floats(0.5, 6.0),
+    st.floats(0.3, 2.5),
+    st.floats(0.5, 6.0),
+    st.floats(0.3, 2.5),
 )
 def test_matches_brute_force_reference(x, y, pa, pb, la, wa, lb, wb):
     ra, rb = (0.0, 0.0, pa, la, wa), (x, y, pb, lb, wb)
@@ -163,8 +180,10 @@ def test_invariant_under_rigid_motion(theta, tx, ty):
         expected, margin = reference_overlap(ra, rb)
         if margin < 1e-6:
             continue
-        moved = [(c * r[0] - s * r[1] + tx, s * r[0] + c * r[1] + ty, r[2] + theta, L, W)
-                 for r in (ra, rb)]
+        moved = [
+            (c * r[0] - s * r[1] + tx, s * r[0] + c * r[1] + ty, r[2] + theta, L, W)
+            for r in (ra, rb)
+        ]
         assert hit(*moved) is expected
 
 
@@ -174,13 +193,15 @@ def test_overlaps_wrapper():
 
 
 def test_overlap_matrix_upper_triangle():
-    state = np.array([
-        [0.0, 0.0, 0.0, 0, 0, 0],
-        [4.0, 0.0, 0.0, 0, 0, 0],       # overlaps 0
-        [20.0, 0.0, np.pi / 2, 0, 0, 0],
-        [20.0, 3.0, np.pi / 2, 0, 0, 0],  # overlaps 2 (1.5 m longitudinal overlap)
-        [100.0, 0.0, 0.0, 0, 0, 0],
-    ])
+    state = np.array(
+        [
+            [0.0, 0.0, 0.0, 0, 0, 0],
+            [4.0, 0.0, 0.0, 0, 0, 0],  # overlaps 0
+            [20.0, 0.0, np.pi / 2, 0, 0, 0],
+            [20.0, 3.0, np.pi / 2, 0, 0, 0],  # overlaps 2 (1.5 m longitudinal overlap)
+            [100.0, 0.0, 0.0, 0, 0, 0],
+        ]
+    )
     n = len(state)
     length, width = np.full(n, L), np.full(n, W)
     m = overlap_matrix(state, length, width)
@@ -203,8 +224,9 @@ def crossing_state(lead: float, offset: float) -> np.ndarray:
     y = -lead - offset. Both axis aligned, so they overlap iff the relative position
     (-u, u - offset), u = 30 t - lead, lies in the 6.3 m x 6.3 m box: u in
     [offset - 3.15, 3.15]."""
-    return np.array([[-lead, 0.0, 0.0, SPEED, 0.0, 0.0],
-                     [0.0, -lead - offset, np.pi / 2, SPEED, 0.0, 0.0]])
+    return np.array(
+        [[-lead, 0.0, 0.0, SPEED, 0.0, 0.0], [0.0, -lead - offset, np.pi / 2, SPEED, 0.0, 0.0]]
+    )
 
 
 def positions_at(t: float, lead: float, offset: float) -> np.ndarray:
@@ -237,10 +259,13 @@ def test_fast_crossing_caught_between_control_ticks():
     # sanity: a checker that only looked at control ticks would miss this collision
     ticks = np.arange(0.0, 1.0 + 1e-9, TICK)
     length, width = np.full(2, L), np.full(2, W)
-    assert not any(overlap_matrix(positions_at(t, lead, offset), length, width).any()
-                   for t in ticks)
-    assert any(overlap_matrix(positions_at(t, lead, offset), length, width).any()
-               for t in np.arange(0.0, 1.0, SUB))
+    assert not any(
+        overlap_matrix(positions_at(t, lead, offset), length, width).any() for t in ticks
+    )
+    assert any(
+        overlap_matrix(positions_at(t, lead, offset), length, width).any()
+        for t in np.arange(0.0, 1.0, SUB)
+    )
     events, touching = run_advance(crossing_state(lead, offset), 1.0)
     assert len(events) == 1
     i, j, t, rel = events[0]
@@ -253,8 +278,7 @@ def test_fast_crossing_caught_between_control_ticks():
 def test_collision_onset_recorded_once():
     """Vehicle 1 drives through a stopped vehicle 0 (no crash handling inside ``advance``):
     the overlap lasts many substeps and ticks, but there is one onset."""
-    state = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                      [-10.0, 0.5, 0.0, 5.0, 0.0, 0.0]])
+    state = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [-10.0, 0.5, 0.0, 5.0, 0.0, 0.0]])
     events, _ = run_advance(state, 4.0)
     assert len(events) == 1
     i, j, t, rel = events[0]
@@ -265,9 +289,13 @@ def test_collision_onset_recorded_once():
 
 def test_new_onset_after_separation_and_several_pairs():
     """A fast vehicle passes through two stopped ones in turn: one onset per pair."""
-    state = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                      [20.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                      [-10.0, 0.0, 0.0, 10.0, 0.0, 0.0]])
+    state = np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [20.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [-10.0, 0.0, 0.0, 10.0, 0.0, 0.0],
+        ]
+    )
     events, _ = run_advance(state, 4.0)
     pairs = [(int(e[0]), int(e[1])) for e in events]
     assert pairs == [(0, 2), (1, 2)]
@@ -276,22 +304,31 @@ def test_new_onset_after_separation_and_several_pairs():
     # 10 m circle through vehicle 1, stopped on the far side
     cfg = VehicleConfig(v_max=40.0, accel_lag=0.0, steer_lag=0.0, steer_rate_max=1e9)
     r = cfg.wheelbase / 0.2  # 10 m turning radius
-    state = np.array([[0.0, 0.0, 0.0, 10.0, 0.0, 0.2],
-                      [0.0, 2 * r, np.pi / 2, 0.0, 0.0, 0.0]])  # stopped on the far side
+    state = np.array(
+        [[0.0, 0.0, 0.0, 10.0, 0.0, 0.2], [0.0, 2 * r, np.pi / 2, 0.0, 0.0, 0.0]]
+    )  # stopped on the far side
     n = 2
     length, width = np.full(n, cfg.length), np.full(n, cfg.width)
     touching = np.zeros((n, n), dtype=np.bool_)
     cmds = np.array([[0.0, 0.2], [0.0, 0.0]])
     lap = 2 * np.pi * r / 10.0
-    rows = advance(state, cmds, cfg.truth_params(), SUB, int(round(2 * lap / SUB)) + 10,
-                   length, width, touching, 0.0)
+    rows = advance(
+        state,
+        cmds,
+        cfg.truth_params(),
+        SUB,
+        int(round(2 * lap / SUB)) + 10,
+        length,
+        width,
+        touching,
+        0.0,
+    )
     assert len(rows) == 2
     assert rows[1, 2] - rows[0, 2] == pytest.approx(lap, abs=2 * SUB)
 
 
 def test_advance_without_collisions_returns_empty():
-    state = np.array([[0.0, 0.0, 0.0, 10.0, 0.0, 0.0],
-                      [0.0, 3.75, 0.0, 10.0, 0.0, 0.0]])
+    state = np.array([[0.0, 0.0, 0.0, 10.0, 0.0, 0.0], [0.0, 3.75, 0.0, 10.0, 0.0, 0.0]])
     events, touching = run_advance(state, 2.0)
     assert events == []
     assert not touching.any()
@@ -308,8 +345,17 @@ def test_advance_agrees_with_rect_overlap():
         off = np.array([c * L - s * W, s * L + c * W]) * rng.choice([1.0, 1.002, 0.9])
         state = np.array([[0.0, 0.0, psi, 0, 0, 0], [off[0], off[1], psi, 0, 0, 0]])
         expected = hit(state[0, :3].tolist() + [L, W], state[1, :3].tolist() + [L, W])
-        rows = advance(state, np.zeros((2, 2)), cfg.truth_params(), SUB, 1, np.full(2, L),
-                       np.full(2, W), np.zeros((2, 2), dtype=np.bool_), 0.0)
+        rows = advance(
+            state,
+            np.zeros((2, 2)),
+            cfg.truth_params(),
+            SUB,
+            1,
+            np.full(2, L),
+            np.full(2, W),
+            np.zeros((2, 2), dtype=np.bool_),
+            0.0,
+        )
         assert len(rows) == int(expected)
 
 
@@ -341,9 +387,16 @@ def test_substep_loop_equals_truth_substep_per_vehicle():
     rng = np.random.default_rng(1)
     params = VehicleConfig().truth_params()
     n = 5
-    state = np.column_stack([rng.uniform(0, 200, n), rng.uniform(0, 200, n),
-                             rng.uniform(-3, 3, n), rng.uniform(0, 20, n),
-                             rng.uniform(-5, 3, n), rng.uniform(-0.5, 0.5, n)])
+    state = np.column_stack(
+        [
+            rng.uniform(0, 200, n),
+            rng.uniform(0, 200, n),
+            rng.uniform(-3, 3, n),
+            rng.uniform(0, 20, n),
+            rng.uniform(-5, 3, n),
+            rng.uniform(-0.5, 0.5, n),
+        ]
+    )
     cmds = np.column_stack([rng.uniform(-6, 4, n), rng.uniform(-0.7, 0.7, n)])
     ref = state.copy()
     sizes = np.full(n, 0.1)  # tiny bodies far apart: no collisions

@@ -55,8 +55,10 @@ def test_idm_equilibrium_gap(v, ratio):
     assert idm(v, v, 0.9 * se, v0) < 0 < idm(v, v, 1.1 * se, v0)
 
 
-@pytest.mark.parametrize(("v", "v_lead", "gap"), [(10.0, 6.0, 15.0), (3.0, 8.0, 4.0),
-                                                (12.0, 12.0, 30.0), (0.0, 0.0, 2.5)])
+@pytest.mark.parametrize(
+    ("v", "v_lead", "gap"),
+    [(10.0, 6.0, 15.0), (3.0, 8.0, 4.0), (12.0, 12.0, 30.0), (0.0, 0.0, 2.5)],
+)
 def test_idm_hand_computation(v, v_lead, gap):
     a, b, headway, s0, delta = IDM_ARGS
     v0 = 14.0
@@ -100,8 +102,7 @@ def make_world(road, rows, kinds, lanes, behaviour, v_des, stop_go=None, cfg=DC,
         state[k, 3] = v
     kind = np.asarray(kinds)
     drivers = HdvDrivers(np.nonzero(kind == HDV)[0], behaviour, v_des, stop_go, cfg)
-    return World(road, vehicle, state, kind, np.asarray(lanes), drivers, 0.01,
-                 road.lanes[0].width)
+    return World(road, vehicle, state, kind, np.asarray(lanes), drivers, 0.01, road.lanes[0].width)
 
 
 def run(world, seconds, cav_cmd=None, record=None):
@@ -117,14 +118,21 @@ def run(world, seconds, cav_cmd=None, record=None):
 
 
 # ----------------------------------------------------------------- IDM closed loop
-@pytest.mark.parametrize(("v_lead", "v_follow", "gap0"), [(5.0, 12.0, 35.0), (8.0, 8.0, 10.0),
-                                                          (2.0, 14.0, 60.0)])
+@pytest.mark.parametrize(
+    ("v_lead", "v_follow", "gap0"), [(5.0, 12.0, 35.0), (8.0, 8.0, 10.0), (2.0, 14.0, 60.0)]
+)
 def test_idm_follower_never_hits_slower_leader(v_lead, v_follow, gap0):
     """A CAV leader cruising at a constant low speed, an IDM HDV catching up from behind: no
     collision, and the follower settles at the leader's speed and the equilibrium gap."""
     v0 = 15.0
-    w = make_world(HWY, [(200.0, v_lead), (200.0 - gap0 - VC.length, v_follow)], [CAV, HDV],
-                   [1, 1], [IDM], [v0])
+    w = make_world(
+        HWY,
+        [(200.0, v_lead), (200.0 - gap0 - VC.length, v_follow)],
+        [CAV, HDV],
+        [1, 1],
+        [IDM],
+        [v0],
+    )
     rec = run(w, 60.0, record=lambda w: (w.gap[1], w.leader[1], w.state[1, 3]))
     assert w.collisions == []
     assert np.all(rec[:, 1] == 0), "the leader is seen throughout"
@@ -137,8 +145,15 @@ def test_idm_follower_never_hits_slower_leader(v_lead, v_follow, gap0):
 def test_idm_follower_survives_stop_and_go_leader(v, gap0):
     """An IDM HDV behind the stop-and-go HDV (same lane, short gap) brakes in time."""
     sg = StopGo(t_brake=2.0, decel=6.0, v_stop=0.5, hold=1.5, reaccel=2.0)
-    w = make_world(HWY, [(200.0, v), (200.0 - gap0 - VC.length, v)], [HDV, HDV], [1, 1],
-                   [STOP_GO, IDM], [v, 15.0], stop_go=sg)
+    w = make_world(
+        HWY,
+        [(200.0, v), (200.0 - gap0 - VC.length, v)],
+        [HDV, HDV],
+        [1, 1],
+        [STOP_GO, IDM],
+        [v, 15.0],
+        stop_go=sg,
+    )
     rec = run(w, 25.0, record=lambda w: (w.gap[1], w.state[0, 3], w.state[1, 3]))
     assert w.collisions == []
     assert rec[:, 0].min() > 0.0
@@ -152,8 +167,14 @@ def test_idm_follower_never_collides_random_leaders():
     rng = np.random.default_rng(11)
     for _ in range(6):
         v0 = rng.uniform(10.0, 18.0)
-        w = make_world(HWY, [(150.0, 8.0), (150.0 - s_eq(8.0, v0) - VC.length, 8.0)],
-                       [CAV, HDV], [1, 1], [IDM], [v0])
+        w = make_world(
+            HWY,
+            [(150.0, 8.0), (150.0 - s_eq(8.0, v0) - VC.length, 8.0)],
+            [CAV, HDV],
+            [1, 1],
+            [IDM],
+            [v0],
+        )
         min_gap = np.inf
         for _ in range(10):
             target = rng.uniform(0.0, 12.0)
@@ -203,8 +224,7 @@ def test_highway_stop_and_go_vehicle(seed):
     w = World(layout.road, VC, sp.state, sp.kind, sp.lane, drivers, 0.01, cfg.lane_width)
     k = int(np.nonzero(sp.behaviour == STOP_GO)[0][0])
     i = hdv[k]
-    rec = run(w, 25.0, cav_cmd=np.array([VC.a_min, 0.0]),
-              record=lambda w: (w.time, w.state[i, 3]))
+    rec = run(w, 25.0, cav_cmd=np.array([VC.a_min, 0.0]), record=lambda w: (w.time, w.state[i, 3]))
     t, v = rec.T
     assert w.collisions == []
     assert v.min() <= cfg.stop_go_min_speed + 0.1
@@ -231,8 +251,14 @@ def test_runner_ignores_cav_in_front(crossroad):
     lane = index[("E", 0, "straight")]
     v = 10.0
     for behaviour in (RUNNER, IDM):
-        w = make_world(road, [(70.0, 0.0), (70.0 - 40.0 - VC.length, v)], [CAV, HDV],
-                       [lane, lane], [behaviour], [v])
+        w = make_world(
+            road,
+            [(70.0, 0.0), (70.0 - 40.0 - VC.length, v)],
+            [CAV, HDV],
+            [lane, lane],
+            [behaviour],
+            [v],
+        )
         leaders, speeds = [], []
         while w.time < 8.0 and not w.collisions:
             w.step(np.zeros((1, 2)), TICK)
@@ -254,8 +280,14 @@ def test_runner_ignores_cav_in_front(crossroad):
 def test_runner_holds_its_desired_speed(crossroad):
     road, index = crossroad
     lane = index[("W", 1, "straight")]
-    w = make_world(road, [(10.0, 7.0), (10.0, 12.0)], [HDV, HDV],
-                   [lane, index[("E", 1, "straight")]], [RUNNER, RUNNER], [10.0, 10.0])
+    w = make_world(
+        road,
+        [(10.0, 7.0), (10.0, 12.0)],
+        [HDV, HDV],
+        [lane, index[("E", 1, "straight")]],
+        [RUNNER, RUNNER],
+        [10.0, 10.0],
+    )
     v = run(w, 6.0, record=lambda w: w.state[:, 3].copy())
     np.testing.assert_allclose(v[-1], 10.0, atol=0.01)
     # first-order convergence at runner_gain (lag and the 0.05 s tick slow it a bit)
@@ -330,8 +362,7 @@ def test_mobil_respects_safety_criterion(b_safe, changes):
     (politeness 0) changes in only if the new follower may brake beyond mobil_b_safe."""
     rows = [(90.0, 10.0), (120.0, 5.0), (90.0, 10.0), (78.0, 16.0)]
     cfg = DriverConfig(mobil=True, mobil_politeness=0.0, mobil_b_safe=b_safe)
-    w = make_world(HWY, rows, [HDV] * 4, [1, 1, 2, 0], [IDM] * 4, [15.0, 5.0, 10.0, 16.0],
-                   cfg=cfg)
+    w = make_world(HWY, rows, [HDV] * 4, [1, 1, 2, 0], [IDM] * 4, [15.0, 5.0, 10.0, 16.0], cfg=cfg)
     run(w, 0.5)
     assert w.lane[0] == (0 if changes else 1)
 
@@ -353,11 +384,26 @@ def test_mobil_leaves_non_idm_vehicles_alone(crossroad):
     road, index = crossroad
     lane = index[("E", 1, "straight")]
     sg = StopGo(1.0, 6.0, 0.5, 1.0, 2.0)
-    w = make_world(HWY, [(60.0, 12.0), (100.0, 3.0)], [HDV, HDV], [1, 1], [STOP_GO, RUNNER],
-                   [14.0, 3.0], stop_go=sg, cfg=MOBIL)
+    w = make_world(
+        HWY,
+        [(60.0, 12.0), (100.0, 3.0)],
+        [HDV, HDV],
+        [1, 1],
+        [STOP_GO, RUNNER],
+        [14.0, 3.0],
+        stop_go=sg,
+        cfg=MOBIL,
+    )
     run(w, 3.0)
     assert list(w.lane) == [1, 1]
-    w = make_world(road, [(10.0, 10.0), (40.0, 2.0)], [HDV, HDV], [lane, lane], [RUNNER, RUNNER],
-                   [10.0, 2.0], cfg=MOBIL)
+    w = make_world(
+        road,
+        [(10.0, 10.0), (40.0, 2.0)],
+        [HDV, HDV],
+        [lane, lane],
+        [RUNNER, RUNNER],
+        [10.0, 2.0],
+        cfg=MOBIL,
+    )
     run(w, 2.0)
     assert list(w.lane) == [lane, lane]

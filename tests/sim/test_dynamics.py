@@ -43,10 +43,20 @@ def simulate(cfg: VehicleConfig, state0, a_cmd, phi_cmd, n_steps: int, dt: float
 
 
 def test_truth_params_layout():
-    cfg = VehicleConfig(wheelbase=2.5, a_max=3.0, a_min=-6.0, jerk_max=11.0, steer_max=0.5,
-                        steer_rate_max=1.1, accel_lag=0.2, steer_lag=0.07, v_max=30.0)
-    np.testing.assert_array_equal(cfg.truth_params(),
-                                  [2.5, 3.0, -6.0, 11.0, 0.5, 1.1, 0.2, 0.07, 30.0])
+    cfg = VehicleConfig(
+        wheelbase=2.5,
+        a_max=3.0,
+        a_min=-6.0,
+        jerk_max=11.0,
+        steer_max=0.5,
+        steer_rate_max=1.1,
+        accel_lag=0.2,
+        steer_lag=0.07,
+        v_max=30.0,
+    )
+    np.testing.assert_array_equal(
+        cfg.truth_params(), [2.5, 3.0, -6.0, 11.0, 0.5, 1.1, 0.2, 0.07, 30.0]
+    )
 
 
 def test_vehicle_config_rejects_wheelbase_longer_than_body():
@@ -79,8 +89,9 @@ def test_braking_distance_and_full_stop(v0, decel):
     # before the stop it follows x = v0 t - a t^2 / 2
     t = np.arange(n + 1) * DT
     moving = t < t_stop
-    np.testing.assert_allclose(traj[moving, X], v0 * t[moving] - 0.5 * decel * t[moving] ** 2,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        traj[moving, X], v0 * t[moving] - 0.5 * decel * t[moving] ** 2, atol=1e-9
+    )
     # and it reaches standstill at the first substep after t_stop
     first_zero = int(np.argmax(traj[:, V] == 0.0))
     assert first_zero == int(np.ceil(t_stop / DT - 1e-9))
@@ -105,8 +116,9 @@ def fit_circle(xy: np.ndarray) -> tuple[np.ndarray, float]:
     return np.array([cx, cy]), float(np.sqrt(c + cx * cx + cy * cy))
 
 
-@pytest.mark.parametrize(("phi", "v", "wheelbase"), [(0.3, 5.0, 2.0), (-0.15, 10.0, 2.7),
-                                                     (0.55, 3.0, 2.0)])
+@pytest.mark.parametrize(
+    ("phi", "v", "wheelbase"), [(0.3, 5.0, 2.0), (-0.15, 10.0, 2.7), (0.55, 3.0, 2.0)]
+)
 def test_turning_radius(phi, v, wheelbase):
     cfg = ideal(wheelbase=wheelbase)
     radius = wheelbase / abs(phi)
@@ -177,7 +189,7 @@ def test_jerk_limit(lag):
     assert np.all(traj[:, ACC] >= cfg.a_min - 1e-12)
     # each command level is approached monotonically, without overshoot, and reached
     for block, target in enumerate(cmds):
-        seg = traj[200 * block: 200 * block + 201, ACC]
+        seg = traj[200 * block : 200 * block + 201, ACC]
         step = np.diff(seg) * np.sign(target - seg[0])
         assert np.all(step >= -1e-12)
         assert np.all((seg - target) * (seg[0] - target) >= -1e-12)
@@ -199,7 +211,7 @@ def test_steering_rate_and_angle_limits(lag):
     if lag == 0.0:
         assert dphi[0] == pytest.approx(rate * DT)
     for block, target in enumerate((cfg.steer_max, -cfg.steer_max, 0.3)):
-        seg = traj[150 * block: 150 * block + 151, PHI]
+        seg = traj[150 * block : 150 * block + 151, PHI]
         assert np.all((seg - target) * (seg[0] - target) >= -1e-12), "no overshoot"
         assert seg[-1] == pytest.approx(target, abs=1e-9 if lag == 0 else 1e-3)
 
@@ -222,8 +234,11 @@ def test_v_max_cap_exact():
     # x(t): constant acceleration up to t* = (v_max - v0) / a, then constant v_max
     t = np.arange(n + 1) * DT
     t_star = (cfg.v_max - v0) / a
-    x_exact = np.where(t < t_star, v0 * t + 0.5 * a * t**2,
-                       v0 * t_star + 0.5 * a * t_star**2 + cfg.v_max * (t - t_star))
+    x_exact = np.where(
+        t < t_star,
+        v0 * t + 0.5 * a * t**2,
+        v0 * t_star + 0.5 * a * t_star**2 + cfg.v_max * (t - t_star),
+    )
     np.testing.assert_allclose(traj[:, X], x_exact, atol=1e-9)
 
 
@@ -258,8 +273,9 @@ def test_bicycle_xdot_batched():
     for idx in np.ndindex(3, 5):
         px, py, psi, v = x[idx]
         a, phi = u[idx]
-        np.testing.assert_allclose(out[idx], [v * np.cos(psi), v * np.sin(psi), v * phi / wb, a],
-                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(
+            out[idx], [v * np.cos(psi), v * np.sin(psi), v * phi / wb, a], rtol=1e-12, atol=1e-14
+        )
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -271,6 +287,11 @@ def test_ideal_truth_matches_bicycle_ode(seed):
     x0 = np.array([rng.normal(), rng.normal(), rng.uniform(-np.pi, np.pi), rng.uniform(8, 12)])
     n = 300
     traj = simulate(cfg, [*x0, a, phi], a, phi, n)
-    sol = solve_ivp(lambda _t, x: bicycle_xdot(x, np.array([a, phi]), cfg.wheelbase),
-                    (0.0, n * DT), x0, rtol=1e-10, atol=1e-10)
+    sol = solve_ivp(
+        lambda _t, x: bicycle_xdot(x, np.array([a, phi]), cfg.wheelbase),
+        (0.0, n * DT),
+        x0,
+        rtol=1e-10,
+        atol=1e-10,
+    )
     np.testing.assert_allclose(traj[-1, :4], sol.y[:, -1], atol=1e-3)

@@ -31,8 +31,13 @@ def straight_lane(heading: float = 0.3, length: float = 100.0) -> Lane:
     return Lane(0, np.array([start, start + 0.4 * (end - start), end]), 3.5, 15.0)
 
 
-def arc_lane(radius: float = 20.0, sweep: float = np.pi / 2, step: float = 1.0,
-             lead: float = 30.0, left: bool = True) -> tuple[Lane, np.ndarray]:
+def arc_lane(
+    radius: float = 20.0,
+    sweep: float = np.pi / 2,
+    step: float = 1.0,
+    lead: float = 30.0,
+    left: bool = True,
+) -> tuple[Lane, np.ndarray]:
     """Straight approach along +x to the origin, then an arc of ``radius`` turning left
     (centre (0, R)) or right (centre (0, -R)), then a straight exit. Returns the lane and
     the arc centre."""
@@ -135,8 +140,9 @@ def test_arc_frenet_matches_true_circle(left):
         np.testing.assert_allclose(dd, d, atol=sag + 1e-9)
         # s: chord shortfall accumulated along the arc, plus the foot shift |d| sin(dtheta / 2)
         shortfall = radius * theta * (1 - np.sinc(dtheta / 2 / np.pi))
-        np.testing.assert_allclose(s, lead + radius * theta,
-                                   atol=float(shortfall.max() + abs(d) * dtheta / 2 + 1e-9))
+        np.testing.assert_allclose(
+            s, lead + radius * theta, atol=float(shortfall.max() + abs(d) * dtheta / 2 + 1e-9)
+        )
     # the lane length is the polyline length: lead + chords + exit
     n_seg = len(lane.points) - 3
     chord = 2 * radius * np.sin(np.pi / 4 / n_seg)
@@ -169,8 +175,7 @@ def test_packed_kernels_agree_with_lane_methods(inter):
             x, y, h = lane_point(lane.id, s[k], d[k], road.pts, road.cum, road.offsets)
             np.testing.assert_allclose([x, y], xy[k], atol=1e-9)
             assert h == pytest.approx(float(lane.heading(s[k])))
-        ps, pd, _ = project_on_lanes(xy, np.full(len(s), lane.id), road.pts, road.cum,
-                                     road.offsets)
+        ps, pd, _ = project_on_lanes(xy, np.full(len(s), lane.id), road.pts, road.cum, road.offsets)
         ls, ld = lane.to_frenet(xy)
         np.testing.assert_allclose(ps, ls, atol=1e-9)
         np.testing.assert_allclose(pd, ld, atol=1e-9)
@@ -232,8 +237,10 @@ def test_conflicts_invariant_under_quarter_turn(inter):
         # crossings are exact; a merge point is found by sampling the first lane of the pair
         # every 0.25 m, and the rotated pair may come in the other order
         tol = 1e-6 if c.kind == "cross" else 0.25
-        assert any(sa == pytest.approx(c.s_a, abs=tol) and sb == pytest.approx(c.s_b, abs=tol)
-                   for sa, sb in matches), (road.lanes[c.lane_a].name, road.lanes[c.lane_b].name)
+        assert any(
+            sa == pytest.approx(c.s_a, abs=tol) and sb == pytest.approx(c.s_b, abs=tol)
+            for sa, sb in matches
+        ), (road.lanes[c.lane_a].name, road.lanes[c.lane_b].name)
         assert len(matches) == len([x for x in road.conflicts_of(c.lane_a) if x[0] == c.lane_b])
 
 
@@ -361,7 +368,6 @@ def test_projection_kernels_equal_the_reference_bit_for_bit():
     for lane in road.lanes:
         want = _project_points_reference(xy, lane.points, lane.cum_s)
         got = project_points(xy, lane.points, lane.cum_s)
-        on_lanes = project_on_lanes(xy, np.full(len(xy), lane.id), road.pts, road.cum,
-                                    road.offsets)
+        on_lanes = project_on_lanes(xy, np.full(len(xy), lane.id), road.pts, road.cum, road.offsets)
         for w, g, o in zip(want, got, on_lanes, strict=True):
             assert w.tobytes() == g.tobytes() == o.tobytes(), lane.name

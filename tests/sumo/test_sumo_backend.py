@@ -66,9 +66,19 @@ def test_seeded_episode_is_deterministic(scenario):
 
 def test_designed_collision_is_reported_and_nobody_leaves_sumo():
     # one lane: a CAV at full throttle (simple controller) from behind into a 1 m/s HDV
-    env = safe_rmm.make_env("highway", seed=0, backend="sumo", n_lanes=1, n_cavs=1, n_hdvs=1,
-                            stop_go=False, hdv_speed_range=(1.0, 1.0), hdv_spawn_range=(45, 45),
-                            cav_spawn_range=(5, 5), episode_time=6.0)
+    env = safe_rmm.make_env(
+        "highway",
+        seed=0,
+        backend="sumo",
+        n_lanes=1,
+        n_cavs=1,
+        n_hdvs=1,
+        stop_go=False,
+        hdv_speed_range=(1.0, 1.0),
+        hdv_spawn_range=(45, 45),
+        cav_spawn_range=(5, 5),
+        episode_time=6.0,
+    )
     env.reset(seed=0)
     while env.agents:
         env.step({"cav_0": KEEP_LANE_MAX})
@@ -93,9 +103,19 @@ def test_a_vehicle_removed_from_sumo_raises():
 
 def test_hdv_reacts_to_a_stopped_cav():
     # an IDM HDV behind a CAV at standstill stops behind it (SUMO sees our CAV)
-    env = safe_rmm.make_env("highway", seed=0, backend="sumo", n_lanes=1, n_cavs=1, n_hdvs=1,
-                            stop_go=False, cav_spawn_range=(60, 60), cav_speed_range=(0, 0),
-                            hdv_spawn_range=(10, 10), episode_time=12.0)
+    env = safe_rmm.make_env(
+        "highway",
+        seed=0,
+        backend="sumo",
+        n_lanes=1,
+        n_cavs=1,
+        n_hdvs=1,
+        stop_go=False,
+        cav_spawn_range=(60, 60),
+        cav_speed_range=(0, 0),
+        hdv_spawn_range=(10, 10),
+        episode_time=12.0,
+    )
     env.reset(seed=0)
     while env.agents:
         env.step({"cav_0": HOLD})
@@ -121,8 +141,14 @@ def test_red_light_runners_cross_at_their_speed():
 
 
 def test_stop_and_go_brakes_holds_and_recovers():
-    env = safe_rmm.make_env("highway", seed=0, backend="sumo", n_cavs=1,
-                            cav_spawn_range=(0, 0), stop_go_time_range=(1.0, 1.0))
+    env = safe_rmm.make_env(
+        "highway",
+        seed=0,
+        backend="sumo",
+        n_cavs=1,
+        cav_spawn_range=(0, 0),
+        stop_go_time_range=(1.0, 1.0),
+    )
     env.reset(seed=3)
     k = int(np.flatnonzero(env.spawn.behaviour == STOP_GO)[0])
     i = env.world.hdv_idx[k]
@@ -160,9 +186,18 @@ def test_parallel_api(scenario):
 def test_sumo_lane_changes_with_mobil_update_our_lanes():
     # drivers.mobil switches SUMO's lane-change model on: an HDV behind the stop-and-go vehicle
     # changes lane, smoothly, and our world follows it onto the new lane
-    env = safe_rmm.make_env("highway", seed=0, backend="sumo", mobil=True, n_lanes=2, n_hdvs=4,
-                            hdv_spawn_range=(45, 100), n_cavs=1, cav_spawn_range=(0, 0),
-                            stop_go_time_range=(0.5, 1.0))
+    env = safe_rmm.make_env(
+        "highway",
+        seed=0,
+        backend="sumo",
+        mobil=True,
+        n_lanes=2,
+        n_hdvs=4,
+        hdv_spawn_range=(45, 100),
+        n_cavs=1,
+        cav_spawn_range=(0, 0),
+        stop_go_time_range=(0.5, 1.0),
+    )
     env.reset(seed=3)
     world = env.world
     lanes0 = world.lane[world.hdv_idx].copy()

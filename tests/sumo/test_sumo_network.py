@@ -40,13 +40,23 @@ def _setup(tmp_path, scenario: str, **sets):
     layout = SCENARIOS[scenario].layout(cfg.scenario)
     build_network.cache_clear()
     net = build_network(cfg.scenario, cfg.env.sumo.exit_extension, str(tmp_path))
-    return cfg, layout, net, sumolib.net.readNet(str(net.net_file), withInternal=True,
-                                                 withPrograms=True)
+    return (
+        cfg,
+        layout,
+        net,
+        sumolib.net.readNet(str(net.net_file), withInternal=True, withPrograms=True),
+    )
 
 
-@pytest.mark.parametrize("scenario,sets", [("highway", {}), ("highway", {"scenario.n_lanes": 2}),
-                                           ("intersection", {}),
-                                           ("intersection", {"scenario.lanes_per_direction": 3})])
+@pytest.mark.parametrize(
+    "scenario,sets",
+    [
+        ("highway", {}),
+        ("highway", {"scenario.n_lanes": 2}),
+        ("intersection", {}),
+        ("intersection", {"scenario.lanes_per_direction": 3}),
+    ],
+)
 def test_lanes_follow_our_centre_lines(tmp_path, scenario, sets):
     _, layout, net, sumo_net = _setup(tmp_path, scenario, **sets)
     assert len(net.routes) == len(layout.road.lanes)
@@ -82,5 +92,6 @@ def test_network_is_cached_by_config(tmp_path):
     other = build_network(wider.scenario, cfg.env.sumo.exit_extension, str(tmp_path))
     assert other.net_file != net.net_file
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [net.net_file.parent.name, other.net_file.parent.name])
+        [net.net_file.parent.name, other.net_file.parent.name]
+    )
     build_network.cache_clear()

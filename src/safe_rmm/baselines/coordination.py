@@ -84,8 +84,9 @@ class FixedOrder:
         pass
 
     def act(self, observations: dict) -> dict:
-        return {a: KEEP_LANE_MAX + self.n_base * self.rank[int(a.split("_")[1])]
-                for a in observations}
+        return {
+            a: KEEP_LANE_MAX + self.n_base * self.rank[int(a.split("_")[1])] for a in observations
+        }
 
 
 def rollout_value(env, policy, seed) -> float:
@@ -151,8 +152,11 @@ class OrderOracle:
         if rule > self.value(best, seed):
             best = "first_come"
         self.play = self.plan(best)
-        self.last_search = {"rollouts": rollouts + 1, "seconds": time.perf_counter() - t0,
-                            "order": best if isinstance(best, str) else list(best)}
+        self.last_search = {
+            "rollouts": rollouts + 1,
+            "seconds": time.perf_counter() - t0,
+            "order": best if isinstance(best, str) else list(best),
+        }
 
     def act(self, observations: dict) -> dict:
         return self.play.act(observations)
@@ -163,8 +167,7 @@ class OrderOracle:
             from safe_rmm.env.cav_env import CavEnv
 
             e = self.env
-            self.twin = CavEnv(e.cfg, e.noise_name, fresh_controller(e.controller),
-                               fused=e.fused)
+            self.twin = CavEnv(e.cfg, e.noise_name, fresh_controller(e.controller), fused=e.fused)
         return self.twin
 
     def plan(self, order):

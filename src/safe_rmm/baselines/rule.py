@@ -57,24 +57,38 @@ class RuleConfig(Frozen):
 
     phi_s: float = Field(1.2, ge=0, description="time headway of the safe sequencing [s]")
     delta_s: float = Field(6.74, ge=0, description="standstill part of the headway [m]")
-    epsilon: float = Field(PERCEPTION_BOUND, ge=0,
-                           description="worst-case shift of perceived positions [m]")
-    epsilon_speed: float = Field(PERCEPTION_BOUND, ge=0,
-                                 description="worst-case shift of speeds [m/s]")
-    clearance: float = Field(1.0, ge=0, description="a body occupies a point within "
-                             "(length + width) / 2 + clearance of it [m]")
-    v_floor: float = Field(1.0, gt=0, description="slowest speed assumed for a vehicle that "
-                           "must clear a point before the ego [m/s]")
-    nominal_fallback: bool = Field(True, description="no worst-case safe action: take the "
-                                   "fastest one free of overlap at the perceived states")
+    epsilon: float = Field(
+        PERCEPTION_BOUND, ge=0, description="worst-case shift of perceived positions [m]"
+    )
+    epsilon_speed: float = Field(
+        PERCEPTION_BOUND, ge=0, description="worst-case shift of speeds [m/s]"
+    )
+    clearance: float = Field(
+        1.0,
+        ge=0,
+        description="a body occupies a point within (length + width) / 2 + clearance of it [m]",
+    )
+    v_floor: float = Field(
+        1.0,
+        gt=0,
+        description="slowest speed assumed for a vehicle that "
+        "must clear a point before the ego [m/s]",
+    )
+    nominal_fallback: bool = Field(
+        True,
+        description="no worst-case safe action: take the "
+        "fastest one free of overlap at the perceived states",
+    )
     lookahead: float = Field(80.0, gt=0, description="conflict points farther ahead ignored [m]")
     horizon: float = Field(10.0, gt=0, description="horizon of the ego's predicted profile [s]")
     dt: float = Field(0.1, gt=0, description="step of the predicted profile [s]")
     speed_gain: float = Field(1.5, gt=0, description="ego model a = min(a_ref, gain (v_ref - v))")
     cav_priority: bool = Field(True, description="lower world index goes first between CAVs")
     cav_order: Literal["auto", "index", "first_come"] = Field(
-        "auto", description="priority between CAVs: by world index, or first come (V2V "
-        "arrival times); auto: first_come on intersection_dense, index elsewhere")
+        "auto",
+        description="priority between CAVs: by world index, or first come (V2V "
+        "arrival times); auto: first_come on intersection_dense, index elsewhere",
+    )
     idm_b: float = Field(3.0, gt=0, description="car-following IDM comfortable braking [m/s^2]")
     idm_s0: float = Field(2.0, ge=0, description="car-following IDM jam distance [m]")
     politeness: float = Field(0.3, ge=0, description="MOBIL politeness p")
@@ -120,8 +134,18 @@ def reach_time(dist: float, v: float, a: float, v_max: float) -> float:
     return t_acc + (dist - d_acc) / v_max
 
 
-def ego_profiles(s0: float, v0: float, a_refs, cap_s: np.ndarray, cap_v: np.ndarray,
-                 gain: float, a_min: float, a_max: float, horizon: float, dt: float):
+def ego_profiles(
+    s0: float,
+    v0: float,
+    a_refs,
+    cap_s: np.ndarray,
+    cap_v: np.ndarray,
+    gain: float,
+    a_min: float,
+    a_max: float,
+    horizon: float,
+    dt: float,
+):
     """Predicted (t (T+1,), s (m, T+1), v (m, T+1)) of the ego under each of ``a_refs`` (m,)
     [m/s^2]: ``a = clip(min(a_ref, gain (cap(s) - v)), a_min, a_max)`` with the speed cap
     ``cap_v`` [m/s] tabulated at arc lengths ``cap_s`` [m]."""
@@ -158,8 +182,9 @@ def slacks(t, s, v, c: Conflict, cfg: RuleConfig, clear: float) -> tuple[np.ndar
     go first where ``first >= 0`` and second where ``second >= 0``."""
     t_clear = first_time(t, s, c.s_point + clear)
     d_w, v_w = c.dist - c.eps_s, c.speed + c.eps_v  # the earliest other
-    t_near = reach_time(d_w - clear - cfg.phi_s * v_w - cfg.delta_s, v_w, c.accel,
-                        max(c.v_max, v_w))
+    t_near = reach_time(
+        d_w - clear - cfg.phi_s * v_w - cfg.delta_s, v_w, c.accel, max(c.v_max, v_w)
+    )
     with np.errstate(invalid="ignore"):  # inf - inf: neither ever gets there
         first = np.nan_to_num(t_near - t_clear, nan=np.inf)
     if not c.ego_may_lead:
@@ -169,8 +194,15 @@ def slacks(t, s, v, c: Conflict, cfg: RuleConfig, clear: float) -> tuple[np.ndar
     return first, second
 
 
-def may_claim(c: Conflict, ego_dist: float, ego_v: float, a_max: float, v_max: float,
-              cfg: RuleConfig, clear: float) -> bool:
+def may_claim(
+    c: Conflict,
+    ego_dist: float,
+    ego_v: float,
+    a_max: float,
+    v_max: float,
+    cfg: RuleConfig,
+    clear: float,
+) -> bool:
     """Could CAV ``c`` (most favourable: closer, faster, at ``c.accel``) conclude that it goes
     first ahead of the ego, modelled as a CAV ``ego_dist`` [m] before the point at ``ego_v``?"""
     t_other = reach_time(c.dist - c.eps_s + clear, c.speed + c.eps_v, c.accel, c.v_max)
@@ -187,8 +219,9 @@ def safe_rows(t, s, v, conflicts: list[Conflict], cfg: RuleConfig, clear: float)
     return safe
 
 
-def choose(t, s, v, conflicts: list[Conflict], cfg: RuleConfig, clear: float,
-           committed: bool) -> int:
+def choose(
+    t, s, v, conflicts: list[Conflict], cfg: RuleConfig, clear: float, committed: bool
+) -> int:
     """Row (rows ordered fastest first) of the fastest worst-case safe profile; else (with
     ``nominal_fallback``) of the fastest one free of overlap at the perceived states (no error
     shift, no headway); else the last (slowest) row, or row 0 when ``committed``."""
@@ -202,8 +235,9 @@ def choose(t, s, v, conflicts: list[Conflict], cfg: RuleConfig, clear: float,
     return 0 if committed else s.shape[0] - 1
 
 
-def kinematic_accel(v: float, gap: float, v_limit: float, cfg: RuleConfig, a_min: float,
-                    a_max: float) -> float:
+def kinematic_accel(
+    v: float, gap: float, v_limit: float, cfg: RuleConfig, a_min: float, a_max: float
+) -> float:
     """The notes' estimate [m/s^2] at ``v`` [m/s] behind a bumper gap ``gap`` [m] (inf: free)."""
     target = min(v_limit, max(gap, 0.0) / cfg.follow_headway)
     return float(np.clip((target - v) / cfg.relax_time, a_min, a_max))
@@ -222,8 +256,11 @@ class RulePolicy:
         pass
 
     def act(self, observations: dict) -> dict:
-        return {a: self.decide(k, np.asarray(observations[a]["action_mask"]))
-                for k, a in enumerate(self.env.possible_agents) if a in observations}
+        return {
+            a: self.decide(k, np.asarray(observations[a]["action_mask"]))
+            for k, a in enumerate(self.env.possible_agents)
+            if a in observations
+        }
 
     def decide(self, k: int, mask: np.ndarray) -> int:
         """Action of CAV ``k`` given its action mask (n_actions,)."""
@@ -235,19 +272,36 @@ class RulePolicy:
         v_lim = road.lanes[lane].speed_limit
         actions = [KEEP_LANE_MAX] + [FIRST_LEVEL + lv for lv in reversed(range(n_lv))]
         a_refs = [vc.a_max] + [lv / n_lv * vc.a_max for lv in reversed(range(n_lv))]
-        points = [(o, sc, so) for o, sc, so in road.conflicts_of(lane)
-                  if sc + clear > s_e and sc - s_e < cfg.lookahead]
+        points = [
+            (o, sc, so)
+            for o, sc, so in road.conflicts_of(lane)
+            if sc + clear > s_e and sc - s_e < cfg.lookahead
+        ]
         idx = 0
         conflicts = self._conflicts(i, s_e, v_e, points, others, clear, vc.a_max, v_lim)
         if conflicts:
-            t, s, v = ego_profiles(s_e, v_e, a_refs, *self._cap(lane), cfg.speed_gain, vc.a_min,
-                                   vc.a_max, cfg.horizon, cfg.dt)
+            t, s, v = ego_profiles(
+                s_e,
+                v_e,
+                a_refs,
+                *self._cap(lane),
+                cfg.speed_gain,
+                vc.a_min,
+                vc.a_max,
+                cfg.horizon,
+                cfg.dt,
+            )
             stop = v_e**2 / (2.0 * -vc.a_min) + v_e * vc.accel_lag
             committed = s_e + stop > min(c.s_point for c in conflicts) - clear
             idx = choose(t, s, v, conflicts, cfg, clear, committed)
         lead = self._neighbours(lane, s_e, i, others)
-        a_fol = vc.a_max if lead[2] < 0 else idm_accel(
-            v_e, lead[1], lead[0], v_lim, vc.a_max, cfg.idm_b, cfg.phi_s, cfg.idm_s0, 4.0, True)
+        a_fol = (
+            vc.a_max
+            if lead[2] < 0
+            else idm_accel(
+                v_e, lead[1], lead[0], v_lim, vc.a_max, cfg.idm_b, cfg.phi_s, cfg.idm_s0, 4.0, True
+            )
+        )
         idx = max(idx, next((n for n, a in enumerate(a_refs) if a <= a_fol + 1e-9), n_lv))
         action = actions[idx]
         if not points:
@@ -279,8 +333,16 @@ class RulePolicy:
                 if j == i or so - s[j] + es[j] + clear <= 0.0:
                     continue  # the ego itself, or surely past the point
                 cav = kind[j] == CAV
-                c = Conflict(sc, so - s[j], max(va[j], 0.0), a_max if cav else 0.0,
-                             road.lanes[o].speed_limit, True, es[j], ev[j])
+                c = Conflict(
+                    sc,
+                    so - s[j],
+                    max(va[j], 0.0),
+                    a_max if cav else 0.0,
+                    road.lanes[o].speed_limit,
+                    True,
+                    es[j],
+                    ev[j],
+                )
                 if cav and cfg.cav_priority and self._before(i, int(j), sc, so, s_e, v_e):
                     if not may_claim(c, sc - s_e, v_e, a_max, v_lim, cfg, clear):
                         continue  # CAV j yields to the ego
@@ -294,8 +356,9 @@ class RulePolicy:
             return self.env.cfg.scenario.name == "intersection_dense"
         return order == "first_come"
 
-    def _before(self, i: int, j: int, s_point: float, s_other: float, s_e: float,
-                v_e: float) -> bool:
+    def _before(
+        self, i: int, j: int, s_point: float, s_other: float, s_e: float, v_e: float
+    ) -> bool:
         """True when the ego (world index ``i``) has priority over CAV ``j`` at the point
         (``s_point`` on the ego lane, ``s_other`` on j's): the index rule, or first come by the
         V2V arrival times at ``a_max`` (ties: the lower index)."""
@@ -331,9 +394,23 @@ class RulePolicy:
         if lane not in self._caps:
             road, pc = self.env.layout.road, self.env.cfg.planner
             t, grid = lane_table(road), np.arange(0.0, road.lanes[lane].length + 0.5, 0.5)
-            self._caps[lane] = grid, np.array([speed_cap(
-                lane, x, pc.lat_accel_max, t.speed_limit, t.kappa_s, t.kappa, t.kappa_off)
-                for x in grid])
+            self._caps[lane] = (
+                grid,
+                np.array(
+                    [
+                        speed_cap(
+                            lane,
+                            x,
+                            pc.lat_accel_max,
+                            t.speed_limit,
+                            t.kappa_s,
+                            t.kappa,
+                            t.kappa_off,
+                        )
+                        for x in grid
+                    ]
+                ),
+            )
         return self._caps[lane]
 
     def _mobil(self, i, lane, v_e, others, mask, lead, v_lim) -> int | None:
@@ -353,8 +430,9 @@ class RulePolicy:
                 continue
             s_t = float(road.lanes[target].to_frenet(env.world.state[i, :2])[0])
             g_l, v_l, _, g_f, v_f, j_f = self._neighbours(target, s_t, i, others)
-            if (g_l < cfg.delta_s + cfg.phi_s * max(v_e - v_l, 0.0)
-                    or g_f < cfg.delta_s + cfg.phi_s * max(v_f - v_e, 0.0)):
+            if g_l < cfg.delta_s + cfg.phi_s * max(
+                v_e - v_l, 0.0
+            ) or g_f < cfg.delta_s + cfg.phi_s * max(v_f - v_e, 0.0):
                 continue  # no safe gap
             gain = est(v_e, g_l) - est(v_e, lead[0]) + cfg.politeness * gain_old
             if j_f >= 0 and kind[j_f] == CAV:

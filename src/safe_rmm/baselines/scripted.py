@@ -72,13 +72,16 @@ class FreeLane:
         pass
 
     def act(self, observations: dict) -> dict:
-        return {agent: self.choose(ob["observation"], ob["action_mask"])
-                for agent, ob in observations.items()}
+        return {
+            agent: self.choose(ob["observation"], ob["action_mask"])
+            for agent, ob in observations.items()
+        }
 
     def choose(self, x: np.ndarray, mask: np.ndarray) -> int:
         """One agent's action from its observation ``x`` (F,) and ``mask`` (A,)."""
-        own, left, right = (x[self.start + k * PER_LANE: self.start + (k + 1) * PER_LANE]
-                            for k in range(3))
+        own, left, right = (
+            x[self.start + k * PER_LANE : self.start + (k + 1) * PER_LANE] for k in range(3)
+        )
         best, action = own[2] + self.margin, KEEP_LANE_MAX
         for lane, change in ((left, CHANGE_LANE_LEFT), (right, CHANGE_LANE_RIGHT)):
             if mask[change] and lane[0] > 0 and lane[2] > best:
@@ -102,5 +105,10 @@ def _order_oracle(env):
     return OrderOracle(env, int(os.environ.get("SAFE_RMM_ORACLE_BUDGET", "24")))
 
 
-SCRIPTED = {"keep_lane_max": KeepLaneMax, "random": RandomPolicy, "free_lane": FreeLane,
-            "first_come": _first_come, "order_oracle": _order_oracle}
+SCRIPTED = {
+    "keep_lane_max": KeepLaneMax,
+    "random": RandomPolicy,
+    "free_lane": FreeLane,
+    "first_come": _first_come,
+    "order_oracle": _order_oracle,
+}

@@ -80,10 +80,16 @@ VERTEX, LIPSCHITZ, STOP = 0, 1, 2
 def _half_extents(alpha: float, half_l: float, half_w: float) -> tuple[float, float]:
     """Largest frame half extents (long, lat) of a body whose heading is within ``alpha``."""
     diag = float(np.hypot(half_l, half_w))
-    hx = diag if alpha >= np.arctan2(half_w, half_l) else (
-        half_l * np.cos(alpha) + half_w * np.sin(alpha))
-    hy = diag if alpha >= np.arctan2(half_l, half_w) else (
-        half_l * np.sin(alpha) + half_w * np.cos(alpha))
+    hx = (
+        diag
+        if alpha >= np.arctan2(half_w, half_l)
+        else (half_l * np.cos(alpha) + half_w * np.sin(alpha))
+    )
+    hy = (
+        diag
+        if alpha >= np.arctan2(half_l, half_w)
+        else (half_l * np.sin(alpha) + half_w * np.cos(alpha))
+    )
     return float(hx), float(hy)
 
 
@@ -93,11 +99,16 @@ class CaseParams(Frozen):
     a: float = Field(gt=0, description="longitudinal weight [s] (time headway)")
     b: float = Field(gt=0, description="lateral weight [s]")
     v0: float = Field(gt=0, description="speed offset [m/s]; a*v0, b*v0 = standstill axes [m]")
-    ego_heading_max: float = Field(0.4, ge=0, le=np.pi / 2,
-                                   description="assumed |ego heading - lane heading| [rad] "
-                                   "(the MPC bounds its plan below this, MpcConfig.heading_*)")
-    other_heading_max: float = Field(np.pi / 2, ge=0, le=np.pi / 2,
-                                     description="assumed |other heading - lane heading| [rad]")
+    ego_heading_max: float = Field(
+        0.4,
+        ge=0,
+        le=np.pi / 2,
+        description="assumed |ego heading - lane heading| [rad] "
+        "(the MPC bounds its plan below this, MpcConfig.heading_*)",
+    )
+    other_heading_max: float = Field(
+        np.pi / 2, ge=0, le=np.pi / 2, description="assumed |other heading - lane heading| [rad]"
+    )
 
     def coverage(self, length: float = BODY_LENGTH, width: float = BODY_WIDTH) -> float:
         """``X^2/(a v0)^2 + Y^2/(b v0)^2``: < 1 iff b >= 0 excludes overlap (module doc)."""
@@ -109,15 +120,21 @@ class CaseParams(Frozen):
 class BarrierConfig(Frozen):
     """Barrier shapes, robustness and neighbour selection of the MPC-CBF controllers."""
 
-    preceding: CaseParams = Field(CaseParams(a=1.0, b=1.2, v0=6.0),
-                                  description="case i: nearest ahead in the ego lane corridor")
-    lane_change: CaseParams = Field(CaseParams(a=1.0, b=0.4, v0=10.0, other_heading_max=0.4),
-                                    description="case ii: front and rear in the target lane")
-    crossing: CaseParams = Field(CaseParams(a=1.4, b=1.2, v0=5.0),
-                                 description="case iii: crossing / merging lanes")
+    preceding: CaseParams = Field(
+        CaseParams(a=1.0, b=1.2, v0=6.0),
+        description="case i: nearest ahead in the ego lane corridor",
+    )
+    lane_change: CaseParams = Field(
+        CaseParams(a=1.0, b=0.4, v0=10.0, other_heading_max=0.4),
+        description="case ii: front and rear in the target lane",
+    )
+    crossing: CaseParams = Field(
+        CaseParams(a=1.4, b=1.2, v0=5.0), description="case iii: crossing / merging lanes"
+    )
     epsilon: tuple[float, float, float, float] = Field(
         (PERCEPTION_BOUND,) * 4,
-        description="robust bound on the perception error of (x, y [m], vx, vy [m/s])")
+        description="robust bound on the perception error of (x, y [m], vx, vy [m/s])",
+    )
     robust: Literal["vertex", "lipschitz"] = Field("vertex", description="worst-case form")
     gamma: float = Field(0.25, gt=0, le=1, description="DT-CBF rate: b+ >= (1 - gamma) b")
     max_neighbours: int = Field(3, ge=1, le=8, description="constrained vehicles per CAV")
@@ -128,29 +145,54 @@ class BarrierConfig(Frozen):
     commit_margin: float = Field(1.0, ge=0, description="extra stopping distance [m]")
     cav_priority: bool = Field(True, description="crossing CAVs: lower index goes first")
     lane_reports: Literal["none", "cav", "all"] = Field(
-        "all", description="whose lane reports narrow the lateral error box: nobody, CAVs "
-        "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see control.lane_reports")
+        "all",
+        description="whose lane reports narrow the lateral error box: nobody, CAVs "
+        "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see control.lane_reports",
+    )
     merge_yield: bool = Field(True, description="case iii merges: go first only with a safe gap")
-    merge_accel: float = Field(2.0, gt=0, description="ego acceleration assumed after a merge "
-                               "[m/s^2]")
-    merge_lat_accel: float = Field(3.0, gt=0, description="curve speed cap assumed for the "
-                                   "ego up to the merge, sqrt(a_lat / kappa) [m/s^2]")
-    merge_horizon: float = Field(4.0, gt=0, description="gap checked until this long after the "
-                                 "ego clears the merge point [s]")
-    merge_headway: float = Field(0.3, ge=0, description="time headway of the follower on top of "
-                                 "the contact length and clearance [s]")
-    stopping: bool = Field(True, description="also keep a braking-safe distance to vehicles "
-                           "ahead on the ego's way (stopping-distance barrier, module doc)")
-    stop_decel: float = Field(5.0, gt=0, description="ego braking beta the stopping barrier "
-                              "assumes [m/s^2] (used as min(beta, |a_min|))")
-    stop_lag: float = Field(0.3, ge=0, description="ego delay tau before braking at beta: "
-                            "actuator lag and jerk limit [s]")
-    stop_margin: float = Field(1.0, ge=0, description="distance kept at standstill beyond the "
-                               "body length [m]")
+    merge_accel: float = Field(
+        2.0, gt=0, description="ego acceleration assumed after a merge [m/s^2]"
+    )
+    merge_lat_accel: float = Field(
+        3.0,
+        gt=0,
+        description="curve speed cap assumed for the "
+        "ego up to the merge, sqrt(a_lat / kappa) [m/s^2]",
+    )
+    merge_horizon: float = Field(
+        4.0,
+        gt=0,
+        description="gap checked until this long after the ego clears the merge point [s]",
+    )
+    merge_headway: float = Field(
+        0.3,
+        ge=0,
+        description="time headway of the follower on top of the contact length and clearance [s]",
+    )
+    stopping: bool = Field(
+        True,
+        description="also keep a braking-safe distance to vehicles "
+        "ahead on the ego's way (stopping-distance barrier, module doc)",
+    )
+    stop_decel: float = Field(
+        5.0,
+        gt=0,
+        description="ego braking beta the stopping barrier "
+        "assumes [m/s^2] (used as min(beta, |a_min|))",
+    )
+    stop_lag: float = Field(
+        0.3,
+        ge=0,
+        description="ego delay tau before braking at beta: actuator lag and jerk limit [s]",
+    )
+    stop_margin: float = Field(
+        1.0, ge=0, description="distance kept at standstill beyond the body length [m]"
+    )
     no_reverse: bool = Field(True, description="same-direction vehicles never move backward")
     recovery: bool = Field(True, description="if b < 0 already, require b not to decrease")
-    length: float = Field(BODY_LENGTH, gt=0,
-                          description="body length the coverage is checked for [m]")
+    length: float = Field(
+        BODY_LENGTH, gt=0, description="body length the coverage is checked for [m]"
+    )
     width: float = Field(BODY_WIDTH, gt=0, description="body width the coverage is checked for [m]")
 
     @field_validator("epsilon", mode="before")
@@ -165,8 +207,10 @@ class BarrierConfig(Frozen):
         for name in ("preceding", "lane_change", "crossing"):
             c = getattr(self, name).coverage(self.length, self.width)
             if c >= 1.0:
-                raise ValueError(f"{name}: ellipse at v=0 does not cover the bodies "
-                                 f"(X^2/(a v0)^2 + Y^2/(b v0)^2 = {c:.3f} >= 1)")
+                raise ValueError(
+                    f"{name}: ellipse at v=0 does not cover the bodies "
+                    f"(X^2/(a v0)^2 + Y^2/(b v0)^2 = {c:.3f} >= 1)"
+                )
         return self
 
     def case(self, kind: int) -> CaseParams:
@@ -188,16 +232,22 @@ def to_frame(dx: np.ndarray, dy: np.ndarray, theta: float) -> tuple[np.ndarray, 
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def ellipse(x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParams,
-            v_scale: np.ndarray | None = None) -> np.ndarray:
+def ellipse(
+    x_i: np.ndarray,
+    p_j: np.ndarray,
+    theta: float,
+    case: CaseParams,
+    v_scale: np.ndarray | None = None,
+) -> np.ndarray:
     """Barrier value; ``x_i`` (..., 4), ``p_j`` (..., 2) -> (...). ``v_scale`` default ``v_i``."""
     rl, rt = to_frame(x_i[..., 0] - p_j[..., 0], x_i[..., 1] - p_j[..., 1], theta)
     s = (x_i[..., 3] if v_scale is None else v_scale) + case.v0
     return rl**2 / (case.a * s) ** 2 + rt**2 / (case.b * s) ** 2 - 1.0
 
 
-def ellipse_grad(x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParams
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def ellipse_grad(
+    x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParams
+) -> tuple[np.ndarray, np.ndarray]:
     """(db/dx_i (..., 4), db/dp_j (..., 2)) of the ego-scaled ellipse."""
     c, s_ = np.cos(theta), np.sin(theta)
     rl, rt = to_frame(x_i[..., 0] - p_j[..., 0], x_i[..., 1] - p_j[..., 1], theta)
@@ -209,8 +259,14 @@ def ellipse_grad(x_i: np.ndarray, p_j: np.ndarray, theta: float, case: CaseParam
     return dxi, -dxi[..., :2]
 
 
-def lie_derivatives(x_i: np.ndarray, p_j: np.ndarray, v_j: np.ndarray, theta: float,
-                    case: CaseParams, wheelbase: float) -> tuple[np.ndarray, np.ndarray]:
+def lie_derivatives(
+    x_i: np.ndarray,
+    p_j: np.ndarray,
+    v_j: np.ndarray,
+    theta: float,
+    case: CaseParams,
+    wheelbase: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """``L_f b`` (...) with the other's drift ``v_j`` (..., 2), and ``L_g b`` (..., 2).
 
     ``L_f b = db/dx_i . f(x_i) + db/dp_j . v_j``; ``L_g b = db/dx_i . g(x_i)`` = (-2(b+1)/s, 0):
@@ -287,8 +343,16 @@ def _min_bilinear(d_hat, e_p, vr_hat, e_v, kappa):
     return float(np.min(2 * d * vr_hat - 2 * np.abs(d) * e_v + kappa * d * d))
 
 
-def robust_cbf_condition(x_i: np.ndarray, u: np.ndarray, z_hat: np.ndarray, eps, theta: float,
-                         case: CaseParams, k: float, mode: str = "vertex") -> float:
+def robust_cbf_condition(
+    x_i: np.ndarray,
+    u: np.ndarray,
+    z_hat: np.ndarray,
+    eps,
+    theta: float,
+    case: CaseParams,
+    k: float,
+    mode: str = "vertex",
+) -> float:
     """``min over |w|_inf <= eps`` of ``L_f b + L_g b u + k b`` at the true state ``z_hat - w``.
 
     The continuous-time robust CBF condition (paper Eq. robust_trust_cbf_condition) for one ego
@@ -307,8 +371,10 @@ def robust_cbf_condition(x_i: np.ndarray, u: np.ndarray, z_hat: np.ndarray, eps,
     s = x_i[3] + case.v0
     kappa = k - 2.0 * u[0] / s
     total = -k
-    for d_hat, vr_hat, e_p, e_v, w in ((rl, vil - vjl, ep[0], ev[0], case.a),
-                                       (rt, vit - vjt, ep[1], ev[1], case.b)):
+    for d_hat, vr_hat, e_p, e_v, w in (
+        (rl, vil - vjl, ep[0], ev[0], case.a),
+        (rt, vit - vjt, ep[1], ev[1], case.b),
+    ):
         scale = 1.0 / (w * s) ** 2
         if mode == "vertex":
             total += scale * _min_bilinear(d_hat, e_p, vr_hat, e_v, kappa)
@@ -318,4 +384,3 @@ def robust_cbf_condition(x_i: np.ndarray, u: np.ndarray, z_hat: np.ndarray, eps,
             centre = 2 * d_hat * vr_hat + kappa * d_hat**2
             total += scale * (centre - grad_d * e_p - grad_v * e_v)
     return float(total)
-

@@ -27,15 +27,66 @@ from safe_rmm.sim.world import World, geometry, tick
 
 
 @njit(cache=True)
-def run_decision(ticks, duration, n_sub, t0, law, law_params,
-                 state, lane, s, d, leader, gap, crashed, touching, length, width, params,
-                 lane_width, cav_idx, cav_pos, hdv_idx, pts, cum, offsets,
-                 a_min, a_max, wheelbase, steer_max,
-                 behaviour, v_des, hdv_lc_d0, hdv_lc_t0, hdv_lc_dur, sg, phase, phase_t, idm,
-                 a_ref, changing, lc_t0, lc_d0, lc_s0, lc_len, lc_from, a_lat, done_offset,
-                 timeout, stay_offset,
-                 speed_limit, kappa_s, kappa, kappa_off,
-                 events, speed_sum, hits, u_cav, geo, leader_out):
+def run_decision(
+    ticks,
+    duration,
+    n_sub,
+    t0,
+    law,
+    law_params,
+    state,
+    lane,
+    s,
+    d,
+    leader,
+    gap,
+    crashed,
+    touching,
+    length,
+    width,
+    params,
+    lane_width,
+    cav_idx,
+    cav_pos,
+    hdv_idx,
+    pts,
+    cum,
+    offsets,
+    a_min,
+    a_max,
+    wheelbase,
+    steer_max,
+    behaviour,
+    v_des,
+    hdv_lc_d0,
+    hdv_lc_t0,
+    hdv_lc_dur,
+    sg,
+    phase,
+    phase_t,
+    idm,
+    a_ref,
+    changing,
+    lc_t0,
+    lc_d0,
+    lc_s0,
+    lc_len,
+    lc_from,
+    a_lat,
+    done_offset,
+    timeout,
+    stay_offset,
+    speed_limit,
+    kappa_s,
+    kappa,
+    kappa_off,
+    events,
+    speed_sum,
+    hits,
+    u_cav,
+    geo,
+    leader_out,
+):
     """Run ``ticks`` control ticks of ``duration`` [s] (``n_sub`` substeps each) from ``t0``.
 
     Updates in place the world's ``state``, ``crashed``, ``touching`` and ``lane`` (an aborted
@@ -56,13 +107,43 @@ def run_decision(ticks, duration, n_sub, t0, law, law_params,
     for _ in range(ticks):
         for c in range(cav_idx.shape[0]):
             i = cav_idx[c]
-            v_ref, d0, s0, length_lc = plan(c, i, lane, s, changing, lc_d0, lc_s0, lc_len,
-                                            a_lat, speed_limit, kappa_s, kappa, kappa_off)
+            v_ref, d0, s0, length_lc = plan(
+                c,
+                i,
+                lane,
+                s,
+                changing,
+                lc_d0,
+                lc_s0,
+                lc_len,
+                a_lat,
+                speed_limit,
+                kappa_s,
+                kappa,
+                kappa_off,
+            )
             if law == LANE_KEEPING:
-                a, phi = lane_keeping(state[i, 0], state[i, 1], state[i, 2], state[i, 3],
-                                      lane[i], s[i], a_ref[c], v_ref, d0, s0, length_lc,
-                                      law_params[0], a_min, a_max, wheelbase, steer_max,
-                                      pts, cum, offsets)
+                a, phi = lane_keeping(
+                    state[i, 0],
+                    state[i, 1],
+                    state[i, 2],
+                    state[i, 3],
+                    lane[i],
+                    s[i],
+                    a_ref[c],
+                    v_ref,
+                    d0,
+                    s0,
+                    length_lc,
+                    law_params[0],
+                    a_min,
+                    a_max,
+                    wheelbase,
+                    steer_max,
+                    pts,
+                    cum,
+                    offsets,
+                )
             else:
                 raise ValueError("run_decision: unknown FastLaw code")
             u_cav[c, 0], u_cav[c, 1] = a, phi
@@ -70,24 +151,77 @@ def run_decision(ticks, duration, n_sub, t0, law, law_params,
         for c in range(cav_idx.shape[0]):
             cmds[cav_idx[c], 0], cmds[cav_idx[c], 1] = u_cav[c, 0], u_cav[c, 1]
         if hdv_idx.shape[0] > 0:
-            u_hdv = hdv_kernel(t, state, hdv_idx, behaviour, v_des, leader, gap, lane, s,
-                               hdv_lc_d0, hdv_lc_t0, hdv_lc_dur, sg, phase, phase_t, idm,
-                               a_min, a_max, wheelbase, steer_max, pts, cum, offsets)
+            u_hdv = hdv_kernel(
+                t,
+                state,
+                hdv_idx,
+                behaviour,
+                v_des,
+                leader,
+                gap,
+                lane,
+                s,
+                hdv_lc_d0,
+                hdv_lc_t0,
+                hdv_lc_dur,
+                sg,
+                phase,
+                phase_t,
+                idm,
+                a_min,
+                a_max,
+                wheelbase,
+                steer_max,
+                pts,
+                cum,
+                offsets,
+            )
             for h in range(hdv_idx.shape[0]):
                 cmds[hdv_idx[h], 0], cmds[hdv_idx[h], 1] = u_hdv[h, 0], u_hdv[h, 1]
-        k_new, s, d, heading, leader, gap = tick(state, lane, cmds, crashed, touching, length,
-                                                 width, params, a_min, t, duration, n_sub, pts,
-                                                 cum, offsets, lane_width, events, k)
+        k_new, s, d, heading, leader, gap = tick(
+            state,
+            lane,
+            cmds,
+            crashed,
+            touching,
+            length,
+            width,
+            params,
+            a_min,
+            t,
+            duration,
+            n_sub,
+            pts,
+            cum,
+            offsets,
+            lane_width,
+            events,
+            k,
+        )
         for e in range(k, k_new):
             for v in (int(events[e, 0]), int(events[e, 1])):
                 if cav_pos[v] >= 0:
                     hits[cav_pos[v]] += 1.0
         k = k_new
         t = t + duration
-        if finish_lane_changes(changing, lc_t0, lc_s0, lc_len, lc_from, cav_idx, lane, s, d, t,
-                               done_offset, timeout, stay_offset):
-            s, d, heading, leader, gap = geometry(state, lane, length, width, pts, cum, offsets,
-                                                  lane_width)
+        if finish_lane_changes(
+            changing,
+            lc_t0,
+            lc_s0,
+            lc_len,
+            lc_from,
+            cav_idx,
+            lane,
+            s,
+            d,
+            t,
+            done_offset,
+            timeout,
+            stay_offset,
+        ):
+            s, d, heading, leader, gap = geometry(
+                state, lane, length, width, pts, cum, offsets, lane_width
+            )
         for c in range(cav_idx.shape[0]):
             speed_sum[c] += state[cav_idx[c], 3]
     geo[0], geo[1], geo[2], geo[3] = s, d, heading, gap
@@ -115,21 +249,57 @@ class FusedLoop:
         lt = planner.table(world)
         self._head = (law.code, law.params, world.state, world.lane)  # before the geometry
         self._tail = (  # after the geometry (s, d, leader, gap)
-            world.crashed, world.touching, world.length, world.width, world.params,
-            world.lane_width, world.cav_idx, world.cav_pos, world.hdv_idx, road.pts, road.cum,
-            road.offsets, vc.a_min, vc.a_max, vc.wheelbase, vc.steer_max,
-            dr.behaviour, dr.v_des, dr.lc_d0, dr.lc_t0, dr.cfg.lane_change_time, dr.sg, dr.phase,
-            dr.phase_t, dr.idm,
-            planner.a_ref, planner.changing, planner.lc_t0, planner.lc_d0, planner.lc_s0,
-            planner.lc_len, planner.lc_from, pc.lat_accel_max, pc.lc_done_offset, pc.lc_timeout,
+            world.crashed,
+            world.touching,
+            world.length,
+            world.width,
+            world.params,
+            world.lane_width,
+            world.cav_idx,
+            world.cav_pos,
+            world.hdv_idx,
+            road.pts,
+            road.cum,
+            road.offsets,
+            vc.a_min,
+            vc.a_max,
+            vc.wheelbase,
+            vc.steer_max,
+            dr.behaviour,
+            dr.v_des,
+            dr.lc_d0,
+            dr.lc_t0,
+            dr.cfg.lane_change_time,
+            dr.sg,
+            dr.phase,
+            dr.phase_t,
+            dr.idm,
+            planner.a_ref,
+            planner.changing,
+            planner.lc_t0,
+            planner.lc_d0,
+            planner.lc_s0,
+            planner.lc_len,
+            planner.lc_from,
+            pc.lat_accel_max,
+            pc.lc_done_offset,
+            pc.lc_timeout,
             world.lane_width - pc.lc_start_offset,
-            lt.speed_limit, lt.kappa_s, lt.kappa, lt.kappa_off)
+            lt.speed_limit,
+            lt.kappa_s,
+            lt.kappa,
+            lt.kappa_off,
+        )
         self._shape = (None, None, 0, None)  # (ticks, duration) -> substeps, event buffer
 
     def bound_to(self, world: World, planner: Planner, law: FastLaw) -> bool:
         """Whether this loop runs exactly these objects."""
-        return (self.world is world and self.planner is planner and self.law is law
-                and self.drivers is world.drivers)
+        return (
+            self.world is world
+            and self.planner is planner
+            and self.law is law
+            and self.drivers is world.drivers
+        )
 
     def run(self, ticks: int, duration: float):
         """:func:`run_fused` on the bound world and planner."""
@@ -141,9 +311,24 @@ class FusedLoop:
         n, n_cav = len(world.kind), len(world.cav_idx)
         speed_sum, hits, u = np.zeros(n_cav), np.zeros(n_cav), np.empty((n_cav, 2))
         geo, leader = np.empty((4, n)), np.empty(n, dtype=np.int64)
-        k = run_decision(ticks, duration, n_sub, world.time, *self._head, world.s, world.d,
-                         world.leader, world.gap, *self._tail, events, speed_sum, hits, u, geo,
-                         leader)
+        k = run_decision(
+            ticks,
+            duration,
+            n_sub,
+            world.time,
+            *self._head,
+            world.s,
+            world.d,
+            world.leader,
+            world.gap,
+            *self._tail,
+            events,
+            speed_sum,
+            hits,
+            u,
+            geo,
+            leader,
+        )
         world.s, world.d, world.lane_heading, world.gap = geo  # fresh arrays, as World.step gives
         world.leader = leader
         if k:

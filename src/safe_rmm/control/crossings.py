@@ -36,8 +36,10 @@ def lane_conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, floa
     hit = _CACHE.get(key)
     if hit is None or hit[0] is not road:
         kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
-        out = tuple((o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
-                    for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True))
+        out = tuple(
+            (o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
+            for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True)
+        )
         hit = _CACHE[key] = (road, out)
     return hit[1]
 
@@ -47,8 +49,9 @@ def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> floa
     return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
 
 
-def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfig,
-                    vehicle: VehicleConfig) -> frozenset[int]:
+def committed_lanes(
+    road: Road, lane: int, s: float, v: float, cfg: BarrierConfig, vehicle: VehicleConfig
+) -> frozenset[int]:
     """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
 
     Committed means that even full braking cannot stop the body before the conflict zone
@@ -57,8 +60,9 @@ def committed_lanes(road: Road, lane: int, s: float, v: float, cfg: BarrierConfi
     """
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
-    return frozenset(o for o, s_e, _, _w in lane_conflicts(road, lane)
-                     if s <= s_e + clr and reach > s_e - clr)
+    return frozenset(
+        o for o, s_e, _, _w in lane_conflicts(road, lane) if s <= s_e + clr and reach > s_e - clr
+    )
 
 
 def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -76,8 +80,22 @@ def project(road: Road, lane: int, z: np.ndarray, eps):
     return s, d, es, ed, np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3], ev
 
 
-def mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road, cfg, vehicle, commits,
-              reports=None, used=None, priority=None) -> tuple[bool, float]:
+def mark_crossings(
+    case,
+    ego,
+    ego_index,
+    lane,
+    s_i,
+    others,
+    kind,
+    road,
+    cfg,
+    vehicle,
+    commits,
+    reports=None,
+    used=None,
+    priority=None,
+) -> tuple[bool, float]:
     """Mark case (iii) vehicles in ``case`` in place.
 
     ``priority``: (n,) intent levels of the CAV-CAV order (:func:`~safe_rmm.control.order.
@@ -111,14 +129,31 @@ def mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road, cfg, veh
                 if other in mine:
                     hurry = True
                     continue
-                if (cfg.cav_priority and kind[j] == CAV
-                        and goes_first(ego_index, int(j), priority)
-                        and lane not in commits.get(int(j), frozenset())):
+                if (
+                    cfg.cav_priority
+                    and kind[j] == CAV
+                    and goes_first(ego_index, int(j), priority)
+                    and lane not in commits.get(int(j), frozenset())
+                ):
                     continue  # the ego goes first; CAV j yields
                 case[j] = CROSSING
                 free[j] = False
-                if (wait == wait and cfg.merge_yield and kind[j] != CAV and s_i < s_e
-                        and not merge_ahead_ok(road, lane, s_i, float(ego[3]), s_e,
-                                                s[j] + es[j] - s_o, vt[j] + ev[j], cfg, clr)):
+                if (
+                    wait == wait
+                    and cfg.merge_yield
+                    and kind[j] != CAV
+                    and s_i < s_e
+                    and not merge_ahead_ok(
+                        road,
+                        lane,
+                        s_i,
+                        float(ego[3]),
+                        s_e,
+                        s[j] + es[j] - s_o,
+                        vt[j] + ev[j],
+                        cfg,
+                        clr,
+                    )
+                ):
                     stop = min(stop, wait)
     return hurry, stop

@@ -34,8 +34,7 @@ HEADING_TOL = 0.6  # [rad]
 
 
 @njit(cache=True)
-def _match(xy, psi, lane_of, is_cav, d, partner, pts, cum, offsets, widths, centred, margin,
-           tol):
+def _match(xy, psi, lane_of, is_cav, d, partner, pts, cum, offsets, widths, centred, margin, tol):
     """(n, n_lanes) band half-widths [m] (0: not on that lane); ``partner`` (n_lanes, 2) =
     (left, right) lane ids."""
     n, n_lanes = xy.shape[0], widths.shape[0]
@@ -65,9 +64,21 @@ def lane_reports(world) -> np.ndarray:
     row of zeros: no report), from the world's truth (module doc)."""
     road: Road = world.road
     partner, widths = _lane_tables(road)
-    return _match(np.ascontiguousarray(world.state[:, :2]), world.state[:, 2].copy(),
-                  world.lane, world.kind == CAV, world.d, partner, road.pts, road.cum,
-                  road.offsets, widths, CENTRED, MARGIN, HEADING_TOL)
+    return _match(
+        np.ascontiguousarray(world.state[:, :2]),
+        world.state[:, 2].copy(),
+        world.lane,
+        world.kind == CAV,
+        world.d,
+        partner,
+        road.pts,
+        road.cum,
+        road.offsets,
+        widths,
+        CENTRED,
+        MARGIN,
+        HEADING_TOL,
+    )
 
 
 _TABLES: dict[int, tuple] = {}

@@ -26,8 +26,7 @@ def merge_wait(road: Road, lane: int, other: int, s_merge: float, step: float = 
 
 
 @njit(cache=True)
-def merge_gap_ok(gap_e, v_e, v_curve, v_limit, accel, gap_j, v_j, need, clear, horizon,
-                 dt=0.05):
+def merge_gap_ok(gap_e, v_e, v_curve, v_limit, accel, gap_j, v_j, need, clear, horizon, dt=0.05):
     """True if the ego can merge ahead of another vehicle and stay clear of it.
 
     Positions are arc lengths relative to the merge point on the shared lane [m]: the ego at
@@ -61,5 +60,17 @@ def merge_ahead_ok(road, lane, s_i, v_i, s_e, gap_j, v_j, cfg, clr) -> bool:
     k = ln.max_curvature(s_i - 2.0, s_e + clr)
     v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
     need = cfg.length + cfg.clearance + cfg.merge_headway * max(v_j, 0.0)
-    return bool(merge_gap_ok(s_i - s_e, v_i, v_curve, ln.speed_limit, cfg.merge_accel, gap_j,
-                             max(v_j, 0.0), need, clr, cfg.merge_horizon))
+    return bool(
+        merge_gap_ok(
+            s_i - s_e,
+            v_i,
+            v_curve,
+            ln.speed_limit,
+            cfg.merge_accel,
+            gap_j,
+            max(v_j, 0.0),
+            need,
+            clr,
+            cfg.merge_horizon,
+        )
+    )

@@ -68,8 +68,20 @@ def fallback_command(scene: Scene, k: int) -> np.ndarray:
     """
     road, vc, ref = scene.road, scene.vehicle, scene.refs[k]
     x, y, psi, v = scene.ego[k, :4]
-    phi = pursuit_steer(x, y, psi, v, ref.lane, float(scene.ego_s[k]), float(scene.ego_d[k]),
-                        road.pts, road.cum, road.offsets, vc.wheelbase, vc.steer_max)
+    phi = pursuit_steer(
+        x,
+        y,
+        psi,
+        v,
+        ref.lane,
+        float(scene.ego_s[k]),
+        float(scene.ego_d[k]),
+        road.pts,
+        road.cum,
+        road.offsets,
+        vc.wheelbase,
+        vc.steer_max,
+    )
     return np.array([vc.a_min, phi])
 
 
@@ -83,8 +95,12 @@ class MpcCbfBase(Controller):
 
     name = "mpc_cbf"
 
-    def __init__(self, vehicle: VehicleConfig | None = None, cfg: MpcConfig | None = None,
-                 barrier: BarrierConfig | None = None) -> None:
+    def __init__(
+        self,
+        vehicle: VehicleConfig | None = None,
+        cfg: MpcConfig | None = None,
+        barrier: BarrierConfig | None = None,
+    ) -> None:
         self.vehicle = vehicle or VehicleConfig()
         self.cfg = cfg or MpcConfig()
         self.barrier = barrier or BarrierConfig()
@@ -99,9 +115,17 @@ class MpcCbfBase(Controller):
     def commits(self, scene: Scene) -> dict[int, frozenset[int]]:
         """World index of every CAV -> the lanes it is committed to cross (its V2V bit)."""
         bc, vc = self.barrier, scene.vehicle
-        return {int(i): committed_lanes(scene.road, int(scene.ego_lane[k]), float(scene.ego_s[k]),
-                                        float(scene.ego[k, 3]), bc, vc)
-                for k, i in enumerate(scene.ego_index)}
+        return {
+            int(i): committed_lanes(
+                scene.road,
+                int(scene.ego_lane[k]),
+                float(scene.ego_s[k]),
+                float(scene.ego[k, 3]),
+                bc,
+                vc,
+            )
+            for k, i in enumerate(scene.ego_index)
+        }
 
     @staticmethod
     def priority(scene: Scene) -> np.ndarray | None:
@@ -110,8 +134,14 @@ class MpcCbfBase(Controller):
             return None
         return ranks(len(scene.kind), scene.ego_index, scene.intent)
 
-    def selections(self, scene: Scene, only: int | None = None, changing: bool | None = None,
-                   commits: dict[int, frozenset[int]] | None = None, rank=False):
+    def selections(
+        self,
+        scene: Scene,
+        only: int | None = None,
+        changing: bool | None = None,
+        commits: dict[int, frozenset[int]] | None = None,
+        rank=False,
+    ):
         """Constrained neighbours of every CAV (or of CAV ``only``): perceived states, shared
         commit bits (computed here unless given); ``changing`` overrides whether a lane change
         is under way; ``rank`` the CAV order's levels (False: the scene's, None: the index
@@ -119,12 +149,26 @@ class MpcCbfBase(Controller):
         bc, vc = self.selection_barrier(), scene.vehicle
         commits = self.commits(scene) if commits is None else commits
         rank = self.priority(scene) if rank is False else rank
-        out = [select(scene.ego[k], int(i), int(scene.ego_lane[k]), float(scene.ego_s[k]),
-                      float(scene.ego_d[k]),
-                      self.changing(scene, k) if changing is None else changing,
-                      scene.others[k], scene.kind, scene.road, bc, vc, commits,
-                      scene.lane_reports, rank)
-               for k, i in enumerate(scene.ego_index) if only is None or k == only]
+        out = [
+            select(
+                scene.ego[k],
+                int(i),
+                int(scene.ego_lane[k]),
+                float(scene.ego_s[k]),
+                float(scene.ego_d[k]),
+                self.changing(scene, k) if changing is None else changing,
+                scene.others[k],
+                scene.kind,
+                scene.road,
+                bc,
+                vc,
+                commits,
+                scene.lane_reports,
+                rank,
+            )
+            for k, i in enumerate(scene.ego_index)
+            if only is None or k == only
+        ]
         return out[0] if only is not None else out
 
     @staticmethod
@@ -164,8 +208,9 @@ class MpcCbfBase(Controller):
                 out[-1].info["intent"] = intent
         return out
 
-    def solve_cav(self, k: int, scene: Scene, sel: Selection,
-                  commits: dict[int, frozenset[int]], rank):
+    def solve_cav(
+        self, k: int, scene: Scene, sel: Selection, commits: dict[int, frozenset[int]], rank
+    ):
         """(status, plan or None, extra, problem) of CAV ``k`` with the neighbours ``sel``;
         an unsafe lane change is held (re-selected with ``rank``)."""
         ref = scene.refs[k]
@@ -183,8 +228,9 @@ class MpcCbfBase(Controller):
             status = "lane_change_held" if us is not None else status
         return status, us, extra, pd
 
-    def certify(self, k: int, scene: Scene, sel: Selection,
-                commits: dict[int, frozenset[int]], us, rank) -> str | None:
+    def certify(
+        self, k: int, scene: Scene, sel: Selection, commits: dict[int, frozenset[int]], us, rank
+    ) -> str | None:
         """CAV ``k``'s intent outcome (:mod:`~safe_rmm.control.order`): None under the index
         rule; ``"go"`` / ``"yield"`` by its level; ``"refused"`` for a *go* that reorders the
         index rule while its worst-case crossing barrier on a CAV it would pass is negative
@@ -201,8 +247,9 @@ class MpcCbfBase(Controller):
             return label
         if us is None:
             return "refused"
-        vals = by_index.worst_values(np.asarray(scene.ego[k, :4], float),
-                                     self.selection_barrier().epsilon, self.barrier.mode)
+        vals = by_index.worst_values(
+            np.asarray(scene.ego[k, :4], float), self.selection_barrier().epsilon, self.barrier.mode
+        )
         return label if vals[lost].min() >= 0.0 else "refused"
 
     def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
@@ -220,19 +267,37 @@ class MpcCbfBase(Controller):
             commits = self.commits(scene) if commits is None else commits
             tl = scene.road.lanes[target]
             s_t, d_t, _ = project_points(xy, tl.points, tl.cum_s)
-            sel = self.change_selection(scene, k, target, float(s_t[0]), float(d_t[0]),
-                                        commits)
+            sel = self.change_selection(scene, k, target, float(s_t[0]), float(d_t[0]), commits)
             if self.target_lane_unsafe(scene, k, sel):
                 mask[act] = 0
         return mask
 
-    def change_selection(self, scene: Scene, k: int, target: int, s_t: float, d_t: float,
-                         commits: dict[int, frozenset[int]]) -> Selection:
+    def change_selection(
+        self,
+        scene: Scene,
+        k: int,
+        target: int,
+        s_t: float,
+        d_t: float,
+        commits: dict[int, frozenset[int]],
+    ) -> Selection:
         """The constrained neighbours CAV ``k`` would have if it started a change to lane
         ``target`` now (at arc length ``s_t`` and offset ``d_t`` [m] on it)."""
-        return select(scene.ego[k], int(scene.ego_index[k]), target, s_t, d_t, True,
-                      scene.others[k], scene.kind, scene.road, self.selection_barrier(),
-                      scene.vehicle, commits, scene.lane_reports)
+        return select(
+            scene.ego[k],
+            int(scene.ego_index[k]),
+            target,
+            s_t,
+            d_t,
+            True,
+            scene.others[k],
+            scene.kind,
+            scene.road,
+            self.selection_barrier(),
+            scene.vehicle,
+            commits,
+            scene.lane_reports,
+        )
 
     def selection_barrier(self) -> BarrierConfig:
         """The barrier config of the neighbour selection: epsilon 0 for the non-robust MPC."""
@@ -240,8 +305,9 @@ class MpcCbfBase(Controller):
             return self.barrier
         return self.barrier.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
 
-    def target_lane_unsafe(self, scene: Scene, k: int, sel: Selection,
-                           pd: ProblemData | None = None) -> bool:
+    def target_lane_unsafe(
+        self, scene: Scene, k: int, sel: Selection, pd: ProblemData | None = None
+    ) -> bool:
         """True when a target-lane vehicle is already inside its (worst-case) ellipse now.
 
         The DT-CBF only asks a negative barrier to recover, which lets a lane change start
@@ -255,14 +321,24 @@ class MpcCbfBase(Controller):
         if pd is not None and self.cfg.robust and pd.b0 is not None:
             vals = pd.b0
         else:
-            vals = sel.worst_values(np.asarray(scene.ego[k, :4], float), self.barrier.epsilon,
-                                    self.barrier.mode)
+            vals = sel.worst_values(
+                np.asarray(scene.ego[k, :4], float), self.barrier.epsilon, self.barrier.mode
+            )
         return bool(vals[lc].min() < 0.0)
 
     def problem(self, k: int, scene: Scene, ref: Reference, sel: Selection) -> ProblemData:
         """CAV ``k``'s problem for ``ref`` and the neighbours ``sel``, frozen for this tick."""
-        return prepare(scene.ego[k], ref, sel, self.nominal(k, scene, ref), scene.road,
-                       self.cfg, self.barrier, scene.vehicle, self.slots())
+        return prepare(
+            scene.ego[k],
+            ref,
+            sel,
+            self.nominal(k, scene, ref),
+            scene.road,
+            self.cfg,
+            self.barrier,
+            scene.vehicle,
+            self.slots(),
+        )
 
     def checked_solve(self, k: int, scene: Scene, pd: ProblemData):
         """Solve ``pd`` and check the plan's nonlinear first-stage DT-CBF: (status, plan,
@@ -270,8 +346,9 @@ class MpcCbfBase(Controller):
         plan, ``extra["min_stop"]`` its smallest predicted stopping barrier."""
         status, us, extra = self.solve(k, pd)
         if us is not None and pd.active.any():
-            res, val = pd.nonlinear_cbf(us, self.cfg.dt, scene.vehicle.wheelbase,
-                                        self.barrier.gamma)
+            res, val = pd.nonlinear_cbf(
+                us, self.cfg.dt, scene.vehicle.wheelbase, self.barrier.gamma
+            )
             if res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
                 status, us = "nonlinear_cbf_violated", None
             else:
@@ -294,9 +371,15 @@ class MpcCbfBase(Controller):
         else:
             u, fb = us[0].copy(), False
             self.plans[k] = us
-        info = {"status": status, "fallback": fb, "solve_time": elapsed,
-                "active_constraints": extra.get("active", 0), "min_predicted_b": min_b,
-                "min_predicted_stop": min_stop, "n_constrained": n_con}
+        info = {
+            "status": status,
+            "fallback": fb,
+            "solve_time": elapsed,
+            "active_constraints": extra.get("active", 0),
+            "min_predicted_b": min_b,
+            "min_predicted_stop": min_stop,
+            "n_constrained": n_con,
+        }
         return ControlResult(u, status=status, fallback=fb, solve_time=elapsed, info=info)
 
     def slots(self) -> int:
@@ -309,8 +392,10 @@ class MpcCbfBase(Controller):
             return -1.0
         alpha = self.barrier.ego_heading_max - self.cfg.heading_margin
         if alpha <= 0.0:
-            raise ValueError("mpc.heading_margin must be below barrier ego_heading_max "
-                             f"({self.cfg.heading_margin} >= {self.barrier.ego_heading_max})")
+            raise ValueError(
+                "mpc.heading_margin must be below barrier ego_heading_max "
+                f"({self.cfg.heading_margin} >= {self.barrier.ego_heading_max})"
+            )
         return alpha
 
     @staticmethod
@@ -330,13 +415,26 @@ class RobustMpcCbf(MpcCbfBase):
 
     name = "robust_mpc"
 
-    def __init__(self, vehicle: VehicleConfig | None = None, cfg: MpcConfig | None = None,
-                 barrier: BarrierConfig | None = None) -> None:
+    def __init__(
+        self,
+        vehicle: VehicleConfig | None = None,
+        cfg: MpcConfig | None = None,
+        barrier: BarrierConfig | None = None,
+    ) -> None:
         super().__init__(vehicle, cfg, barrier)
         self.solvers: list[QpSolver | DenseQpSolver] = []
         v = self.vehicle
-        self.cst = np.array([self.cfg.dt, v.wheelbase, self.barrier.gamma, v.a_min, v.a_max,
-                             v.steer_rate_max, self.heading_limit()])
+        self.cst = np.array(
+            [
+                self.cfg.dt,
+                v.wheelbase,
+                self.barrier.gamma,
+                v.a_min,
+                v.a_max,
+                v.steer_rate_max,
+                self.heading_limit(),
+            ]
+        )
         self.w = QpSolver.weights(self.cfg, v)
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:

@@ -26,9 +26,16 @@ from numba import njit
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
 from safe_rmm.control.mpc_qp import INF, count_active, fill, largest_bound, max_violation, sizes
 
-DAQP_STATUS = {1: "solved", 2: "solved soft", -1: "primal infeasible", -2: "cycling",
-               -3: "unbounded", -4: "maximum iterations reached", -5: "non convex",
-               -6: "initial working set overdetermined"}
+DAQP_STATUS = {
+    1: "solved",
+    2: "solved soft",
+    -1: "primal infeasible",
+    -2: "cycling",
+    -3: "unbounded",
+    -4: "maximum iterations reached",
+    -5: "non convex",
+    -6: "initial working set overdetermined",
+}
 
 
 @njit(cache=True)
@@ -128,11 +135,47 @@ class DenseQpSolver:
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` (:func:`fill`) and condense."""
-        fill(self.d_a, self.d_p, self.q, self.lo, self.hi, self.n, self.m, pd.x0, pd.u_cur,
-             pd.ubar, pd.xbar, pd.refs, pd.vref, pd.aref, pd.vcap, pd.phimax, pd.iv, pd.par,
-             pd.active, pd.cth, pd.sth, pd.shift, cst, w)
-        self._cond = condense(self.d_a, self.d_p, self.q, self.lo, self.hi, self.nx, self.h,
-                              self.f, self.xl, self.xu, self.ac, self.bl, self.bu)
+        fill(
+            self.d_a,
+            self.d_p,
+            self.q,
+            self.lo,
+            self.hi,
+            self.n,
+            self.m,
+            pd.x0,
+            pd.u_cur,
+            pd.ubar,
+            pd.xbar,
+            pd.refs,
+            pd.vref,
+            pd.aref,
+            pd.vcap,
+            pd.phimax,
+            pd.iv,
+            pd.par,
+            pd.active,
+            pd.cth,
+            pd.sth,
+            pd.shift,
+            cst,
+            w,
+        )
+        self._cond = condense(
+            self.d_a,
+            self.d_p,
+            self.q,
+            self.lo,
+            self.hi,
+            self.nx,
+            self.h,
+            self.f,
+            self.xl,
+            self.xu,
+            self.ac,
+            self.bl,
+            self.bu,
+        )
 
     def residual_tol(self) -> float:
         """The same acceptance bound on row violations as :class:`QpSolver` (OSQP's eps)."""
@@ -142,11 +185,16 @@ class DenseQpSolver:
         """Solve; returns (status string, solved cleanly, z, largest row violation)."""
         tm, t0, kept = self._cond
         nw = len(self.f)
-        w, _, flag, _ = daqp.solve(self.h, self.f, np.ascontiguousarray(self.ac[:kept]),
-                                   np.concatenate((self.xu, self.bu[:kept])),
-                                   np.concatenate((self.xl, self.bl[:kept])),
-                                   np.zeros(nw + kept, dtype=np.int32), eps_prox=0.0,
-                                   iter_limit=self.cfg.daqp_iter_limit)
+        w, _, flag, _ = daqp.solve(
+            self.h,
+            self.f,
+            np.ascontiguousarray(self.ac[:kept]),
+            np.concatenate((self.xu, self.bu[:kept])),
+            np.concatenate((self.xl, self.bl[:kept])),
+            np.zeros(nw + kept, dtype=np.int32),
+            eps_prox=0.0,
+            iter_limit=self.cfg.daqp_iter_limit,
+        )
         status = DAQP_STATUS.get(int(flag), f"daqp exitflag {int(flag)}")
         if flag != 1:
             return status, False, self.z, 0.0
@@ -159,7 +207,7 @@ class DenseQpSolver:
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
-        return z[: self.nx].reshape(-1, 4), z[self.nx: self.nx + 2 * self.n].reshape(-1, 2)
+        return z[: self.nx].reshape(-1, 4), z[self.nx : self.nx + 2 * self.n].reshape(-1, 2)
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
         """Number of CBF rows at their bound (``z`` the last solution)."""

@@ -57,25 +57,42 @@ class MpcConfig(Frozen):
     clf_rate_psi: float = Field(3.0, gt=0, description="heading CLF rate eta_psi [1/s]")
     w_vcap: float = Field(100.0, ge=0, description="quadratic weight of v above v_ref [s^2/m^2]")
     w_vcap_lin: float = Field(10.0, ge=0, description="linear weight of v above v_ref [s/m]")
-    heading_bound: bool = Field(True, description="hard |psi - lane heading| <= the barrier's "
-                                "ego_heading_max - heading_margin in the plan: the heading "
-                                "error the ellipses' coverage assumes")
-    heading_margin: float = Field(0.08, ge=0, description="[rad] kept below ego_heading_max "
-                                  "for what the plan's model misses (steering lag)")
+    heading_bound: bool = Field(
+        True,
+        description="hard |psi - lane heading| <= the barrier's "
+        "ego_heading_max - heading_margin in the plan: the heading "
+        "error the ellipses' coverage assumes",
+    )
+    heading_margin: float = Field(
+        0.08,
+        ge=0,
+        description="[rad] kept below ego_heading_max "
+        "for what the plan's model misses (steering lag)",
+    )
     lat_accel_max: float = Field(10.0, gt=0, description="|phi| <= a_lat L / v^2 [m/s^2]")
     decel_ref: float = Field(3.0, gt=0, description="reference deceleration above v_ref")
     solver: Literal["osqp", "daqp"] = Field(
-        "osqp", description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
-        "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)")
+        "osqp",
+        description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
+        "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)",
+    )
     daqp_iter_limit: int = Field(1000, ge=1, description="DAQP active-set iteration limit")
     osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")
     osqp_max_iter: int = Field(400, ge=10, description="OSQP iteration limit")
     osqp_rho: float = Field(1.0, gt=0, description="OSQP initial rho")
-    osqp_scaling: int = Field(2, ge=0, description="OSQP Ruiz scaling iterations (each matrix "
-                              "update rescales: 2 is cheaper than 10 and converges as fast)")
+    osqp_scaling: int = Field(
+        2,
+        ge=0,
+        description="OSQP Ruiz scaling iterations (each matrix "
+        "update rescales: 2 is cheaper than 10 and converges as fast)",
+    )
     osqp_rho_interval: int = Field(0, ge=0, description="OSQP adaptive rho interval (0: auto)")
-    osqp_rho_tolerance: float = Field(2.0, ge=1, description="OSQP adapts rho when the estimate "
-                                      "differs by this factor (2: ~17% fewer iterations than 5)")
+    osqp_rho_tolerance: float = Field(
+        2.0,
+        ge=1,
+        description="OSQP adapts rho when the estimate "
+        "differs by this factor (2: ~17% fewer iterations than 5)",
+    )
     osqp_check_every: int = Field(5, ge=1, description="OSQP termination check interval")
     cbf_tol: float = Field(0.02, ge=0, description="allowed violation of the nonlinear DT-CBF")
     ipopt_max_iter: int = Field(200, ge=5, description="IPOPT iteration limit (nmpc)")
@@ -87,8 +104,9 @@ def step(x, u, dt, wb):
     v, a, phi = x[3], u[0], u[1]
     dist = v * dt + 0.5 * a * dt * dt
     m = x[2] + 0.5 * dist * phi / wb
-    return np.array([x[0] + dist * np.cos(m), x[1] + dist * np.sin(m),
-                     x[2] + dist * phi / wb, v + a * dt])
+    return np.array(
+        [x[0] + dist * np.cos(m), x[1] + dist * np.sin(m), x[2] + dist * phi / wb, v + a * dt]
+    )
 
 
 @njit(cache=True)
@@ -138,14 +156,24 @@ def cbf_values(xs, cth, sth, iv, par):
             rl = cth * xs[k, 0] + sth * xs[k, 1]
             rt = -sth * xs[k, 0] + cth * xs[k, 1]
             if int(par[j, 4]) == STOP:
-                b, gl, gv = stop_barrier(rl, xs[k, 3], iv[j, k, 0], par[j, 0], par[j, 1],
-                                         par[j, 2])
+                b, gl, gv = stop_barrier(rl, xs[k, 3], iv[j, k, 0], par[j, 0], par[j, 1], par[j, 2])
                 val[j, k] = b
                 grad[j, k, 0], grad[j, k, 1], grad[j, k, 3] = cth * gl, sth * gl, gv
                 continue
-            b, gl, gt, gv = worst_barrier(rl, rt, xs[k, 3], iv[j, k, 0], iv[j, k, 1],
-                                          iv[j, k, 2], iv[j, k, 3], par[j, 0], par[j, 1],
-                                          par[j, 2], par[j, 3], int(par[j, 4]))
+            b, gl, gt, gv = worst_barrier(
+                rl,
+                rt,
+                xs[k, 3],
+                iv[j, k, 0],
+                iv[j, k, 1],
+                iv[j, k, 2],
+                iv[j, k, 3],
+                par[j, 0],
+                par[j, 1],
+                par[j, 2],
+                par[j, 3],
+                int(par[j, 4]),
+            )
             val[j, k] = b
             grad[j, k, 0] = cth * gl - sth * gt
             grad[j, k, 1] = sth * gl + cth * gt
@@ -222,12 +250,14 @@ class ProblemData:
         xs = rollout(self.x0, us, dt, wb)
         val, _ = cbf_values(xs, self.cth, self.sth, self.iv, self.par)
         res = val[:, 1:] - (1 - gamma) * val[:, :-1] - gamma * self.shift[:, None]
-        return np.where(self.active[:, None], res, np.inf), np.where(self.active[:, None], val,
-                                                                      np.inf)
+        return np.where(self.active[:, None], res, np.inf), np.where(
+            self.active[:, None], val, np.inf
+        )
 
 
-def speed_profile(v0: float, ref: Reference, n: int, dt: float, a_ref: float, decel: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def speed_profile(
+    v0: float, ref: Reference, n: int, dt: float, a_ref: float, decel: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Reference speeds (n + 1,) from ``v0`` at ``a_ref`` toward ``v_ref``, and their rates (n,)."""
     return _speed_profile(float(v0), float(ref.v_ref), n, dt, float(a_ref), decel)
 
@@ -291,18 +321,40 @@ def stop_wall(sel: Selection, iv: np.ndarray, dt: float, decel: float, d0: float
     return wall
 
 
-def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, road: Road,
-            cfg: MpcConfig, bcfg: BarrierConfig, vehicle: VehicleConfig, m: int) -> ProblemData:
+def prepare(
+    ego: np.ndarray,
+    ref: Reference,
+    sel: Selection,
+    ubar: np.ndarray,
+    road: Road,
+    cfg: MpcConfig,
+    bcfg: BarrierConfig,
+    vehicle: VehicleConfig,
+    m: int,
+) -> ProblemData:
     """Freeze one tick's problem for one CAV (``ego`` (6,) exact state) with ``m`` slots
     (:func:`slot_count`)."""
     n, wb = cfg.horizon, vehicle.wheelbase
     x0 = np.array([0.0, 0.0, ego[2], ego[3]])
     ubar = ubar.copy()
-    xbar, phimax = _nominal(x0, ubar, cfg.dt, wb, vehicle.a_min, vehicle.a_max,
-                            cfg.lat_accel_max, vehicle.steer_max)
+    xbar, phimax = _nominal(
+        x0, ubar, cfg.dt, wb, vehicle.a_min, vehicle.a_max, cfg.lat_accel_max, vehicle.steer_max
+    )
     lane = road.lanes[ref.lane]
-    refs = stage_refs(xbar, ego[0], ego[1], ref.lane, ref.d0, ref.s0, ref.length, road.pts,
-                      road.cum, road.offsets, lane.points, lane.cum_s)
+    refs = stage_refs(
+        xbar,
+        ego[0],
+        ego[1],
+        ref.lane,
+        ref.d0,
+        ref.s0,
+        ref.length,
+        road.pts,
+        road.cum,
+        road.offsets,
+        lane.points,
+        lane.cum_s,
+    )
     a_ref = vehicle.a_max if sel.hurry else ref.a_ref
     vref, aref = speed_profile(ego[3], ref, n, cfg.dt, a_ref, cfg.decel_ref)
     eps = bcfg.epsilon if cfg.robust else (0.0, 0.0, 0.0, 0.0)
@@ -321,15 +373,38 @@ def prepare(ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, r
             wall = stop_wall(sel, iv[: len(nb)], cfg.dt, -vehicle.a_min, d0)
             if np.isfinite(wall):
                 iv[m - 1, :, 0] = wall
-                par[m - 1] = (bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0,
-                              float(STOP))
+                par[m - 1] = (
+                    bcfg.stop_lag,
+                    min(bcfg.stop_decel, -vehicle.a_min),
+                    d0,
+                    -1.0,
+                    float(STOP),
+                )
                 active[m - 1] = True
     cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
     b0, _ = cbf_values(x0[None, :], cth, sth, iv[:, :1], par)
     shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)
-    return ProblemData(x0, np.array([ego[4], ego[5]]), ubar, xbar, refs, vref, aref,
-                       float(ref.v_ref), phimax, iv, par, active, cth, sth, shift,
-                       vehicle.a_min, vehicle.a_max, sel, b0[:, 0])
+    return ProblemData(
+        x0,
+        np.array([ego[4], ego[5]]),
+        ubar,
+        xbar,
+        refs,
+        vref,
+        aref,
+        float(ref.v_ref),
+        phimax,
+        iv,
+        par,
+        active,
+        cth,
+        sth,
+        shift,
+        vehicle.a_min,
+        vehicle.a_max,
+        sel,
+        b0[:, 0],
+    )
 
 
 def shift_inputs(us: np.ndarray, frac: float) -> np.ndarray:

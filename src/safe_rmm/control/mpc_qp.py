@@ -42,8 +42,12 @@ def sizes(n: int, m: int) -> tuple[int, int]:
 def pattern(n: int, m: int) -> tuple[list, list]:
     """Structural nonzeros (row, col) of A and of the upper triangle of P."""
     nx = 4 * (n + 1)
-    iu, iev, iep, isg = (lambda k, j: nx + 2 * k + j), (lambda k: nx + 2 * n + k), (
-        lambda k: nx + 3 * n + k), (lambda k: nx + 4 * n + k)
+    iu, iev, iep, isg = (
+        (lambda k, j: nx + 2 * k + j),
+        (lambda k: nx + 2 * n + k),
+        (lambda k: nx + 3 * n + k),
+        (lambda k: nx + 4 * n + k),
+    )
     a = [(i, i) for i in range(4)]
     xcols = ((0, 2, 3), (1, 2, 3), (2, 3), (3,))
     for k in range(n):
@@ -104,8 +108,32 @@ def heading_bound(refs, psi_bar, k, alpha, e0):
 
 
 @njit(cache=True)
-def fill(d_a, d_p, q, lo, hi, n, m, x0, u_cur, ubar, xbar, refs, vref, aref, vcap, phimax,
-         iv, par, active, cth, sth, shift, cst, w):
+def fill(
+    d_a,
+    d_p,
+    q,
+    lo,
+    hi,
+    n,
+    m,
+    x0,
+    u_cur,
+    ubar,
+    xbar,
+    refs,
+    vref,
+    aref,
+    vcap,
+    phimax,
+    iv,
+    par,
+    active,
+    cth,
+    sth,
+    shift,
+    cst,
+    w,
+):
     """Write the QP of one linearisation into dense ``d_a`` (rows, n_var), ``d_p`` (upper).
 
     ``cst`` = (dt, wheelbase, gamma, a_min, a_max, steer_rate_max, heading bound alpha or -1);
@@ -281,30 +309,76 @@ class QpSolver:
         self.ax, self.px = np.zeros(len(self.a_rows)), np.zeros(len(self.p_rows))
         self.az = np.zeros(self.nr)
         self.prob = osqp.OSQP()
-        self.prob.setup(p_mat.copy(), self.q, a_mat.copy(), -np.ones(self.nr), np.ones(self.nr),
-                        verbose=False, eps_abs=cfg.osqp_eps, eps_rel=cfg.osqp_eps,
-                        max_iter=cfg.osqp_max_iter, polishing=False, warm_starting=True,
-                        check_termination=cfg.osqp_check_every, eps_prim_inf=cfg.osqp_eps,
-                        eps_dual_inf=cfg.osqp_eps, rho=cfg.osqp_rho, scaling=cfg.osqp_scaling,
-                        adaptive_rho_interval=cfg.osqp_rho_interval,
-                        adaptive_rho_tolerance=cfg.osqp_rho_tolerance)
+        self.prob.setup(
+            p_mat.copy(),
+            self.q,
+            a_mat.copy(),
+            -np.ones(self.nr),
+            np.ones(self.nr),
+            verbose=False,
+            eps_abs=cfg.osqp_eps,
+            eps_rel=cfg.osqp_eps,
+            max_iter=cfg.osqp_max_iter,
+            polishing=False,
+            warm_starting=True,
+            check_termination=cfg.osqp_check_every,
+            eps_prim_inf=cfg.osqp_eps,
+            eps_dual_inf=cfg.osqp_eps,
+            rho=cfg.osqp_rho,
+            scaling=cfg.osqp_scaling,
+            adaptive_rho_interval=cfg.osqp_rho_interval,
+            adaptive_rho_tolerance=cfg.osqp_rho_tolerance,
+        )
         self.solver = self.prob._solver  # the compiled workspace behind the Python wrapper
         self.cbf_rows = slice(4 + 13 * n, self.nr)
 
     @staticmethod
     def weights(cfg: MpcConfig, vehicle) -> np.ndarray:
-        return np.array([
-            cfg.w_accel / vehicle.a_max**2, cfg.w_steer / vehicle.steer_max**2,
-            cfg.w_daccel / vehicle.a_max**2, cfg.w_dsteer / vehicle.steer_max**2,
-            cfg.w_lat / cfg.lat_scale**2, cfg.w_terminal, cfg.w_clf_v / cfg.clf_v_scale**2,
-            cfg.w_clf_psi / cfg.clf_psi_scale**2, cfg.clf_rate_v, cfg.clf_rate_psi,
-            cfg.w_vcap, cfg.w_vcap_lin])
+        return np.array(
+            [
+                cfg.w_accel / vehicle.a_max**2,
+                cfg.w_steer / vehicle.steer_max**2,
+                cfg.w_daccel / vehicle.a_max**2,
+                cfg.w_dsteer / vehicle.steer_max**2,
+                cfg.w_lat / cfg.lat_scale**2,
+                cfg.w_terminal,
+                cfg.w_clf_v / cfg.clf_v_scale**2,
+                cfg.w_clf_psi / cfg.clf_psi_scale**2,
+                cfg.clf_rate_v,
+                cfg.clf_rate_psi,
+                cfg.w_vcap,
+                cfg.w_vcap_lin,
+            ]
+        )
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` and push the data into OSQP."""
-        fill(self.d_a, self.d_p, self.q, self.lo, self.hi, self.n, self.m, pd.x0, pd.u_cur,
-             pd.ubar, pd.xbar, pd.refs, pd.vref, pd.aref, pd.vcap, pd.phimax, pd.iv, pd.par,
-             pd.active, pd.cth, pd.sth, pd.shift, cst, w)
+        fill(
+            self.d_a,
+            self.d_p,
+            self.q,
+            self.lo,
+            self.hi,
+            self.n,
+            self.m,
+            pd.x0,
+            pd.u_cur,
+            pd.ubar,
+            pd.xbar,
+            pd.refs,
+            pd.vref,
+            pd.aref,
+            pd.vcap,
+            pd.phimax,
+            pd.iv,
+            pd.par,
+            pd.active,
+            pd.cth,
+            pd.sth,
+            pd.shift,
+            cst,
+            w,
+        )
         gather(self.d_a, self.a_rows, self.a_cols, self.ax)
         gather(self.d_p, self.p_rows, self.p_cols, self.px)
         self.solver.update_data_vec(q=self.q, l=self.lo, u=self.hi)
@@ -314,7 +388,7 @@ class QpSolver:
         """Primal warm start from the nominal trajectory (slacks zero); the dual is OSQP's last."""
         z = np.zeros(self.nv)
         z[: 4 * (self.n + 1)] = pd.xbar.ravel()
-        z[4 * (self.n + 1): 4 * (self.n + 1) + 2 * self.n] = pd.ubar.ravel()
+        z[4 * (self.n + 1) : 4 * (self.n + 1) + 2 * self.n] = pd.ubar.ravel()
         self.solver.warm_start(z, None)
 
     def residual_tol(self) -> float:
@@ -342,7 +416,7 @@ class QpSolver:
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
         nx = 4 * (self.n + 1)
-        return z[:nx].reshape(-1, 4), z[nx: nx + 2 * self.n].reshape(-1, 2)
+        return z[:nx].reshape(-1, 4), z[nx : nx + 2 * self.n].reshape(-1, 2)
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
         """Number of CBF rows at their bound (``z`` the last solution)."""

@@ -126,15 +126,40 @@ class Selection:
         """(m,) worst-case barrier of each neighbour at ego state ``x_i`` (4,) now."""
         r = self.frame(x_i[:2])
         iv = self.intervals(np.zeros(1), eps)[:, 0]
-        return np.array([
-            worst_barrier(r[0], r[1], x_i[3], *iv[n], nb.params.a, nb.params.b, nb.params.v0,
-                          nb.fixed_speed, mode)[0] for n, nb in enumerate(self.neighbours)])
+        return np.array(
+            [
+                worst_barrier(
+                    r[0],
+                    r[1],
+                    x_i[3],
+                    *iv[n],
+                    nb.params.a,
+                    nb.params.b,
+                    nb.params.v0,
+                    nb.fixed_speed,
+                    mode,
+                )[0]
+                for n, nb in enumerate(self.neighbours)
+            ]
+        )
 
 
-def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, changing: bool,
-           others: np.ndarray, kind: np.ndarray, road: Road, cfg: BarrierConfig,
-           vehicle: VehicleConfig, commits: dict[int, frozenset[int]] | None = None,
-           reports: np.ndarray | None = None, priority: np.ndarray | None = None) -> Selection:
+def select(
+    ego: np.ndarray,
+    ego_index: int,
+    lane: int,
+    s_i: float,
+    d_i: float,
+    changing: bool,
+    others: np.ndarray,
+    kind: np.ndarray,
+    road: Road,
+    cfg: BarrierConfig,
+    vehicle: VehicleConfig,
+    commits: dict[int, frozenset[int]] | None = None,
+    reports: np.ndarray | None = None,
+    priority: np.ndarray | None = None,
+) -> Selection:
     """Constrained vehicles of one CAV (module doc).
 
     Args:
@@ -174,14 +199,35 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
         case[rear] = LANE_REAR
         _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
     _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
-    sel.hurry, stop = mark_crossings(case, ego, ego_index, lane, s_i, others, kind, road,
-                                     cfg, vehicle, commits or {}, reports, used, priority)
+    sel.hurry, stop = mark_crossings(
+        case,
+        ego,
+        ego_index,
+        lane,
+        s_i,
+        others,
+        kind,
+        road,
+        cfg,
+        vehicle,
+        commits or {},
+        reports,
+        used,
+        priority,
+    )
     for j in np.nonzero(case >= 0)[0]:
         fixed = -1.0
         if case[j] == LANE_REAR:
             fixed = float(np.hypot(abs(others[j, 2]) + eps[2], abs(others[j, 3]) + eps[3]))
-        sel.neighbours.append(Neighbour(int(j), int(case[j]), cfg.case(int(case[j])),
-                                        np.asarray(others[j, :4], dtype=float), fixed))
+        sel.neighbours.append(
+            Neighbour(
+                int(j),
+                int(case[j]),
+                cfg.case(int(case[j])),
+                np.asarray(others[j, :4], dtype=float),
+                fixed,
+            )
+        )
     keep = cfg.max_neighbours - (stop < np.inf)
     if len(sel.neighbours) > keep:
         order = np.argsort(sel.worst_values(np.asarray(ego[:4], float), eps, cfg.mode))
@@ -191,8 +237,9 @@ def select(ego: np.ndarray, ego_index: int, lane: int, s_i: float, d_i: float, c
     return sel
 
 
-def _shield(case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign: float,
-            length: float) -> None:
+def _shield(
+    case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign: float, length: float
+) -> None:
     """Drop candidates hidden behind the nearest vehicle surely in the band (``sign`` side)."""
     if not sure.any():
         return
@@ -205,8 +252,9 @@ def _shield(case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign:
     case[far] = -1
 
 
-def _reported(reports: np.ndarray | None, kind: np.ndarray, cfg: BarrierConfig
-              ) -> np.ndarray | None:
+def _reported(
+    reports: np.ndarray | None, kind: np.ndarray, cfg: BarrierConfig
+) -> np.ndarray | None:
     """(n,) bool: whose lane reports are used (``cfg.lane_reports``), or None for nobody."""
     if reports is None or cfg.lane_reports == "none":
         return None
@@ -214,9 +262,17 @@ def _reported(reports: np.ndarray | None, kind: np.ndarray, cfg: BarrierConfig
     return who & (reports > 0.0).any(axis=1)
 
 
-def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndarray,
-                     used: np.ndarray, d: np.ndarray, ed: np.ndarray, eps, step: float = 1.0
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def _clip_to_reports(
+    road: Road,
+    lane: int,
+    others: np.ndarray,
+    reports: np.ndarray,
+    used: np.ndarray,
+    d: np.ndarray,
+    ed: np.ndarray,
+    eps,
+    step: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Perceived offsets ``d`` +- ``ed`` on ``lane`` (n,) intersected with the reported bands.
 
     For each reported lane L of vehicle j, the centre line of L is sampled every ``step`` m
@@ -226,8 +282,19 @@ def _clip_to_reports(road: Road, lane: int, others: np.ndarray, reports: np.ndar
     (:func:`safe_rmm.control.lane_reports.report_bands`.)
     """
     lo, hi = d - ed, d + ed
-    report_bands(np.ascontiguousarray(others[:, :2]), reports, used, lo, hi, lane, road.pts,
-                 road.cum, road.offsets, float(np.hypot(eps[0], eps[1])), step)
+    report_bands(
+        np.ascontiguousarray(others[:, :2]),
+        reports,
+        used,
+        lo,
+        hi,
+        lane,
+        road.pts,
+        road.cum,
+        road.offsets,
+        float(np.hypot(eps[0], eps[1])),
+        step,
+    )
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
@@ -240,4 +307,3 @@ def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Nei
     p = cfg.preceding
     xy = road.lanes[lane].position(stop + p.a * p.v0)
     return Neighbour(-1, PRECEDING, p, np.array([xy[0], xy[1], 0.0, 0.0]), exact=True)
-

@@ -24,8 +24,9 @@ from safe_rmm.control.mpc_qp import QpSolver, heading_bound, lane_heading, wrap
 def _step(x, u, dt, wb):
     dist = x[3] * dt + 0.5 * u[0] * dt * dt
     m = x[2] + 0.5 * dist * u[1] / wb
-    return ca.vertcat(x[0] + dist * ca.cos(m), x[1] + dist * ca.sin(m),
-                      x[2] + dist * u[1] / wb, x[3] + u[0] * dt)
+    return ca.vertcat(
+        x[0] + dist * ca.cos(m), x[1] + dist * ca.sin(m), x[2] + dist * u[1] / wb, x[3] + u[0] * dt
+    )
 
 
 def _worst(x, cth, sth, iv, par, mode):
@@ -43,8 +44,11 @@ def _worst(x, cth, sth, iv, par, mode):
         return dl * dl * ia + dt * dt * ib - 1
     cl, ct = rl - 0.5 * (iv[0] + iv[1]), rt - 0.5 * (iv[2] + iv[3])
     hl, ht = 0.5 * (iv[1] - iv[0]), 0.5 * (iv[3] - iv[2])
-    return ((cl * cl - 2 * (ca.fabs(cl) + hl) * hl) * ia
-            + (ct * ct - 2 * (ca.fabs(ct) + ht) * ht) * ib - 1)
+    return (
+        (cl * cl - 2 * (ca.fabs(cl) + hl) * hl) * ia
+        + (ct * ct - 2 * (ca.fabs(ct) + ht) * ht) * ib
+        - 1
+    )
 
 
 class _Nlp:
@@ -57,13 +61,13 @@ class _Nlp:
         nx = 4 * (n + 1)
         z = ca.SX.sym("z", 9 * n + 4)
         X = ca.reshape(z[:nx], 4, n + 1)
-        U = ca.reshape(z[nx: nx + 2 * n], 2, n)
-        ev, ep, sg = z[nx + 2 * n: nx + 3 * n], z[nx + 3 * n: nx + 4 * n], z[nx + 4 * n:]
+        U = ca.reshape(z[nx : nx + 2 * n], 2, n)
+        ev, ep, sg = z[nx + 2 * n : nx + 3 * n], z[nx + 3 * n : nx + 4 * n], z[nx + 4 * n :]
         self.np_ = 2 + 6 * (n + 1) + (n + 1) + n + 1 + m * (4 * (n + 1) + 5 + 2) + 2
         p = ca.SX.sym("p", self.np_)
-        ucur, refs = p[0:2], ca.reshape(p[2: 2 + 6 * (n + 1)], n + 1, 6)
+        ucur, refs = p[0:2], ca.reshape(p[2 : 2 + 6 * (n + 1)], n + 1, 6)
         o = 2 + 6 * (n + 1)
-        vref, aref, vcap = p[o: o + n + 1], p[o + n + 1: o + 2 * n + 1], p[o + 2 * n + 1]
+        vref, aref, vcap = p[o : o + n + 1], p[o + n + 1 : o + 2 * n + 1], p[o + 2 * n + 1]
         o += 2 * n + 2
         f, g = 0, []
         for k in range(n):
@@ -86,19 +90,25 @@ class _Nlp:
         cth, sth = p[-2], p[-1]
         for j in range(m):
             mode = STOP if (bcfg.stopping and j == m - 1) else bcfg.mode
-            iv = ca.reshape(p[o: o + 4 * (n + 1)], n + 1, 4)
+            iv = ca.reshape(p[o : o + 4 * (n + 1)], n + 1, 4)
             e = o + 4 * (n + 1)
-            par, act, shift = p[e: e + 5], p[e + 5], p[e + 6]
+            par, act, shift = p[e : e + 5], p[e + 5], p[e + 6]
             o = e + 7
             bs = [_worst(X[:, k], cth, sth, iv[k, :], par, mode) for k in range(n + 1)]
             for k in range(n):
                 g.append(act * (bs[k + 1] - (1 - gam) * bs[k] - gam * shift))
         self.n_cbf = m * n
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.max_iter": cfg.ipopt_max_iter, "ipopt.tol": 1e-6,
-                "ipopt.acceptable_iter": 0}
-        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": z, "p": p, "f": f, "g": ca.vertcat(*g)},
-                                opts)
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": cfg.ipopt_max_iter,
+            "ipopt.tol": 1e-6,
+            "ipopt.acceptable_iter": 0,
+        }
+        self.solver = ca.nlpsol(
+            "nmpc", "ipopt", {"x": z, "p": p, "f": f, "g": ca.vertcat(*g)}, opts
+        )
 
     def params(self, pd: ProblemData) -> np.ndarray:
         parts = [pd.u_cur, pd.refs.T.ravel(), pd.vref, pd.aref, [pd.vcap]]
@@ -112,14 +122,13 @@ class _Nlp:
         lbx, ubx = np.full(9 * n + 4, -inf), np.full(9 * n + 4, inf)
         lbx[:4] = ubx[:4] = pd.x0
         lbx[7:nx:4] = 0.0  # v_k >= 0, k >= 1
-        lbx[nx: nx + 2 * n: 2], ubx[nx: nx + 2 * n: 2] = pd.a_min, pd.a_max
-        lbx[nx + 1: nx + 2 * n: 2], ubx[nx + 1: nx + 2 * n: 2] = -pd.phimax, pd.phimax
-        lbx[nx + 4 * n:] = 0.0
+        lbx[nx : nx + 2 * n : 2], ubx[nx : nx + 2 * n : 2] = pd.a_min, pd.a_max
+        lbx[nx + 1 : nx + 2 * n : 2], ubx[nx + 1 : nx + 2 * n : 2] = -pd.phimax, pd.phimax
+        lbx[nx + 4 * n :] = 0.0
         if alpha >= 0.0:  # |psi_k - h_k| bound, as the QP's rows
             e0 = abs(wrap(pd.x0[2] - lane_heading(pd.refs, 0)))
             for k in range(1, n + 1):
-                lbx[4 * k + 2], ubx[4 * k + 2] = heading_bound(pd.refs, pd.xbar[k, 2], k, alpha,
-                                                               e0)
+                lbx[4 * k + 2], ubx[4 * k + 2] = heading_bound(pd.refs, pd.xbar[k, 2], k, alpha, e0)
         rd = vehicle.steer_rate_max * cfg.dt
         lbg, ubg = [np.zeros(4 * n)], [np.zeros(4 * n)]
         per = np.zeros((n, 4)), np.zeros((n, 4))
@@ -150,15 +159,19 @@ class NonlinearMpcCbf(MpcCbfBase):
             return "barrier_violated", None, {}
         n, nx = self.cfg.horizon, 4 * (self.cfg.horizon + 1)
         z0 = np.zeros(9 * n + 4)
-        z0[:nx], z0[nx: nx + 2 * n] = pd.xbar.ravel(), pd.ubar.ravel()
-        lbx, ubx, lbg, ubg = self.nlp.bounds(pd, self.cfg, self.vehicle,
-                                             self.heading_limit())
-        sol = self.nlp.solver(x0=np.clip(z0, lbx, ubx), p=self.nlp.params(pd), lbx=lbx, ubx=ubx,
-                              lbg=lbg, ubg=ubg)
+        z0[:nx], z0[nx : nx + 2 * n] = pd.xbar.ravel(), pd.ubar.ravel()
+        lbx, ubx, lbg, ubg = self.nlp.bounds(pd, self.cfg, self.vehicle, self.heading_limit())
+        sol = self.nlp.solver(
+            x0=np.clip(z0, lbx, ubx), p=self.nlp.params(pd), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+        )
         status = self.nlp.solver.stats()["return_status"]
         if status != "Solve_Succeeded":
             return status, None, {}
         z = np.asarray(sol["x"]).ravel()
-        gv = np.asarray(sol["g"]).ravel()[-self.nlp.n_cbf:]
+        gv = np.asarray(sol["g"]).ravel()[-self.nlp.n_cbf :]
         act = np.repeat(pd.active, n)
-        return "solved", z[nx: nx + 2 * n].reshape(n, 2), {"active": int(np.sum(act & (gv < 1e-5)))}
+        return (
+            "solved",
+            z[nx : nx + 2 * n].reshape(n, 2),
+            {"active": int(np.sum(act & (gv < 1e-5)))},
+        )

@@ -68,5 +68,8 @@ def gained(index_sel, go_sel) -> list[int]:
     from safe_rmm.control.barrier import CROSSING
 
     kept = {nb.index for nb in go_sel.neighbours}
-    return [n for n, nb in enumerate(index_sel.neighbours)
-            if nb.case == CROSSING and nb.index >= 0 and nb.index not in kept]
+    return [
+        n
+        for n, nb in enumerate(index_sel.neighbours)
+        if nb.case == CROSSING and nb.index >= 0 and nb.index not in kept
+    ]

@@ -40,8 +40,9 @@ class PidConfig(Frozen):
     integral_limit: float = Field(2.0, ge=0, description="bound on |ki * I| [m/s^2]")
     anti_windup: bool = Field(True, description="conditional integration + integrator clamp")
     target_lead: float = Field(2.0, gt=0, description="max v_target - v [m/s] (reference leash)")
-    dt: float = Field(CONTROL_TICK, gt=0,
-                      description="tick [s] used when the scene time gives none")
+    dt: float = Field(
+        CONTROL_TICK, gt=0, description="tick [s] used when the scene time gives none"
+    )
 
 
 class PidController(Controller):
@@ -83,8 +84,22 @@ class PidController(Controller):
         x, y, psi, v = scene.ego[k, :4]
         s = float(scene.ego_s[k])
         d_ref = float(ref.d_ref(s + max(6.0, 0.9 * v)))
-        return float(pursuit_steer(x, y, psi, v, ref.lane, s, d_ref, road.pts, road.cum,
-                                   road.offsets, vc.wheelbase, vc.steer_max))
+        return float(
+            pursuit_steer(
+                x,
+                y,
+                psi,
+                v,
+                ref.lane,
+                s,
+                d_ref,
+                road.pts,
+                road.cum,
+                road.offsets,
+                vc.wheelbase,
+                vc.steer_max,
+            )
+        )
 
     def applied(self, k: int, a: float) -> None:
         """Tell the PID that CAV ``k`` got acceleration ``a`` [m/s^2] instead of its own output.

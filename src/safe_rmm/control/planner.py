@@ -55,10 +55,13 @@ class PlannerConfig(Frozen):
     lc_start_offset: float = Field(0.5, gt=0, description="|d| below which a change may start")
     lat_accel_max: float = Field(3.0, gt=0, description="curve speed cap sqrt(a_lat / kappa)")
     action_set: Literal["paper", "coordinated"] = Field(
-        "paper", description="paper: the 8 actions of Table I; coordinated: each also carries "
-        "a right-of-way intent level for the CAV-CAV crossing order (control.order)")
-    intent_levels: int = Field(2, ge=2, le=8, description="intent levels of the coordinated "
-                               "set (0 go .. L-1 yield)")
+        "paper",
+        description="paper: the 8 actions of Table I; coordinated: each also carries "
+        "a right-of-way intent level for the CAV-CAV crossing order (control.order)",
+    )
+    intent_levels: int = Field(
+        2, ge=2, le=8, description="intent levels of the coordinated set (0 go .. L-1 yield)"
+    )
 
     @property
     def coordinated(self) -> bool:
@@ -99,8 +102,9 @@ def blend_offset(s, d0, s0, length):
 
 
 @njit(cache=True)
-def plan(k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kappa_s, kappa,
-         kappa_off):
+def plan(
+    k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kappa_s, kappa, kappa_off
+):
     """Reference of CAV ``k`` (world index ``i``): (v_ref, d0, s0, length) of its path."""
     v_ref = speed_cap(lane[i], s[i], a_lat, speed_limit, kappa_s, kappa, kappa_off)
     if changing[k]:
@@ -109,8 +113,21 @@ def plan(k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kapp
 
 
 @njit(cache=True)
-def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, lc_from, cav_idx, lane, s, d, time,
-                        done_offset, timeout, stay_offset):
+def finish_lane_changes(
+    changing,
+    lc_t0,
+    lc_s0,
+    lc_len,
+    lc_from,
+    cav_idx,
+    lane,
+    s,
+    d,
+    time,
+    done_offset,
+    timeout,
+    stay_offset,
+):
     """Clear ``changing[k]`` (in place) where CAV k reached its new centre line or timed out.
 
     A change that times out with the vehicle still more than ``stay_offset`` [m] from the new
@@ -133,8 +150,9 @@ def finish_lane_changes(changing, lc_t0, lc_s0, lc_len, lc_from, cav_idx, lane, 
 
 
 @njit(cache=True)
-def action_masks(out, cav_idx, lane, s, d, changing, crashed, left, right, change_lo, change_hi,
-                 start_offset):
+def action_masks(
+    out, cav_idx, lane, s, d, changing, crashed, left, right, change_lo, change_hi, start_offset
+):
     """Fill ``out`` (n_cav, n_actions) int8: 1 where an action is available to CAV k.
 
     A lane change may start only inside the lane's change zone, when none is under way, and
@@ -145,8 +163,12 @@ def action_masks(out, cav_idx, lane, s, d, changing, crashed, left, right, chang
     for k in range(cav_idx.shape[0]):
         i = cav_idx[k]
         ln = lane[i]
-        free = (change_lo[ln] <= s[i] <= change_hi[ln] and not changing[k] and not crashed[i]
-                and abs(d[i]) <= start_offset)
+        free = (
+            change_lo[ln] <= s[i] <= change_hi[ln]
+            and not changing[k]
+            and not crashed[i]
+            and abs(d[i]) <= start_offset
+        )
         out[k, CHANGE_LANE_LEFT] = free and left[ln] >= 0
         out[k, CHANGE_LANE_RIGHT] = free and right[ln] >= 0
 
@@ -177,8 +199,9 @@ class Planner:
         self.lc_s0 = np.zeros(n)
         self.lc_len = np.ones(n)
         self.lc_from = np.full(n, -1, dtype=np.int64)
-        self._a_ref_of = [reference_accel(a, cfg.throttle_levels, a_max)
-                          for a in range(self.n_base)]
+        self._a_ref_of = [
+            reference_accel(a, cfg.throttle_levels, a_max) for a in range(self.n_base)
+        ]
         self._table: LaneTable | None = None
 
     def table(self, world) -> LaneTable:
@@ -192,9 +215,20 @@ class Planner:
         :meth:`tile` spreads it over the intent levels."""
         t = self.table(world)
         out = np.empty((len(self.action), self.n_base), dtype=np.int8)
-        action_masks(out, world.cav_idx, world.lane, world.s, world.d, self.changing,
-                     world.crashed, t.left, t.right, t.change_lo, t.change_hi,
-                     self.cfg.lc_start_offset)
+        action_masks(
+            out,
+            world.cav_idx,
+            world.lane,
+            world.s,
+            world.d,
+            self.changing,
+            world.crashed,
+            t.left,
+            t.right,
+            t.change_lo,
+            t.change_hi,
+            self.cfg.lc_start_offset,
+        )
         return out
 
     def mask(self, world, k: int) -> np.ndarray:
@@ -240,18 +274,41 @@ class Planner:
     def update(self, world) -> None:
         """Finish lane changes that reached the new centre line or timed out (aborting those
         that timed out short of the new lane)."""
-        if finish_lane_changes(self.changing, self.lc_t0, self.lc_s0, self.lc_len, self.lc_from,
-                               world.cav_idx, world.lane, world.s, world.d, world.time,
-                               self.cfg.lc_done_offset, self.cfg.lc_timeout,
-                               world.lane_width - self.cfg.lc_start_offset):
+        if finish_lane_changes(
+            self.changing,
+            self.lc_t0,
+            self.lc_s0,
+            self.lc_len,
+            self.lc_from,
+            world.cav_idx,
+            world.lane,
+            world.s,
+            world.d,
+            world.time,
+            self.cfg.lc_done_offset,
+            self.cfg.lc_timeout,
+            world.lane_width - self.cfg.lc_start_offset,
+        ):
             world.update_geometry()
 
     def reference(self, world, k: int) -> Reference:
         """z(x_k, a_k): the reference of CAV ``k`` under its current action."""
         t = self.table(world)
-        v_ref, d0, s0, length = plan(k, world.cav_idx[k], world.lane, world.s, self.changing,
-                                     self.lc_d0, self.lc_s0, self.lc_len, self.cfg.lat_accel_max,
-                                     t.speed_limit, t.kappa_s, t.kappa, t.kappa_off)
+        v_ref, d0, s0, length = plan(
+            k,
+            world.cav_idx[k],
+            world.lane,
+            world.s,
+            self.changing,
+            self.lc_d0,
+            self.lc_s0,
+            self.lc_len,
+            self.cfg.lat_accel_max,
+            t.speed_limit,
+            t.kappa_s,
+            t.kappa,
+            t.kappa_off,
+        )
         lane = int(world.lane[world.cav_idx[k]])
         if self.changing[k]:
             return Reference(lane, float(self.a_ref[k]), v_ref, d0, s0, length)

@@ -67,8 +67,9 @@ class ShieldConfig(Frozen):
     w_steer: float = Field(10.0, gt=0, description="weight of (phi - phi_cmd)^2 [1/rad^2]")
     lead_accel: float = Field(0.0, le=0, description="front vehicle's assumed a [m/s^2]")
     robust: bool = Field(False, description="worst case over the perception error box")
-    error_bound: float | None = Field(None, ge=0, description="eps [m, m/s]; None: "
-                                         "control.barrier.PERCEPTION_BOUND")
+    error_bound: float | None = Field(
+        None, ge=0, description="eps [m, m/s]; None: control.barrier.PERCEPTION_BOUND"
+    )
     horizon: float = Field(80.0, gt=0, description="neighbour search distance [m]")
     conflict_clear: float = Field(1.0, ge=0, description="extra clearance at conflicts [m]")
     corridor_margin: float = Field(0.0, ge=0, description="widening of lane membership [m]")
@@ -112,18 +113,27 @@ class _Qp:
         self.m, n = m, 2 + m
         pat = np.zeros((2 + 2 * m, n))
         pat[0, 0] = pat[1, 1] = 1.0
-        pat[2:2 + m, 2:] = pat[2 + m:, 2:] = np.eye(m)
+        pat[2 : 2 + m, 2:] = pat[2 + m :, 2:] = np.eye(m)
         self.dense = pat.copy()  # barrier columns (a, phi) are overwritten on every solve
-        pat[2:2 + m, :2] = 1.0
+        pat[2 : 2 + m, :2] = 1.0
         a = sparse.csc_matrix(pat)
         self.rows = a.indices.copy()
         self.cols = np.repeat(np.arange(n), np.diff(a.indptr))
         self.w = np.r_[cfg.w_accel, cfg.w_steer]
         p = sparse.diags(np.r_[self.w, np.ones(m)]).tocsc()
         self.solver = osqp.OSQP()
-        self.solver.setup(p, np.zeros(n), a, np.zeros(2 + 2 * m), np.ones(2 + 2 * m),
-                          verbose=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=4000,
-                          polishing=True)
+        self.solver.setup(
+            p,
+            np.zeros(n),
+            a,
+            np.zeros(2 + 2 * m),
+            np.ones(2 + 2 * m),
+            verbose=False,
+            eps_abs=1e-4,
+            eps_rel=1e-4,
+            max_iter=4000,
+            polishing=True,
+        )
 
     def solve(self, rows: list[BarrierRow], cmd, lo, hi) -> tuple[np.ndarray, bool, str]:
         """The filtered command: returns ((a, phi), ok, status); the first ``m`` rows are used."""
@@ -132,13 +142,13 @@ class _Qp:
         r[:, 2] = -np.inf
         if k:
             r[:k] = np.array([row[:5] for row in rows[:k]], dtype=float)
-        self.dense[2:2 + m, :2] = r[:, :2]
+        self.dense[2 : 2 + m, :2] = r[:, :2]
         rho = np.where(np.isfinite(r[:, 2]), r[:, 4], 0.0)
         q, px = np.zeros(2 + m), np.empty(2 + m)
         q[:2], q[2:] = -self.w * np.asarray(cmd, float), rho
         px[:2], px[2:] = self.w, rho + 1e-6
         lo_b, up_b = np.zeros(2 + 2 * m), np.full(2 + 2 * m, np.inf)
-        lo_b[:2], up_b[:2], lo_b[2:2 + m], up_b[2 + m:] = lo, hi, r[:, 2], r[:, 3]
+        lo_b[:2], up_b[:2], lo_b[2 : 2 + m], up_b[2 + m :] = lo, hi, r[:, 2], r[:, 3]
         self.solver.update(q=q, Px=px, l=lo_b, u=up_b, Ax=self.dense[self.rows, self.cols])
         res = self.solver.solve(raise_error=False)
         if res.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
@@ -160,8 +170,9 @@ class CbfShield:
         self.qp = _Qp(self.cfg.max_rows, self.cfg)
         self.last = {}
 
-    def certify(self, scene: Scene, k: int, command, lane: int | None = None,
-                a_floor: float | None = None) -> tuple[np.ndarray, bool]:
+    def certify(
+        self, scene: Scene, k: int, command, lane: int | None = None, a_floor: float | None = None
+    ) -> tuple[np.ndarray, bool]:
         """Filter ``command`` (a, phi) of CAV ``k`` for reference ``lane`` (default: its own),
         with the acceleration bounded below by ``a_floor`` (default: a_min) [m/s^2].
 
@@ -172,17 +183,25 @@ class CbfShield:
         rows = self.rows(scene, k, scene.refs[k].lane if lane is None else lane)
         rows.sort(key=lambda r: (r.zeta_max > self.cfg.slack_max, r.h))  # hard first, lowest h
         vc, band = scene.vehicle, self.cfg.steer_band
-        cmd = np.clip(np.asarray(command, float), [vc.a_min, -vc.steer_max],
-                      [vc.a_max, vc.steer_max])
-        lo = [vc.a_min if a_floor is None else max(a_floor, vc.a_min),
-              max(cmd[1] - band, -vc.steer_max)]
+        cmd = np.clip(
+            np.asarray(command, float), [vc.a_min, -vc.steer_max], [vc.a_max, vc.steer_max]
+        )
+        lo = [
+            vc.a_min if a_floor is None else max(a_floor, vc.a_min),
+            max(cmd[1] - band, -vc.steer_max),
+        ]
         hi = [vc.a_max, min(cmd[1] + band, vc.steer_max)]
         cmd[0] = max(cmd[0], lo[0])
         u, ok, status = self.qp.solve(rows, cmd, lo, hi)
         worst = min(rows, key=lambda r: r.h, default=NO_ROW)
-        self.last = {"status": status, "n_barriers": len(rows), "h_min": float(worst.h),
-                     "critical": worst.tag, "solve_time": time.perf_counter() - t0,
-                     "engaged": bool(ok and np.abs(u - cmd).max() > 1e-3)}
+        self.last = {
+            "status": status,
+            "n_barriers": len(rows),
+            "h_min": float(worst.h),
+            "critical": worst.tag,
+            "solve_time": time.perf_counter() - t0,
+            "engaged": bool(ok and np.abs(u - cmd).max() > 1e-3),
+        }
         return u, ok
 
     def feasible(self, scene: Scene, k: int, lane: int, a_floor: float | None = None) -> bool:
@@ -233,8 +252,10 @@ class CbfShield:
                 ln, ref = lanes[scene.ego_lane[kj]], scene.refs[kj]
                 s_j = ln.to_frenet(xy[j])[0]
                 xy[j] = ln.position(s_j, ref.d_ref(s_j))
-        s, d, h = (np.array(a) for a in zip(*(project_points(xy, ln.points, ln.cum_s)
-                                              for ln in lanes), strict=True))
+        s, d, h = (
+            np.array(a)
+            for a in zip(*(project_points(xy, ln.points, ln.cum_s) for ln in lanes), strict=True)
+        )
         c, sn = np.cos(h), np.sin(h)
         v = per[None, :, 2] * c + per[None, :, 3] * sn
         scale = self.cfg.eps * (np.abs(c) + np.abs(sn))
@@ -259,8 +280,7 @@ class CbfShield:
         idx = np.nonzero(member[lane])[0]
         return idx, s[lane, idx], v[lane, idx], scale[lane, idx]
 
-    def _pair(self, gap, v_back, v_front, ego_back, ego, d0
-              ) -> tuple[float, float, float, float]:
+    def _pair(self, gap, v_back, v_front, ego_back, ego, d0) -> tuple[float, float, float, float]:
         """Row of ``h = gap - SD(v_back, v_front)``; ``ego`` = (s, d, ds/dt, k_phi)."""
         cfg, b, kap = self.cfg, self._b, self.cfg.kappa
         h = gap - (cfg.tau * v_back + kap * (v_back**2 - v_front**2) / (2 * b) + d0)
@@ -280,16 +300,18 @@ class CbfShield:
             f = np.argmin(np.where(ahead, s, np.inf))
             gap = s[f] - sc[f] - ego[0] - half_e - 0.5 * length[idx[f]]
             g_a, g_p, rhs, h = self._pair(gap, v_e, max(v[f] - sc[f], 0.0), True, ego, cfg.d0)
-            rows.append(BarrierRow(g_a, g_p, rhs, cfg.slack_max, cfg.slack_weight, h,
-                                   f"front:{idx[f]}"))
+            rows.append(
+                BarrierRow(g_a, g_p, rhs, cfg.slack_max, cfg.slack_weight, h, f"front:{idx[f]}")
+            )
         behind = (s < ego[0]) & (ego[0] - s < cfg.horizon)
         if behind.any():
             r = np.argmax(np.where(behind, s, -np.inf))
             gap = ego[0] - s[r] - sc[r] - half_e - 0.5 * length[idx[r]]
             g_a, g_p, rhs, h = self._pair(gap, max(v[r] + sc[r], 0.0), v_e, False, ego, cfg.d0)
             hard = (cfg.slack_max, cfg.slack_weight) if entering else (np.inf, cfg.soft_weight)
-            rows.append(BarrierRow(g_a, g_p, rhs, *hard, h,
-                                   f"rear{'!' if entering else ''}:{idx[r]}"))
+            rows.append(
+                BarrierRow(g_a, g_p, rhs, *hard, h, f"rear{'!' if entering else ''}:{idx[r]}")
+            )
         return rows
 
     def _conflict_rows(self, scene: Scene, k: int, lane: int) -> list[BarrierRow]:
@@ -319,16 +341,25 @@ class CbfShield:
                     if mine < theirs:
                         continue  # the other CAV yields to us
                 elif committed or first[3] >= 0.0:
-                    rows.append(BarrierRow(*first[:3], cfg.slack_max, cfg.slack_weight,
-                                           first[3], f"first:{j}@{other}"))
+                    rows.append(
+                        BarrierRow(
+                            *first[:3],
+                            cfg.slack_max,
+                            cfg.slack_weight,
+                            first[3],
+                            f"first:{j}@{other}",
+                        )
+                    )
                     continue
                 y = self._pair(d_e - c_e, v_e, 0.0, True, ego, cfg.d0_conflict)
-                rows.append(BarrierRow(*y[:3], cfg.slack_max, cfg.slack_weight, y[3],
-                                       f"yield:{j}@{other}"))
+                rows.append(
+                    BarrierRow(*y[:3], cfg.slack_max, cfg.slack_weight, y[3], f"yield:{j}@{other}")
+                )
         return rows
 
-    def _first(self, d_o: float, v_o: float, d_clear: float, v_e: float
-               ) -> tuple[float, float, float, float]:
+    def _first(
+        self, d_o: float, v_o: float, d_clear: float, v_e: float
+    ) -> tuple[float, float, float, float]:
         """Go-first row: j (``d_o`` m from the entry at ``v_o``) arrives after the ego clears."""
         cfg, v = self.cfg, max(v_e, 0.5)
         h = d_o - v_o * (d_clear / v + cfg.tau) - cfg.d0_conflict
@@ -361,8 +392,11 @@ class ShieldedPid(Controller):
             if not ok:
                 u = np.array([scene.vehicle.a_min, res.u[1]])
             self.pid.applied(k, float(u[0]))
-            out.append(ControlResult(u, "ok" if ok else "infeasible", not ok,
-                                     self.shield.last["solve_time"], info))
+            out.append(
+                ControlResult(
+                    u, "ok" if ok else "infeasible", not ok, self.shield.last["solve_time"], info
+                )
+            )
         return out
 
     def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
@@ -382,8 +416,11 @@ def shield_mask(shield: CbfShield, scene: Scene, k: int, base_mask: np.ndarray) 
     base = np.asarray(base_mask, dtype=np.int8)
     mask, ln = base.copy(), scene.road.lanes[int(scene.ego_lane[k])]
     for act, target in ((CHANGE_LANE_LEFT, ln.left), (CHANGE_LANE_RIGHT, ln.right)):
-        if mask[act] and (target < 0 or not shield.feasible(scene, k, target, -shield.cfg.lc_decel)
-                          or shield.h_enter < 0.0):
+        if mask[act] and (
+            target < 0
+            or not shield.feasible(scene, k, target, -shield.cfg.lc_decel)
+            or shield.h_enter < 0.0
+        ):
             mask[act] = 0
     changes = mask[CHANGE_LANE_LEFT] or mask[CHANGE_LANE_RIGHT]
     if changes and not shield.feasible(scene, k, int(scene.ego_lane[k])):

@@ -32,8 +32,27 @@ class SimpleConfig(Frozen):
 
 
 @njit(cache=True, inline="always")
-def lane_keeping(x, y, psi, v, lane, s, a_ref, v_ref, d0, s0, lc_len, speed_gain, a_min, a_max,
-                 wheelbase, steer_max, pts, cum, offsets):
+def lane_keeping(
+    x,
+    y,
+    psi,
+    v,
+    lane,
+    s,
+    a_ref,
+    v_ref,
+    d0,
+    s0,
+    lc_len,
+    speed_gain,
+    a_min,
+    a_max,
+    wheelbase,
+    steer_max,
+    pts,
+    cum,
+    offsets,
+):
     """Command (a [m/s^2], phi [rad]) of one CAV at (x, y [m], psi [rad], v [m/s]).
 
     ``a = clip(min(a_ref, speed_gain (v_ref - v)), a_min, a_max)``; ``phi`` by pure pursuit
@@ -61,9 +80,27 @@ class LaneKeepingController(Controller):
         out = []
         for k, ref in enumerate(scene.refs):
             x, y, psi, v = scene.ego[k, :4]
-            a, phi = lane_keeping(x, y, psi, v, ref.lane, scene.ego_s[k], ref.a_ref, ref.v_ref,
-                                  ref.d0, ref.s0, ref.length, gain, vc.a_min, vc.a_max,
-                                  vc.wheelbase, vc.steer_max, road.pts, road.cum, road.offsets)
+            a, phi = lane_keeping(
+                x,
+                y,
+                psi,
+                v,
+                ref.lane,
+                scene.ego_s[k],
+                ref.a_ref,
+                ref.v_ref,
+                ref.d0,
+                ref.s0,
+                ref.length,
+                gain,
+                vc.a_min,
+                vc.a_max,
+                vc.wheelbase,
+                vc.steer_max,
+                road.pts,
+                road.cum,
+                road.offsets,
+            )
             out.append(ControlResult(np.array([a, phi])))
         return out
 

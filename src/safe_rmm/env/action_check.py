@@ -17,9 +17,13 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 
-def check_actions(actions: Mapping, agents: Sequence[str], possible: Sequence[str],
-                  masks: Mapping[str, np.ndarray] | None, names: Sequence[str]
-                  ) -> dict[str, int]:
+def check_actions(
+    actions: Mapping,
+    agents: Sequence[str],
+    possible: Sequence[str],
+    masks: Mapping[str, np.ndarray] | None,
+    names: Sequence[str],
+) -> dict[str, int]:
     """The validated ``{agent: action index}`` of every agent in ``agents``.
 
     Args:
@@ -35,8 +39,10 @@ def check_actions(actions: Mapping, agents: Sequence[str], possible: Sequence[st
         raise ValueError(f"unknown agent(s) {unknown}; the agents are {list(possible)}")
     missing = [a for a in agents if a not in actions]
     if missing:
-        raise ValueError(f"no action for {missing}: every agent in env.agents ({list(agents)}) "
-                         "needs one (0 = KEEP_LANE_MAX keeps the lane at full throttle)")
+        raise ValueError(
+            f"no action for {missing}: every agent in env.agents ({list(agents)}) "
+            "needs one (0 = KEEP_LANE_MAX keeps the lane at full throttle)"
+        )
     return {a: _one(a, actions[a], None if masks is None else masks[a], names) for a in agents}
 
 
@@ -48,11 +54,14 @@ def _one(agent: str, action, mask: np.ndarray | None, names: Sequence[str]) -> i
     if index != action:
         raise ValueError(f"{agent}: action {action!r} is not an integer action index")
     if not 0 <= index < len(names):
-        raise ValueError(f"{agent}: action {index} outside 0..{len(names) - 1} "
-                         f"({', '.join(names)})")
+        raise ValueError(
+            f"{agent}: action {index} outside 0..{len(names) - 1} ({', '.join(names)})"
+        )
     if mask is not None and not mask[index]:
         allowed = [f"{i} {names[i]}" for i in np.flatnonzero(mask)]
-        raise ValueError(f"{agent}: action {index} ({names[index]}) is masked out now; allowed: "
-                         f"{', '.join(allowed)} (sample with env.action_space(agent)"
-                         ".sample(mask=obs[agent]['action_mask']))")
+        raise ValueError(
+            f"{agent}: action {index} ({names[index]}) is masked out now; allowed: "
+            f"{', '.join(allowed)} (sample with env.action_space(agent)"
+            ".sample(mask=obs[agent]['action_mask']))"
+        )
     return index

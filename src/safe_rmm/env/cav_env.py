@@ -44,8 +44,12 @@ from safe_rmm.sim.world import HDV, World
 
 STATE_PER_VEHICLE = 9
 _DEFAULT = ControlResult(np.zeros(2))
-_FAST_INFO = {"status": _DEFAULT.status, "fallback": _DEFAULT.fallback,
-              "solve_time": _DEFAULT.solve_time, **_DEFAULT.info}  # what a FastLaw reports
+_FAST_INFO = {
+    "status": _DEFAULT.status,
+    "fallback": _DEFAULT.fallback,
+    "solve_time": _DEFAULT.solve_time,
+    **_DEFAULT.info,
+}  # what a FastLaw reports
 
 
 @functools.lru_cache(maxsize=16)
@@ -67,9 +71,15 @@ class CavEnv(ParallelEnv):
     metadata = {"name": "safe_rmm_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
     check_masks = True  # step refuses masked actions (False: a test sends one on purpose)
 
-    def __init__(self, cfg: Config, noise: str = "none", controller: Controller | None = None,
-                 seed: int | None = None, render_mode: str | None = "rgb_array",
-                 fused: bool = True) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        noise: str = "none",
+        controller: Controller | None = None,
+        seed: int | None = None,
+        render_mode: str | None = "rgb_array",
+        fused: bool = True,
+    ) -> None:
         self.cfg, self.noise_name, self.fused = cfg, noise, fused
         self.noise = make_noise(noise, cfg.noise)
         self.controller = controller or LaneKeepingController(cfg.simple)
@@ -84,15 +94,21 @@ class CavEnv(ParallelEnv):
         self.n_actions = cfg.planner.n_actions
         self.action_names = (  # index-aligned with the action space
             coordinated_names(cfg.planner.throttle_levels, cfg.planner.intent_levels)
-            if cfg.planner.coordinated else action_names(cfg.planner.throttle_levels))
-        self._obs_space = spaces.Dict({
-            "observation": spaces.Box(-np.inf, np.inf, (obs_mod.n_features(cfg.observation),),
-                                      np.float32),
-            "action_mask": spaces.Box(0, 1, (self.n_actions,), np.int8),
-        })
+            if cfg.planner.coordinated
+            else action_names(cfg.planner.throttle_levels)
+        )
+        self._obs_space = spaces.Dict(
+            {
+                "observation": spaces.Box(
+                    -np.inf, np.inf, (obs_mod.n_features(cfg.observation),), np.float32
+                ),
+                "action_mask": spaces.Box(0, 1, (self.n_actions,), np.int8),
+            }
+        )
         self._act_space = spaces.Discrete(self.n_actions)
-        self.state_space = spaces.Box(-np.inf, np.inf,
-                                      (self.n_vehicles * STATE_PER_VEHICLE + 1,), np.float32)
+        self.state_space = spaces.Box(
+            -np.inf, np.inf, (self.n_vehicles * STATE_PER_VEHICLE + 1,), np.float32
+        )
         self.lanes = lane_table(self.layout.road)
         stops = self.layout.signal.stop_s if self.layout.signal is not None else {}
         self._stop_s = np.array([stops.get(i, 0.0) for i in range(len(self.layout.road.lanes))])
@@ -129,8 +145,9 @@ class CavEnv(ParallelEnv):
         # backend; unused by today's built-in drivers)
         spawn_ss, drivers_ss, noise_ss, ctrl_ss = self.episode_seed.spawn(4)
         cfg = self.cfg
-        sp = self.scenario.spawn(cfg.scenario, self.layout, np.random.default_rng(spawn_ss),
-                                 cfg.vehicle)
+        sp = self.scenario.spawn(
+            cfg.scenario, self.layout, np.random.default_rng(spawn_ss), cfg.vehicle
+        )
         hdv = np.nonzero(sp.kind == HDV)[0]
         if cfg.env.backend == "sumo":  # HDVs driven by SUMO (safe_rmm.sumo); not fusable
             from safe_rmm.sumo.backend import SumoWorld
@@ -138,8 +155,16 @@ class CavEnv(ParallelEnv):
             world = SumoWorld.spawn(self.layout, cfg, sp, int(drivers_ss.generate_state(1)[0]))
         else:
             drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers)
-            world = World(self.layout.road, cfg.vehicle, sp.state, sp.kind, sp.lane, drivers,
-                          cfg.env.substep, self.layout.road.lanes[0].width)
+            world = World(
+                self.layout.road,
+                cfg.vehicle,
+                sp.state,
+                sp.kind,
+                sp.lane,
+                drivers,
+                cfg.env.substep,
+                self.layout.road.lanes[0].width,
+            )
         self.world, self._loop = world, None  # the fused loop binds to each episode's world
         self.spawn = sp
         n_cav = len(self.possible_agents)
@@ -152,9 +177,19 @@ class CavEnv(ParallelEnv):
         self.arrived = np.zeros(n_cav, dtype=bool)
         self._is_hdv = (world.kind == HDV).astype(float)
         self._view_constants = view_constants(
-            cfg.observation, world.cav_idx, self._is_hdv, sp.start_s, sp.dest_s, self.lanes,
-            self._stop_s, self.layout.signal is not None, world.lane_width, cfg.vehicle.a_max,
-            cfg.planner.lc_start_offset, cfg.planner.n_base)
+            cfg.observation,
+            world.cav_idx,
+            self._is_hdv,
+            sp.start_s,
+            sp.dest_s,
+            self.lanes,
+            self._stop_s,
+            self.layout.signal is not None,
+            world.lane_width,
+            cfg.vehicle.a_max,
+            cfg.planner.lc_start_offset,
+            cfg.planner.n_base,
+        )
         self.steps = 0
         self.error = self.noise.error(world.time)
         self.last_results = []
@@ -165,8 +200,13 @@ class CavEnv(ParallelEnv):
     def step(self, actions: dict):
         """One decision period; ``actions`` holds a valid, unmasked action index for every agent
         in ``self.agents`` (checked: :mod:`safe_rmm.env.action_check`)."""
-        chosen = check_actions(actions, self.agents, self.possible_agents,
-                               self._masks if self.check_masks else None, self.action_names)
+        chosen = check_actions(
+            actions,
+            self.agents,
+            self.possible_agents,
+            self._masks if self.check_masks else None,
+            self.action_names,
+        )
         for k, agent in enumerate(self.possible_agents):
             self.planner.set_action(self.world, k, chosen.get(agent, 0))
         law = self.controller.fast_law() if self.fused else None
@@ -228,9 +268,20 @@ class CavEnv(ParallelEnv):
         flags; ``fallback``, ``speed_sum``, ``hits`` (n_cav,) summarise the step's ticks."""
         cfg, world, last = self.cfg, self.world, self.progress
         obs, errors = self._observe()
-        terms = step_terms(self.progress, last, self.done, self.arrived, speed_sum,
-                           cfg.env.ticks_per_decision, self.lanes.speed_limit, world.lane,
-                           world.cav_idx, hits, fallback, self._weights).tolist()
+        terms = step_terms(
+            self.progress,
+            last,
+            self.done,
+            self.arrived,
+            speed_sum,
+            cfg.env.ticks_per_decision,
+            self.lanes.speed_limit,
+            world.lane,
+            world.cav_idx,
+            hits,
+            fallback,
+            self._weights,
+        ).tolist()
         crashed = world.crashed[world.cav_idx].tolist()
         arrived, progress = self.arrived.tolist(), self.progress.tolist()
         timeout = world.time >= cfg.scenario.episode_time - 1e-9
@@ -242,10 +293,14 @@ class CavEnv(ParallelEnv):
             rewards[agent] = float(sum(terms[k]))
             terminations[agent] = term = crashed[k] or arrived[k]
             truncations[agent] = timeout and not term
-            infos[agent] = {"reward_terms": term_dict(terms[k]),
-                            "perception_error": errors[k], "controller": self._ctrl_info(k),
-                            "crashed": crashed[k], "arrived": arrived[k],
-                            "progress": progress[k]}
+            infos[agent] = {
+                "reward_terms": term_dict(terms[k]),
+                "perception_error": errors[k],
+                "controller": self._ctrl_info(k),
+                "crashed": crashed[k],
+                "arrived": arrived[k],
+                "progress": progress[k],
+            }
             done[k] = term or timeout
         self.done[:] = done
         self.agents = [a for a, d in zip(self.possible_agents, done, strict=True) if not d]
@@ -266,11 +321,24 @@ class CavEnv(ParallelEnv):
         elif reports is None:
             reports = lane_reports(world)
         pc = self.cfg.planner
-        return Scene(world.state[idx], idx, world.lane[idx], world.s[idx], world.d[idx],
-                     self.perceived, world.kind, world.length, world.width,
-                     self.planner.references(world), world.road, world.time, self.cfg.vehicle,
-                     reports, self.planner.intent.copy() if pc.coordinated else None,
-                     pc.intent_levels)
+        return Scene(
+            world.state[idx],
+            idx,
+            world.lane[idx],
+            world.s[idx],
+            world.d[idx],
+            self.perceived,
+            world.kind,
+            world.length,
+            world.width,
+            self.planner.references(world),
+            world.road,
+            world.time,
+            self.cfg.vehicle,
+            reports,
+            self.planner.intent.copy() if pc.coordinated else None,
+            pc.intent_levels,
+        )
 
     def _observe(self) -> tuple[dict, np.ndarray]:
         """Perceive the world with ``self.error`` (sets ``truth``, ``perceived`` and
@@ -278,9 +346,16 @@ class CavEnv(ParallelEnv):
         perception errors (n_cav, n - 1, 4) of every CAV."""
         world = self.world
         self.truth, self.perceived, self.progress, feats, masks, errors, slots = agent_view(
-            world.state, self.error, world.s, world.d, world.lane, world.crashed,
-            self.planner.changing, world.time / self.cfg.scenario.episode_time,
-            *self._view_constants)
+            world.state,
+            self.error,
+            world.s,
+            world.d,
+            world.lane,
+            world.crashed,
+            self.planner.changing,
+            world.time / self.cfg.scenario.episode_time,
+            *self._view_constants,
+        )
         reports, ocfg = None, self.cfg.observation
         if ocfg.lane_features or ocfg.conflict_features:
             reports = lane_reports(world)
@@ -291,12 +366,17 @@ class CavEnv(ParallelEnv):
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield, the MPC's lane changes)
             scene = self._scene(reports)
-            masks = [m if self.done[k] else self.controller.action_mask(scene, k, m)
-                     for k, m in enumerate(masks)]
+            masks = [
+                m if self.done[k] else self.controller.action_mask(scene, k, m)
+                for k, m in enumerate(masks)
+            ]
         if self.cfg.planner.coordinated:  # the same base mask at every intent level
             masks = self.planner.tile(np.asarray(masks))
-        obs = {a: {"observation": feats[k], "action_mask": masks[k]}
-               for k, a in enumerate(self.possible_agents) if not self.done[k]}
+        obs = {
+            a: {"observation": feats[k], "action_mask": masks[k]}
+            for k, a in enumerate(self.possible_agents)
+            if not self.done[k]
+        }
         self._masks = {a: o["action_mask"] for a, o in obs.items()}
         return obs, errors
 
@@ -307,10 +387,15 @@ class CavEnv(ParallelEnv):
         own = world.lane[idx]
         lanes = np.stack([own, self.lanes.left[own], self.lanes.right[own]], axis=1)
         psi = world.state[idx, 2]
-        return obs_mod.lane_features(self.cfg.observation, self.truth[idx], idx,
-                                     np.stack([np.cos(psi), np.sin(psi)], axis=1),
-                                     self.perceived, reports > 0.0,
-                                     lanes.astype(np.int64))
+        return obs_mod.lane_features(
+            self.cfg.observation,
+            self.truth[idx],
+            idx,
+            np.stack([np.cos(psi), np.sin(psi)], axis=1),
+            self.perceived,
+            reports > 0.0,
+            lanes.astype(np.int64),
+        )
 
     def _conflict_block(self, slots: np.ndarray, reports: np.ndarray) -> np.ndarray:
         """:func:`~safe_rmm.env.conflicts.conflict_block` of every CAV from this instant's
@@ -319,9 +404,17 @@ class CavEnv(ParallelEnv):
 
         bc, pc = self.cfg.barrier, self.cfg.planner
         clear = 0.5 * (bc.length + bc.width) + bc.clearance
-        return conflict_block(self.world, slots, self.perceived, reports > 0.0,
-                              self.planner.intent, pc.intent_levels,
-                              self.cfg.observation.pos_scale, clear, bc.cross_range)
+        return conflict_block(
+            self.world,
+            slots,
+            self.perceived,
+            reports > 0.0,
+            self.planner.intent,
+            pc.intent_levels,
+            self.cfg.observation.pos_scale,
+            clear,
+            bc.cross_range,
+        )
 
     @property
     def last_results(self) -> list[ControlResult]:
@@ -341,8 +434,12 @@ class CavEnv(ParallelEnv):
         if not self._results:
             return {}
         res = self._results[k]
-        return {"status": res.status, "fallback": res.fallback, "solve_time": res.solve_time,
-                **res.info}
+        return {
+            "status": res.status,
+            "fallback": res.fallback,
+            "solve_time": res.solve_time,
+            **res.info,
+        }
 
     # ---------------------------------------------------------- state/render
     def state(self) -> np.ndarray:
@@ -364,8 +461,11 @@ class CavEnv(ParallelEnv):
         world = self.world
         cav = set(world.cav_idx.tolist())
         events = [c for c in world.collisions if c.i in cav or c.j in cav]
-        return {"collisions": len(events), "collided": bool(events),
-                "success": float(np.mean(self.arrived & ~world.crashed[world.cav_idx]))}
+        return {
+            "collisions": len(events),
+            "collided": bool(events),
+            "success": float(np.mean(self.arrived & ~world.crashed[world.cav_idx])),
+        }
 
     def render(self):
         from safe_rmm.env.render import render_frame

@@ -29,9 +29,17 @@ from safe_rmm.env.observation import PER_CONFLICT
 from safe_rmm.sim.world import CAV
 
 
-def conflict_block(world, slots: np.ndarray, perceived: np.ndarray, on_lane: np.ndarray,
-                   intent: np.ndarray, levels: int, pos_scale: float, clear: float,
-                   cross_range: float) -> np.ndarray:
+def conflict_block(
+    world,
+    slots: np.ndarray,
+    perceived: np.ndarray,
+    on_lane: np.ndarray,
+    intent: np.ndarray,
+    levels: int,
+    pos_scale: float,
+    clear: float,
+    cross_range: float,
+) -> np.ndarray:
     """(n_cav, k * PER_CONFLICT) float32 conflict block of every CAV.
 
     Args:
@@ -49,8 +57,11 @@ def conflict_block(world, slots: np.ndarray, perceived: np.ndarray, on_lane: np.
     for c in range(n_cav):
         i = int(world.cav_idx[c])
         lane, s_i = int(world.lane[i]), float(world.s[i])
-        ahead = [(s_e, o, s_o) for o, s_e, s_o, _w in lane_conflicts(road, lane)
-                 if s_i <= s_e + clear and s_e - s_i <= cross_range]
+        ahead = [
+            (s_e, o, s_o)
+            for o, s_e, s_o, _w in lane_conflicts(road, lane)
+            if s_i <= s_e + clear and s_e - s_i <= cross_range
+        ]
         if not ahead:
             continue
         for r in range(k):
@@ -58,8 +69,11 @@ def conflict_block(world, slots: np.ndarray, perceived: np.ndarray, on_lane: np.
             if j < 0:
                 continue
             cav = world.kind[j] == CAV
-            hits = [(s_e, o, s_o) for s_e, o, s_o in ahead if on_lane[j, o]
-                    and (not cav or (world.lane[j] == o and world.s[j] <= s_o + clear))]
+            hits = [
+                (s_e, o, s_o)
+                for s_e, o, s_o in ahead
+                if on_lane[j, o] and (not cav or (world.lane[j] == o and world.s[j] <= s_o + clear))
+            ]
             if not hits:
                 continue
             s_e, o, s_o = min(hits)
@@ -67,7 +81,8 @@ def conflict_block(world, slots: np.ndarray, perceived: np.ndarray, on_lane: np.
             base = PER_CONFLICT * r
             out[c, base] = 1.0
             out[c, base + 1] = (s_e - s_i) / pos_scale
-            out[c, base + 2] = np.hypot(perceived[c, j, 0] - point[0],
-                                        perceived[c, j, 1] - point[1]) / pos_scale
+            out[c, base + 2] = (
+                np.hypot(perceived[c, j, 0] - point[0], perceived[c, j, 1] - point[1]) / pos_scale
+            )
             out[c, base + 3] = 1.0 - intent[cav_pos[j]] / (levels - 1) if cav else 1.0
     return out

@@ -39,8 +39,12 @@ class NoiseConfig(Frozen):
     err_t_start: tuple[float, float] = Field((2.5, 4.0), description="window start range [s]")
     err_t_duration: float = Field(5.0, gt=0, description="window length T [s]")
     err_v_fraction: float = Field(0.5, gt=0, le=1, description="share of vehicles in V")
-    adv_bound: float = Field(PERCEPTION_BOUND, ge=0, description="adv_ctrl's error per "
-                             "component [m, m/s] (default: the robust controller's epsilon)")
+    adv_bound: float = Field(
+        PERCEPTION_BOUND,
+        ge=0,
+        description="adv_ctrl's error per "
+        "component [m, m/s] (default: the robust controller's epsilon)",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> NoiseConfig:
@@ -149,7 +153,11 @@ class AdvCtrl(NoiseModel):
 
 
 NOISES: dict[str, type[NoiseModel]] = {
-    "none": NoiseModel, "rand": RandNoise, "err_t": ErrT, "err_v": ErrV, "adv_ctrl": AdvCtrl,
+    "none": NoiseModel,
+    "rand": RandNoise,
+    "err_t": ErrT,
+    "err_v": ErrV,
+    "adv_ctrl": AdvCtrl,
 }
 
 

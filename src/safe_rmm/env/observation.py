@@ -48,20 +48,33 @@ class ObservationConfig(Frozen):
     pos_scale: float = Field(50.0, gt=0, description="position normaliser [m]")
     vel_scale: float = Field(20.0, gt=0, description="velocity normaliser [m/s]")
     sense_range: float = Field(100.0, gt=0, description="vehicles farther are not observed [m]")
-    frame: Literal["world", "ego"] = Field("world", description="frame of the other vehicles' "
-                                           "offsets: world axes, or the ego heading's")
-    lat_scale: float = Field(5.0, gt=0, description="across offset normaliser in the ego "
-                             "frame [m]")
-    lane_features: bool = Field(True, description="add the free distance ahead on the ego's "
-                                "lane and on its left and right neighbours")
-    lane_rear: float = Field(20.0, gt=0, description="a vehicle this far behind on a lane no "
-                             "longer shortens its free distance [m]")
-    lane_horizon: float = Field(2.0, ge=0, description="look-ahead of the second free "
-                                "distance, at constant relative speed [s]")
-    conflict_features: bool = Field(False, description="add the conflict block (shared "
-                                    "conflict ahead, distances to it, intent) per observed "
-                                    "vehicle; on by default under planner.action_set = "
-                                    "coordinated")
+    frame: Literal["world", "ego"] = Field(
+        "world",
+        description="frame of the other vehicles' offsets: world axes, or the ego heading's",
+    )
+    lat_scale: float = Field(5.0, gt=0, description="across offset normaliser in the ego frame [m]")
+    lane_features: bool = Field(
+        True,
+        description="add the free distance ahead on the ego's "
+        "lane and on its left and right neighbours",
+    )
+    lane_rear: float = Field(
+        20.0,
+        gt=0,
+        description="a vehicle this far behind on a lane no longer shortens its free distance [m]",
+    )
+    lane_horizon: float = Field(
+        2.0,
+        ge=0,
+        description="look-ahead of the second free distance, at constant relative speed [s]",
+    )
+    conflict_features: bool = Field(
+        False,
+        description="add the conflict block (shared "
+        "conflict ahead, distances to it, intent) per observed "
+        "vehicle; on by default under planner.action_set = "
+        "coordinated",
+    )
 
 
 LANES = 3  # the ego's lane, its left and its right neighbour
@@ -87,25 +100,33 @@ def noise_scale(cfg: ObservationConfig) -> np.ndarray:
     """(n_features,) change of each feature per unit error on (x, y, vx, vy); ego entries 0."""
     scale = np.zeros(n_features(cfg), dtype=np.float32)
     r, lat = (np.sqrt(2.0), cfg.lat_scale) if cfg.frame == "ego" else (1.0, cfg.pos_scale)
-    per = np.array([0.0, r / cfg.pos_scale, r / lat, r / cfg.vel_scale, r / cfg.vel_scale, 0.0],
-                   dtype=np.float32)
-    scale[N_EGO:n_base(cfg)] = np.tile(per, cfg.n_neighbours)
+    per = np.array(
+        [0.0, r / cfg.pos_scale, r / lat, r / cfg.vel_scale, r / cfg.vel_scale, 0.0],
+        dtype=np.float32,
+    )
+    scale[N_EGO : n_base(cfg)] = np.tile(per, cfg.n_neighbours)
     if cfg.lane_features:
         # the along offset moves by at most sqrt(2) e (e on x and on y), its prediction by
         # sqrt(2) e (1 + horizon); the free-distance map is max(1, reach / rear)-Lipschitz
         lip = np.sqrt(2.0) * max(1.0, cfg.sense_range / cfg.lane_rear) / cfg.pos_scale
         lane = np.array([0.0, lip, lip * (1.0 + cfg.lane_horizon)], dtype=np.float32)
-        scale[n_base(cfg):n_lane_end(cfg)] = np.tile(lane, LANES)
+        scale[n_base(cfg) : n_lane_end(cfg)] = np.tile(lane, LANES)
     if cfg.conflict_features:
         # only the vehicle's straight-line distance to the point is perceived; a distance is
         # 1-Lipschitz in the position, whose error has norm at most sqrt(2) e
         per_c = np.array([0.0, 0.0, np.sqrt(2.0) / cfg.pos_scale, 0.0], dtype=np.float32)
-        scale[n_lane_end(cfg):] = np.tile(per_c, cfg.n_neighbours)
+        scale[n_lane_end(cfg) :] = np.tile(per_c, cfg.n_neighbours)
     return scale
 
 
-def observe(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
-            perceived: np.ndarray, is_hdv: np.ndarray, ego_extra: np.ndarray) -> np.ndarray:
+def observe(
+    cfg: ObservationConfig,
+    ego: np.ndarray,
+    ego_index: np.ndarray,
+    perceived: np.ndarray,
+    is_hdv: np.ndarray,
+    ego_extra: np.ndarray,
+) -> np.ndarray:
     """Observations of every CAV, shape (n_cav, n_features), float32.
 
     Args:
@@ -116,9 +137,21 @@ def observe(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
         ego_extra: (n_cav, 12) the ego features, already normalised.
     """
     slots = np.empty((len(ego_index), cfg.n_neighbours), dtype=np.int64)
-    return _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, cfg.n_neighbours,
-                           cfg.pos_scale, cfg.vel_scale, cfg.sense_range, N_EGO, PER_OTHER,
-                           lat_scale(cfg), slots)
+    return _observe_kernel(
+        ego,
+        ego_index,
+        perceived,
+        is_hdv,
+        ego_extra,
+        cfg.n_neighbours,
+        cfg.pos_scale,
+        cfg.vel_scale,
+        cfg.sense_range,
+        N_EGO,
+        PER_OTHER,
+        lat_scale(cfg),
+        slots,
+    )
 
 
 def lat_scale(cfg: ObservationConfig) -> float:
@@ -127,8 +160,21 @@ def lat_scale(cfg: ObservationConfig) -> float:
 
 
 @njit(cache=True)
-def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, vel_scale, sense,
-                    n_ego, per, lat, slots):
+def _observe_kernel(
+    ego,
+    ego_index,
+    perceived,
+    is_hdv,
+    ego_extra,
+    k,
+    pos_scale,
+    vel_scale,
+    sense,
+    n_ego,
+    per,
+    lat,
+    slots,
+):
     """Kernel of :func:`observe`: stable insertion sort by perceived distance, then the k
     nearest as relative features (absent slots zero); ``lat > 0``: the ego frame, with the
     across offset over ``lat`` (the ego's cos, sin are ``ego_extra`` columns 6, 7).
@@ -177,9 +223,15 @@ def _observe_kernel(ego, ego_index, perceived, is_hdv, ego_extra, k, pos_scale, 
     return out
 
 
-def lane_features(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray,
-                  heading: np.ndarray, perceived: np.ndarray, on_lane: np.ndarray,
-                  lanes: np.ndarray) -> np.ndarray:
+def lane_features(
+    cfg: ObservationConfig,
+    ego: np.ndarray,
+    ego_index: np.ndarray,
+    heading: np.ndarray,
+    perceived: np.ndarray,
+    on_lane: np.ndarray,
+    lanes: np.ndarray,
+) -> np.ndarray:
     """The lane block of every CAV's observation, (n_cav, LANES * PER_LANE) float32.
 
     For lane ``L`` of ``lanes[c]`` (the ego's, its left and right neighbour; -1: none) the
@@ -198,8 +250,19 @@ def lane_features(cfg: ObservationConfig, ego: np.ndarray, ego_index: np.ndarray
         on_lane: (n, n_lanes) bool, the lanes every vehicle is reported on.
         lanes: (n_cav, LANES) int lane ids (-1: no such lane).
     """
-    return _lane_kernel(ego, ego_index, heading, perceived, on_lane, lanes, cfg.pos_scale,
-                        cfg.sense_range, cfg.lane_rear, cfg.lane_horizon, PER_LANE)
+    return _lane_kernel(
+        ego,
+        ego_index,
+        heading,
+        perceived,
+        on_lane,
+        lanes,
+        cfg.pos_scale,
+        cfg.sense_range,
+        cfg.lane_rear,
+        cfg.lane_horizon,
+        PER_LANE,
+    )
 
 
 @njit(cache=True)
@@ -211,8 +274,9 @@ def _free(x, reach, rear):
 
 
 @njit(cache=True)
-def _lane_kernel(ego, ego_index, heading, perceived, on_lane, lanes, pos_scale, reach, rear,
-                 horizon, per):
+def _lane_kernel(
+    ego, ego_index, heading, perceived, on_lane, lanes, pos_scale, reach, rear, horizon, per
+):
     """Kernel of :func:`lane_features`."""
     m, n = perceived.shape[0], perceived.shape[1]
     out = np.zeros((m, lanes.shape[1] * per), dtype=np.float32)
@@ -238,8 +302,24 @@ def _lane_kernel(ego, ego_index, heading, perceived, on_lane, lanes, pos_scale, 
 
 
 @njit(cache=True)
-def ego_features(state, s, d, lane, cav_idx, start_s, dest_s, changing, speed_limit, stop_s,
-                 has_signal, lane_width, pos_scale, vel_scale, a_max, time_frac):
+def ego_features(
+    state,
+    s,
+    d,
+    lane,
+    cav_idx,
+    start_s,
+    dest_s,
+    changing,
+    speed_limit,
+    stop_s,
+    has_signal,
+    lane_width,
+    pos_scale,
+    vel_scale,
+    a_max,
+    time_frac,
+):
     """The exact ego features (n_cav, N_EGO) in the order of the module docstring; column 0 is
     the route progress in [0, 1]. ``state`` (n, 6), ``s``, ``d``, ``lane`` (n,) are the world's;
     ``start_s``, ``dest_s`` (n_cav,) [m]; ``speed_limit``, ``stop_s`` (n_lanes,)."""
@@ -273,22 +353,77 @@ def others_error(error, cav_idx):
     return out
 
 
-def view_constants(cfg: ObservationConfig, cav_idx, is_hdv, start_s, dest_s, lanes, stop_s,
-                   has_signal: bool, lane_width: float, a_max: float, start_offset: float,
-                   n_actions: int) -> tuple:
+def view_constants(
+    cfg: ObservationConfig,
+    cav_idx,
+    is_hdv,
+    start_s,
+    dest_s,
+    lanes,
+    stop_s,
+    has_signal: bool,
+    lane_width: float,
+    a_max: float,
+    start_offset: float,
+    n_actions: int,
+) -> tuple:
     """The arguments of :func:`agent_view` from ``cav_idx`` on, which stay the same all
     episode; ``lanes`` is the road's :class:`~safe_rmm.control.lanes.LaneTable`."""
-    return (cav_idx, is_hdv, start_s, dest_s, lanes.speed_limit, stop_s, has_signal, lane_width,
-            a_max, cfg.n_neighbours, cfg.pos_scale, cfg.vel_scale, cfg.sense_range, lanes.left,
-            lanes.right, lanes.change_lo, lanes.change_hi, start_offset, n_actions,
-            lat_scale(cfg))
+    return (
+        cav_idx,
+        is_hdv,
+        start_s,
+        dest_s,
+        lanes.speed_limit,
+        stop_s,
+        has_signal,
+        lane_width,
+        a_max,
+        cfg.n_neighbours,
+        cfg.pos_scale,
+        cfg.vel_scale,
+        cfg.sense_range,
+        lanes.left,
+        lanes.right,
+        lanes.change_lo,
+        lanes.change_hi,
+        start_offset,
+        n_actions,
+        lat_scale(cfg),
+    )
 
 
 @njit(cache=True)
-def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, is_hdv,
-               start_s, dest_s, speed_limit, stop_s, has_signal, lane_width, a_max, n_neighbours,
-               pos_scale, vel_scale, sense_range, left, right, change_lo, change_hi,
-               start_offset, n_actions, lat):
+def agent_view(
+    state,
+    error,
+    s,
+    d,
+    lane,
+    crashed,
+    changing,
+    time_frac,
+    cav_idx,
+    is_hdv,
+    start_s,
+    dest_s,
+    speed_limit,
+    stop_s,
+    has_signal,
+    lane_width,
+    a_max,
+    n_neighbours,
+    pos_scale,
+    vel_scale,
+    sense_range,
+    left,
+    right,
+    change_lo,
+    change_hi,
+    start_offset,
+    n_actions,
+    lat,
+):
     """Perceive and observe: what every CAV is handed after a decision period.
 
     ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the arguments from
@@ -310,16 +445,64 @@ def agent_view(state, error, s, d, lane, crashed, changing, time_frac, cav_idx, 
         for j in range(n):
             for c in range(4):
                 perceived[k, j, c] = truth[j, c] + error[k, j, c]
-    ego = ego_features(state, s, d, lane, cav_idx, start_s, dest_s, changing, speed_limit,
-                       stop_s, has_signal, lane_width, pos_scale, vel_scale, a_max, time_frac)
+    ego = ego_features(
+        state,
+        s,
+        d,
+        lane,
+        cav_idx,
+        start_s,
+        dest_s,
+        changing,
+        speed_limit,
+        stop_s,
+        has_signal,
+        lane_width,
+        pos_scale,
+        vel_scale,
+        a_max,
+        time_frac,
+    )
     ego_truth = np.empty((m, 4))
     for k in range(m):
         ego_truth[k] = truth[cav_idx[k]]
     slots = np.empty((m, n_neighbours), dtype=np.int64)
-    features = _observe_kernel(ego_truth, cav_idx, perceived, is_hdv, ego, n_neighbours,
-                               pos_scale, vel_scale, sense_range, N_EGO, PER_OTHER, lat, slots)
+    features = _observe_kernel(
+        ego_truth,
+        cav_idx,
+        perceived,
+        is_hdv,
+        ego,
+        n_neighbours,
+        pos_scale,
+        vel_scale,
+        sense_range,
+        N_EGO,
+        PER_OTHER,
+        lat,
+        slots,
+    )
     masks = np.empty((m, n_actions), dtype=np.int8)
-    action_masks(masks, cav_idx, lane, s, d, changing, crashed, left, right, change_lo,
-                 change_hi, start_offset)
-    return (truth, perceived, ego[:, 0].copy(), features, masks, others_error(error, cav_idx),
-            slots)
+    action_masks(
+        masks,
+        cav_idx,
+        lane,
+        s,
+        d,
+        changing,
+        crashed,
+        left,
+        right,
+        change_lo,
+        change_hi,
+        start_offset,
+    )
+    return (
+        truth,
+        perceived,
+        ego[:, 0].copy(),
+        features,
+        masks,
+        others_error(error, cav_idx),
+        slots,
+    )

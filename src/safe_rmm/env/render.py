@@ -47,8 +47,10 @@ from safe_rmm.env.render_style import (  # noqa: F401  (re-exported: the colours
 def _box(x, y, psi, length, width):
     c, s = np.cos(psi), np.sin(psi)
     hl, hw = length / 2, width / 2
-    return [(x + a * hl * c - b * hw * s, y + a * hl * s + b * hw * c)
-            for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    return [
+        (x + a * hl * c - b * hw * s, y + a * hl * s + b * hw * c)
+        for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))
+    ]
 
 
 def _view(env) -> tuple[float, float, float, float]:
@@ -76,12 +78,12 @@ def _ellipse_reach(env) -> tuple[float, float]:
     v = max(lane.speed_limit for lane in env.world.road.lanes)
     cases = (bc.preceding, bc.lane_change, bc.crossing)
     eps = max(bc.epsilon[:2])
-    return (max(c.a * (v + c.v0) for c in cases) + eps, max(c.b * (v + c.v0) for c in cases)
-            + eps)
+    return (max(c.a * (v + c.v0) for c in cases) + eps, max(c.b * (v + c.v0) for c in cases) + eps)
 
 
-def render_frame(env, width_px: int = 640, ellipses: bool = True,
-                 robust: bool | None = None, caption: str = "") -> np.ndarray:
+def render_frame(
+    env, width_px: int = 640, ellipses: bool = True, robust: bool | None = None, caption: str = ""
+) -> np.ndarray:
     """RGB frame of the current state, shape (H, W, 3) uint8 (caption, scene, legend).
 
     ``ellipses``: draw the CAVs' safety ellipses; ``robust``: also their epsilon-inflated
@@ -122,7 +124,8 @@ def _draw_road(env, draw, px, scale: float) -> None:
     sig = env.layout.signal
     if sig is not None:
         for lane_id, colour in [(g, (60, 230, 60)) for g in sig.green] + [
-                (r, (240, 40, 40)) for r in sig.red]:
+            (r, (240, 40, 40)) for r in sig.red
+        ]:
             lane = world.road.lanes[lane_id]
             s = sig.stop_s[lane_id]
             ends = [lane.position(s, -lane.width / 2), lane.position(s, lane.width / 2)]
@@ -142,13 +145,19 @@ def _draw_vehicles(env, draw, px, scale: float, observer: int | None) -> None:
         if world.crashed[i]:
             draw.line([corners[0], corners[2]], fill=(0, 0, 0), width=3)
             draw.line([corners[1], corners[3]], fill=(0, 0, 0), width=3)
-            draw.ellipse([cx - 1.6 * r, cy - 1.6 * r, cx + 1.6 * r, cy + 1.6 * r],
-                         outline=CRASH_C, width=3)
+            draw.ellipse(
+                [cx - 1.6 * r, cy - 1.6 * r, cx + 1.6 * r, cy + 1.6 * r], outline=CRASH_C, width=3
+            )
         if observer is not None and i == observer:
             draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=PERC_C, width=2)
         label = f"C{cav_pos[i]}" if i in cav_pos else f"H{hdv_no[i]}"
-        draw.text((cx + 0.55 * r, cy - 0.55 * r - 10), label, fill=(255, 255, 255),
-                  stroke_width=1, stroke_fill=(0, 0, 0))
+        draw.text(
+            (cx + 0.55 * r, cy - 0.55 * r - 10),
+            label,
+            fill=(255, 255, 255),
+            stroke_width=1,
+            stroke_fill=(0, 0, 0),
+        )
 
 
 def _draw_perceived(env, draw, px) -> int | None:
@@ -164,13 +173,18 @@ def _draw_perceived(env, draw, px) -> int | None:
             continue
         x, y, vx, vy = env.perceived[k, j]
         psi = np.arctan2(vy, vx) if np.hypot(vx, vy) > 0.5 else world.state[j, 2]
-        draw.polygon(px(_box(x, y, psi, world.length[j], world.width[j])), outline=PERC_C,
-                     width=2)
+        draw.polygon(px(_box(x, y, psi, world.length[j], world.width[j])), outline=PERC_C, width=2)
     return int(world.cav_idx[k])
 
 
-def ellipse_points(centre, theta: float, semi_long: float, semi_lat: float,
-                   inflate: tuple[float, float] = (0.0, 0.0), n: int = 64) -> np.ndarray:
+def ellipse_points(
+    centre,
+    theta: float,
+    semi_long: float,
+    semi_lat: float,
+    inflate: tuple[float, float] = (0.0, 0.0),
+    n: int = 64,
+) -> np.ndarray:
     """(n, 2) world points of an ellipse around ``centre`` with axes along ``theta`` [rad].
 
     ``inflate`` = (long, lat) half-widths of a box added by Minkowski sum: the boundary point of
@@ -204,16 +218,36 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
     if not isinstance(bc, BarrierConfig):
         bc = env.cfg.barrier
     robust_ctrl = bool(getattr(getattr(ctrl, "cfg", None), "robust", False)) and hasattr(
-        ctrl, "barrier")
+        ctrl, "barrier"
+    )
     sel_cfg = bc if robust_ctrl else bc.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
     i = int(world.cav_idx[k])
-    commits = {int(j): committed_lanes(world.road, int(world.lane[j]), float(world.s[j]),
-                                       float(world.state[j, 3]), bc, world.vehicle)
-               for j in world.cav_idx}
+    commits = {
+        int(j): committed_lanes(
+            world.road,
+            int(world.lane[j]),
+            float(world.s[j]),
+            float(world.state[j, 3]),
+            bc,
+            world.vehicle,
+        )
+        for j in world.cav_idx
+    }
     changing = bool(env.planner.changing[k]) or abs(float(world.d[i])) > 0.5
-    sel = select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
-                 changing, env.perceived[k], world.kind, world.road, sel_cfg, world.vehicle,
-                 commits)
+    sel = select(
+        world.state[i],
+        i,
+        int(world.lane[i]),
+        float(world.s[i]),
+        float(world.d[i]),
+        changing,
+        env.perceived[k],
+        world.kind,
+        world.road,
+        sel_cfg,
+        world.vehicle,
+        commits,
+    )
     v = max(float(world.state[i, 3]), 0.0)
     axes, binding = [], []
     for nb in sel.neighbours or []:

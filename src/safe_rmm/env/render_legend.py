@@ -9,11 +9,13 @@ from safe_rmm.env import render_style as r
 TEXT = (235, 235, 235)
 
 
-def draw_caption(draw: ImageDraw.ImageDraw, width: int, env, caption: str,
-                 collided: bool) -> None:
+def draw_caption(draw: ImageDraw.ImageDraw, width: int, env, caption: str, collided: bool) -> None:
     """Top bar: ``scenario | caption | t = ... s`` and, once someone crashed, COLLISION."""
-    parts = [env.cfg.scenario.name, caption or f"noise {env.noise_name}",
-             f"t = {env.world.time:5.2f} s"]
+    parts = [
+        env.cfg.scenario.name,
+        caption or f"noise {env.noise_name}",
+        f"t = {env.world.time:5.2f} s",
+    ]
     draw.text((6, 3), "  |  ".join(p for p in parts if p), fill=TEXT)
     if collided:  # an orange badge on the right
         draw.rectangle([width - 76, 1, width - 4, r.CAPTION_PX - 2], fill=r.CRASH_C)
@@ -25,8 +27,10 @@ def _items(ellipses: bool, noisy: bool) -> list[tuple[str, str]]:
     if noisy:
         items.append(("perceived", "others as the yellow-ringed CAV perceives them"))
     if ellipses:
-        items += [("ellipse", "safety ellipse (bold: binding)"),
-                  ("robust", "worst case over the error box")]
+        items += [
+            ("ellipse", "safety ellipse (bold: binding)"),
+            ("robust", "worst case over the error box"),
+        ]
     return items
 
 

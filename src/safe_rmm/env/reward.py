@@ -36,9 +36,14 @@ class RewardConfig(Frozen):
     own_weight: float = Field(0.8, ge=0, le=1, description="mu: own versus team share")
 
 
-def own_terms(cfg: RewardConfig, speed_frac: np.ndarray, progress_gain: np.ndarray,
-              arrived: np.ndarray, collisions: np.ndarray, fallback_share: np.ndarray
-              ) -> dict[str, np.ndarray]:
+def own_terms(
+    cfg: RewardConfig,
+    speed_frac: np.ndarray,
+    progress_gain: np.ndarray,
+    arrived: np.ndarray,
+    collisions: np.ndarray,
+    fallback_share: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Own reward terms of every CAV over one step; each input and output has shape (n_cav,)."""
     return {
         "velocity": cfg.w_velocity * speed_frac,
@@ -57,15 +62,22 @@ def mix(cfg: RewardConfig, own: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 def term_dict(row: list[float]) -> dict[str, float]:
     """``infos[agent]["reward_terms"]``: one agent's row of :func:`step_terms` by term name."""
     velocity, destination, collision, mpc = row  # the order of TERMS
-    return {"velocity": velocity, "destination": destination, "collision": collision,
-            "mpc": mpc}
+    return {"velocity": velocity, "destination": destination, "collision": collision, "mpc": mpc}
 
 
 def weights(cfg: RewardConfig) -> np.ndarray:
     """(6,) float64 packed weights for :func:`step_terms`: w_velocity, w_destination,
     arrival_bonus, collision_penalty, mpc_penalty, own_weight."""
-    return np.array([cfg.w_velocity, cfg.w_destination, cfg.arrival_bonus,
-                     cfg.collision_penalty, cfg.mpc_penalty, cfg.own_weight])
+    return np.array(
+        [
+            cfg.w_velocity,
+            cfg.w_destination,
+            cfg.arrival_bonus,
+            cfg.collision_penalty,
+            cfg.mpc_penalty,
+            cfg.own_weight,
+        ]
+    )
 
 
 @njit(cache=True)
@@ -96,8 +108,9 @@ def numpy_sum(v):
 
 
 @njit(cache=True)
-def step_terms(progress, last, done, arrived, speed_sum, ticks, speed_limit, lane, cav_idx, hits,
-               fallback, w):
+def step_terms(
+    progress, last, done, arrived, speed_sum, ticks, speed_limit, lane, cav_idx, hits, fallback, w
+):
     """Mixed reward terms of every CAV over one step, (n_cav, 4) in :data:`TERMS` order: the
     numbers of ``mix(cfg, own_terms(cfg, ...))``, bit for bit.
 

@@ -18,5 +18,6 @@ class EnvSpec:
     controller: str = "simple"
 
     def __call__(self) -> CavEnv:
-        return CavEnv(self.cfg, noise=self.noise, controller=make_controller(self.controller,
-                                                                              self.cfg))
+        return CavEnv(
+            self.cfg, noise=self.noise, controller=make_controller(self.controller, self.cfg)
+        )

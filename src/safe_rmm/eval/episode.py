@@ -52,8 +52,15 @@ class EpisodeRecord:
         return asdict(self)
 
 
-def run_episode(env, policy, seed: int, barrier_probe=None, frames: list | None = None,
-                spawn_probe=None, trace: bool = False) -> EpisodeRecord:
+def run_episode(
+    env,
+    policy,
+    seed: int,
+    barrier_probe=None,
+    frames: list | None = None,
+    spawn_probe=None,
+    trace: bool = False,
+) -> EpisodeRecord:
     """Play one episode of ``env`` with ``policy`` from ``seed``.
 
     Args:
@@ -110,14 +117,20 @@ def _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe) -> Episode
     hdv_events = [c for c in world.collisions if c.i not in cav and c.j not in cav]
     success = float(np.mean(env.arrived & ~world.crashed[world.cav_idx]))
     return EpisodeRecord(
-        seed=int(seed), collision_events=len(events), collided=bool(events),
+        seed=int(seed),
+        collision_events=len(events),
+        collided=bool(events),
         efficiency_return=float(np.mean(list(eff.values()))),
-        total_return=float(np.mean(list(tot.values()))), success=success,
+        total_return=float(np.mean(list(tot.values()))),
+        success=success,
         fallback_rate=fallbacks / max(decisions, 1),
         min_true_barrier=min_b if barrier_probe is not None else float("nan"),
-        steps=steps, sim_time=float(world.time),
-        collisions=_rows(events), hdv_collision_events=len(hdv_events),
-        hdv_collisions=_rows(hdv_events), spawn_barrier=spawn_barrier,
+        steps=steps,
+        sim_time=float(world.time),
+        collisions=_rows(events),
+        hdv_collision_events=len(hdv_events),
+        hdv_collisions=_rows(hdv_events),
+        spawn_barrier=spawn_barrier,
     )
 
 

@@ -61,8 +61,13 @@ class ConflictEpisode:
     record: EpisodeRecord
 
 
-def probe_conflicts(cfg, noise: str, seeds: Sequence[int], policy: PolicySpec = PROBE_POLICY,
-                    controller: str = PROBE_CONTROLLER) -> list[ConflictProbe]:
+def probe_conflicts(
+    cfg,
+    noise: str,
+    seeds: Sequence[int],
+    policy: PolicySpec = PROBE_POLICY,
+    controller: str = PROBE_CONTROLLER,
+) -> list[ConflictProbe]:
     """Play the probe ``policy`` over ``controller`` on every seed (no rendering)."""
     env = EnvSpec(cfg, noise, controller)()
     pol = policy(env)
@@ -75,24 +80,42 @@ def probe_conflicts(cfg, noise: str, seeds: Sequence[int], policy: PolicySpec = 
     return out
 
 
-def pick_conflict_seed(cfg, noise: str, seeds: Sequence[int], policy: PolicySpec = PROBE_POLICY,
-                       controller: str = PROBE_CONTROLLER) -> ConflictProbe:
+def pick_conflict_seed(
+    cfg,
+    noise: str,
+    seeds: Sequence[int],
+    policy: PolicySpec = PROBE_POLICY,
+    controller: str = PROBE_CONTROLLER,
+) -> ConflictProbe:
     """The conflict episode among ``seeds``: the first where the probe hits an HDV, else the
     first probe collision, else the closest approach (ties: the earlier seed in ``seeds``)."""
     if not len(seeds):
         raise ValueError("pick_conflict_seed: no candidate seeds")
     probes = probe_conflicts(cfg, noise, seeds, policy, controller)
-    order = sorted(range(len(probes)),
-                   key=lambda k: (not probes[k].collided, not probes[k].hdv_collision,
-                                  0.0 if probes[k].collided else probes[k].min_distance, k))
+    order = sorted(
+        range(len(probes)),
+        key=lambda k: (
+            not probes[k].collided,
+            not probes[k].hdv_collision,
+            0.0 if probes[k].collided else probes[k].min_distance,
+            k,
+        ),
+    )
     return probes[order[0]]
 
 
-def conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Sequence[int], out,
-                     noise: str = "err_v", label: str | None = None,
-                     probe_policy: PolicySpec = PROBE_POLICY,
-                     probe_controller: str = PROBE_CONTROLLER,
-                     ellipses: bool = True) -> ConflictEpisode:
+def conflict_episode(
+    cfg,
+    policy: PolicySpec,
+    controller: str,
+    seeds: Sequence[int],
+    out,
+    noise: str = "err_v",
+    label: str | None = None,
+    probe_policy: PolicySpec = PROBE_POLICY,
+    probe_controller: str = PROBE_CONTROLLER,
+    ellipses: bool = True,
+) -> ConflictEpisode:
     """Pick the conflict episode among ``seeds`` and write ``policy``'s episode as a GIF.
 
     Args:
@@ -111,17 +134,25 @@ def conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Sequence[i
     probe = pick_conflict_seed(cfg, noise, seeds, probe_policy, probe_controller)
     env = EnvSpec(cfg, noise, controller)()
     out = Path(out)
-    text = f"{_default_label(out) if label is None else label}  |  noise {noise}  |  " \
-           f"seed {probe.seed}"
-    record, frames = play_frames(env, policy(env), probe.seed, ellipses,
-                                 lambda e: true_min_barrier(e.world, cfg.barrier), caption=text)
+    text = (
+        f"{_default_label(out) if label is None else label}  |  noise {noise}  |  seed {probe.seed}"
+    )
+    record, frames = play_frames(
+        env,
+        policy(env),
+        probe.seed,
+        ellipses,
+        lambda e: true_min_barrier(e.world, cfg.barrier),
+        caption=text,
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     write_gif(frames, str(out), fps=1.0 / cfg.env.decision_period)
     return ConflictEpisode(out, probe.seed, probe, record)
 
 
-def render_conflict_episode(cfg, policy: PolicySpec, controller: str, seeds: Sequence[int], out,
-                            **kwargs) -> Path:
+def render_conflict_episode(
+    cfg, policy: PolicySpec, controller: str, seeds: Sequence[int], out, **kwargs
+) -> Path:
     """:func:`conflict_episode`, returning only the GIF's path (``kwargs``: noise, label...)."""
     return conflict_episode(cfg, policy, controller, seeds, out, **kwargs).path
 

@@ -35,7 +35,8 @@ def summarise(records: list, **labels) -> dict:
         "success_rate": float(np.mean([r.success for r in records])),
         "fallback_rate": float(np.mean([r.fallback_rate for r in records])),
         "min_true_barrier": float(np.nanmin([r.min_true_barrier for r in records]))
-        if any(np.isfinite(r.min_true_barrier) for r in records) else None,
+        if any(np.isfinite(r.min_true_barrier) for r in records)
+        else None,
         "unsafe_spawn_episodes": int(sum(not r.spawn_safe for r in records)),
         "collision_episodes_safe_spawn": int(sum(r.collided and r.spawn_safe for r in records)),
         "hdv_collision_episodes": int(sum(r.hdv_collision_events > 0 for r in records)),
@@ -48,9 +49,11 @@ def summarise(records: list, **labels) -> dict:
 
 def format_table(cells: list[dict]) -> str:
     """A fixed-width text table of result cells."""
-    head = (f"{'scenario':<13}{'noise':<9}{'policy':<15}{'controller':<15}{'eps':>5}"
-            f"{'coll.eps':>9}{'events':>7}{'eff.ret':>9}{'success':>8}{'fallbk':>8}{'min b':>8}"
-            f"{'hdv-hdv':>8}{'unsafe sp':>10}")
+    head = (
+        f"{'scenario':<13}{'noise':<9}{'policy':<15}{'controller':<15}{'eps':>5}"
+        f"{'coll.eps':>9}{'events':>7}{'eff.ret':>9}{'success':>8}{'fallbk':>8}{'min b':>8}"
+        f"{'hdv-hdv':>8}{'unsafe sp':>10}"
+    )
     lines = [head, "-" * len(head)]
     for c in cells:
         mb = c.get("min_true_barrier")
@@ -60,5 +63,6 @@ def format_table(cells: list[dict]) -> str:
             f"{c['collision_events']:>7}{c['efficiency_return_mean']:>9.3f}"
             f"{c['success_rate']:>8.2f}{c['fallback_rate']:>8.3f}"
             f"{(f'{mb:.3f}' if mb is not None else 'n/a'):>8}"
-            f"{c.get('hdv_collision_events', 0):>8}{c.get('unsafe_spawn_episodes', 0):>10}")
+            f"{c.get('hdv_collision_events', 0):>8}{c.get('unsafe_spawn_episodes', 0):>10}"
+        )
     return "\n".join(lines)

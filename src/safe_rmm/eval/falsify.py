@@ -55,13 +55,18 @@ def body_gap(env) -> float:
 
 def _poly_gap(a: np.ndarray, b: np.ndarray) -> float:
     """Distance between two convex quadrilaterals (4, 2) that do not overlap (vertex-edge)."""
+
     def side(p, q):  # distances of points p (4, 2) to the edges of polygon q
         e0, e1 = q, np.roll(q, -1, axis=0)
         d = e1 - e0
-        t = np.clip(np.einsum("pek,ek->pe", p[:, None, :] - e0[None], d)
-                    / np.einsum("ek,ek->e", d, d), 0.0, 1.0)
+        t = np.clip(
+            np.einsum("pek,ek->pe", p[:, None, :] - e0[None], d) / np.einsum("ek,ek->e", d, d),
+            0.0,
+            1.0,
+        )
         proj = e0[None] + t[..., None] * d[None]
         return np.linalg.norm(p[:, None, :] - proj, axis=-1).min()
+
     return min(side(a, b), side(b, a))
 
 
@@ -78,8 +83,9 @@ class Target:
     sets: list = field(default_factory=list)
 
 
-def evaluate_point(target: Target, env, policy, base_seed: int, u: np.ndarray
-                   ) -> tuple[float, EpisodeRecord | None, object]:
+def evaluate_point(
+    target: Target, env, policy, base_seed: int, u: np.ndarray
+) -> tuple[float, EpisodeRecord | None, object]:
     """(objective, episode record or None when invalid, the decoded spawn) of one point."""
     cfg = target.cfg
     base = _scenario_of(cfg).spawn(cfg.scenario, env.layout, _spawn_rng(base_seed), cfg.vehicle)
@@ -113,8 +119,9 @@ def classify(rec: EpisodeRecord) -> str:
     return "unavoidable_at_spawn" if not rec.spawn_safe else "avoidable"
 
 
-def falsify(target: Target, budget: int, out, seed: int = 0, restart_every: int = 50,
-            progress: bool = True) -> dict:
+def falsify(
+    target: Target, budget: int, out, seed: int = 0, restart_every: int = 50, progress: bool = True
+) -> dict:
     """Spend ``budget`` episodes searching for collisions; writes ``out/falsify.json`` and one
     case per colliding episode under ``out/cases/``; returns the summary."""
     import cma
@@ -129,8 +136,11 @@ def falsify(target: Target, budget: int, out, seed: int = 0, restart_every: int 
     for restart, base_seed in enumerate(int(x) for x in seeds):
         if used >= budget:
             break
-        es = cma.CMAEvolutionStrategy(np.full(dim, 0.5), 0.3, {
-            "bounds": [0.0, 1.0], "seed": restart + 1 + seed * 1000, "verbose": -9})
+        es = cma.CMAEvolutionStrategy(
+            np.full(dim, 0.5),
+            0.3,
+            {"bounds": [0.0, 1.0], "seed": restart + 1 + seed * 1000, "verbose": -9},
+        )
         spent = 0
         while used < budget and spent < restart_every and not es.stop():
             xs = es.ask()
@@ -146,8 +156,12 @@ def falsify(target: Target, budget: int, out, seed: int = 0, restart_every: int 
                 if rec is not None and rec.collided:
                     cases.append(_write_case(target, out, len(cases), base_seed, u, rec, sp))
                 if progress:
-                    print(f"\r{used}/{budget} evaluations, best {best[0]:.3f}, "
-                          f"{len(cases)} collisions", end="", flush=True)
+                    print(
+                        f"\r{used}/{budget} evaluations, best {best[0]:.3f}, "
+                        f"{len(cases)} collisions",
+                        end="",
+                        flush=True,
+                    )
             if len(xs) < es.popsize:  # the budget ran out inside a generation
                 break
             es.tell(xs, scores)
@@ -161,28 +175,43 @@ def falsify(target: Target, budget: int, out, seed: int = 0, restart_every: int 
 def _summary(target: Target, budget, used, best, cases, history) -> dict:
     classes = [c["class"] for c in cases]
     return {
-        "method": target.label, "controller": target.controller, "noise": target.noise,
-        "scenario": target.cfg.scenario.name, "sets": list(target.sets), "budget": budget,
-        "evaluations": used, "invalid": sum(h["objective"] == INVALID for h in history),
-        "collisions": len(cases), "avoidable": classes.count("avoidable"),
+        "method": target.label,
+        "controller": target.controller,
+        "noise": target.noise,
+        "scenario": target.cfg.scenario.name,
+        "sets": list(target.sets),
+        "budget": budget,
+        "evaluations": used,
+        "invalid": sum(h["objective"] == INVALID for h in history),
+        "collisions": len(cases),
+        "avoidable": classes.count("avoidable"),
         "unavoidable_at_spawn": classes.count("unavoidable_at_spawn"),
-        "first_collision_at": next((h["evaluation"] for h in history if h["objective"] <= 0),
-                                   None),
-        "best_objective": best[0], "best": best[1],
-        "cases": [c["path"] for c in cases], "history": history,
+        "first_collision_at": next((h["evaluation"] for h in history if h["objective"] <= 0), None),
+        "best_objective": best[0],
+        "best": best[1],
+        "cases": [c["path"] for c in cases],
+        "history": history,
     }
 
 
-def _write_case(target: Target, out: Path, k: int, base_seed: int, u, rec: EpisodeRecord,
-                sp) -> dict:
+def _write_case(
+    target: Target, out: Path, k: int, base_seed: int, u, rec: EpisodeRecord, sp
+) -> dict:
     path = out / "cases" / f"case_{k:04d}.json"
     case = {
-        "class": classify(rec), "method": target.label, "controller": target.controller,
-        "policy": vars(target.policy), "noise": target.noise,
-        "scenario": target.cfg.scenario.name, "sets": list(target.sets),
-        "config": target.cfg.model_dump(mode="json"), "episode_seed": int(base_seed),
-        "u": [float(x) for x in u], "spawn": describe(target.cfg.scenario, sp),
-        "spawn_barrier": rec.spawn_barrier, "collisions": rec.collisions,
+        "class": classify(rec),
+        "method": target.label,
+        "controller": target.controller,
+        "policy": vars(target.policy),
+        "noise": target.noise,
+        "scenario": target.cfg.scenario.name,
+        "sets": list(target.sets),
+        "config": target.cfg.model_dump(mode="json"),
+        "episode_seed": int(base_seed),
+        "u": [float(x) for x in u],
+        "spawn": describe(target.cfg.scenario, sp),
+        "spawn_barrier": rec.spawn_barrier,
+        "collisions": rec.collisions,
         "path": str(path),
         "replay": f"safe-rmm falsify --replay {path} --out {out / 'replay'}",
     }
@@ -200,13 +229,21 @@ def replay(case_path, out) -> tuple[EpisodeRecord, Path, bool]:
 
     case = json.loads(Path(case_path).read_text())
     cfg = validate(Config, case["config"])
-    target = Target(cfg, PolicySpec(**case["policy"]), case["controller"], case["noise"],
-                    case["method"], case["sets"])
+    target = Target(
+        cfg,
+        PolicySpec(**case["policy"]),
+        case["controller"],
+        case["noise"],
+        case["method"],
+        case["sets"],
+    )
     env = EnvSpec(cfg, target.noise, target.controller)()
-    base = _scenario_of(cfg).spawn(cfg.scenario, env.layout, _spawn_rng(case["episode_seed"]),
-                                   cfg.vehicle)
-    env.scenario = FixedSpawn(decode(cfg.scenario, env.layout, base, np.asarray(case["u"]),
-                                     cfg.vehicle))
+    base = _scenario_of(cfg).spawn(
+        cfg.scenario, env.layout, _spawn_rng(case["episode_seed"]), cfg.vehicle
+    )
+    env.scenario = FixedSpawn(
+        decode(cfg.scenario, env.layout, base, np.asarray(case["u"]), cfg.vehicle)
+    )
     rec, frames = play_frames(env, target.policy(env), case["episode_seed"])
     gif = Path(out) / (Path(case_path).stem + ".gif")
     gif.parent.mkdir(parents=True, exist_ok=True)

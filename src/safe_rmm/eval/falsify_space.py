@@ -48,11 +48,14 @@ def _intersection(cfg, layout, base: Spawn, u, vehicle) -> Spawn | None:
     s = [cfg.arm_length - _lin(u[2 * c], cfg.cav_spawn_range) for c in range(n_c)]
     v = [_lin(u[2 * c + 1], cfg.cav_speed_range) for c in range(n_c)]
     for h, target in enumerate(base.info["runner_targets"]):
-        uh = u[2 * n_c + 2 * h: 2 * n_c + 2 * h + 2]
+        uh = u[2 * n_c + 2 * h : 2 * n_c + 2 * h + 2]
         vh = _lin(uh[0], cfg.hdv_speed_range)
         lane = lanes[n_c + h]
-        points = [(sc, sh) for other, sc, sh in road.conflicts_of(lanes[target])
-                  if other == lane] if target >= 0 else []
+        points = (
+            [(sc, sh) for other, sc, sh in road.conflicts_of(lanes[target]) if other == lane]
+            if target >= 0
+            else []
+        )
         if points:
             sc, sh = points[0]
             t_c = arrival_time(sc - s[target], v[target], vehicle.a_max, cfg.speed_limit)
@@ -64,38 +67,61 @@ def _intersection(cfg, layout, base: Spawn, u, vehicle) -> Spawn | None:
         v.append(vh)
     approach = {lane: (arm, i) for (arm, i, _), lane in layout.index.items()}
     state = place(road, lanes, s, v)
-    if not (check_clear(state, vehicle.length, vehicle.width, cfg.spawn_margin, cfg.lane_width)
-            and check_headway([approach[ln] for ln in lanes], s, v, vehicle.length,
-                              cfg.spawn_margin, cfg.spawn_headway)):
+    if not (
+        check_clear(state, vehicle.length, vehicle.width, cfg.spawn_margin, cfg.lane_width)
+        and check_headway(
+            [approach[ln] for ln in lanes],
+            s,
+            v,
+            vehicle.length,
+            cfg.spawn_margin,
+            cfg.spawn_headway,
+        )
+    ):
         return None
     return replace(base, state=state, v_des=np.array(v[n_c:]), start_s=np.array(s[:n_c]))
 
 
 def _highway(cfg, layout, base: Spawn, u, vehicle) -> Spawn | None:
     off, n_c, n = 50.0, cfg.n_cavs, cfg.n_cavs + cfg.n_hdvs
-    s = [off + _lin(u[2 * k], cfg.cav_spawn_range if k < n_c else cfg.hdv_spawn_range)
-         for k in range(n)]
-    v = [_lin(u[2 * k + 1], cfg.cav_speed_range if k < n_c else cfg.hdv_speed_range)
-         for k in range(n)]
+    s = [
+        off + _lin(u[2 * k], cfg.cav_spawn_range if k < n_c else cfg.hdv_spawn_range)
+        for k in range(n)
+    ]
+    v = [
+        _lin(u[2 * k + 1], cfg.cav_speed_range if k < n_c else cfg.hdv_speed_range)
+        for k in range(n)
+    ]
     lanes = [int(x) for x in base.lane]
     state = place(layout.road, lanes, s, v)
     if not check_clear(state, vehicle.length, vehicle.width, cfg.spawn_margin, cfg.lane_width):
         return None
     stop_go = base.stop_go
     if cfg.stop_go:
-        stop_go = replace(stop_go, t_brake=_lin(u[2 * n], cfg.stop_go_time_range),
-                          hold=_lin(u[2 * n + 1], cfg.stop_go_hold_range))
-    return replace(base, state=state, v_des=np.array(v[n_c:]), start_s=np.array(s[:n_c]),
-                   stop_go=stop_go)
+        stop_go = replace(
+            stop_go,
+            t_brake=_lin(u[2 * n], cfg.stop_go_time_range),
+            hold=_lin(u[2 * n + 1], cfg.stop_go_hold_range),
+        )
+    return replace(
+        base, state=state, v_des=np.array(v[n_c:]), start_s=np.array(s[:n_c]), stop_go=stop_go
+    )
 
 
 def describe(cfg, sp: Spawn) -> dict:
     """The decoded parameters of spawn ``sp``, in physical units, for a case file."""
-    out = {"lane": [int(x) for x in sp.lane], "x": sp.state[:, 0].round(4).tolist(),
-           "y": sp.state[:, 1].round(4).tolist(), "speed": sp.state[:, 3].round(4).tolist()}
+    out = {
+        "lane": [int(x) for x in sp.lane],
+        "x": sp.state[:, 0].round(4).tolist(),
+        "y": sp.state[:, 1].round(4).tolist(),
+        "speed": sp.state[:, 3].round(4).tolist(),
+    }
     if sp.stop_go is not None:
-        out["stop_go"] = {"t_brake": round(sp.stop_go.t_brake, 4),
-                          "hold": round(sp.stop_go.hold, 4), "decel": sp.stop_go.decel}
+        out["stop_go"] = {
+            "t_brake": round(sp.stop_go.t_brake, 4),
+            "hold": round(sp.stop_go.hold, 4),
+            "decel": sp.stop_go.decel,
+        }
     if "runner_targets" in sp.info:
         out["runner_targets"] = [int(t) for t in sp.info["runner_targets"]]
     return out

@@ -41,8 +41,13 @@ from safe_rmm.eval.table_model import (
     method_name,
 )
 
-COLOURS = {"safe_rmm": "#2ca02c", "safe_mm": "#1f77b4", "mcp": "#ff7f0e", "mp": "#d62728",
-           "rule": "#9467bd"}
+COLOURS = {
+    "safe_rmm": "#2ca02c",
+    "safe_mm": "#1f77b4",
+    "mcp": "#ff7f0e",
+    "mp": "#d62728",
+    "rule": "#9467bd",
+}
 _EXTRA = ("#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
 NOISE_LABEL = {"none": "None", "rand": "$e^{rand}$", "err_v": r"$ERR^{V}$", "err_t": r"$ERR^{T}$"}
 
@@ -98,8 +103,9 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
         return np.where(n > 0, (csum[hi] - csum[lo]) / n, np.nan)
 
 
-def curve_band(series: Sequence[np.ndarray], window: int = 10, band: str = "minmax"
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def curve_band(
+    series: Sequence[np.ndarray], window: int = 10, band: str = "minmax"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(mean, lo, hi) over runs of the smoothed series, NaN-padded to the longest run."""
     n = max((len(s) for s in series), default=0)
     mat = np.full((len(series), n), np.nan)
@@ -126,9 +132,14 @@ def _save(fig: Figure, out_path) -> Path:
     return out
 
 
-def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
-                    band: str = "minmax", metric: str = "efficiency_return",
-                    title: str | None = None) -> Path:
+def training_curves(
+    runs: Mapping[str, Sequence],
+    out_path,
+    window: int = 10,
+    band: str = "minmax",
+    metric: str = "efficiency_return",
+    title: str | None = None,
+) -> Path:
     """Plot training curves of every method in ``runs`` to the PNG ``out_path``.
 
     Args:
@@ -156,8 +167,9 @@ def training_curves(runs: Mapping[str, Sequence], out_path, window: int = 10,
     ax.set_xlabel("training episode")
     ax.set_ylabel("discounted efficiency return" if metric == "efficiency_return" else metric)
     spread = "min-max" if band == "minmax" else "±1 std"
-    what = (f"mean over training seeds, band: {spread}" if seeds > 1
-            else "one training seed per method")
+    what = (
+        f"mean over training seeds, band: {spread}" if seeds > 1 else "one training seed per method"
+    )
     ax.set_title(f"{title or 'Training'}\n{window}-episode moving average, {what}", fontsize=9)
     ax.grid(alpha=0.3)
     _legend_outside(ax)
@@ -185,8 +197,9 @@ def validation_series(run) -> tuple[np.ndarray, np.ndarray, int | None]:
     return ep, val, (best[-1] if best else None)
 
 
-def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None = None
-                      ) -> Path | None:
+def validation_curves(
+    runs: Mapping[str, Sequence], out_path, title: str | None = None
+) -> Path | None:
     """Plot the validation curves of every method in ``runs`` (method -> run folders) to the
     PNG ``out_path``; None (nothing written) when no run has a ``validation.csv``."""
     fig = Figure(figsize=(7.6, 4.0))
@@ -214,24 +227,34 @@ def validation_curves(runs: Mapping[str, Sequence], out_path, title: str | None 
     ax.set_xlabel("training episode")
     ax.set_ylabel("discounted efficiency return (greedy)")
     what = "mean over training seeds, band: min-max" if seeds > 1 else "one training seed"
-    ax.set_title(f"{title or 'Validation'}: the greedy policy on held-out episodes\n"
-                 f"{what}, *: kept policy", fontsize=9)
+    ax.set_title(
+        f"{title or 'Validation'}: the greedy policy on held-out episodes\n{what}, *: kept policy",
+        fontsize=9,
+    )
     ax.grid(alpha=0.3)
     _legend_outside(ax)
     fig.tight_layout()
     return _save(fig, out_path)
 
 
-def training_figures(runs_by_scenario: Mapping[str, Mapping[str, Sequence]], out_dir,
-                     **kwargs) -> list[Path]:
+def training_figures(
+    runs_by_scenario: Mapping[str, Mapping[str, Sequence]], out_dir, **kwargs
+) -> list[Path]:
     """``out_dir/training_<scenario>.png`` per scenario (``kwargs`` go to training_curves)."""
     title = kwargs.pop("title", None)
-    out = [training_curves(runs, Path(out_dir) / f"training_{sc}.png",
-                           title=title or f"Training in {sc.capitalize()}", **kwargs)
-           for sc, runs in runs_by_scenario.items()]
+    out = [
+        training_curves(
+            runs,
+            Path(out_dir) / f"training_{sc}.png",
+            title=title or f"Training in {sc.capitalize()}",
+            **kwargs,
+        )
+        for sc, runs in runs_by_scenario.items()
+    ]
     for sc, runs in runs_by_scenario.items():
-        path = validation_curves(runs, Path(out_dir) / f"validation_{sc}.png",
-                                 f"Validation in {sc.capitalize()}")
+        path = validation_curves(
+            runs, Path(out_dir) / f"validation_{sc}.png", f"Validation in {sc.capitalize()}"
+        )
         out += [path] if path is not None else []
     return out
 
@@ -246,11 +269,14 @@ def noise_comparison(cells: Sequence[dict], out_path, seed: int = 0) -> Path:
     sums = {(s.scenario, s.noise, s.method): s for s in aggregate_cells(cells, seed=seed)}
     keys = list(sums)
     scen = [s for s in SCENARIO_ORDER if any(k[0] == s for k in keys)] + sorted(
-        {k[0] for k in keys} - set(SCENARIO_ORDER))
+        {k[0] for k in keys} - set(SCENARIO_ORDER)
+    )
     noises = [n for n in NOISE_ORDER if any(k[1] == n for k in keys)] + sorted(
-        {k[1] for k in keys} - set(NOISE_ORDER))
+        {k[1] for k in keys} - set(NOISE_ORDER)
+    )
     methods = [m for m in METHOD_ORDER if any(k[2] == m for k in keys)] + sorted(
-        {k[2] for k in keys} - set(METHOD_ORDER))
+        {k[2] for k in keys} - set(METHOD_ORDER)
+    )
     ncol = max(len(scen), 1)
     fig = Figure(figsize=(4.8 * ncol, 6.0))
     axes = fig.subplots(2, ncol, squeeze=False)
@@ -280,9 +306,14 @@ def noise_comparison(cells: Sequence[dict], out_path, seed: int = 0) -> Path:
         fig.legend(handles, labels, loc="upper center", ncol=len(methods), fontsize=8)
     seeds = max((s.n_seeds for s in sums.values()), default=1)
     bars = "mean over training seeds" if seeds > 1 else "one training seed"
-    fig.text(0.5, 0.01, f"bars: {bars} (RULE: no training); error bars: 95 % intervals "
-             "(Clopper-Pearson for collision episodes, bootstrap for the return)",
-             ha="center", fontsize=8)
+    fig.text(
+        0.5,
+        0.01,
+        f"bars: {bars} (RULE: no training); error bars: 95 % intervals "
+        "(Clopper-Pearson for collision episodes, bootstrap for the return)",
+        ha="center",
+        fontsize=8,
+    )
     return _save(fig, out_path)
 
 

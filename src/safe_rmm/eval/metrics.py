@@ -14,8 +14,9 @@ from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.neighbours import Selection, select
 
 
-def select_from_world(world, k: int, cfg: BarrierConfig, priority: np.ndarray | None = None
-                      ) -> Selection:
+def select_from_world(
+    world, k: int, cfg: BarrierConfig, priority: np.ndarray | None = None
+) -> Selection:
     """Selection for CAV ``k`` from the TRUE state with zero error and the same lane reports
     as the controller gets (for evaluation); ``priority``: the CAV order's levels in force
     (:mod:`safe_rmm.control.order`), None for the index rule.
@@ -26,18 +27,38 @@ def select_from_world(world, k: int, cfg: BarrierConfig, priority: np.ndarray | 
     cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
     truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
     i = int(world.cav_idx[k])
-    commits = {int(j): committed_lanes(world.road, int(world.lane[j]), float(world.s[j]),
-                                       float(world.state[j, 3]), cfg0, world.vehicle)
-               for j in world.cav_idx}
-    return select(world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]),
-                  0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
-                  truth, world.kind, world.road, cfg0, world.vehicle,
-                  commits, lane_reports(world) if cfg.lane_reports != "none" else None,
-                  priority)
+    commits = {
+        int(j): committed_lanes(
+            world.road,
+            int(world.lane[j]),
+            float(world.s[j]),
+            float(world.state[j, 3]),
+            cfg0,
+            world.vehicle,
+        )
+        for j in world.cav_idx
+    }
+    return select(
+        world.state[i],
+        i,
+        int(world.lane[i]),
+        float(world.s[i]),
+        float(world.d[i]),
+        0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
+        truth,
+        world.kind,
+        world.road,
+        cfg0,
+        world.vehicle,
+        commits,
+        lane_reports(world) if cfg.lane_reports != "none" else None,
+        priority,
+    )
 
 
-def true_min_barrier(world, cfg: BarrierConfig | None = None,
-                     priority: np.ndarray | None = None) -> float:
+def true_min_barrier(
+    world, cfg: BarrierConfig | None = None, priority: np.ndarray | None = None
+) -> float:
     """Smallest true barrier over all CAVs and the vehicles they are constrained against.
 
     Neighbours are selected as the controller would (:func:`neighbours.select`) but from the

@@ -23,8 +23,9 @@ def _probe(cfg):
     return lambda env: true_min_barrier(env.world, cfg.barrier, env.priority())
 
 
-def play(env_spec, policy_spec, seed: int, export: str | None = None
-         ) -> EpisodeRecord | SpawnFailure:
+def play(
+    env_spec, policy_spec, seed: int, export: str | None = None
+) -> EpisodeRecord | SpawnFailure:
     """One evaluation episode (cached env and policy per process); the spawned state's barrier
     is recorded, and a seed the scenario cannot spawn comes back as a :class:`SpawnFailure`.
 
@@ -35,14 +36,19 @@ def play(env_spec, policy_spec, seed: int, export: str | None = None
         env = env_spec()
         _CACHE[key] = (env, policy_spec(env), _probe(env_spec.cfg))
     env, policy, probe = _CACHE[key]
-    rec = play_or_skip(env, policy, seed, barrier_probe=probe, spawn_probe=probe,
-                       trace=export is not None)
+    rec = play_or_skip(
+        env, policy, seed, barrier_probe=probe, spawn_probe=probe, trace=export is not None
+    )
     if export is not None and isinstance(rec, EpisodeRecord):
         from safe_rmm.eval.export import write_trajectory
 
-        meta = {"scenario": env_spec.cfg.scenario.name, "noise": env_spec.noise,
-                "controller": env_spec.controller, "policy": policy_spec.name or policy_spec.kind,
-                "seed": int(seed)}
+        meta = {
+            "scenario": env_spec.cfg.scenario.name,
+            "noise": env_spec.noise,
+            "controller": env_spec.controller,
+            "policy": policy_spec.name or policy_spec.kind,
+            "seed": int(seed),
+        }
         write_trajectory(env, f"{export}_{seed}.npz", meta)
     return rec
 
@@ -53,8 +59,13 @@ def _init() -> None:
     torch.set_num_threads(1)
 
 
-def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str = "eval",
-              ray_address: str | None = None) -> list[EpisodeRecord | SpawnFailure]:
+def run_tasks(
+    tasks: list[tuple],
+    workers: int,
+    progress: bool = True,
+    desc: str = "eval",
+    ray_address: str | None = None,
+) -> list[EpisodeRecord | SpawnFailure]:
     """Play every (env_spec, policy_spec, seed) task; results in task order.
 
     ``ray_address`` (``"auto"``, ``"local"`` or host:port) sends the tasks to Ray instead of
@@ -80,8 +91,9 @@ def run_tasks(tasks: list[tuple], workers: int, progress: bool = True, desc: str
         bar.close()
 
 
-def _run_ray(tasks: list[tuple], workers: int, address: str, bar
-             ) -> list[EpisodeRecord | SpawnFailure]:
+def _run_ray(
+    tasks: list[tuple], workers: int, address: str, bar
+) -> list[EpisodeRecord | SpawnFailure]:
     """The tasks as Ray remote calls of :func:`play` (one CPU each)."""
     from safe_rmm.marl.ray_executor import connect
 
@@ -95,7 +107,8 @@ def _run_ray(tasks: list[tuple], workers: int, address: str, bar
     return ray.get(futures)
 
 
-def _ray_play(env_spec, policy_spec, seed: int, export: str | None = None
-              ) -> EpisodeRecord | SpawnFailure:
+def _ray_play(
+    env_spec, policy_spec, seed: int, export: str | None = None
+) -> EpisodeRecord | SpawnFailure:
     _init()
     return play(env_spec, policy_spec, seed, export)

@@ -11,8 +11,9 @@ from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.episode import EpisodeRecord, run_episode
 
 
-def play_frames(env, policy, seed: int, ellipses: bool = True, barrier_probe=None,
-                caption: str = "") -> tuple[EpisodeRecord, list[np.ndarray]]:
+def play_frames(
+    env, policy, seed: int, ellipses: bool = True, barrier_probe=None, caption: str = ""
+) -> tuple[EpisodeRecord, list[np.ndarray]]:
     """Play one episode, returning its record and one frame per decision step (and the start).
 
     ``ellipses`` toggles the safety ellipses in the frames (:func:`render_frame`); ``caption``
@@ -39,12 +40,14 @@ def episode_caption(policy, controller: str, noise: str, seed: int) -> str:
     return f"{what} over {controller}  |  noise {noise}  |  seed {seed}"
 
 
-def render_episode(cfg, noise: str, policy, controller: str, seed: int, out,
-                   ellipses: bool = True) -> Path:
+def render_episode(
+    cfg, noise: str, policy, controller: str, seed: int, out, ellipses: bool = True
+) -> Path:
     """Play one episode with ``policy(env)`` (a PolicySpec); each decision step is a GIF frame."""
     env = EnvSpec(cfg, noise, controller)()
-    _, frames = play_frames(env, policy(env), seed, ellipses,
-                            caption=episode_caption(policy, controller, noise, seed))
+    _, frames = play_frames(
+        env, policy(env), seed, ellipses, caption=episode_caption(policy, controller, noise, seed)
+    )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_gif(frames, str(out), fps=1.0 / cfg.env.decision_period)

@@ -93,8 +93,9 @@ class Timer:
         return sum(self.wall.values())
 
     def _save(self) -> None:
-        self.path.write_text(json.dumps(
-            {"wall": self.wall, "total_s": self.total, "parts": self.parts}, indent=1))
+        self.path.write_text(
+            json.dumps({"wall": self.wall, "total_s": self.total, "parts": self.parts}, indent=1)
+        )
 
 
 def run_dir(plan: Plan, scenario: str, method: str, seed: int) -> Path:
@@ -102,8 +103,10 @@ def run_dir(plan: Plan, scenario: str, method: str, seed: int) -> Path:
 
 
 def _train_sets(plan: Plan, workers: int) -> list[str]:
-    sets = list(plan.sets) + [f"train.episodes={plan.budget.train_episodes}",
-                              f"train.workers={workers}"]
+    sets = list(plan.sets) + [
+        f"train.episodes={plan.budget.train_episodes}",
+        f"train.workers={workers}",
+    ]
     if plan.ray:
         sets.append(f"train.ray_address={plan.ray}")
     return sets
@@ -111,12 +114,16 @@ def _train_sets(plan: Plan, workers: int) -> list[str]:
 
 def _finished(folder: Path, episodes: int) -> bool:
     log = folder / "log.jsonl"
-    return log.exists() and sum(1 for _ in log.open()) >= episodes and any(
-        (folder / "checkpoints").glob("*.json"))
+    return (
+        log.exists()
+        and sum(1 for _ in log.open()) >= episodes
+        and any((folder / "checkpoints").glob("*.json"))
+    )
 
 
-def _train_one(plan: Plan, scenario: str, method: str, seed: int, workers: int,
-               progress: bool) -> tuple[str, float]:
+def _train_one(
+    plan: Plan, scenario: str, method: str, seed: int, workers: int, progress: bool
+) -> tuple[str, float]:
     """Train (resuming) one run; returns its timing key and wall seconds."""
     import torch
 
@@ -172,17 +179,30 @@ def _targets(plan: Plan, scenario: str, method: str, runs: dict):
         return
     for seed, folder in enumerate(runs[scenario][method]):
         _, run_cfg, policy = load_run(folder)
-        cfg = load_config(scenario, plan.config_file, plan.sets,
-                          base=run_cfg.model_dump(mode="json"))
-        labels = {"policy": "learned", "method": method, "train_seed": seed, "run": str(folder),
-                  "checkpoint": policy.checkpoint}
+        cfg = load_config(
+            scenario, plan.config_file, plan.sets, base=run_cfg.model_dump(mode="json")
+        )
+        labels = {
+            "policy": "learned",
+            "method": method,
+            "train_seed": seed,
+            "run": str(folder),
+            "checkpoint": policy.checkpoint,
+        }
         yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
 
 
 def _cell_key(plan: Plan, cfg, labels: dict) -> str:
-    blob = json.dumps({"labels": labels, "config": cfg.model_dump(mode="json"),
-                       "episodes": plan.budget.eval_episodes, "seed": plan.eval_seed,
-                       "run": _run_identity(labels.get("run"))}, sort_keys=True)
+    blob = json.dumps(
+        {
+            "labels": labels,
+            "config": cfg.model_dump(mode="json"),
+            "episodes": plan.budget.eval_episodes,
+            "seed": plan.eval_seed,
+            "run": _run_identity(labels.get("run")),
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -217,15 +237,31 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
                 if saved.get("key") == key:
                     cells += saved["cells"]
                     continue
-                pending.append((path, key, Job(cfg, NOISE_MODELS, policy,
-                                               get_method(method).controller,
-                                               plan.budget.eval_episodes, plan.eval_seed,
-                                               labels)))
+                pending.append(
+                    (
+                        path,
+                        key,
+                        Job(
+                            cfg,
+                            NOISE_MODELS,
+                            policy,
+                            get_method(method).controller,
+                            plan.budget.eval_episodes,
+                            plan.eval_seed,
+                            labels,
+                        ),
+                    )
+                )
         if not pending:
             continue
         t0 = time.perf_counter()
-        got = run_jobs([job for *_, job in pending], plan.workers, plan.progress, plan.ray,
-                       desc=f"evaluate {scenario}")
+        got = run_jobs(
+            [job for *_, job in pending],
+            plan.workers,
+            plan.progress,
+            plan.ray,
+            desc=f"evaluate {scenario}",
+        )
         timer.add(f"evaluate/{scenario}", time.perf_counter() - t0)
         for (path, key, _), job_cells in zip(pending, got, strict=True):
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -262,10 +298,18 @@ def _write_manifest(plan: Plan) -> None:
 
     from safe_rmm.provenance import git_commit, versions
 
-    record = {"budget": asdict(plan.budget), "scenarios": list(plan.scenarios),
-              "methods": list(plan.methods), "eval_seed": plan.eval_seed,
-              "config_file": plan.config_file, "sets": list(plan.sets), "ray": plan.ray,
-              "workers": plan.workers, "versions": versions(), "git_commit": git_commit()}
+    record = {
+        "budget": asdict(plan.budget),
+        "scenarios": list(plan.scenarios),
+        "methods": list(plan.methods),
+        "eval_seed": plan.eval_seed,
+        "config_file": plan.config_file,
+        "sets": list(plan.sets),
+        "ray": plan.ray,
+        "workers": plan.workers,
+        "versions": versions(),
+        "git_commit": git_commit(),
+    }
     (plan.out / "reproduce.json").write_text(json.dumps(record, indent=1))
 
 
@@ -293,19 +337,29 @@ def render_episodes(plan: Plan, runs: dict, noise: str = "err_v") -> list[Path]:
     out = []
     seeds = episode_seeds(plan.eval_seed, plan.budget.eval_episodes)
     for scenario in plan.scenarios:
-        todo = [m for m in plan.methods
-                if not (plan.out / "episodes" / f"{m}_{scenario}.gif").exists()]
-        out += [plan.out / "episodes" / f"{m}_{scenario}.gif" for m in plan.methods
-                if m not in todo]
+        todo = [
+            m for m in plan.methods if not (plan.out / "episodes" / f"{m}_{scenario}.gif").exists()
+        ]
+        out += [
+            plan.out / "episodes" / f"{m}_{scenario}.gif" for m in plan.methods if m not in todo
+        ]
         if not todo:
             continue
-        seed = pick_conflict_seed(load_config(scenario, plan.config_file, plan.sets), noise,
-                                  seeds).seed
+        seed = pick_conflict_seed(
+            load_config(scenario, plan.config_file, plan.sets), noise, seeds
+        ).seed
         for method in todo:
             _, cfg, policy, _ = next(_targets(plan, scenario, method, runs))
             path = plan.out / "episodes" / f"{method}_{scenario}.gif"
             controller = get_method(method).controller
-            got = conflict_episode(cfg, policy, controller, [seed], path, noise=noise,
-                                   label=f"{method} over {controller}")
+            got = conflict_episode(
+                cfg,
+                policy,
+                controller,
+                [seed],
+                path,
+                noise=noise,
+                label=f"{method} over {controller}",
+            )
             out.append(got.path)
     return out

@@ -28,8 +28,15 @@ from typing import Any
 
 from safe_rmm.config import ConfigError
 
-RUN_FILES = ("config.json", "manifest.json", "log.jsonl", "log.csv", "validation.csv", "tb",
-             "checkpoints")
+RUN_FILES = (
+    "config.json",
+    "manifest.json",
+    "log.jsonl",
+    "log.csv",
+    "validation.csv",
+    "tb",
+    "checkpoints",
+)
 FREE_FIELDS = ("train.workers", "train.ray_address")  # may differ on a resume
 
 
@@ -50,8 +57,10 @@ def recorded(out: str | Path) -> dict | None:
 def check_flag(name: str, given: Any, recorded_value: Any, out: Path) -> None:
     """Refuse ``--name given`` when the run in ``out`` recorded another value."""
     if given is not None and given != recorded_value:
-        raise ConfigError(f"{name}: the run in {out} has {recorded_value!r}, this command "
-                          f"gives {given!r}; drop {name} to resume it, or start a new run")
+        raise ConfigError(
+            f"{name}: the run in {out} has {recorded_value!r}, this command "
+            f"gives {given!r}; drop {name} to resume it, or start a new run"
+        )
 
 
 def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -74,16 +83,22 @@ def check_resume(record: dict, method: str, seed: int, cfg) -> None:
     check_flag("seed", seed, record["seed"], out)
     old = flatten(record["config"])
     new = flatten(cfg.model_dump(mode="json"))
-    lines = [f"{k}: the run has {old.get(k)!r}, this command gives {new.get(k)!r}"
-             for k in sorted(old.keys() | new.keys())
-             if k not in FREE_FIELDS and k != "train.episodes" and old.get(k) != new.get(k)]
+    lines = [
+        f"{k}: the run has {old.get(k)!r}, this command gives {new.get(k)!r}"
+        for k in sorted(old.keys() | new.keys())
+        if k not in FREE_FIELDS and k != "train.episodes" and old.get(k) != new.get(k)
+    ]
     before, after = old.get("train.episodes"), new.get("train.episodes")
     if after is not None and before is not None and after < before:
-        lines.append(f"train.episodes: the run has {before}, this command gives {after} "
-                     "(a run can be extended, not shortened)")
+        lines.append(
+            f"train.episodes: the run has {before}, this command gives {after} "
+            "(a run can be extended, not shortened)"
+        )
     if lines:
-        raise ConfigError("cannot resume: the settings differ from the run's (nothing was "
-                          "changed):\n  " + "\n  ".join(lines))
+        raise ConfigError(
+            "cannot resume: the settings differ from the run's (nothing was "
+            "changed):\n  " + "\n  ".join(lines)
+        )
 
 
 def check_overwrite(out: Path, resume: bool, force: bool) -> None:
@@ -98,9 +113,11 @@ def check_overwrite(out: Path, resume: bool, force: bool) -> None:
         return
     if not force:
         what = "a training run" if (out / "config.json").exists() else "files"
-        raise ConfigError(f"{out} already holds {what} ({', '.join(held[:4])}"
-                          f"{', ...' if len(held) > 4 else ''}): --resume continues it, "
-                          "--force starts anew and deletes its logs and checkpoints")
+        raise ConfigError(
+            f"{out} already holds {what} ({', '.join(held[:4])}"
+            f"{', ...' if len(held) > 4 else ''}): --resume continues it, "
+            "--force starts anew and deletes its logs and checkpoints"
+        )
     for name in RUN_FILES:
         path = out / name
         if path.is_dir():

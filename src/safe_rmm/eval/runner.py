@@ -32,29 +32,46 @@ class Job:
     def tasks(self) -> list[tuple]:
         seeds = episode_seeds(self.seed, self.episodes)
         if self.export is None:
-            return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s)
-                    for noise in self.noises for s in seeds]
-        return [(EnvSpec(self.cfg, noise, self.controller), self.policy, s,
-                 self.export_prefix(noise)) for noise in self.noises for s in seeds]
+            return [
+                (EnvSpec(self.cfg, noise, self.controller), self.policy, s)
+                for noise in self.noises
+                for s in seeds
+            ]
+        return [
+            (EnvSpec(self.cfg, noise, self.controller), self.policy, s, self.export_prefix(noise))
+            for noise in self.noises
+            for s in seeds
+        ]
 
     def export_prefix(self, noise: str) -> str:
         """``DIR/<scenario>_<noise>_<method or policy>_<controller>`` (then ``_<seed>.npz``)."""
         label = self.labels.get("method") or self.labels.get("policy") or self.policy.kind
-        return str(Path(self.export) / f"{self.cfg.scenario.name}_{noise}_{label}_"
-                                       f"{self.controller}")
+        return str(
+            Path(self.export) / f"{self.cfg.scenario.name}_{noise}_{label}_{self.controller}"
+        )
 
     def cells(self, records: list) -> list[dict]:
         out, n = [], self.episodes
         for k, noise in enumerate(self.noises):
-            labels = {"scenario": self.cfg.scenario.name, "noise": noise, **self.labels,
-                      "controller": self.controller, "backend": self.cfg.env.backend,
-                      "action_set": self.cfg.planner.action_set}
+            labels = {
+                "scenario": self.cfg.scenario.name,
+                "noise": noise,
+                **self.labels,
+                "controller": self.controller,
+                "backend": self.cfg.env.backend,
+                "action_set": self.cfg.planner.action_set,
+            }
             out.append(summarise(records[k * n : (k + 1) * n], **labels))
         return out
 
 
-def run_jobs(jobs: list[Job], workers: int = 1, progress: bool = True,
-             ray_address: str | None = None, desc: str = "eval") -> list[list[dict]]:
+def run_jobs(
+    jobs: list[Job],
+    workers: int = 1,
+    progress: bool = True,
+    ray_address: str | None = None,
+    desc: str = "eval",
+) -> list[list[dict]]:
     """Every job's cells, all episodes in one pool (or on Ray) so the workers stay busy."""
     tasks = [job.tasks() for job in jobs]
     flat = [t for ts in tasks for t in ts]
@@ -66,9 +83,19 @@ def run_jobs(jobs: list[Job], workers: int = 1, progress: bool = True,
     return out
 
 
-def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episodes: int,
-             seed: int, labels: dict, progress: bool = True, workers: int = 1,
-             ray_address: str | None = None, export: str | None = None) -> list[dict]:
+def evaluate(
+    cfg,
+    noises: list[str],
+    policy: PolicySpec,
+    controller: str,
+    episodes: int,
+    seed: int,
+    labels: dict,
+    progress: bool = True,
+    workers: int = 1,
+    ray_address: str | None = None,
+    export: str | None = None,
+) -> list[dict]:
     """One cell per noise model; the same episode seeds for every noise, policy and controller.
 
     ``labels`` (policy, method, ...) go into each cell; episodes run on ``workers`` processes,
@@ -78,8 +105,9 @@ def evaluate(cfg, noises: list[str], policy: PolicySpec, controller: str, episod
     if export is not None and cfg.env.backend != "builtin":
         raise ConfigError("--export-trajectories: only the builtin backend records substeps")
     job = Job(cfg, tuple(noises), policy, controller, episodes, seed, labels, export)
-    return run_jobs([job], workers, progress, ray_address,
-                    desc=f"{cfg.scenario.name} {controller}")[0]
+    return run_jobs(
+        [job], workers, progress, ray_address, desc=f"{cfg.scenario.name} {controller}"
+    )[0]
 
 
 def write_results(out_dir, cells: list[dict], cfg) -> Path:

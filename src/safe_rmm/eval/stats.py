@@ -21,8 +21,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import beta
 
-METRICS = ("collision_episodes", "collision_events", "efficiency_return_mean", "success_rate",
-           "fallback_rate", "min_true_barrier", "time_to_destination", "episodes")
+METRICS = (
+    "collision_episodes",
+    "collision_events",
+    "efficiency_return_mean",
+    "success_rate",
+    "fallback_rate",
+    "min_true_barrier",
+    "time_to_destination",
+    "episodes",
+)
 
 
 def clopper_pearson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
@@ -41,8 +49,9 @@ def clopper_pearson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
     return lo, hi
 
 
-def bootstrap_mean_ci(values: Iterable[float], seed: int = 0, n_resamples: int = 2000,
-                      alpha: float = 0.05) -> tuple[float, float]:
+def bootstrap_mean_ci(
+    values: Iterable[float], seed: int = 0, n_resamples: int = 2000, alpha: float = 0.05
+) -> tuple[float, float]:
     """Percentile bootstrap ``1 - alpha`` interval of the mean of ``values`` (n,).
 
     Resamples with replacement from ``numpy.random.default_rng(seed)`` (deterministic given the
@@ -139,8 +148,11 @@ def time_to_destination(cell: dict) -> float:
     recs = cell.get("records") or []
     vals = [r["time_to_destination"] for r in recs if r.get("time_to_destination") is not None]
     if not vals:
-        vals = [r["sim_time"] for r in recs
-                if r.get("success", 0.0) >= 1.0 - 1e-9 and r.get("sim_time") is not None]
+        vals = [
+            r["sim_time"]
+            for r in recs
+            if r.get("success", 0.0) >= 1.0 - 1e-9 and r.get("sim_time") is not None
+        ]
     return float(np.mean(vals)) if vals else math.nan
 
 
@@ -151,8 +163,9 @@ def _metric(cell: dict, name: str) -> float:
     return math.nan if v is None else float(v)
 
 
-def aggregate_cells(cells: Iterable[dict], seed: int = 0, n_resamples: int = 2000,
-                    alpha: float = 0.05) -> list[Summary]:
+def aggregate_cells(
+    cells: Iterable[dict], seed: int = 0, n_resamples: int = 2000, alpha: float = 0.05
+) -> list[Summary]:
     """One :class:`Summary` per (scenario, noise, method), in order of first appearance.
 
     Cells of the same key are the training seeds of that key. The bootstrap of every summary
@@ -170,8 +183,9 @@ def aggregate_cells(cells: Iterable[dict], seed: int = 0, n_resamples: int = 200
         s.episodes = int(sum(int(c.get("episodes") or 0) for c in group))
         s.collisions = int(sum(int(c.get("collision_episodes") or 0) for c in group))
         s.collision_ci = clopper_pearson(s.collisions, s.episodes, alpha)
-        s.returns = np.array([r["efficiency_return"] for c in group
-                              for r in (c.get("records") or [])], dtype=float)
+        s.returns = np.array(
+            [r["efficiency_return"] for c in group for r in (c.get("records") or [])], dtype=float
+        )
         s.return_ci = bootstrap_mean_ci(s.returns, seed, n_resamples, alpha)
         out.append(s)
     return out

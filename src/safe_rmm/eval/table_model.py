@@ -16,16 +16,35 @@ from collections.abc import Iterable, Sequence
 from safe_rmm.eval.stats import Summary, aggregate_cells
 
 METHOD_ORDER = ("safe_rmm", "safe_mm", "mcp", "mp", "rule")
-METHOD_NAMES = {"safe_rmm": "Safe-RMM", "safe_mm": "Safe-MM", "mcp": "MCP", "mp": "MP",
-                "rule": "RULE"}
+METHOD_NAMES = {
+    "safe_rmm": "Safe-RMM",
+    "safe_mm": "Safe-MM",
+    "mcp": "MCP",
+    "mp": "MP",
+    "rule": "RULE",
+}
 NOISE_ORDER = ("none", "rand", "err_v", "err_t")
 NOISE_MD = {"none": "None", "rand": "e^rand", "err_v": "ERR^V", "err_t": "ERR^T"}
-NOISE_TEX = {"none": "None", "rand": r"$e^{\mathrm{rand}}$",
-             "err_v": r"$\mathtt{ERR}^{\mathcal{V}}$", "err_t": r"$\mathtt{ERR}^{T}$"}
+NOISE_TEX = {
+    "none": "None",
+    "rand": r"$e^{\mathrm{rand}}$",
+    "err_v": r"$\mathtt{ERR}^{\mathcal{V}}$",
+    "err_t": r"$\mathtt{ERR}^{T}$",
+}
 SCENARIO_ORDER = ("intersection", "highway")
 NA = "n/a"
-_TEX_ESC = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
-            "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}
+_TEX_ESC = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\^{}",
+}
 
 
 def ordered(found: Iterable[str], order: Sequence[str]) -> list[str]:
@@ -48,11 +67,11 @@ class TableModel:
         self.best: dict[tuple[str, str], tuple[set, set]] = {}
         for sc in self.scenarios:
             for nz in self.noises:
-                got = [self.by_key[(sc, nz, m)] for m in self.methods
-                       if (sc, nz, m) in self.by_key]
+                got = [self.by_key[(sc, nz, m)] for m in self.methods if (sc, nz, m) in self.by_key]
                 self.best[(sc, nz)] = (
                     argbest(got, lambda s: s.collision_rate, min),
-                    argbest(got, lambda s: s.mean("efficiency_return_mean"), max))
+                    argbest(got, lambda s: s.mean("efficiency_return_mean"), max),
+                )
 
     def get(self, sc: str, nz: str, m: str) -> Summary | None:
         return self.by_key.get((sc, nz, m))
@@ -133,8 +152,13 @@ def method_name(m: str) -> str:
 
 def tex_close(note: str, label: str, env: str) -> list[str]:
     """The closing lines of a LaTeX table: end of tabular, the footnote ``note``, ``label``."""
-    return [r"\end{tabular}", r"\par\smallskip{\footnotesize " + note + "}",
-            rf"\label{{{label}}}", rf"\end{{{env}}}", ""]
+    return [
+        r"\end{tabular}",
+        r"\par\smallskip{\footnotesize " + note + "}",
+        rf"\label{{{label}}}",
+        rf"\end{{{env}}}",
+        "",
+    ]
 
 
 def csv_text(fields: Sequence[str], rows: Iterable[Sequence]) -> str:

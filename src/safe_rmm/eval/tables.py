@@ -60,15 +60,24 @@ def _entry(model: TableModel, f: Fmt, sc: str, nz: str, m: str) -> str:
 
 
 def _note(model: TableModel, kind: str) -> str:
-    eps = sorted({int(s.stats["episodes"].mean) for s in model.summaries
-                  if not math.isnan(s.stats["episodes"].mean)})
+    eps = sorted(
+        {
+            int(s.stats["episodes"].mean)
+            for s in model.summaries
+            if not math.isnan(s.stats["episodes"].mean)
+        }
+    )
     per = "/".join(str(e) for e in eps) or NA
-    text = (f"Each entry: number of collision episodes (of {per}); mean discounted efficiency "
-            "return (velocity and destination terms). Best per column in bold: fewest "
-            "collisions, highest return.")
+    text = (
+        f"Each entry: number of collision episodes (of {per}); mean discounted efficiency "
+        "return (velocity and destination terms). Best per column in bold: fewest "
+        "collisions, highest return."
+    )
     if model.multi:
-        text += (f" Mean ± std over {model.n_seeds} training seeds; Σ = collision episodes "
-                 "pooled over the seeds.")
+        text += (
+            f" Mean ± std over {model.n_seeds} training seeds; Σ = collision episodes "
+            "pooled over the seeds."
+        )
     return text.replace("±", r"$\pm$").replace("Σ", r"$\Sigma$") if kind == "tex" else text
 
 
@@ -90,10 +99,15 @@ def _blocks(model: TableModel, layout: str) -> list[tuple[str | None, list[str]]
 def main_markdown(model: TableModel, digits: int = 2, layout: str = "paper") -> str:
     f = Fmt("md", digits)
     cols = _columns(model, layout)
-    head = ["Method"] + [(f"{sc.capitalize()}: " if sc else "") + NOISE_MD.get(nz, nz)
-                         for sc, nz in cols]
-    lines = ["## Table I: evaluation results", "", "| " + " | ".join(head) + " |",
-             "|" + "---|" + ":---:|" * len(cols)]
+    head = ["Method"] + [
+        (f"{sc.capitalize()}: " if sc else "") + NOISE_MD.get(nz, nz) for sc, nz in cols
+    ]
+    lines = [
+        "## Table I: evaluation results",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" + ":---:|" * len(cols),
+    ]
     for section, _ in _blocks(model, layout):
         if section is not None:
             lines.append(f"| *{section.capitalize()}* |" + " |" * len(cols))
@@ -107,10 +121,16 @@ def main_tex(model: TableModel, digits: int = 2, layout: str = "paper") -> str:
     f = Fmt("tex", digits)
     cols = _columns(model, layout)
     n = len(cols) + 1
-    out = [r"\begin{table}[!t]", r"\centering", r"\renewcommand{\arraystretch}{1.35}",
-           r"\caption{Evaluation results in " + " and ".join(
-               s.capitalize() for s in model.scenarios) + "}",
-           r"\begin{tabular}{l" + "c" * len(cols) + "}", r"\hline"]
+    out = [
+        r"\begin{table}[!t]",
+        r"\centering",
+        r"\renewcommand{\arraystretch}{1.35}",
+        r"\caption{Evaluation results in "
+        + " and ".join(s.capitalize() for s in model.scenarios)
+        + "}",
+        r"\begin{tabular}{l" + "c" * len(cols) + "}",
+        r"\hline",
+    ]
     if layout == "paper":
         out += [" & " + mc(len(cols), "Uncertainty") + r" \\ " + cline(2, n)]
     else:
@@ -118,8 +138,11 @@ def main_tex(model: TableModel, digits: int = 2, layout: str = "paper") -> str:
         groups = [mc(k, it(f.text(sc.capitalize()))) for sc in model.scenarios]
         clines = " ".join(cline(2 + g * k, 1 + (g + 1) * k) for g in range(len(model.scenarios)))
         out += [" & " + " & ".join(groups) + r" \\ " + clines]
-    out += ["Method & " + " & ".join(
-        bf(NOISE_TEX.get(nz, f.text(nz))) for _, nz in cols) + r" \\ \hline"]
+    out += [
+        "Method & "
+        + " & ".join(bf(NOISE_TEX.get(nz, f.text(nz))) for _, nz in cols)
+        + r" \\ \hline"
+    ]
     for section, _ in _blocks(model, layout):
         if section is not None:
             out.append(mc(n, it(f.text(section.capitalize()))) + r" \\ \hline")
@@ -132,30 +155,63 @@ def main_tex(model: TableModel, digits: int = 2, layout: str = "paper") -> str:
 
 
 def main_csv(model: TableModel) -> str:
-    fields = ["scenario", "noise", "method", "method_name", "n_seeds", "episodes",
-              "collision_episodes", "collision_episodes_std", "collision_episodes_pooled",
-              "episodes_pooled", "efficiency_return_mean", "efficiency_return_std",
-              "best_collisions", "best_return"]
+    fields = [
+        "scenario",
+        "noise",
+        "method",
+        "method_name",
+        "n_seeds",
+        "episodes",
+        "collision_episodes",
+        "collision_episodes_std",
+        "collision_episodes_pooled",
+        "episodes_pooled",
+        "efficiency_return_mean",
+        "efficiency_return_std",
+        "best_collisions",
+        "best_return",
+    ]
     f = Fmt("csv", 0)
     rows = []
     for sc, nz, m, s in model.rows():
         if s is None:
             rows.append([sc, nz, m, method_name(m), 0] + [NA] * 9 + [0, 0])
             continue
-        c, r, e = (s.stats[k] for k in ("collision_episodes", "efficiency_return_mean",
-                                         "episodes"))
+        c, r, e = (s.stats[k] for k in ("collision_episodes", "efficiency_return_mean", "episodes"))
         std = (lambda x: f.num(x.std)) if s.n_seeds > 1 else (lambda x: NA)
         bc, br = model.marks(sc, nz, m)
-        rows.append([sc, nz, m, method_name(m), s.n_seeds, f.num(e.mean), f.num(c.mean),
-                     std(c), s.collisions, s.episodes, f.num(r.mean), std(r), int(bc), int(br)])
+        rows.append(
+            [
+                sc,
+                nz,
+                m,
+                method_name(m),
+                s.n_seeds,
+                f.num(e.mean),
+                f.num(c.mean),
+                std(c),
+                s.collisions,
+                s.episodes,
+                f.num(r.mean),
+                std(r),
+                int(bc),
+                int(br),
+            ]
+        )
     return csv_text(fields, rows)
 
 
 # ------------------------------------------------------------------------- entry point
-def write_tables(cells: Iterable[dict], out_dir, layout: str = "paper", digits: int = 2,
-                 seed: int = 0, methods: Sequence[str] | None = None,
-                 noises: Sequence[str] | None = None,
-                 scenarios: Sequence[str] | None = None) -> list[Path]:
+def write_tables(
+    cells: Iterable[dict],
+    out_dir,
+    layout: str = "paper",
+    digits: int = 2,
+    seed: int = 0,
+    methods: Sequence[str] | None = None,
+    noises: Sequence[str] | None = None,
+    scenarios: Sequence[str] | None = None,
+) -> list[Path]:
     """Write ``table.{md,csv,tex}`` and ``table_details.{md,csv,tex}`` into ``out_dir``.
 
     Args:
@@ -172,12 +228,14 @@ def write_tables(cells: Iterable[dict], out_dir, layout: str = "paper", digits: 
     model = TableModel(list(cells), methods, noises, scenarios, seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    texts = {"table.md": main_markdown(model, digits, layout),
-             "table.csv": main_csv(model),
-             "table.tex": main_tex(model, digits, layout),
-             "table_details.md": details_markdown(model, digits),
-             "table_details.csv": details_csv(model),
-             "table_details.tex": details_tex(model, digits)}
+    texts = {
+        "table.md": main_markdown(model, digits, layout),
+        "table.csv": main_csv(model),
+        "table.tex": main_tex(model, digits, layout),
+        "table_details.md": details_markdown(model, digits),
+        "table_details.csv": details_csv(model),
+        "table_details.tex": details_tex(model, digits),
+    }
     paths = []
     for name, text in texts.items():
         path = out / name

@@ -53,8 +53,15 @@ def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def resolve_training(out, method: str | None, scenario: str | None, seed: int | None,
-                     config_file=None, sets=(), resume: bool = False):
+def resolve_training(
+    out,
+    method: str | None,
+    scenario: str | None,
+    seed: int | None,
+    config_file=None,
+    sets=(),
+    resume: bool = False,
+):
     """(method, config, seed) of ``safe-rmm train``: with ``resume`` and a run in ``out``, the
     run's recorded ones, and any flag given must agree (refused naming it and both values);
     otherwise the method's defaults < file < sets (scenario intersection and seed 0 unless
@@ -64,8 +71,11 @@ def resolve_training(out, method: str | None, scenario: str | None, seed: int | 
         if method is None:
             where = f"{out} holds no run to resume; " if resume else ""
             raise ConfigError(f"--method: required ({where}choose from the learned methods)")
-        return method, method_config(method, scenario, config_file, sets), \
-            0 if seed is None else seed
+        return (
+            method,
+            method_config(method, scenario, config_file, sets),
+            0 if seed is None else seed,
+        )
     check_flag("--method", method, record["method"], out)
     check_flag("--seed", seed, record["seed"], out)
     name = record["config"].get("scenario", {}).get("name")
@@ -74,8 +84,15 @@ def resolve_training(out, method: str | None, scenario: str | None, seed: int | 
     return record["method"], cfg, record["seed"]
 
 
-def train(method: str, cfg, seed: int, out, resume: bool = False, force: bool = False,
-          progress: bool = True) -> Path:
+def train(
+    method: str,
+    cfg,
+    seed: int,
+    out,
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+) -> Path:
     """Train ``method`` with config ``cfg`` into ``out``; returns the run folder.
 
     Every check runs before the folder is touched: an existing run is refused without
@@ -98,12 +115,29 @@ def train(method: str, cfg, seed: int, out, resume: bool = False, force: bool = 
     accept = [key, fingerprint(method, seed, cfg)]
     if record is not None:
         accept.append(fingerprint(method, seed, validate(Config, record["config"])))
-    files = {"config.json": {"method": method, "seed": seed,
-                             "config": cfg.model_dump(mode="json")},
-             "manifest.json": {"method": method, "scenario": cfg.scenario.name, "seed": seed,
-                               "fingerprint": key, "versions": versions()}}
-    run = TrainingRun(cfg.train, spec, out, seed, dims, noise_scale(cfg.observation), key,
-                      files, gamma=cfg.env.gamma, progress=progress, accept=tuple(accept))
+    files = {
+        "config.json": {"method": method, "seed": seed, "config": cfg.model_dump(mode="json")},
+        "manifest.json": {
+            "method": method,
+            "scenario": cfg.scenario.name,
+            "seed": seed,
+            "fingerprint": key,
+            "versions": versions(),
+        },
+    }
+    run = TrainingRun(
+        cfg.train,
+        spec,
+        out,
+        seed,
+        dims,
+        noise_scale(cfg.observation),
+        key,
+        files,
+        gamma=cfg.env.gamma,
+        progress=progress,
+        accept=tuple(accept),
+    )
     return run.run(resume=resume)
 
 

@@ -14,8 +14,9 @@ from torch import nn
 MONOTONE = (nn.Tanh, nn.ReLU, nn.Sigmoid, nn.LeakyReLU, nn.Identity)
 
 
-def interval_bounds(net: nn.Sequential, lo: torch.Tensor, hi: torch.Tensor
-                    ) -> tuple[torch.Tensor, torch.Tensor]:
+def interval_bounds(
+    net: nn.Sequential, lo: torch.Tensor, hi: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Output bounds (B, out) of ``net`` for inputs in the box [lo, hi] (B, in)."""
     for layer in net:
         if isinstance(layer, nn.Linear):
@@ -30,15 +31,17 @@ def interval_bounds(net: nn.Sequential, lo: torch.Tensor, hi: torch.Tensor
     return lo, hi
 
 
-def observation_box(obs: torch.Tensor, eps: float, scale: torch.Tensor
-                    ) -> tuple[torch.Tensor, torch.Tensor]:
+def observation_box(
+    obs: torch.Tensor, eps: float, scale: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The ε-box around observations (B, F): ``obs -+ eps * scale``."""
     half = eps * scale
     return obs - half, obs + half
 
 
-def reachable_actions(actor, obs: torch.Tensor, mask: torch.Tensor, eps: float,
-                      scale: torch.Tensor) -> torch.Tensor:
+def reachable_actions(
+    actor, obs: torch.Tensor, mask: torch.Tensor, eps: float, scale: torch.Tensor
+) -> torch.Tensor:
     """Bool (B, A): actions the actor could rank first under some perturbation in the box.
 
     ``a`` is reachable iff it is allowed and its upper logit bound reaches the largest lower

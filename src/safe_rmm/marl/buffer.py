@@ -19,17 +19,17 @@ from safe_rmm.marl.rollout import AgentTrajectory
 class Batch:
     """Flat tensors over all agent-steps (B rows)."""
 
-    obs: torch.Tensor        # (B, F)
-    mask: torch.Tensor       # (B, A)
+    obs: torch.Tensor  # (B, F)
+    mask: torch.Tensor  # (B, A)
     critic_in: torch.Tensor  # (B, S + F)
-    act: torch.Tensor        # (B,)
-    logp: torch.Tensor       # (B,)
-    rew: torch.Tensor        # (B,)
-    next_obs: torch.Tensor   # (B, F)
+    act: torch.Tensor  # (B,)
+    logp: torch.Tensor  # (B,)
+    rew: torch.Tensor  # (B,)
+    next_obs: torch.Tensor  # (B, F)
     next_mask: torch.Tensor  # (B, A)
-    done: torch.Tensor       # (B,) 1 where the next state is terminal
-    adv: torch.Tensor        # (B,)
-    ret: torch.Tensor        # (B,)
+    done: torch.Tensor  # (B,) 1 where the next state is terminal
+    adv: torch.Tensor  # (B,)
+    ret: torch.Tensor  # (B,)
 
     def __len__(self) -> int:
         return len(self.act)
@@ -61,11 +61,19 @@ def build_batch(trajs: list[AgentTrajectory], value_fn, gamma: float, lam: float
         adv = gae(tr.rew.astype(np.float64), values.astype(np.float64), gamma, lam)
         done = np.zeros(len(tr.act), np.float32)
         done[-1] = float(tr.terminated)
-        for k, v in (("obs", tr.obs), ("mask", tr.mask), ("critic_in", crit), ("act", tr.act),
-                     ("logp", tr.logp), ("rew", tr.rew),
-                     ("next_obs", np.concatenate([tr.obs[1:], tr.final_obs[None]])),
-                     ("next_mask", np.concatenate([tr.mask[1:], tr.final_mask[None]])),
-                     ("done", done), ("adv", adv), ("ret", adv + values[:-1])):
+        for k, v in (
+            ("obs", tr.obs),
+            ("mask", tr.mask),
+            ("critic_in", crit),
+            ("act", tr.act),
+            ("logp", tr.logp),
+            ("rew", tr.rew),
+            ("next_obs", np.concatenate([tr.obs[1:], tr.final_obs[None]])),
+            ("next_mask", np.concatenate([tr.mask[1:], tr.final_mask[None]])),
+            ("done", done),
+            ("adv", adv),
+            ("ret", adv + values[:-1]),
+        ):
             parts[k].append(v)
     tensors = {k: torch.as_tensor(np.concatenate(v)) for k, v in parts.items()}
     for k in ("adv", "ret", "rew"):

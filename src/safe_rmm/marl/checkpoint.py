@@ -70,8 +70,7 @@ def _write(st_path: Path, js: Path, episode: int, tensors: dict, record: dict) -
     """The tensors to ``st_path``, then the record ``js`` with the episode and their sha256."""
     st_path.parent.mkdir(parents=True, exist_ok=True)
     _atomic_write(st_path, lambda p: save_file(tensors, str(p)))
-    record = {**record, "episode": episode, "sha256": _sha256(st_path),
-              "tensors": st_path.name}
+    record = {**record, "episode": episode, "sha256": _sha256(st_path), "tensors": st_path.name}
     _atomic_write(js, lambda p: p.write_text(json.dumps(record, indent=1)))
     return js
 
@@ -79,8 +78,9 @@ def _write(st_path: Path, js: Path, episode: int, tensors: dict, record: dict) -
 def save(folder: Path, episode: int, tensors: dict, record: dict, keep: int) -> Path:
     """Write checkpoint ``episode`` into ``folder``; keep only the newest ``keep``."""
     base = Path(folder) / f"ckpt_{episode:06d}"
-    js = _write(base.with_suffix(".safetensors"), base.with_suffix(".json"), episode, tensors,
-                record)
+    js = _write(
+        base.with_suffix(".safetensors"), base.with_suffix(".json"), episode, tensors, record
+    )
     for old in sorted(folder.glob("ckpt_*.json"))[:-keep]:
         old.unlink(missing_ok=True)
         old.with_suffix(".safetensors").unlink(missing_ok=True)
@@ -103,7 +103,8 @@ def load(json_path: Path, fingerprint: str | tuple[str, ...]) -> tuple[dict, dic
     if record.get("fingerprint") not in accepted:
         raise CheckpointError(
             f"{json_path}: checkpoint belongs to a different run configuration "
-            f"(fingerprint {record.get('fingerprint')!r}, this run {accepted[0]!r})")
+            f"(fingerprint {record.get('fingerprint')!r}, this run {accepted[0]!r})"
+        )
     try:
         tensors = load_file(str(st_path))
     except (SafetensorError, OSError) as exc:

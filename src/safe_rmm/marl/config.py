@@ -19,26 +19,39 @@ class TrainConfig(Frozen):
     workers: int = Field(2, ge=1, description="parallel rollout processes")
     ray_address: str | None = Field(None, description="run rollouts on Ray: auto, local, host:port")
     hidden: int = Field(64, ge=8, description="width of the two hidden layers")
-    lr_actor: float = Field(2e-3, ge=0, description="actor learning rate; 0 freezes the actor "
-                            "(docs/history.md)")
+    lr_actor: float = Field(
+        2e-3, ge=0, description="actor learning rate; 0 freezes the actor (docs/history.md)"
+    )
     lr_critic: float = Field(1e-3, gt=0)
     lr_q: float = Field(1e-3, gt=0)
     lr_schedule: Literal["constant", "linear"] = Field(
-        "constant", description="linear: every learning rate falls linearly to 0 at the last "
-        "episode (MAPPO's linear decay), so that late updates stop moving a good policy")
-    keep_max_bias: float = Field(1.5, description="initial logit of action 0 (KEEP_LANE_MAX) "
-                                 "above the others' [nats]; 0: a uniform first policy "
-                                 "(docs/history.md)")
+        "constant",
+        description="linear: every learning rate falls linearly to 0 at the last "
+        "episode (MAPPO's linear decay), so that late updates stop moving a good policy",
+    )
+    keep_max_bias: float = Field(
+        1.5,
+        description="initial logit of action 0 (KEEP_LANE_MAX) "
+        "above the others' [nats]; 0: a uniform first policy "
+        "(docs/history.md)",
+    )
     epochs: int = Field(8, ge=1, description="PPO epochs per update")
     minibatches: int = Field(2, ge=1)
     clip: float = Field(0.2, gt=0, lt=1, description="PPO ratio clip (authors' code: 0.1)")
     lam: float = Field(0.95, ge=0, le=1, description="GAE lambda")
     entropy: float = Field(0.003, ge=0, description="entropy bonus")
-    advantage_sign: Literal[1, -1] = Field(1, description="-1 reverses the policy "
-                                           "gradient (the actor learns to do worse): a "
-                                           "negative control of learning checks")
-    target_kl: float = Field(0.0, ge=0, description="stop an update's epochs once the mean "
-                             "approximate KL of an epoch exceeds 1.5 x this (0: never)")
+    advantage_sign: Literal[1, -1] = Field(
+        1,
+        description="-1 reverses the policy "
+        "gradient (the actor learns to do worse): a "
+        "negative control of learning checks",
+    )
+    target_kl: float = Field(
+        0.0,
+        ge=0,
+        description="stop an update's epochs once the mean "
+        "approximate KL of an epoch exceeds 1.5 x this (0: never)",
+    )
     max_grad_norm: float = Field(10.0, gt=0)
     value_huber: float = Field(10.0, gt=0)
     # robust parts (Safe-RMM); kappa_max = reg_weight = 0 is plain MAPPO (Safe-MM)
@@ -50,15 +63,27 @@ class TrainConfig(Frozen):
     reg_steps: int = Field(5, ge=1, description="signed-gradient steps of the KL maximiser")
     wq_target: Literal["ibp", "all"] = Field("ibp", description="worst-case action set")
     tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
-    q_epochs: int = Field(4, ge=1, description="unused (never read); kept because saved run "
-                          "configs and their fingerprints include it")
+    q_epochs: int = Field(
+        4,
+        ge=1,
+        description="unused (never read); kept because saved run "
+        "configs and their fingerprints include it",
+    )
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints")
-    validate_every: int = Field(20, ge=0, description="episodes between greedy validations of "
-                                "the policy on held-out episodes; the best one is kept as "
-                                "checkpoints/best and is what evaluation loads (0: none, the "
-                                "last checkpoint is used)")
-    validate_episodes: int = Field(20, ge=1, description="episodes of each validation (the "
-                                   "same seeds every time, a stream of their own)")
+    validate_every: int = Field(
+        20,
+        ge=0,
+        description="episodes between greedy validations of "
+        "the policy on held-out episodes; the best one is kept as "
+        "checkpoints/best and is what evaluation loads (0: none, the "
+        "last checkpoint is used)",
+    )
+    validate_episodes: int = Field(
+        20,
+        ge=1,
+        description="episodes of each validation (the "
+        "same seeds every time, a stream of their own)",
+    )
     keep_checkpoints: int = Field(3, ge=1)
     torch_threads: int = Field(1, ge=1, description="torch threads of the learner")
 

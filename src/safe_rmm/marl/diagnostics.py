@@ -43,13 +43,18 @@ def advantage_by_action(adv: torch.Tensor, act: torch.Tensor, n_actions: int) ->
             continue
         mean, std = float(a.mean()), float(a.std())
         out[f"adv_mean_{k}"] = mean
-        out[f"adv_snr_{k}"] = ((mean - centre) / (std / np.sqrt(len(a))) if std > 0
-                               else float("nan"))
+        out[f"adv_snr_{k}"] = (mean - centre) / (std / np.sqrt(len(a))) if std > 0 else float("nan")
     return out
 
 
-def policy_shift(actor, obs: torch.Tensor, mask: torch.Tensor, act: torch.Tensor,
-                 logp_old: torch.Tensor, clip: float) -> dict:
+def policy_shift(
+    actor,
+    obs: torch.Tensor,
+    mask: torch.Tensor,
+    act: torch.Tensor,
+    logp_old: torch.Tensor,
+    clip: float,
+) -> dict:
     """``kl_final`` and ``clip_frac`` of the actor now against the behaviour log-probabilities
     ``logp_old`` (B,) of the actions ``act`` (B,) taken at ``obs`` (B, F) with ``mask`` (B, A)."""
     with torch.no_grad():

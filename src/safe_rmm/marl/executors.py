@@ -32,8 +32,9 @@ class ProcessExecutor(Executor):
 
     def __init__(self, env_fn, actor_shape: tuple[int, int, int], workers: int) -> None:
         ctx = mp.get_context("spawn")
-        self.pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=init_worker,
-                                           initargs=(env_fn, actor_shape))
+        self.pool = cf.ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=init_worker, initargs=(env_fn, actor_shape)
+        )
 
     def run(self, weights, seeds, gamma, greedy=False):
         futures = [self.pool.submit(play_in_worker, weights, s, gamma, greedy) for s in seeds]
@@ -43,8 +44,7 @@ class ProcessExecutor(Executor):
         self.pool.shutdown(cancel_futures=True)
 
 
-def make_executor(env_fn, actor_shape, workers: int, ray_address: str | None = None
-                  ) -> Executor:
+def make_executor(env_fn, actor_shape, workers: int, ray_address: str | None = None) -> Executor:
     """Ray when an address is given; else serial for one worker, a process pool otherwise."""
     if ray_address:
         return RayExecutor(env_fn, actor_shape, workers, ray_address)

@@ -26,13 +26,22 @@ def env_dims(env) -> tuple[int, int, int]:
     obs_dim = space["observation"].shape[0]
     n_actions = env.action_space(agent).n
     if space["action_mask"].shape != (n_actions,):
-        raise ValueError(f"action_mask has shape {space['action_mask'].shape}, the action "
-                         f"space {n_actions} actions")
+        raise ValueError(
+            f"action_mask has shape {space['action_mask'].shape}, the action "
+            f"space {n_actions} actions"
+        )
     return obs_dim, env.state_space.shape[0], n_actions
 
 
-def train(env_fn, cfg: TrainConfig, out: str | Path, seed: int, gamma: float = 0.99,
-          eps_scale: np.ndarray | None = None, progress: bool = False) -> TrainingRun:
+def train(
+    env_fn,
+    cfg: TrainConfig,
+    out: str | Path,
+    seed: int,
+    gamma: float = 0.99,
+    eps_scale: np.ndarray | None = None,
+    progress: bool = False,
+) -> TrainingRun:
     """Train on episodes of ``env_fn()`` (a picklable zero-argument factory) into ``out``.
 
     Args:
@@ -43,11 +52,23 @@ def train(env_fn, cfg: TrainConfig, out: str | Path, seed: int, gamma: float = 0
     """
     dims = env_dims(env_fn())
     scale = np.zeros(dims[0], np.float32) if eps_scale is None else np.asarray(eps_scale)
-    blob = json.dumps({"env": repr(env_fn), "seed": seed, "gamma": gamma,
-                       "train": cfg.model_dump(mode="json")}, sort_keys=True)
+    blob = json.dumps(
+        {"env": repr(env_fn), "seed": seed, "gamma": gamma, "train": cfg.model_dump(mode="json")},
+        sort_keys=True,
+    )
     fingerprint = hashlib.sha256(blob.encode()).hexdigest()[:16]
     meta = {"env": repr(env_fn), "seed": seed, "fingerprint": fingerprint}
-    run = TrainingRun(cfg, env_fn, out, seed, dims, scale, fingerprint,
-                      {"manifest.json": meta}, gamma=gamma, progress=progress)
+    run = TrainingRun(
+        cfg,
+        env_fn,
+        out,
+        seed,
+        dims,
+        scale,
+        fingerprint,
+        {"manifest.json": meta},
+        gamma=gamma,
+        progress=progress,
+    )
     run.run()
     return run

@@ -22,8 +22,9 @@ def normalise(x: torch.Tensor) -> torch.Tensor:
     return x / (x.std() + 1e-8) if len(x) > 1 else x
 
 
-def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
-                      clip: float) -> torch.Tensor:
+def clipped_surrogate(
+    logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, clip: float
+) -> torch.Tensor:
     """PPO's clipped objective, as a loss (to minimise)."""
     ratio = torch.exp(logp - logp_old)
     return -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
@@ -37,8 +38,9 @@ def robust_advantage(adv: torch.Tensor, q_sa: torch.Tensor | None, kappa: float)
     return adv + kappa * normalise(q_sa.detach())
 
 
-def policy_loss(actor, obs, mask, act, logp_old, adv, clip: float, entropy: float
-                ) -> tuple[torch.Tensor, dict]:
+def policy_loss(
+    actor, obs, mask, act, logp_old, adv, clip: float, entropy: float
+) -> tuple[torch.Tensor, dict]:
     """Clipped surrogate minus the entropy bonus, and diagnostics (``approx_kl``: the
     non-negative estimator ``E[(r - 1) - log r]`` of KL(old || new), ``r`` the ratio)."""
     dist = actor.dist(obs, mask)
@@ -54,8 +56,14 @@ def _kl(p_ref: torch.Tensor, logp_ref: torch.Tensor, logits: torch.Tensor) -> to
     return (p_ref * (logp_ref - F.log_softmax(logits, dim=-1))).sum(-1)
 
 
-def state_kl(actor, obs: torch.Tensor, mask: torch.Tensor, half: torch.Tensor, steps: int,
-             gen: torch.Generator) -> torch.Tensor:
+def state_kl(
+    actor,
+    obs: torch.Tensor,
+    mask: torch.Tensor,
+    half: torch.Tensor,
+    steps: int,
+    gen: torch.Generator,
+) -> torch.Tensor:
     """Per-sample KL(pi(.|o) || pi(.|o + delta)) at an approximate worst delta in the box.
 
     Args:
@@ -85,8 +93,18 @@ def importance(q_values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return spread / (spread.mean() + 1e-8)
 
 
-def worst_case_target(q_target, actor, next_obs, next_mask, rew, done, gamma: float,
-                      eps: float, scale: torch.Tensor, mode: str) -> torch.Tensor:
+def worst_case_target(
+    q_target,
+    actor,
+    next_obs,
+    next_mask,
+    rew,
+    done,
+    gamma: float,
+    eps: float,
+    scale: torch.Tensor,
+    mode: str,
+) -> torch.Tensor:
     """TD target of the worst-case Q: min over the IBP-reachable (or all allowed) actions."""
     with torch.no_grad():
         q_next = q_target(next_obs)

@@ -14,8 +14,13 @@ MASKED = -1e9
 
 def mlp(inp: int, out: int, hidden: int, out_gain: float) -> nn.Sequential:
     """Linear-Tanh-Linear-Tanh-Linear with orthogonal initialisation."""
-    layers = [nn.Linear(inp, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
-              nn.Linear(hidden, out)]
+    layers = [
+        nn.Linear(inp, hidden),
+        nn.Tanh(),
+        nn.Linear(hidden, hidden),
+        nn.Tanh(),
+        nn.Linear(hidden, out),
+    ]
     for layer in layers:
         if isinstance(layer, nn.Linear):
             gain = out_gain if layer is layers[-1] else np.sqrt(2)
@@ -31,8 +36,7 @@ class Actor(nn.Module):
     the other initial logits are near 0 (orthogonal weights of gain 0.01).
     """
 
-    def __init__(self, obs_dim: int, n_actions: int, hidden: int, first_bias: float = 0.0
-                 ) -> None:
+    def __init__(self, obs_dim: int, n_actions: int, hidden: int, first_bias: float = 0.0) -> None:
         super().__init__()
         self.net = mlp(obs_dim, n_actions, hidden, 0.01)
         if first_bias:

@@ -41,11 +41,14 @@ class RayExecutor(Executor):
         self.ray = ray
         self.workers = [remote.remote(env_fn, actor_shape) for _ in range(workers)]
 
-    def run(self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
-            ) -> list[EpisodeResult]:
+    def run(
+        self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
+    ) -> list[EpisodeResult]:
         ref = self.ray.put(weights)
-        futures = [self.workers[i % len(self.workers)].play.remote(ref, s, gamma, greedy)
-                   for i, s in enumerate(seeds)]
+        futures = [
+            self.workers[i % len(self.workers)].play.remote(ref, s, gamma, greedy)
+            for i, s in enumerate(seeds)
+        ]
         return self.ray.get(futures)
 
     def close(self) -> None:
@@ -58,6 +61,5 @@ class _RolloutWorker:
     def __init__(self, env_fn, actor_shape) -> None:
         init_worker(env_fn, actor_shape)
 
-    def play(self, weights: dict, seed: int, gamma: float, greedy: bool = False
-             ) -> EpisodeResult:
+    def play(self, weights: dict, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
         return play_in_worker(weights, seed, gamma, greedy)

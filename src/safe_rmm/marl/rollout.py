@@ -48,8 +48,7 @@ class EpisodeResult:
     stats: dict = field(default_factory=dict)
 
 
-def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = False
-                 ) -> EpisodeResult:
+def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
     """Play one episode of ``env`` with ``actor``: sampled actions (training), or the most
     likely allowed one (``greedy``, validation).
 
@@ -62,7 +61,8 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
     obs, _ = env.reset(seed=int(seed))
     rec: dict[str, dict[str, list]] = {
         a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
-        for a in env.possible_agents}
+        for a in env.possible_agents
+    }
     last, ended = {}, {}
     eff = dict.fromkeys(env.possible_agents, 0.0)
     ret = dict.fromkeys(env.possible_agents, 0.0)
@@ -81,7 +81,8 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
                 act = torch.multinomial(probs, 1, generator=gen).squeeze(1)
             logp = dist.log_prob(act)
         obs, rewards, terms, truncs, infos = env.step(
-            {a: int(act[i]) for i, a in enumerate(agents)})
+            {a: int(act[i]) for i, a in enumerate(agents)}
+        )
         nxt = env.state()
         for i, a in enumerate(agents):
             r = rec[a]
@@ -100,20 +101,29 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
             ended[a] = bool(terms[a])
         disc *= gamma
     trajs = [_trajectory(rec[a], *last[a], ended[a]) for a in env.possible_agents if rec[a]["act"]]
-    stats = {"return": float(np.mean(list(ret.values()))),
-             "efficiency_return": float(np.mean(list(eff.values()))),
-             **getattr(env, "episode_stats", dict)(),
-             "fallback_rate": fallbacks / max(decisions, 1), "steps": decisions}
+    stats = {
+        "return": float(np.mean(list(ret.values()))),
+        "efficiency_return": float(np.mean(list(eff.values()))),
+        **getattr(env, "episode_stats", dict)(),
+        "fallback_rate": fallbacks / max(decisions, 1),
+        "steps": decisions,
+    }
     return EpisodeResult(int(seed), trajs, stats)
 
 
 def _trajectory(r: dict, final_obs, final_mask, final_state, terminated) -> AgentTrajectory:
     return AgentTrajectory(
-        np.asarray(r["obs"], np.float32), np.asarray(r["mask"], np.int8),
-        np.asarray(r["state"], np.float32), np.asarray(r["act"], np.int64),
-        np.asarray(r["logp"], np.float32), np.asarray(r["rew"], np.float32),
-        np.asarray(final_obs, np.float32), np.asarray(final_mask, np.int8),
-        np.asarray(final_state, np.float32), terminated)
+        np.asarray(r["obs"], np.float32),
+        np.asarray(r["mask"], np.int8),
+        np.asarray(r["state"], np.float32),
+        np.asarray(r["act"], np.int64),
+        np.asarray(r["logp"], np.float32),
+        np.asarray(r["rew"], np.float32),
+        np.asarray(final_obs, np.float32),
+        np.asarray(final_mask, np.int8),
+        np.asarray(final_state, np.float32),
+        terminated,
+    )
 
 
 # ------------------------------------------------- worker state and the executor interface
@@ -130,8 +140,7 @@ def init_worker(env_fn, actor_shape) -> None:
     _WORKER["actor"] = Actor(*actor_shape)
 
 
-def play_in_worker(weights: dict, seed: int, gamma: float, greedy: bool = False
-                   ) -> EpisodeResult:
+def play_in_worker(weights: dict, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
     """One episode with this process's environment and the actor loaded with ``weights``."""
     actor = _WORKER["actor"]
     actor.load_state_dict(weights)
@@ -141,8 +150,9 @@ def play_in_worker(weights: dict, seed: int, gamma: float, greedy: bool = False
 class Executor:
     """Plays a batch of episodes with given actor weights; subclasses choose where."""
 
-    def run(self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
-            ) -> list[EpisodeResult]:
+    def run(
+        self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
+    ) -> list[EpisodeResult]:
         raise NotImplementedError
 
     def close(self) -> None:

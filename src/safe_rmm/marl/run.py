@@ -33,16 +33,41 @@ from safe_rmm.marl.executors import make_executor
 from safe_rmm.marl.stop import StopSignals
 from safe_rmm.marl.trainer import Learner
 
-LOG_FIELDS = ("episode", "seed", "return", "efficiency_return", "collisions", "collided",
-              "fallback_rate", "success", "steps", "kappa", "eps", "value_loss", "policy_loss",
-              "q_loss", "reg", "entropy", "approx_kl", "kl_final", "clip_frac",
-              "explained_variance", "explained_variance_after")
+LOG_FIELDS = (
+    "episode",
+    "seed",
+    "return",
+    "efficiency_return",
+    "collisions",
+    "collided",
+    "fallback_rate",
+    "success",
+    "steps",
+    "kappa",
+    "eps",
+    "value_loss",
+    "policy_loss",
+    "q_loss",
+    "reg",
+    "entropy",
+    "approx_kl",
+    "kl_final",
+    "clip_frac",
+    "explained_variance",
+    "explained_variance_after",
+)
 
 
 TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
 VALIDATION_STREAM = 2  # spawn key of the validation episodes
-VALIDATION_FIELDS = ("episode", "efficiency_return", "return", "collisions", "fallback_rate",
-                     "best")
+VALIDATION_FIELDS = (
+    "episode",
+    "efficiency_return",
+    "return",
+    "collisions",
+    "fallback_rate",
+    "best",
+)
 
 
 def training_seed(seed: int, episode: int) -> int:
@@ -72,9 +97,20 @@ class TrainingRun:
         accept: the identities of checkpoints this run may resume from (default: fingerprint).
     """
 
-    def __init__(self, cfg: TrainConfig, env_fn, out: str | Path, seed: int, dims, eps_scale,
-                 fingerprint: str, files: dict, gamma: float = 0.99,
-                 progress: bool = True, accept: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        env_fn,
+        out: str | Path,
+        seed: int,
+        dims,
+        eps_scale,
+        fingerprint: str,
+        files: dict,
+        gamma: float = 0.99,
+        progress: bool = True,
+        accept: tuple[str, ...] = (),
+    ) -> None:
         self.cfg, self.env_fn, self.out, self.seed = cfg, env_fn, Path(out), seed
         self.fingerprint, self.files, self.progress = fingerprint, files, progress
         self.accept = accept or (fingerprint,)
@@ -114,14 +150,21 @@ class TrainingRun:
             t, meta = checkpoint.flatten_optimizer(f"opt_{name}", opt)
             tensors.update(t)
             opts[name] = meta
-        return tensors, {"fingerprint": self.fingerprint, "updates": self.learner.updates,
-                         "optimizers": opts}
+        return tensors, {
+            "fingerprint": self.fingerprint,
+            "updates": self.learner.updates,
+            "optimizers": opts,
+        }
 
     def _save(self) -> None:
         tensors, record = self._tensors()
-        checkpoint.save(self.out / "checkpoints", self.episode, tensors,
-                        {**record, "best": self.best, "validation_due": self.due_validation},
-                        self.cfg.keep_checkpoints)
+        checkpoint.save(
+            self.out / "checkpoints",
+            self.episode,
+            tensors,
+            {**record, "best": self.best, "validation_due": self.due_validation},
+            self.cfg.keep_checkpoints,
+        )
 
     def _validate(self, executor, writer) -> None:
         """Play the validation episodes greedily; keep the policy as best when it beats the
@@ -138,8 +181,9 @@ class TrainingRun:
         if better:
             self.best = {"episode": self.episode, "efficiency_return": row["efficiency_return"]}
             tensors, record = self._tensors()
-            checkpoint.save_best(self.out / "checkpoints", self.episode, tensors,
-                                 {**record, "best": self.best})
+            checkpoint.save_best(
+                self.out / "checkpoints", self.episode, tensors, {**record, "best": self.best}
+            )
         path = self.out / "validation.csv"
         new = not path.exists()
         with open(path, "a", newline="") as fh:
@@ -201,11 +245,14 @@ class TrainingRun:
             (self.out / name).write_text(json.dumps(record, indent=1))
         cfg = self.cfg
         if self.episode >= cfg.episodes and not self.due_validation:
-            print(f"{self.out}: already complete ({self.episode} of {cfg.episodes} episodes); "
-                  "nothing to do (--episodes N --resume with a larger N extends it)")
+            print(
+                f"{self.out}: already complete ({self.episode} of {cfg.episodes} episodes); "
+                "nothing to do (--episodes N --resume with a larger N extends it)"
+            )
             return self.out
-        executor = make_executor(self.env_fn, self.learner.actor_shape, cfg.workers,
-                                 cfg.ray_address)
+        executor = make_executor(
+            self.env_fn, self.learner.actor_shape, cfg.workers, cfg.ray_address
+        )
         writer = SummaryWriter(str(self.out / "tb"), purge_step=self.episode)
         bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not self.progress)
         prefix = f"resumed@{self.episode} " if resumed else ""
@@ -243,15 +290,18 @@ class TrainingRun:
         weights = {k: v.clone() for k, v in learner.actor.state_dict().items()}
         results = executor.run(weights, seeds, learner.gamma)
         stats = learner.update(results, self.episode)
-        rows = [{"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
-                for k, r in enumerate(results)]
+        rows = [
+            {"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
+            for k, r in enumerate(results)
+        ]
         self._log(rows, writer, stats)
         self.episode += n
         bar.update(n)
         bar.set_postfix(eff=f"{np.mean([r.stats['efficiency_return'] for r in results]):.2f}")
         last = self.episode == cfg.episodes
         self.due_validation = bool(cfg.validate_every) and (
-            self.episode % cfg.validate_every < n or last)
+            self.episode % cfg.validate_every < n or last
+        )
         self.due_save = self.episode % cfg.checkpoint_every < n or last
 
     def _guarded(self, stop: StopSignals, step, *args) -> None:
@@ -272,4 +322,6 @@ class TrainingRun:
         raise Interrupted(
             f"{signal.Signals(signum).name}: stopped at episode {self.episode} of "
             f"{self.cfg.episodes}; checkpoint written. Resume with:\n"
-            f"  safe-rmm train --out {self.out} --resume", int(signum))
+            f"  safe-rmm train --out {self.out} --resume",
+            int(signum),
+        )

@@ -37,8 +37,16 @@ class Learner:
         gamma: discount (the environment's, shared with the efficiency return).
     """
 
-    def __init__(self, cfg: TrainConfig, obs_dim: int, state_dim: int, n_actions: int,
-                 eps_scale: np.ndarray, seed: int, gamma: float = 0.99) -> None:
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        obs_dim: int,
+        state_dim: int,
+        n_actions: int,
+        eps_scale: np.ndarray,
+        seed: int,
+        gamma: float = 0.99,
+    ) -> None:
         torch.manual_seed(seed)
         self.cfg, self.seed, self.gamma = cfg, seed, gamma
         self.obs_dim, self.n_actions = obs_dim, n_actions
@@ -61,8 +69,13 @@ class Learner:
         return self.obs_dim, self.n_actions, self.cfg.hidden
 
     def modules(self) -> dict[str, nn.Module]:
-        return {"actor": self.actor, "critic": self.critic, "q": self.q,
-                "q_target": self.q_target, "vnorm": self.vnorm}
+        return {
+            "actor": self.actor,
+            "critic": self.critic,
+            "q": self.q,
+            "q_target": self.q_target,
+            "vnorm": self.vnorm,
+        }
 
     def values(self, critic_in: np.ndarray) -> np.ndarray:
         with torch.no_grad():
@@ -81,11 +94,14 @@ class Learner:
         cfg = self.cfg
         kappa, eps = self.schedules(episode)
         self._set_learning_rates(episode)
-        batch = build_batch([t for r in results for t in r.trajectories], self.values,
-                            self.gamma, cfg.lam)
-        before = {"explained_variance": diagnostics.explained_variance(
-            batch.ret, batch.ret - batch.adv), "batch_rows": len(batch),
-            **diagnostics.advantage_by_action(batch.adv, batch.act, batch.mask.shape[1])}
+        batch = build_batch(
+            [t for r in results for t in r.trajectories], self.values, self.gamma, cfg.lam
+        )
+        before = {
+            "explained_variance": diagnostics.explained_variance(batch.ret, batch.ret - batch.adv),
+            "batch_rows": len(batch),
+            **diagnostics.advantage_by_action(batch.adv, batch.act, batch.mask.shape[1]),
+        }
         self.vnorm.update(batch.ret)
         gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.updates)
         logs: dict[str, list[float]] = {}
@@ -103,17 +119,25 @@ class Learner:
             if cfg.target_kl > 0 and float(np.mean(kls)) > 1.5 * cfg.target_kl:
                 break  # the policy moved far enough from the one that collected the batch
         self.updates += 1
-        return {"kappa": kappa, "eps": eps, "epochs": epochs,
-                **{k: float(np.mean(v)) for k, v in logs.items()}, **before,
-                **self._after(batch)}
+        return {
+            "kappa": kappa,
+            "eps": eps,
+            "epochs": epochs,
+            **{k: float(np.mean(v)) for k, v in logs.items()},
+            **before,
+            **self._after(batch),
+        }
 
     def _after(self, batch: Batch) -> dict:
         """Diagnostics of the updated networks on the update's batch."""
         with torch.no_grad():
             values = self.vnorm.denormalise(self.critic(batch.critic_in))
-        return {"explained_variance_after": diagnostics.explained_variance(batch.ret, values),
-                **diagnostics.policy_shift(self.actor, batch.obs, batch.mask, batch.act,
-                                           batch.logp, self.cfg.clip)}
+        return {
+            "explained_variance_after": diagnostics.explained_variance(batch.ret, values),
+            **diagnostics.policy_shift(
+                self.actor, batch.obs, batch.mask, batch.act, batch.logp, self.cfg.clip
+            ),
+        }
 
     def _set_learning_rates(self, episode: int) -> None:
         """Learning rates of the update that starts at ``episode`` (``lr_schedule``); a
@@ -126,13 +150,29 @@ class Learner:
 
     def _minibatch(self, mb: Batch, kappa: float, eps: float, gen: torch.Generator) -> dict:
         cfg = self.cfg
-        out = {"value_loss": self._step("critic", self.critic, losses.value_loss(
-            self.critic(mb.critic_in), self.vnorm.normalise(mb.ret), cfg.value_huber))}
+        out = {
+            "value_loss": self._step(
+                "critic",
+                self.critic,
+                losses.value_loss(
+                    self.critic(mb.critic_in), self.vnorm.normalise(mb.ret), cfg.value_huber
+                ),
+            )
+        }
         q_sa = None
         if cfg.robust:
-            target = losses.worst_case_target(self.q_target, self.actor, mb.next_obs,
-                                              mb.next_mask, mb.rew, mb.done, self.gamma, eps,
-                                              self.scale, cfg.wq_target)
+            target = losses.worst_case_target(
+                self.q_target,
+                self.actor,
+                mb.next_obs,
+                mb.next_mask,
+                mb.rew,
+                mb.done,
+                self.gamma,
+                eps,
+                self.scale,
+                cfg.wq_target,
+            )
             q_pred = self.q(mb.obs).gather(1, mb.act[:, None]).squeeze(1)
             out["q_loss"] = self._step("q", self.q, nn.functional.huber_loss(q_pred, target))
             self._soft_update()
@@ -140,11 +180,11 @@ class Learner:
                 q_all = self.q_target(mb.obs)
             q_sa = q_all.gather(1, mb.act[:, None]).squeeze(1)
         adv = cfg.advantage_sign * losses.robust_advantage(mb.adv, q_sa, kappa)
-        loss, diag = losses.policy_loss(self.actor, mb.obs, mb.mask, mb.act, mb.logp, adv,
-                                        cfg.clip, cfg.entropy)
+        loss, diag = losses.policy_loss(
+            self.actor, mb.obs, mb.mask, mb.act, mb.logp, adv, cfg.clip, cfg.entropy
+        )
         if cfg.reg_weight > 0 and eps > 0:
-            kl = losses.state_kl(self.actor, mb.obs, mb.mask, eps * self.scale, cfg.reg_steps,
-                                 gen)
+            kl = losses.state_kl(self.actor, mb.obs, mb.mask, eps * self.scale, cfg.reg_steps, gen)
             reg = (losses.importance(q_all, mb.mask) * kl).mean()
             loss = loss + cfg.reg_weight * reg
             out["reg"] = float(reg.detach())

@@ -35,8 +35,7 @@ class Scenario:
     def layout(self, cfg) -> Layout:
         raise NotImplementedError
 
-    def spawn(self, cfg, layout: Layout, rng: np.random.Generator,
-              vehicle: VehicleConfig) -> Spawn:
+    def spawn(self, cfg, layout: Layout, rng: np.random.Generator, vehicle: VehicleConfig) -> Spawn:
         raise NotImplementedError
 
 
@@ -48,8 +47,9 @@ class Intersection(Scenario):
         return Layout(road, intersection.signal(cfg, index), index)
 
     def spawn(self, cfg, layout, rng, vehicle):
-        return intersection.spawn(cfg, layout.road, layout.index, rng, vehicle.length,
-                                  vehicle.width, vehicle.a_max)
+        return intersection.spawn(
+            cfg, layout.road, layout.index, rng, vehicle.length, vehicle.width, vehicle.a_max
+        )
 
 
 class IntersectionDense(Scenario):
@@ -63,8 +63,9 @@ class IntersectionDense(Scenario):
         return Layout(road, intersection_dense.signal(cfg, index), index)
 
     def spawn(self, cfg, layout, rng, vehicle):
-        return intersection_dense.spawn(cfg, layout.road, layout.index, rng, vehicle.length,
-                                        vehicle.width, vehicle.a_max)
+        return intersection_dense.spawn(
+            cfg, layout.road, layout.index, rng, vehicle.length, vehicle.width, vehicle.a_max
+        )
 
 
 class Highway(Scenario):
@@ -77,5 +78,8 @@ class Highway(Scenario):
         return highway.spawn(cfg, layout.road, rng, vehicle.length, vehicle.width)
 
 
-SCENARIOS: dict[str, Scenario] = {"intersection": Intersection(), "highway": Highway(),
-                                  "intersection_dense": IntersectionDense()}
+SCENARIOS: dict[str, Scenario] = {
+    "intersection": Intersection(),
+    "highway": Highway(),
+    "intersection_dense": IntersectionDense(),
+}

@@ -55,8 +55,9 @@ def place(road: Road, lanes: list[int], s: list[float], v: list[float]) -> np.nd
     return out
 
 
-def check_clear(state: np.ndarray, length: float, width: float, margin: float,
-                lane_width: float = np.inf) -> bool:
+def check_clear(
+    state: np.ndarray, length: float, width: float, margin: float, lane_width: float = np.inf
+) -> bool:
     """True when no two spawned bodies overlap once inflated by ``margin`` m at each end and by
     ``margin`` m in width. The width inflation is capped at half the free room between two
     vehicles side by side in adjacent lanes, ``(lane_width - width) / 2``, so that such
@@ -67,8 +68,9 @@ def check_clear(state: np.ndarray, length: float, width: float, margin: float,
     return not hit.any()
 
 
-def check_headway(group: list, s: list, v: list, length: float, margin: float,
-                  headway: float) -> bool:
+def check_headway(
+    group: list, s: list, v: list, length: float, margin: float, headway: float
+) -> bool:
     """True when every follower on a shared path starts far enough behind its leader.
 
     ``group[k]`` names the path vehicle k starts on (vehicles with equal groups share it),
@@ -89,8 +91,9 @@ class SpawnError(ConfigError):
     field to change)."""
 
 
-def sample_until(fn, rng: np.random.Generator, tries: int, field_name: str, why: str,
-                 fallback=None):
+def sample_until(
+    fn, rng: np.random.Generator, tries: int, field_name: str, why: str, fallback=None
+):
     """Call ``fn(rng)`` until it returns non-None; then, if given, ``fallback(rng)`` the same
     way (``tries`` times each); after that raise a :class:`SpawnError` naming ``field_name``.
 

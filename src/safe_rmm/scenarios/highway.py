@@ -23,8 +23,13 @@ class HighwayConfig(Frozen):
     """Parameters of the highway scenario (lengths in m, speeds in m/s, times in s)."""
 
     name: Literal["highway"] = "highway"
-    n_lanes: int = Field(4, ge=1, le=6, description="lanes: one more than the HDVs, so that a "
-                         "lane is free at the start and lane choice matters (SPEC: >= 3)")
+    n_lanes: int = Field(
+        4,
+        ge=1,
+        le=6,
+        description="lanes: one more than the HDVs, so that a "
+        "lane is free at the start and lane choice matters (SPEC: >= 3)",
+    )
     lane_width: float = Field(3.75, ge=2.5, le=5.0)
     length: float = Field(600.0, ge=100.0, description="road length [m]")
     n_cavs: int = Field(3, ge=1, le=8)
@@ -38,9 +43,13 @@ class HighwayConfig(Frozen):
     episode_time: float = Field(15.0, gt=0)
     stop_go: bool = Field(True, description="one random HDV performs a stop-and-go")
     stop_go_time_range: tuple[float, float] = Field((2.0, 6.0), description="braking onset [s]")
-    stop_go_decel: float = Field(5.886, gt=0, description="hard-braking deceleration [m/s^2]; "
-                                 "at most -vehicle.a_min (it was 6.0, which the truth model "
-                                 "clipped to 5.886: same episodes)")
+    stop_go_decel: float = Field(
+        5.886,
+        gt=0,
+        description="hard-braking deceleration [m/s^2]; "
+        "at most -vehicle.a_min (it was 6.0, which the truth model "
+        "clipped to 5.886: same episodes)",
+    )
     stop_go_min_speed: float = Field(0.5, ge=0, description="near-standstill speed [m/s]")
     stop_go_hold_range: tuple[float, float] = Field((1.0, 2.5), description="hold duration [s]")
     stop_go_reaccel: float = Field(2.0, gt=0, description="re-acceleration (IDM a_max) [m/s^2]")
@@ -48,8 +57,14 @@ class HighwayConfig(Frozen):
 
     @model_validator(mode="after")
     def _check(self) -> HighwayConfig:
-        for name in ("cav_spawn_range", "hdv_spawn_range", "cav_speed_range", "hdv_speed_range",
-                     "stop_go_time_range", "stop_go_hold_range"):
+        for name in (
+            "cav_spawn_range",
+            "hdv_spawn_range",
+            "cav_speed_range",
+            "hdv_speed_range",
+            "stop_go_time_range",
+            "stop_go_hold_range",
+        ):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"{name} must satisfy 0 <= low <= high, got {(lo, hi)}")
@@ -70,8 +85,11 @@ def build_road(cfg: HighwayConfig) -> Road:
         pts = np.array([[-50.0, y], [cfg.length, y]])
         left = i + 1 if i + 1 < cfg.n_lanes else -1
         right = i - 1
-        lanes.append(Lane(i, pts, cfg.lane_width, cfg.speed_limit, left, right,
-                          (0.0, cfg.length), f"lane{i}"))
+        lanes.append(
+            Lane(
+                i, pts, cfg.lane_width, cfg.speed_limit, left, right, (0.0, cfg.length), f"lane{i}"
+            )
+        )
     return Road(tuple(lanes))
 
 
@@ -81,8 +99,9 @@ def _lanes_for(n: int, n_lanes: int, rng: np.random.Generator) -> list[int]:
     return [int(order[k]) if k < n_lanes else int(rng.integers(n_lanes)) for k in range(n)]
 
 
-def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: float,
-          width: float) -> Spawn:
+def spawn(
+    cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: float, width: float
+) -> Spawn:
     """Sample one episode: CAVs behind HDVs, one stop-and-go HDV, no overlaps.
 
     Whole configurations are drawn first (up to 200 tries: the paper's settings always spawn
@@ -92,24 +111,37 @@ def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: floa
     off = 50.0  # lanes start at x = -50 so that s = x + 50
 
     def fits(lanes: list, s: list, v: list) -> bool:
-        return check_clear(place(road, lanes, s, v), length, width, cfg.spawn_margin,
-                           cfg.lane_width)
+        return check_clear(
+            place(road, lanes, s, v), length, width, cfg.spawn_margin, cfg.lane_width
+        )
 
-    def build(cav_l: list, hdv_l: list, s: list, v: list, v_hdv: list,
-              rng: np.random.Generator) -> Spawn:
+    def build(
+        cav_l: list, hdv_l: list, s: list, v: list, v_hdv: list, rng: np.random.Generator
+    ) -> Spawn:
         behaviour = np.full(cfg.n_hdvs, IDM)
         stop_go = None
         if cfg.stop_go:
             k = int(rng.integers(cfg.n_hdvs))
             behaviour[k] = STOP_GO
-            stop_go = StopGo(float(rng.uniform(*cfg.stop_go_time_range)), cfg.stop_go_decel,
-                             cfg.stop_go_min_speed, float(rng.uniform(*cfg.stop_go_hold_range)),
-                             cfg.stop_go_reaccel)
+            stop_go = StopGo(
+                float(rng.uniform(*cfg.stop_go_time_range)),
+                cfg.stop_go_decel,
+                cfg.stop_go_min_speed,
+                float(rng.uniform(*cfg.stop_go_hold_range)),
+                cfg.stop_go_reaccel,
+            )
         n = cfg.n_cavs
-        return Spawn(place(road, cav_l + hdv_l, s, v + v_hdv),
-                     np.array([0] * n + [1] * cfg.n_hdvs), np.array(cav_l + hdv_l),
-                     behaviour, np.array(v_hdv), np.full(n, off + cfg.destination),
-                     np.array(s[:n]), stop_go, {})
+        return Spawn(
+            place(road, cav_l + hdv_l, s, v + v_hdv),
+            np.array([0] * n + [1] * cfg.n_hdvs),
+            np.array(cav_l + hdv_l),
+            behaviour,
+            np.array(v_hdv),
+            np.full(n, off + cfg.destination),
+            np.array(s[:n]),
+            stop_go,
+            {},
+        )
 
     def attempt(rng: np.random.Generator) -> Spawn | None:
         cav_l = _lanes_for(cfg.n_cavs, cfg.n_lanes, rng)
@@ -124,18 +156,24 @@ def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: floa
 
     def draw(lane: int, s_range: tuple, v_range: tuple):
         """A candidate on ``lane`` (-1: a random lane) in the given ranges."""
+
         def fn(r: np.random.Generator) -> tuple[int, float, float]:
             ln = int(r.integers(cfg.n_lanes)) if lane < 0 else lane
             return ln, off + r.uniform(*s_range), r.uniform(*v_range)
+
         return fn
 
     def one_by_one(rng: np.random.Generator) -> Spawn | None:
         cav_l = _lanes_for(cfg.n_cavs, cfg.n_lanes, rng)
         hdv_l = _lanes_for(cfg.n_hdvs, cfg.n_lanes, rng)
-        draws = [draw(ln if k < cfg.n_lanes else -1, cfg.cav_spawn_range, cfg.cav_speed_range)
-                 for k, ln in enumerate(cav_l)]
-        draws += [draw(ln if k < cfg.n_lanes else -1, cfg.hdv_spawn_range, cfg.hdv_speed_range)
-                  for k, ln in enumerate(hdv_l)]
+        draws = [
+            draw(ln if k < cfg.n_lanes else -1, cfg.cav_spawn_range, cfg.cav_speed_range)
+            for k, ln in enumerate(cav_l)
+        ]
+        draws += [
+            draw(ln if k < cfg.n_lanes else -1, cfg.hdv_spawn_range, cfg.hdv_speed_range)
+            for k, ln in enumerate(hdv_l)
+        ]
         placed = place_one_by_one(draws, fits, rng, 50)
         if placed is None:
             return None
@@ -143,5 +181,11 @@ def spawn(cfg: HighwayConfig, road: Road, rng: np.random.Generator, length: floa
         lanes, s, v = ([p[m] for p in placed] for m in range(3))
         return build(lanes[:n], lanes[n:], s, v[:n], v[n:], rng)
 
-    return sample_until(attempt, rng, 200, "scenario.n_cavs",
-                        "too many vehicles for n_lanes and the spawn ranges", fallback=one_by_one)
+    return sample_until(
+        attempt,
+        rng,
+        200,
+        "scenario.n_cavs",
+        "too many vehicles for n_lanes and the spawn ranges",
+        fallback=one_by_one,
+    )

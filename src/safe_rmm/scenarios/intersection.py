@@ -51,17 +51,22 @@ class IntersectionConfig(Frozen):
     cav_moves: tuple[str, ...] = Field(MOVES, description="movements CAVs may be given")
     cav_speed_range: tuple[float, float] = (6.0, 9.0)
     cav_spawn_range: tuple[float, float] = Field(
-        (12.0, 40.0), description="distance of a CAV from its stop line at spawn [m]")
+        (12.0, 40.0), description="distance of a CAV from its stop line at spawn [m]"
+    )
     hdv_speed_range: tuple[float, float] = Field((9.5, 10.5), description="runner speeds [m/s]")
     conflict_jitter: float = Field(
-        1.5, ge=0, description="runner arrival at its conflict point minus the CAV's [s], +-")
+        1.5, ge=0, description="runner arrival at its conflict point minus the CAV's [s], +-"
+    )
     speed_limit: float = Field(15.0, gt=0)
     destination_after_box: float = Field(20.0, ge=0, description="goal past the box exit [m]")
     episode_time: float = Field(12.0, gt=0)
     spawn_margin: float = Field(1.0, ge=0, description="clearance between spawned bodies [m]")
     spawn_headway: float = Field(
-        1.0, ge=0, description="a follower on the same approach lane starts at least this "
-        "time x its speed behind its leader, on top of the body and the margin [s]")
+        1.0,
+        ge=0,
+        description="a follower on the same approach lane starts at least this "
+        "time x its speed behind its leader, on top of the body and the margin [s]",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> IntersectionConfig:
@@ -136,8 +141,18 @@ def build_road(cfg: IntersectionConfig) -> tuple[Road, dict[tuple[str, int, str]
     for lid, (arm, i, move, pts) in enumerate(specs):
         left = index.get((arm, i - 1, "straight"), -1) if move == "straight" else -1
         right = index.get((arm, i + 1, "straight"), -1) if move == "straight" else -1
-        lanes.append(Lane(lid, pts, cfg.lane_width, cfg.speed_limit, left, right,
-                          (0.0, cfg.arm_length - 5.0), f"{arm}{i}-{move}"))
+        lanes.append(
+            Lane(
+                lid,
+                pts,
+                cfg.lane_width,
+                cfg.speed_limit,
+                left,
+                right,
+                (0.0, cfg.arm_length - 5.0),
+                f"{arm}{i}-{move}",
+            )
+        )
     lanes = tuple(lanes)
     return Road(lanes, find_conflicts(lanes)), index
 
@@ -149,8 +164,9 @@ def signal(cfg: IntersectionConfig, index: dict) -> Signal:
     return Signal(green, red, {v: cfg.arm_length for v in index.values()})
 
 
-def _draw_cav(cfg: IntersectionConfig, road: Road, index: dict, usable: list[int],
-              rng: np.random.Generator) -> tuple[int, float, float, float]:
+def _draw_cav(
+    cfg: IntersectionConfig, road: Road, index: dict, usable: list[int], rng: np.random.Generator
+) -> tuple[int, float, float, float]:
     """One CAV: (lane, start arc length [m], speed [m/s], destination arc length [m])."""
     arm = cfg.cav_arms[rng.integers(len(cfg.cav_arms))]
     # approach lanes offering one of cav_moves (all of them with the default moves)
@@ -162,15 +178,33 @@ def _draw_cav(cfg: IntersectionConfig, road: Road, index: dict, usable: list[int
     return lane, s, v, road.lanes[lane].length - cfg.exit_length + cfg.destination_after_box
 
 
-def _draw_runner(cfg: IntersectionConfig, road: Road, index: dict, h: int, lanes: list,
-                 s: list, v: list, rng: np.random.Generator, a_max: float,
-                 targeted: bool = True) -> tuple[int, float, float, int]:
+def _draw_runner(
+    cfg: IntersectionConfig,
+    road: Road,
+    index: dict,
+    h: int,
+    lanes: list,
+    s: list,
+    v: list,
+    rng: np.random.Generator,
+    a_max: float,
+    targeted: bool = True,
+) -> tuple[int, float, float, int]:
     """Red-light runner ``h``: (lane, start s [m], speed [m/s], targeted CAV or -1), timed to
     reach a conflict point with one of the CAVs ``lanes[:n_cavs]`` near that CAV's arrival."""
     arm = cfg.hdv_arms[h % len(cfg.hdv_arms)]
     own = [index[(arm, i, "straight")] for i in range(cfg.lanes_per_direction)]
-    pairs = [(c, ln, sc, sh) for c in range(cfg.n_cavs) for ln in own
-             for other, sc, sh in road.conflicts_of(lanes[c]) if other == ln] if targeted else []
+    pairs = (
+        [
+            (c, ln, sc, sh)
+            for c in range(cfg.n_cavs)
+            for ln in own
+            for other, sc, sh in road.conflicts_of(lanes[c])
+            if other == ln
+        ]
+        if targeted
+        else []
+    )
     vh = rng.uniform(*cfg.hdv_speed_range)
     if pairs:
         c, lane, sc, sh = pairs[rng.integers(len(pairs))]
@@ -180,8 +214,15 @@ def _draw_runner(cfg: IntersectionConfig, road: Road, index: dict, h: int, lanes
     return own[rng.integers(len(own))], cfg.arm_length - rng.uniform(10.0, 60.0), vh, -1
 
 
-def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Generator,
-          length: float, width: float, a_max: float) -> Spawn:
+def spawn(
+    cfg: IntersectionConfig,
+    road: Road,
+    index: dict,
+    rng: np.random.Generator,
+    length: float,
+    width: float,
+    a_max: float,
+) -> Spawn:
     """Sample one episode's initial conditions (no overlaps; runners timed to conflict).
 
     Whole configurations are drawn first (up to 200 tries: the paper's settings always spawn
@@ -190,21 +231,33 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
     beside those already placed; a runner that cannot be timed at a CAV fits untargeted).
     """
     approach = {lane: (arm, i) for (arm, i, _), lane in index.items()}
-    usable = [i for i in range(cfg.lanes_per_direction)
-              if any(m in cfg.cav_moves for m in lane_moves(cfg, i))]
+    usable = [
+        i
+        for i in range(cfg.lanes_per_direction)
+        if any(m in cfg.cav_moves for m in lane_moves(cfg, i))
+    ]
 
     def fits(lanes: list, s: list, v: list) -> bool:
         state = place(road, lanes, s, v)
-        return (check_clear(state, length, width, cfg.spawn_margin, cfg.lane_width)
-                and check_headway([approach[ln] for ln in lanes], s, v, length,
-                                  cfg.spawn_margin, cfg.spawn_headway))
+        return check_clear(
+            state, length, width, cfg.spawn_margin, cfg.lane_width
+        ) and check_headway(
+            [approach[ln] for ln in lanes], s, v, length, cfg.spawn_margin, cfg.spawn_headway
+        )
 
     def build(lanes: list, s: list, v: list, dest: list, targets: list) -> Spawn:
         n_h = cfg.n_hdvs
-        return Spawn(place(road, lanes, s, v), np.array([0] * cfg.n_cavs + [1] * n_h),
-                     np.array(lanes), np.full(n_h, RUNNER), np.array(v[cfg.n_cavs:]),
-                     np.array(dest), np.array(s[: cfg.n_cavs]), None,
-                     {"runner_targets": targets})
+        return Spawn(
+            place(road, lanes, s, v),
+            np.array([0] * cfg.n_cavs + [1] * n_h),
+            np.array(lanes),
+            np.full(n_h, RUNNER),
+            np.array(v[cfg.n_cavs :]),
+            np.array(dest),
+            np.array(s[: cfg.n_cavs]),
+            None,
+            {"runner_targets": targets},
+        )
 
     def attempt(rng: np.random.Generator) -> Spawn | None:
         cavs = [_draw_cav(cfg, road, index, usable, rng) for _ in range(cfg.n_cavs)]
@@ -219,8 +272,7 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
         return build(lanes, s, v, dest, targets) if fits(lanes, s, v) else None
 
     def one_by_one(rng: np.random.Generator) -> Spawn | None:
-        draws = [lambda r, k=k: _draw_cav(cfg, road, index, usable, r)
-                 for k in range(cfg.n_cavs)]
+        draws = [lambda r, k=k: _draw_cav(cfg, road, index, usable, r) for k in range(cfg.n_cavs)]
         placed = place_one_by_one(draws, fits, rng, 50)
         if placed is None:
             return None
@@ -228,8 +280,9 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
         dest, targets = [p[3] for p in placed], []
         for h in range(cfg.n_hdvs):
             for k in range(100):  # timed at a CAV first, untargeted in the last half
-                lane, sh, vh, c = _draw_runner(cfg, road, index, h, lanes, s, v, rng, a_max,
-                                               targeted=k < 50)
+                lane, sh, vh, c = _draw_runner(
+                    cfg, road, index, h, lanes, s, v, rng, a_max, targeted=k < 50
+                )
                 if fits([*lanes, lane], [*s, sh], [*v, vh]):
                     break
             else:
@@ -240,6 +293,11 @@ def spawn(cfg: IntersectionConfig, road: Road, index: dict, rng: np.random.Gener
             targets.append(c)
         return build(lanes, s, v, dest, targets)
 
-    return sample_until(attempt, rng, 200, "scenario.n_cavs",
-                        "too many CAVs for the approach lanes and cav_spawn_range",
-                        fallback=one_by_one)
+    return sample_until(
+        attempt,
+        rng,
+        200,
+        "scenario.n_cavs",
+        "too many CAVs for the approach lanes and cav_spawn_range",
+        fallback=one_by_one,
+    )

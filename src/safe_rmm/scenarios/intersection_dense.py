@@ -41,7 +41,8 @@ class IntersectionDenseConfig(IntersectionConfig):
     hdv_arms: tuple[str, ...] = Field(ARMS, description="arms of the non-yielding HDVs")
     arm_length: float = Field(80.0, ge=20.0, description="approach length to the box [m]")
     cav_spawn_range: tuple[float, float] = Field(
-        (10.0, 45.0), description="distance of a CAV from its box entry at spawn [m]")
+        (10.0, 45.0), description="distance of a CAV from its box entry at spawn [m]"
+    )
     episode_time: float = Field(16.0, gt=0)
 
 
@@ -52,14 +53,30 @@ def signal(cfg: IntersectionDenseConfig, index: dict) -> Signal:
 
 def hdv_behind_cav(road: Road, sp: Spawn, approach: dict, n_cav: int) -> bool:
     """True when an HDV starts behind a CAV on the same approach lane (arm, lane index)."""
-    s = [float(project_points(sp.state[k:k + 1, :2], road.lanes[int(ln)].points,
-                              road.lanes[int(ln)].cum_s)[0][0]) for k, ln in enumerate(sp.lane)]
-    return any(approach[int(sp.lane[h])] == approach[int(sp.lane[c])] and s[h] < s[c]
-               for h in range(n_cav, len(sp.lane)) for c in range(n_cav))
+    s = [
+        float(
+            project_points(
+                sp.state[k : k + 1, :2], road.lanes[int(ln)].points, road.lanes[int(ln)].cum_s
+            )[0][0]
+        )
+        for k, ln in enumerate(sp.lane)
+    ]
+    return any(
+        approach[int(sp.lane[h])] == approach[int(sp.lane[c])] and s[h] < s[c]
+        for h in range(n_cav, len(sp.lane))
+        for c in range(n_cav)
+    )
 
 
-def spawn(cfg: IntersectionDenseConfig, road: Road, index: dict, rng: np.random.Generator,
-          length: float, width: float, a_max: float) -> Spawn:
+def spawn(
+    cfg: IntersectionDenseConfig,
+    road: Road,
+    index: dict,
+    rng: np.random.Generator,
+    length: float,
+    width: float,
+    a_max: float,
+) -> Spawn:
     """One episode's initial conditions: :func:`intersection.spawn`, redrawn while an HDV
     would start behind a CAV on its approach lane."""
     approach = {lane: (arm, i) for (arm, i, _), lane in index.items()}
@@ -67,5 +84,7 @@ def spawn(cfg: IntersectionDenseConfig, road: Road, index: dict, rng: np.random.
         sp = intersection.spawn(cfg, road, index, rng, length, width, a_max)
         if not hdv_behind_cav(road, sp, approach, cfg.n_cavs):
             return sp
-    raise ConfigError(f"scenario.n_hdvs: no spawn without an HDV behind a CAV after {TRIES} "
-                      "tries (too many vehicles for the approach lanes)")
+    raise ConfigError(
+        f"scenario.n_hdvs: no spawn without an HDV behind a CAV after {TRIES} "
+        "tries (too many vehicles for the approach lanes)"
+    )

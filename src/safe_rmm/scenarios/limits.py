@@ -17,14 +17,21 @@ def clipped_fields(scenario, vehicle, drivers) -> list[str]:
     limits = {"speed_limit": vehicle.v_max}
     if scenario.name == "highway":
         limits.update(stop_go_decel=-vehicle.a_min, stop_go_reaccel=vehicle.a_max)
-    names = {"speed_limit": "vehicle.v_max", "stop_go_decel": "-vehicle.a_min",
-             "stop_go_reaccel": "vehicle.a_max"}
+    names = {
+        "speed_limit": "vehicle.v_max",
+        "stop_go_decel": "-vehicle.a_min",
+        "stop_go_reaccel": "vehicle.a_max",
+    }
     for field, cap in limits.items():
         value = getattr(scenario, field)
         if value > cap + 1e-12:
-            out.append(f"scenario.{field} ({value}) exceeds what the truth model allows "
-                       f"({names[field]} = {cap}); it would be clipped silently")
+            out.append(
+                f"scenario.{field} ({value}) exceeds what the truth model allows "
+                f"({names[field]} = {cap}); it would be clipped silently"
+            )
     if drivers.idm_a_max > vehicle.a_max + 1e-12:
-        out.append(f"drivers.idm_a_max ({drivers.idm_a_max}) exceeds vehicle.a_max "
-                   f"({vehicle.a_max}); it would be clipped silently")
+        out.append(
+            f"drivers.idm_a_max ({drivers.idm_a_max}) exceeds vehicle.a_max "
+            f"({vehicle.a_max}); it would be clipped silently"
+        )
     return out

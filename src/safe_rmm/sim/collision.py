@@ -18,8 +18,12 @@ def _corners(x, y, psi, length, width):
     c, s = np.cos(psi), np.sin(psi)
     hl, hw = 0.5 * length, 0.5 * width
     lc, ls, wc, ws = hl * c, hl * s, hw * c, hw * s
-    return ((x + lc - ws, y + ls + wc), (x + lc + ws, y + ls - wc),
-            (x - lc + ws, y - ls - wc), (x - lc - ws, y - ls + wc))
+    return (
+        (x + lc - ws, y + ls + wc),
+        (x + lc + ws, y + ls - wc),
+        (x - lc + ws, y - ls - wc),
+        (x - lc - ws, y - ls + wc),
+    )
 
 
 @njit(cache=True)
@@ -33,8 +37,12 @@ def rect_overlap(xa, ya, pa, la, wa, xb, yb, pb, lb, wb):
         return False  # farther apart than the circumscribed circles
     ca = _corners(xa, ya, pa, la, wa)
     cb = _corners(xb, yb, pb, lb, wb)
-    axes = ((np.cos(pa), np.sin(pa)), (-np.sin(pa), np.cos(pa)),
-            (np.cos(pb), np.sin(pb)), (-np.sin(pb), np.cos(pb)))
+    axes = (
+        (np.cos(pa), np.sin(pa)),
+        (-np.sin(pa), np.cos(pa)),
+        (np.cos(pb), np.sin(pb)),
+        (-np.sin(pb), np.cos(pb)),
+    )
     for k in range(4):
         ax, ay = axes[k]
         amin, amax = 1e300, -1e300
@@ -56,8 +64,18 @@ def overlap_matrix(state, length, width):
     out = np.zeros((n, n), dtype=np.bool_)
     for i in range(n):
         for j in range(i + 1, n):
-            out[i, j] = rect_overlap(state[i, 0], state[i, 1], state[i, 2], length[i], width[i],
-                                     state[j, 0], state[j, 1], state[j, 2], length[j], width[j])
+            out[i, j] = rect_overlap(
+                state[i, 0],
+                state[i, 1],
+                state[i, 2],
+                length[i],
+                width[i],
+                state[j, 0],
+                state[j, 1],
+                state[j, 2],
+                length[j],
+                width[j],
+            )
     return out
 
 

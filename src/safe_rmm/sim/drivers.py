@@ -59,8 +59,31 @@ def _smoothstep(u):
 
 
 @njit(cache=True)
-def hdv_kernel(t, state, idx, behaviour, v_des, leader, gap, lanes, s, lc_d0, lc_t0, lc_dur,
-               sg, phase, phase_t, idm, a_min, a_max, wheelbase, steer_max, pts, cum, offsets):
+def hdv_kernel(
+    t,
+    state,
+    idx,
+    behaviour,
+    v_des,
+    leader,
+    gap,
+    lanes,
+    s,
+    lc_d0,
+    lc_t0,
+    lc_dur,
+    sg,
+    phase,
+    phase_t,
+    idm,
+    a_min,
+    a_max,
+    wheelbase,
+    steer_max,
+    pts,
+    cum,
+    offsets,
+):
     """Commands (len(idx), 2) for the HDVs ``idx``; updates the stop-and-go ``phase`` in place.
 
     ``sg`` = (t_brake, decel, v_stop, hold, reaccel); ``idm`` = (a, b, T, s0, delta, runner gain).
@@ -71,8 +94,9 @@ def hdv_kernel(t, state, idx, behaviour, v_des, leader, gap, lanes, s, lc_d0, lc
         v = state[i, 3]
         j = leader[i]
         v_lead = state[j, 3] if j >= 0 else 0.0
-        a_idm = idm_accel(v, v_lead, gap[i], v_des[k], idm[0], idm[1], idm[2], idm[3], idm[4],
-                          j >= 0)
+        a_idm = idm_accel(
+            v, v_lead, gap[i], v_des[k], idm[0], idm[1], idm[2], idm[3], idm[4], j >= 0
+        )
         if behaviour[k] == RUNNER:
             a = idm[5] * (v_des[k] - v)
         elif behaviour[k] == STOP_GO:
@@ -89,16 +113,29 @@ def hdv_kernel(t, state, idx, behaviour, v_des, leader, gap, lanes, s, lc_d0, lc
             elif phase[k] == 2:
                 a = min(2.0 * (sg[2] - v), a_idm)
             elif phase[k] == 3:
-                a = idm_accel(v, v_lead, gap[i], v_des[k], sg[4], idm[1], idm[2], idm[3],
-                              idm[4], j >= 0)
+                a = idm_accel(
+                    v, v_lead, gap[i], v_des[k], sg[4], idm[1], idm[2], idm[3], idm[4], j >= 0
+                )
             else:
                 a = a_idm
         else:
             a = a_idm
         out[k, 0] = min(max(a, a_min), a_max)
         d_ref = lc_d0[k] * (1.0 - _smoothstep((t - lc_t0[k]) / lc_dur))
-        out[k, 1] = pursuit_steer(state[i, 0], state[i, 1], state[i, 2], v, lanes[i], s[i],
-                                  d_ref, pts, cum, offsets, wheelbase, steer_max)
+        out[k, 1] = pursuit_steer(
+            state[i, 0],
+            state[i, 1],
+            state[i, 2],
+            v,
+            lanes[i],
+            s[i],
+            d_ref,
+            pts,
+            cum,
+            offsets,
+            wheelbase,
+            steer_max,
+        )
     return out
 
 
@@ -113,8 +150,14 @@ class HdvDrivers:
         cfg: IDM / MOBIL parameters.
     """
 
-    def __init__(self, idx: np.ndarray, behaviour: np.ndarray, v_des: np.ndarray,
-                 stop_go: StopGo | None, cfg: DriverConfig) -> None:
+    def __init__(
+        self,
+        idx: np.ndarray,
+        behaviour: np.ndarray,
+        v_des: np.ndarray,
+        stop_go: StopGo | None,
+        cfg: DriverConfig,
+    ) -> None:
         self.idx = np.asarray(idx, dtype=np.int64)
         self.behaviour = np.asarray(behaviour, dtype=np.int64)
         self.v_des = np.asarray(v_des, dtype=np.float64)
@@ -126,8 +169,9 @@ class HdvDrivers:
         self.phase_t = np.zeros(m)
         self.lc_d0 = np.zeros(m)
         self.lc_t0 = np.zeros(m)
-        self.idm = np.array([cfg.idm_a_max, cfg.idm_b, cfg.idm_headway, cfg.idm_s0, cfg.idm_delta,
-                             cfg.runner_gain])
+        self.idm = np.array(
+            [cfg.idm_a_max, cfg.idm_b, cfg.idm_headway, cfg.idm_s0, cfg.idm_delta, cfg.runner_gain]
+        )
         self._next_mobil = 0.0
 
     def commands(self, world) -> np.ndarray:
@@ -136,8 +180,28 @@ class HdvDrivers:
             self._next_mobil = world.time + 1.0
             mobil_step(self, world, self.behaviour == IDM)
         vc, road = world.vehicle, world.road
-        return hdv_kernel(world.time, world.state, self.idx, self.behaviour, self.v_des,
-                          world.leader, world.gap, world.lane, world.s, self.lc_d0, self.lc_t0,
-                          self.cfg.lane_change_time, self.sg, self.phase, self.phase_t, self.idm,
-                          vc.a_min, vc.a_max, vc.wheelbase, vc.steer_max,
-                          road.pts, road.cum, road.offsets)
+        return hdv_kernel(
+            world.time,
+            world.state,
+            self.idx,
+            self.behaviour,
+            self.v_des,
+            world.leader,
+            world.gap,
+            world.lane,
+            world.s,
+            self.lc_d0,
+            self.lc_t0,
+            self.cfg.lane_change_time,
+            self.sg,
+            self.phase,
+            self.phase_t,
+            self.idm,
+            vc.a_min,
+            vc.a_max,
+            vc.wheelbase,
+            vc.steer_max,
+            road.pts,
+            road.cum,
+            road.offsets,
+        )

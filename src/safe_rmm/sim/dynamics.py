@@ -47,8 +47,17 @@ class VehicleConfig(Frozen):
     def truth_params(self) -> np.ndarray:
         """Packed float64 parameters for :func:`advance`, shape (9,)."""
         return np.array(
-            [self.wheelbase, self.a_max, self.a_min, self.jerk_max, self.steer_max,
-             self.steer_rate_max, self.accel_lag, self.steer_lag, self.v_max],
+            [
+                self.wheelbase,
+                self.a_max,
+                self.a_min,
+                self.jerk_max,
+                self.steer_max,
+                self.steer_rate_max,
+                self.accel_lag,
+                self.steer_lag,
+                self.v_max,
+            ],
             dtype=np.float64,
         )
 
@@ -99,18 +108,59 @@ def truth_substep(state, i, a_cmd, phi_cmd, params, dt):
     :meth:`VehicleConfig.truth_params`; the arithmetic is :func:`truth_update`'s.
     """
     wb, a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max = (
-        params[0], params[1], params[2], params[3], params[4],
-        params[5], params[6], params[7], params[8],
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[6],
+        params[7],
+        params[8],
     )
-    (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
-     state[i, 5]) = truth_update(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
-                                 state[i, 5], a_cmd, phi_cmd, wb, a_max, a_min, jerk, s_max,
-                                 s_rate, a_lag, s_lag, v_max, dt)
+    (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]) = truth_update(
+        state[i, 0],
+        state[i, 1],
+        state[i, 2],
+        state[i, 3],
+        state[i, 4],
+        state[i, 5],
+        a_cmd,
+        phi_cmd,
+        wb,
+        a_max,
+        a_min,
+        jerk,
+        s_max,
+        s_rate,
+        a_lag,
+        s_lag,
+        v_max,
+        dt,
+    )
 
 
 @njit(cache=True)
-def truth_update(x, y, psi, v0, a_prev, phi_prev, a_cmd, phi_cmd, wb, a_max, a_min, jerk, s_max,
-                 s_rate, a_lag, s_lag, v_max, dt):
+def truth_update(
+    x,
+    y,
+    psi,
+    v0,
+    a_prev,
+    phi_prev,
+    a_cmd,
+    phi_cmd,
+    wb,
+    a_max,
+    a_min,
+    jerk,
+    s_max,
+    s_rate,
+    a_lag,
+    s_lag,
+    v_max,
+    dt,
+):
     """:func:`truth_substep` on scalars (no arrays, so that the per-vehicle inner loop of the
     physics carries no reference counting): the new (x, y, psi, v, a, phi)."""
     a = _lag_step(a_prev, a_cmd, a_lag, jerk, a_min, a_max, dt)
@@ -126,5 +176,11 @@ def truth_update(x, y, psi, v0, a_prev, phi_prev, a_cmd, phi_cmd, wb, a_max, a_m
     dist = v0 * tau + 0.5 * a * tau * tau + v1 * (dt - tau)
     dpsi = dist * phi / wb
     psi_mid = psi + 0.5 * dpsi
-    return (x + dist * np.cos(psi_mid), y + dist * np.sin(psi_mid), psi + dpsi, v1,
-            a if (v1 > 0.0 or a > 0.0) else 0.0, phi)
+    return (
+        x + dist * np.cos(psi_mid),
+        y + dist * np.sin(psi_mid),
+        psi + dpsi,
+        v1,
+        a if (v1 > 0.0 or a > 0.0) else 0.0,
+        phi,
+    )

@@ -42,8 +42,9 @@ def _acc(world, drivers, i: int, lead: int, gap: float) -> float:
     k = np.nonzero(drivers.idx == i)[0]
     v0 = drivers.v_des[k[0]] if len(k) else world.road.lanes[world.lane[i]].speed_limit
     v_lead = world.state[lead, 3] if lead >= 0 else 0.0
-    return float(idm_accel(world.state[i, 3], v_lead, gap, v0, p[0], p[1], p[2], p[3], p[4],
-                           lead >= 0))
+    return float(
+        idm_accel(world.state[i, 3], v_lead, gap, v0, p[0], p[1], p[2], p[3], p[4], lead >= 0)
+    )
 
 
 def mobil_step(drivers, world, eligible: np.ndarray) -> None:
@@ -81,8 +82,13 @@ def mobil_step(drivers, world, eligible: np.ndarray) -> None:
                 gain += cfg.mobil_politeness * (a_n_new - a_n)
             if old_f >= 0:
                 a_o = _acc(world, drivers, old_f, i, old_fg)
-                a_o_new = _acc(world, drivers, old_f, int(world.leader[i]),
-                               old_fg + float(world.gap[i]) + world.length[i])
+                a_o_new = _acc(
+                    world,
+                    drivers,
+                    old_f,
+                    int(world.leader[i]),
+                    old_fg + float(world.gap[i]) + world.length[i],
+                )
                 gain += cfg.mobil_politeness * (a_o_new - a_o)
             if gain > best_gain:
                 best, best_gain = target, gain

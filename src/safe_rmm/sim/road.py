@@ -175,8 +175,7 @@ def project_points(xy, pts, cum):
     m = xy.shape[0]
     s_out, d_out, h_out = np.empty(m), np.empty(m), np.empty(m)
     for q in range(m):
-        s_out[q], d_out[q], h_out[q] = project_point(xy[q, 0], xy[q, 1], pts, cum, 0,
-                                                     pts.shape[0])
+        s_out[q], d_out[q], h_out[q] = project_point(xy[q, 0], xy[q, 1], pts, cum, 0, pts.shape[0])
     return s_out, d_out, h_out
 
 
@@ -227,8 +226,13 @@ def _crossings(a: Lane, b: Lane) -> list[tuple[float, float, tuple[float, float]
         u = np.where(ok, (qp[:, 0] * r[1] - qp[:, 1] * r[0]) / np.where(ok, denom, 1), -1)
         for j in np.nonzero(ok & (t >= 0) & (t < 1) & (u >= 0) & (u < 1))[0]:
             xy = p + t[j] * r
-            out.append((a.cum_s[i] + t[j] * np.linalg.norm(r),
-                        b.cum_s[j] + u[j] * np.linalg.norm(sv[j]), (float(xy[0]), float(xy[1]))))
+            out.append(
+                (
+                    a.cum_s[i] + t[j] * np.linalg.norm(r),
+                    b.cum_s[j] + u[j] * np.linalg.norm(sv[j]),
+                    (float(xy[0]), float(xy[1])),
+                )
+            )
     return out
 
 

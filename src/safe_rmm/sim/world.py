@@ -55,16 +55,40 @@ def advance_into(state, cmds, params, dt, n_sub, length, width, touching, t0, ev
     """
     n = state.shape[0]
     wb, a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max = (
-        params[0], params[1], params[2], params[3], params[4],
-        params[5], params[6], params[7], params[8],
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[6],
+        params[7],
+        params[8],
     )
     for step in range(n_sub):
         for i in range(n):  # truth_substep(state, i, ...) on scalars
-            (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
-             state[i, 5]) = truth_update(state[i, 0], state[i, 1], state[i, 2], state[i, 3],
-                                         state[i, 4], state[i, 5], cmds[i, 0], cmds[i, 1], wb,
-                                         a_max, a_min, jerk, s_max, s_rate, a_lag, s_lag, v_max,
-                                         dt)
+            (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]) = (
+                truth_update(
+                    state[i, 0],
+                    state[i, 1],
+                    state[i, 2],
+                    state[i, 3],
+                    state[i, 4],
+                    state[i, 5],
+                    cmds[i, 0],
+                    cmds[i, 1],
+                    wb,
+                    a_max,
+                    a_min,
+                    jerk,
+                    s_max,
+                    s_rate,
+                    a_lag,
+                    s_lag,
+                    v_max,
+                    dt,
+                )
+            )
         k = record_onsets(state, length, width, touching, t0 + (step + 1) * dt, events, k)
     return k
 
@@ -79,8 +103,18 @@ def record_onsets(state, length, width, touching, t, events, k):
     n = state.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
-            hit = rect_overlap(state[i, 0], state[i, 1], state[i, 2], length[i], width[i],
-                               state[j, 0], state[j, 1], state[j, 2], length[j], width[j])
+            hit = rect_overlap(
+                state[i, 0],
+                state[i, 1],
+                state[i, 2],
+                length[i],
+                width[i],
+                state[j, 0],
+                state[j, 1],
+                state[j, 2],
+                length[j],
+                width[j],
+            )
             if hit and not touching[i, j]:
                 dvx = state[i, 3] * np.cos(state[i, 2]) - state[j, 3] * np.cos(state[j, 2])
                 dvy = state[i, 3] * np.sin(state[i, 2]) - state[j, 3] * np.sin(state[j, 2])
@@ -115,14 +149,33 @@ def kinematics(state):
 def geometry(state, lane, length, width, pts, cum, offsets, lane_width):
     """Frenet (s, d, lane heading) of each vehicle on its lane, and lane leaders (leader, gap)."""
     s, d, heading = project_on_lanes(state[:, :2], lane, pts, cum, offsets)
-    leader, gap = lane_leaders(state, lane, s, length, width, pts, cum, offsets, lane_width,
-                               LEADER_HORIZON)
+    leader, gap = lane_leaders(
+        state, lane, s, length, width, pts, cum, offsets, lane_width, LEADER_HORIZON
+    )
     return s, d, heading, leader, gap
 
 
 @njit(cache=True)
-def tick(state, lane, cmds, crashed, touching, length, width, params, a_min, t0, duration, n_sub,
-         pts, cum, offsets, lane_width, events, k):
+def tick(
+    state,
+    lane,
+    cmds,
+    crashed,
+    touching,
+    length,
+    width,
+    params,
+    a_min,
+    t0,
+    duration,
+    n_sub,
+    pts,
+    cum,
+    offsets,
+    lane_width,
+    events,
+    k,
+):
     """One control tick of ``duration`` [s] from time ``t0`` with the commands ``cmds`` (n, 2).
 
     Crashed vehicles brake to a stop (their rows of ``cmds`` are overwritten); the truth model
@@ -133,13 +186,13 @@ def tick(state, lane, cmds, crashed, touching, length, width, params, a_min, t0,
     for i in range(state.shape[0]):
         if crashed[i]:
             cmds[i, 0], cmds[i, 1] = a_min, 0.0
-    k_end = advance_into(state, cmds, params, duration / n_sub, n_sub, length, width, touching,
-                         t0, events, k)
+    k_end = advance_into(
+        state, cmds, params, duration / n_sub, n_sub, length, width, touching, t0, events, k
+    )
     for e in range(k, k_end):
         crashed[int(events[e, 0])] = True
         crashed[int(events[e, 1])] = True
-    s, d, heading, leader, gap = geometry(state, lane, length, width, pts, cum, offsets,
-                                          lane_width)
+    s, d, heading, leader, gap = geometry(state, lane, length, width, pts, cum, offsets, lane_width)
     return k_end, s, d, heading, leader, gap
 
 
@@ -158,8 +211,17 @@ class World:
     (``s``, ``d``, ``lane_heading``, ``leader``, ``gap``) are replaced by fresh ones each tick.
     """
 
-    def __init__(self, road: Road, vehicle: VehicleConfig, state: np.ndarray, kind: np.ndarray,
-                 lane: np.ndarray, drivers: HdvDrivers, substep: float, lane_width: float) -> None:
+    def __init__(
+        self,
+        road: Road,
+        vehicle: VehicleConfig,
+        state: np.ndarray,
+        kind: np.ndarray,
+        lane: np.ndarray,
+        drivers: HdvDrivers,
+        substep: float,
+        lane_width: float,
+    ) -> None:
         self.road, self.vehicle, self.drivers = road, vehicle, drivers
         self.state = np.ascontiguousarray(state, dtype=np.float64)
         self.kind = np.asarray(kind, dtype=np.int64)
@@ -203,8 +265,15 @@ class World:
         """Recompute Frenet coordinates on each vehicle's lane, and lane leaders."""
         road = self.road
         self.s, self.d, self.lane_heading, self.leader, self.gap = geometry(
-            self.state, self.lane, self.length, self.width, road.pts, road.cum, road.offsets,
-            self.lane_width)
+            self.state,
+            self.lane,
+            self.length,
+            self.width,
+            road.pts,
+            road.cum,
+            road.offsets,
+            self.lane_width,
+        )
 
     def set_lane(self, i: int, lane: int) -> None:
         """Re-assign vehicle ``i`` to ``lane`` (a lane change); Frenet values follow at once."""
@@ -241,22 +310,50 @@ class World:
             k = self._traced_substeps(cmds, duration, n_sub, events)
         else:
             k, self.s, self.d, self.lane_heading, self.leader, self.gap = tick(
-                self.state, self.lane, cmds, self.crashed, self.touching, self.length,
-                self.width, self.params, self.vehicle.a_min, self.time, duration, n_sub,
-                road.pts, road.cum, road.offsets, self.lane_width, events, 0)
+                self.state,
+                self.lane,
+                cmds,
+                self.crashed,
+                self.touching,
+                self.length,
+                self.width,
+                self.params,
+                self.vehicle.a_min,
+                self.time,
+                duration,
+                n_sub,
+                road.pts,
+                road.cum,
+                road.offsets,
+                self.lane_width,
+                events,
+                0,
+            )
         self.time += duration
         return self.add_collisions(events[:k])
 
-    def _traced_substeps(self, cmds: np.ndarray, duration: float, n_sub: int,
-                         events: np.ndarray) -> int:
+    def _traced_substeps(
+        self, cmds: np.ndarray, duration: float, n_sub: int, events: np.ndarray
+    ) -> int:
         """:func:`tick`'s arithmetic one substep at a time, appending each state to ``trace``
         (same states and onset times, bit for bit); returns the number of onsets."""
         for i in np.nonzero(self.crashed)[0]:
             cmds[i, 0], cmds[i, 1] = self.vehicle.a_min, 0.0
         dt, k = duration / n_sub, 0
         for step in range(n_sub):
-            k_new = advance_into(self.state, cmds, self.params, dt, 1, self.length, self.width,
-                                 self.touching, self.time, events, k)
+            k_new = advance_into(
+                self.state,
+                cmds,
+                self.params,
+                dt,
+                1,
+                self.length,
+                self.width,
+                self.touching,
+                self.time,
+                events,
+                k,
+            )
             events[k:k_new, 2] = self.time + (step + 1) * dt  # the kernel's onset time
             k = k_new
             self.trace.append(self.state[:, :4].copy())

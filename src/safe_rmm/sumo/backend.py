@@ -35,8 +35,9 @@ from safe_rmm.sumo.physics import cav_path, check_path, fill_hdv_path, hdv_rows,
 def _vtypes_file(vehicle, drivers, sumo_cfg):
     text = vtypes_xml(vehicle, drivers, sumo_cfg)
     files = {"vtypes.add.xml": text}
-    folder = cached_files(cache_root(sumo_cfg.cache_dir),
-                          content_key(files, metadata.version("eclipse-sumo")), files)
+    folder = cached_files(
+        cache_root(sumo_cfg.cache_dir), content_key(files, metadata.version("eclipse-sumo")), files
+    )
     return folder / "vtypes.add.xml"
 
 
@@ -47,10 +48,26 @@ class SumoWorld(World):
     ``network`` (routes per lane), ``ids`` (n,) SUMO id of each vehicle.
     """
 
-    def __init__(self, layout: Layout, cfg, sp: Spawn, drivers: SumoDrivers,
-                 session: SumoSession, network: SumoNetwork, ids: list[str]) -> None:
-        super().__init__(layout.road, cfg.vehicle, sp.state, sp.kind, sp.lane, drivers,
-                         cfg.env.substep, layout.road.lanes[0].width)
+    def __init__(
+        self,
+        layout: Layout,
+        cfg,
+        sp: Spawn,
+        drivers: SumoDrivers,
+        session: SumoSession,
+        network: SumoNetwork,
+        ids: list[str],
+    ) -> None:
+        super().__init__(
+            layout.road,
+            cfg.vehicle,
+            sp.state,
+            sp.kind,
+            sp.lane,
+            drivers,
+            cfg.env.substep,
+            layout.road.lanes[0].width,
+        )
         self.session, self.network, self.ids = session, network, list(ids)
         self._lane_of = {(r.id, r.lane_index): lane for lane, r in enumerate(network.routes)}
         self.hdv_ids = [ids[i] for i in self.hdv_idx]
@@ -63,9 +80,14 @@ class SumoWorld(World):
         ``seed`` is SUMO's random seed (from the episode's HDV-behaviour stream)."""
         scfg = cfg.scenario
         net = build_network(scfg, cfg.env.sumo.exit_extension, cfg.env.sumo.cache_dir)
-        opts = sumo_options(net.net_file, _vtypes_file(cfg.vehicle, cfg.drivers, cfg.env.sumo),
-                            cfg.env.control_period, int(seed) % (2**31 - 1), cfg.env.sumo.warnings,
-                            cfg.drivers.lane_change_time if cfg.drivers.mobil else None)
+        opts = sumo_options(
+            net.net_file,
+            _vtypes_file(cfg.vehicle, cfg.drivers, cfg.env.sumo),
+            cfg.env.control_period,
+            int(seed) % (2**31 - 1),
+            cfg.env.sumo.warnings,
+            cfg.drivers.lane_change_time if cfg.drivers.mobil else None,
+        )
         session = SumoSession(opts, cfg.env.control_period)
         session.start()
         hdv = np.nonzero(sp.kind == HDV)[0]
@@ -75,13 +97,19 @@ class SumoWorld(World):
         front = sumo_poses(sp.state, np.arange(len(ids)), np.full(len(ids), cfg.vehicle.length))
         for i, vid in enumerate(ids):
             hdv_i = sp.kind[i] == HDV
-            session.add(vid, net.routes[int(sp.lane[i])], "hdv" if hdv_i else "cav",
-                        front[i, :3], front[i, 3])
+            session.add(
+                vid,
+                net.routes[int(sp.lane[i])],
+                "hdv" if hdv_i else "cav",
+                front[i, :3],
+                front[i, 3],
+            )
             if not hdv_i:
                 session.vehicle.setSpeedMode(vid, FREE_MODE)
                 session.vehicle.setLaneChangeMode(vid, NO_LANE_CHANGES)
-        drivers = SumoDrivers([ids[i] for i in hdv], sp.behaviour, sp.v_des, sp.stop_go,
-                              cfg.drivers, cfg.vehicle)
+        drivers = SumoDrivers(
+            [ids[i] for i in hdv], sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers, cfg.vehicle
+        )
         drivers.setup(session.vehicle)
         session.step()  # realises the insertion: SUMO now holds the spawn state
         session.observe(drivers.ids)
@@ -90,20 +118,23 @@ class SumoWorld(World):
     def step(self, cav_commands: np.ndarray, duration: float) -> list[Collision]:
         """Advance ``duration`` [s] (one SUMO step) with CAV commands (n_cav, 2) held."""
         if abs(duration - self.session.step_length) > 1e-9:
-            raise ValueError(f"the SUMO backend steps at {self.session.step_length} s, "
-                             f"not {duration} s")
+            raise ValueError(
+                f"the SUMO backend steps at {self.session.step_length} s, not {duration} s"
+            )
         cmds = self._cmds
         cmds[:] = 0.0
         cmds[self.cav_idx] = cav_commands
         n_sub = self.n_substeps(duration)
         dt = duration / n_sub
-        path = cav_path(self.state, cmds, self.cav_idx, self.crashed, self.params,
-                        self.vehicle.a_min, dt, n_sub)
+        path = cav_path(
+            self.state, cmds, self.cav_idx, self.crashed, self.params, self.vehicle.a_min, dt, n_sub
+        )
         if len(self.cav_idx):
             self.session.move(self.cav_ids, sumo_poses(path[-1], self.cav_idx, self.length))
         hdv = self.hdv_idx
-        self.drivers.command(self.session.vehicle, self.time, self.state[hdv, 3],
-                             self.crashed[hdv], duration)
+        self.drivers.command(
+            self.session.vehicle, self.time, self.state[hdv, 3], self.crashed[hdv], duration
+        )
         self.session.step()
         if len(hdv):
             fill_hdv_path(path, self.state, self._read_hdvs(), hdv)

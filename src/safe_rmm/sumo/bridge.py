@@ -41,16 +41,45 @@ def _libsumo():
     return libsumo
 
 
-def sumo_options(net_file: Path, additional: Path, step_length: float, seed: int,
-                 warnings: bool = False, lane_change_time: float | None = None) -> list[str]:
+def sumo_options(
+    net_file: Path,
+    additional: Path,
+    step_length: float,
+    seed: int,
+    warnings: bool = False,
+    lane_change_time: float | None = None,
+) -> list[str]:
     """Command-line options of one SUMO run (without the binary name)."""
-    opts = ["-n", str(net_file), "--additional-files", str(additional),
-            "--step-length", f"{step_length:.6g}", "--begin", "0", "--seed", str(seed),
-            "--step-method.ballistic", "true",
-            "--collision.action", "none", "--collision.check-junctions", "false",
-            "--time-to-teleport", "-1", "--time-to-teleport.highways", "-1",
-            "--no-step-log", "true", "--duration-log.disable", "true",
-            "--xml-validation", "never", "--no-warnings", "false" if warnings else "true"]
+    opts = [
+        "-n",
+        str(net_file),
+        "--additional-files",
+        str(additional),
+        "--step-length",
+        f"{step_length:.6g}",
+        "--begin",
+        "0",
+        "--seed",
+        str(seed),
+        "--step-method.ballistic",
+        "true",
+        "--collision.action",
+        "none",
+        "--collision.check-junctions",
+        "false",
+        "--time-to-teleport",
+        "-1",
+        "--time-to-teleport.highways",
+        "-1",
+        "--no-step-log",
+        "true",
+        "--duration-log.disable",
+        "true",
+        "--xml-validation",
+        "never",
+        "--no-warnings",
+        "false" if warnings else "true",
+    ]
     if lane_change_time is not None:
         opts += ["--lanechange.duration", f"{lane_change_time:.6g}"]
     return opts
@@ -89,27 +118,43 @@ class SumoSession:
 
     def _check_owner(self) -> None:
         if _STATE["owner"] is not self:
-            raise RuntimeError("libsumo runs one simulation per process and another SUMO "
-                               "environment has reset it since: play one episode at a time "
-                               "per process (or use separate worker processes)")
+            raise RuntimeError(
+                "libsumo runs one simulation per process and another SUMO "
+                "environment has reset it since: play one episode at a time "
+                "per process (or use separate worker processes)"
+            )
 
     # -------------------------------------------------------------- vehicles
     def add_route(self, route: Route) -> None:
         if route.id not in self.ls.route.getIDList():
             self.ls.route.add(route.id, list(route.edges))
 
-    def add(self, vid: str, route: Route, vtype: str, front: tuple[float, float, float],
-            speed: float) -> None:
+    def add(
+        self, vid: str, route: Route, vtype: str, front: tuple[float, float, float], speed: float
+    ) -> None:
         """Insert ``vid`` on ``route`` with its front bumper at ``front`` (x, y [m], compass
         angle [deg]) and ``speed`` [m/s], exactly there (also where SUMO's insertion checks would
         refuse); it is in the simulation after the next :meth:`step`."""
         self._check_owner()
         self.add_route(route)
         veh = self.vehicle
-        veh.add(vid, route.id, typeID=vtype, depart="now", departLane=str(route.lane_index),
-                departSpeed=f"{max(speed, 0.0)}")
-        veh.moveToXY(vid, route.edges[0], route.lane_index, float(front[0]), float(front[1]),
-                     float(front[2]), EXACT_ON_ROUTE)
+        veh.add(
+            vid,
+            route.id,
+            typeID=vtype,
+            depart="now",
+            departLane=str(route.lane_index),
+            departSpeed=f"{max(speed, 0.0)}",
+        )
+        veh.moveToXY(
+            vid,
+            route.edges[0],
+            route.lane_index,
+            float(front[0]),
+            float(front[1]),
+            float(front[2]),
+            EXACT_ON_ROUTE,
+        )
         self.ids.append(vid)
 
     def observe(self, ids: list[str]) -> None:
@@ -121,8 +166,14 @@ class SumoSession:
     @property
     def _vars(self) -> tuple[int, ...]:
         ls = self.ls
-        return (ls.VAR_POSITION, ls.VAR_ANGLE, ls.VAR_SPEED, ls.VAR_ACCELERATION, ls.VAR_ROAD_ID,
-                ls.VAR_LANE_INDEX)
+        return (
+            ls.VAR_POSITION,
+            ls.VAR_ANGLE,
+            ls.VAR_SPEED,
+            ls.VAR_ACCELERATION,
+            ls.VAR_ROAD_ID,
+            ls.VAR_LANE_INDEX,
+        )
 
     def move(self, ids: list[str], poses: np.ndarray) -> None:
         """Put vehicles ``ids`` at ``poses`` (m, 4: front x, y [m], compass angle [deg], speed
@@ -159,7 +210,8 @@ class SumoSession:
             raise SumoVehicleLost(
                 f"SUMO lost vehicles at t = {sim.getTime():.2f} s: missing {gone}, arrived "
                 f"{list(sim.getArrivedIDList())}, teleported {teleported}{detail} (a vehicle at "
-                "the end of its route arrives: raise env.sumo.exit_extension)")
+                "the end of its route arrives: raise env.sumo.exit_extension)"
+            )
 
     def read(self, ids: list[str]) -> tuple[np.ndarray, list[str], list[int]]:
         """State after the last step of the observed vehicles ``ids`` (see :meth:`observe`).

@@ -28,8 +28,7 @@ def wrap(angle):
 def to_sumo(x, y, psi, length):
     """Centre pose (x, y [m], psi [rad]) -> SUMO (front x, front y [m], angle [deg] in [0, 360))."""
     half = 0.5 * length
-    return (x + half * np.cos(psi), y + half * np.sin(psi),
-            (90.0 - np.degrees(psi)) % 360.0)
+    return (x + half * np.cos(psi), y + half * np.sin(psi), (90.0 - np.degrees(psi)) % 360.0)
 
 
 @njit(cache=True)

@@ -33,20 +33,28 @@ NO_LANE_CHANGES = 0  # lane-change mode: none at all
 
 def vtypes_xml(vehicle: VehicleConfig, drivers: DriverConfig, cfg: SumoConfig) -> str:
     """A SUMO additional file with the vehicle types ``hdv`` and ``cav`` (our body and limits)."""
-    body = (f'vClass="passenger" length="{vehicle.length}" width="{vehicle.width}" '
-            f'maxSpeed="{vehicle.v_max}" speedFactor="1" speedDev="0" '
-            f'emergencyDecel="{-vehicle.a_min}"')
+    body = (
+        f'vClass="passenger" length="{vehicle.length}" width="{vehicle.width}" '
+        f'maxSpeed="{vehicle.v_max}" speedFactor="1" speedDev="0" '
+        f'emergencyDecel="{-vehicle.a_min}"'
+    )
     if cfg.car_following == "IDM":
-        cf = (f'carFollowModel="IDM" accel="{drivers.idm_a_max}" decel="{drivers.idm_b}" '
-              f'tau="{drivers.idm_headway}" minGap="{drivers.idm_s0}" delta="{drivers.idm_delta}"')
+        cf = (
+            f'carFollowModel="IDM" accel="{drivers.idm_a_max}" decel="{drivers.idm_b}" '
+            f'tau="{drivers.idm_headway}" minGap="{drivers.idm_s0}" delta="{drivers.idm_delta}"'
+        )
     else:
-        cf = (f'carFollowModel="Krauss" accel="{drivers.idm_a_max}" decel="{drivers.idm_b}" '
-              f'tau="{drivers.idm_headway}" minGap="{drivers.idm_s0}" sigma="{cfg.sigma}"')
-    return ("<additional>\n"
-            f'    <vType id="hdv" {body} {cf} lcKeepRight="0" color="0.9,0.6,0.1"/>\n'
-            f'    <vType id="cav" {body} accel="{vehicle.a_max}" decel="{-vehicle.a_min}" '
-            'minGap="0" color="0.1,0.5,0.9"/>\n'
-            "</additional>\n")
+        cf = (
+            f'carFollowModel="Krauss" accel="{drivers.idm_a_max}" decel="{drivers.idm_b}" '
+            f'tau="{drivers.idm_headway}" minGap="{drivers.idm_s0}" sigma="{cfg.sigma}"'
+        )
+    return (
+        "<additional>\n"
+        f'    <vType id="hdv" {body} {cf} lcKeepRight="0" color="0.9,0.6,0.1"/>\n'
+        f'    <vType id="cav" {body} accel="{vehicle.a_max}" decel="{-vehicle.a_min}" '
+        'minGap="0" color="0.1,0.5,0.9"/>\n'
+        "</additional>\n"
+    )
 
 
 class SumoDrivers:
@@ -60,8 +68,15 @@ class SumoDrivers:
         cfg, vehicle: IDM / MOBIL parameters and the vehicle limits.
     """
 
-    def __init__(self, ids: list[str], behaviour: np.ndarray, v_des: np.ndarray,
-                 stop_go: StopGo | None, cfg: DriverConfig, vehicle: VehicleConfig) -> None:
+    def __init__(
+        self,
+        ids: list[str],
+        behaviour: np.ndarray,
+        v_des: np.ndarray,
+        stop_go: StopGo | None,
+        cfg: DriverConfig,
+        vehicle: VehicleConfig,
+    ) -> None:
         self.ids, self.cfg, self.vehicle = list(ids), cfg, vehicle
         self.behaviour = np.asarray(behaviour, dtype=np.int64)
         self.v_des = np.asarray(v_des, dtype=np.float64)

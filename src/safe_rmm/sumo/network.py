@@ -39,8 +39,14 @@ from safe_rmm.scenarios.intersection import ARMS, _rot
 TLS_ID = "C"
 PHASE_S = 1e6  # [s] duration of the signal's (fixed) phases
 EXIT_TURNS = {"straight": 2, "left": 3, "right": 1}  # exit arm = ARMS[(k + turns) % 4]
-NETCONVERT_OPTIONS = ("--offset.disable-normalization", "true", "--no-turnarounds", "true",
-                      "--xml-validation", "never")
+NETCONVERT_OPTIONS = (
+    "--offset.disable-normalization",
+    "true",
+    "--no-turnarounds",
+    "true",
+    "--xml-validation",
+    "never",
+)
 
 
 @dataclass(frozen=True)
@@ -88,10 +94,14 @@ def highway_plain(cfg, ext: float) -> PlainNet:
     """One straight edge carrying all lanes: lane i centred at y = i * lane_width."""
     x0, x1 = -50.0, cfg.length + ext  # our lanes start at x = -50 (s = x + 50)
     y = 0.5 * (cfg.n_lanes - 1) * cfg.lane_width
-    nodes = [f'<node id="hw0" x="{x0:.4f}" y="{y:.4f}"/>',
-             f'<node id="hw1" x="{x1:.4f}" y="{y:.4f}"/>']
-    edges = [f'<edge id="hw" from="hw0" to="hw1" numLanes="{cfg.n_lanes}" '
-             f'width="{cfg.lane_width}" speed="{cfg.speed_limit}" spreadType="center"/>']
+    nodes = [
+        f'<node id="hw0" x="{x0:.4f}" y="{y:.4f}"/>',
+        f'<node id="hw1" x="{x1:.4f}" y="{y:.4f}"/>',
+    ]
+    edges = [
+        f'<edge id="hw" from="hw0" to="hw1" numLanes="{cfg.n_lanes}" '
+        f'width="{cfg.lane_width}" speed="{cfg.speed_limit}" spreadType="center"/>'
+    ]
     routes = tuple(Route("hw", ("hw",), i) for i in range(cfg.n_lanes))
     return PlainNet({"nod": _xml("nodes", nodes), "edg": _xml("edges", edges)}, routes)
 
@@ -106,36 +116,53 @@ def intersection_plain(cfg, layout: Layout, ext: float) -> PlainNet:
     """Four two-way arms into a signalised junction whose shape is our box."""
     h, n, w = cfg.half_box, cfg.lanes_per_direction, cfg.lane_width
     box = [(h, -h), (h, h), (-h, h), (-h, -h)]
-    nodes = [f'<node id="{TLS_ID}" x="0" y="0" type="traffic_light" tl="{TLS_ID}" '
-             f'shape="{" ".join(_pt(p) for p in box)}"/>']
+    nodes = [
+        f'<node id="{TLS_ID}" x="0" y="0" type="traffic_light" tl="{TLS_ID}" '
+        f'shape="{" ".join(_pt(p) for p in box)}"/>'
+    ]
     edges = []
     for k, arm in enumerate(ARMS):  # the arm's centre line is the line x = 0 of its frame
         far_in = _rot(np.array([[0.0, -(h + cfg.arm_length)]]), k)[0]
         far_out = _rot(np.array([[0.0, -(h + cfg.exit_length + ext)]]), k)[0]
-        nodes += [f'<node id="{arm}i" x="{far_in[0]:.4f}" y="{far_in[1]:.4f}"/>',
-                  f'<node id="{arm}o" x="{far_out[0]:.4f}" y="{far_out[1]:.4f}"/>']
+        nodes += [
+            f'<node id="{arm}i" x="{far_in[0]:.4f}" y="{far_in[1]:.4f}"/>',
+            f'<node id="{arm}o" x="{far_out[0]:.4f}" y="{far_out[1]:.4f}"/>',
+        ]
         for name, a, b in ((f"{arm}_in", f"{arm}i", TLS_ID), (f"{arm}_out", TLS_ID, f"{arm}o")):
-            edges.append(f'<edge id="{name}" from="{a}" to="{b}" numLanes="{n}" width="{w}" '
-                         f'speed="{cfg.speed_limit}"/>')  # lanes spread right of the centre line
+            edges.append(
+                f'<edge id="{name}" from="{a}" to="{b}" numLanes="{n}" width="{w}" '
+                f'speed="{cfg.speed_limit}"/>'
+            )  # lanes spread right of the centre line
     cons, tl_links = [], []
     states, routes = [""] * len(layout.road.lanes), [None] * len(layout.road.lanes)
     for (arm, i, move), lane in layout.index.items():  # signal link index = our lane id
         out = ARMS[(ARMS.index(arm) + EXIT_TURNS[move]) % 4]
         pts = layout.road.lanes[lane].points
         inside = pts[(np.abs(pts[:, 0]) <= h + 1e-6) & (np.abs(pts[:, 1]) <= h + 1e-6)]
-        link = (f'from="{arm}_in" to="{out}_out" fromLane="{n - 1 - i}" toLane="{n - 1 - i}"')
+        link = f'from="{arm}_in" to="{out}_out" fromLane="{n - 1 - i}" toLane="{n - 1 - i}"'
         cons.append(f'<connection {link} shape="{" ".join(_pt(p) for p in inside)}"/>')
         tl_links.append(f'<connection {link} tl="{TLS_ID}" linkIndex="{lane}"/>')
         states[lane] = _link_state(lane, move, layout)
         routes[lane] = Route(f"{arm}_{move}", (f"{arm}_in", f"{out}_out"), n - 1 - i)
     ours = "".join(states)
     swapped = ours.replace("r", "x").replace("G", "r").replace("g", "r").replace("x", "G")
-    phases = [(PHASE_S, ours), (3.0, ours.replace("G", "y").replace("g", "y")),
-              (PHASE_S, swapped), (3.0, swapped.replace("G", "y"))]
-    tll = [f'<tlLogic id="{TLS_ID}" type="static" programID="safe_rmm" offset="0">'] + [
-        f'    <phase duration="{d:g}" state="{s}"/>' for d, s in phases] + ["</tlLogic>", *tl_links]
-    files = {"nod": _xml("nodes", nodes), "edg": _xml("edges", edges),
-             "con": _xml("connections", cons), "tll": _xml("tlLogics", tll)}
+    phases = [
+        (PHASE_S, ours),
+        (3.0, ours.replace("G", "y").replace("g", "y")),
+        (PHASE_S, swapped),
+        (3.0, swapped.replace("G", "y")),
+    ]
+    tll = (
+        [f'<tlLogic id="{TLS_ID}" type="static" programID="safe_rmm" offset="0">']
+        + [f'    <phase duration="{d:g}" state="{s}"/>' for d, s in phases]
+        + ["</tlLogic>", *tl_links]
+    )
+    files = {
+        "nod": _xml("nodes", nodes),
+        "edg": _xml("edges", edges),
+        "con": _xml("connections", cons),
+        "tll": _xml("tlLogics", tll),
+    }
     return PlainNet(files, tuple(routes))
 
 
@@ -196,8 +223,12 @@ def cached_files(root: Path, key: str, files: dict[str, str], build=None) -> Pat
 
 
 def _netconvert(folder: Path, suffixes: list[str]) -> None:
-    flags = {"nod": "--node-files", "edg": "--edge-files", "con": "--connection-files",
-             "tll": "--tllogic-files"}
+    flags = {
+        "nod": "--node-files",
+        "edg": "--edge-files",
+        "con": "--connection-files",
+        "tll": "--tllogic-files",
+    }
     cmd = [str(sumo_home() / "bin" / "netconvert")]
     for suf in suffixes:
         cmd += [flags[suf], str(folder / f"plain.{suf}.xml")]
@@ -209,8 +240,7 @@ def _netconvert(folder: Path, suffixes: list[str]) -> None:
 
 
 @functools.lru_cache(maxsize=16)
-def build_network(scenario_cfg, exit_extension: float, cache_dir: str | None = None
-                  ) -> SumoNetwork:
+def build_network(scenario_cfg, exit_extension: float, cache_dir: str | None = None) -> SumoNetwork:
     """The SUMO network of a scenario config, from the cache or freshly built by netconvert."""
     from safe_rmm.scenarios import SCENARIOS
 
@@ -218,7 +248,11 @@ def build_network(scenario_cfg, exit_extension: float, cache_dir: str | None = N
     plain = plain_network(scenario_cfg, layout, exit_extension)
     files = {f"plain.{suf}.xml": text for suf, text in plain.files.items()}
     key = content_key(files, *NETCONVERT_OPTIONS, metadata.version("eclipse-sumo"))
-    folder = cached_files(cache_root(cache_dir), key, files,
-                          lambda tmp: _netconvert(tmp, list(plain.files)))
-    return SumoNetwork(folder / "net.net.xml", plain.routes,
-                       TLS_ID if scenario_cfg.name == "intersection" else None)
+    folder = cached_files(
+        cache_root(cache_dir), key, files, lambda tmp: _netconvert(tmp, list(plain.files))
+    )
+    return SumoNetwork(
+        folder / "net.net.xml",
+        plain.routes,
+        TLS_ID if scenario_cfg.name == "intersection" else None,
+    )

@@ -82,8 +82,7 @@ def sumo_poses(state, idx, length):
     out = np.empty((idx.shape[0], 4))
     for k in range(idx.shape[0]):
         i = idx[k]
-        out[k, 0], out[k, 1], out[k, 2] = to_sumo(state[i, 0], state[i, 1], state[i, 2],
-                                                  length[i])
+        out[k, 0], out[k, 1], out[k, 2] = to_sumo(state[i, 0], state[i, 1], state[i, 2], length[i])
         out[k, 3] = state[i, 3]
     return out
 
