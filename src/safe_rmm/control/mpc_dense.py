@@ -24,7 +24,14 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
-from safe_rmm.control.mpc_qp import INF, count_active, fill, largest_bound, max_violation, sizes
+from safe_rmm.control.mpc_qp import (
+    INF,
+    count_active,
+    fill_problem,
+    largest_bound,
+    max_violation,
+    sizes,
+)
 
 DAQP_STATUS = {
     1: "solved",
@@ -135,32 +142,7 @@ class DenseQpSolver:
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` (:func:`fill`) and condense."""
-        fill(
-            self.d_a,
-            self.d_p,
-            self.q,
-            self.lo,
-            self.hi,
-            self.n,
-            self.m,
-            pd.x0,
-            pd.u_cur,
-            pd.ubar,
-            pd.xbar,
-            pd.refs,
-            pd.vref,
-            pd.aref,
-            pd.vcap,
-            pd.phimax,
-            pd.iv,
-            pd.par,
-            pd.active,
-            pd.cth,
-            pd.sth,
-            pd.shift,
-            cst,
-            w,
-        )
+        fill_problem(self, pd, cst, w)
         self._cond = condense(
             self.d_a,
             self.d_p,

@@ -246,6 +246,37 @@ def fill(
             lo[r], hi[r] = scale * rhs, INF
 
 
+def fill_problem(qp, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
+    """:func:`fill` the buffers of ``qp`` (``d_a``, ``d_p``, ``q``, ``lo``, ``hi``, sizes ``n``,
+    ``m``) from one tick's problem data ``pd``, constants ``cst`` and weights ``w``."""
+    fill(
+        qp.d_a,
+        qp.d_p,
+        qp.q,
+        qp.lo,
+        qp.hi,
+        qp.n,
+        qp.m,
+        pd.x0,
+        pd.u_cur,
+        pd.ubar,
+        pd.xbar,
+        pd.refs,
+        pd.vref,
+        pd.aref,
+        pd.vcap,
+        pd.phimax,
+        pd.iv,
+        pd.par,
+        pd.active,
+        pd.cth,
+        pd.sth,
+        pd.shift,
+        cst,
+        w,
+    )
+
+
 @njit(cache=True)
 def gather(dense, rows, cols, out):
     for t in range(rows.shape[0]):
@@ -353,32 +384,7 @@ class QpSolver:
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` and push the data into OSQP."""
-        fill(
-            self.d_a,
-            self.d_p,
-            self.q,
-            self.lo,
-            self.hi,
-            self.n,
-            self.m,
-            pd.x0,
-            pd.u_cur,
-            pd.ubar,
-            pd.xbar,
-            pd.refs,
-            pd.vref,
-            pd.aref,
-            pd.vcap,
-            pd.phimax,
-            pd.iv,
-            pd.par,
-            pd.active,
-            pd.cth,
-            pd.sth,
-            pd.shift,
-            cst,
-            w,
-        )
+        fill_problem(self, pd, cst, w)
         gather(self.d_a, self.a_rows, self.a_cols, self.ax)
         gather(self.d_p, self.p_rows, self.p_cols, self.px)
         self.solver.update_data_vec(q=self.q, l=self.lo, u=self.hi)
