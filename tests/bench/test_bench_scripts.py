@@ -67,6 +67,10 @@ SMOKE: dict[str, tuple[list[str], str]] = {
         ],
         "order_oracle",
     ),
+    "sb3_reference.py": (
+        ["--work", "slot", "--episodes", "16", "--seeds", "0", "--eval-episodes", "4"],
+        "MAPPO - SB3",
+    ),
 }
 
 
