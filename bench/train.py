@@ -1,5 +1,6 @@
-"""Training speed per method: environment steps per second, updates per second, and the
-projected time of the paper's 200 episodes, measured with the real trainer in one run.
+"""Training speed per method: environment steps per second, updates per second, the projected
+time of the paper's 200 episodes and where it goes (start-up, rollouts of the environment and
+its controller, learner updates, validation), measured with the real trainer in one run.
 
     .venv/bin/python bench/train.py --episodes 8 --json results/bench/train.json
 
@@ -86,6 +87,13 @@ def measure(
     validations = 1 + -(-200 // every) if every else 0  # the initial policy's, then every
     per_episode = sum(val_s) / max(len(val_s), 1) / cfg.train.validate_episodes
     val_total = validations * default.validate_episodes * per_episode
+    loop = (200 - per_update) / eps_per_s  # rollouts and updates after the first batch
+    parts = {  # where a default 200-episode run's time goes [s]
+        "startup": warm,
+        "rollouts": loop * (1 - upd / wall),
+        "learner": loop * upd / wall,
+        "validation": val_total,
+    }
     return {
         "method": method,
         "scenario": scenario,
@@ -99,8 +107,17 @@ def measure(
         "episodes_per_s": eps_per_s,
         "validation_s": sum(val_s),
         "projected_validation_200_s": val_total,
-        "projected_200_episodes_s": warm + (200 - per_update) / eps_per_s + val_total,
+        "projected_200_episodes_s": sum(parts.values()),
+        "projected_200_parts_s": parts,
     }
+
+
+def _shares(row: dict) -> str:
+    """The projected run's parts as shares of its time: start-up, rollouts (environment and
+    controller), learner updates, validation."""
+    parts, total = row["projected_200_parts_s"], row["projected_200_episodes_s"]
+    widths = {"startup": 5, "rollouts": 9, "learner": 9, "validation": 12}
+    return "".join(f"{100 * parts[k] / total:>{w - 1}.0f}%" for k, w in widths.items())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -143,7 +160,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     head = (
         f"{'method':<10}{'scenario':<14}{'steps/s':>9}{'upd/s':>8}{'upd%':>6}"
-        f"{'ep/min':>8}{'200 ep [s]':>12}"
+        f"{'ep/min':>8}{'200 ep [s]':>12}   start  env+MPC  learner  validation"
     )
     print(head + "\n" + "-" * len(head))
     for r in rows:
@@ -151,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
             f"{r['method']:<10}{r['scenario']:<14}{r['agent_steps_per_s']:>9.0f}"
             f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
             f"{60 * r['episodes_per_s']:>8.1f}"
-            f"{r['projected_200_episodes_s']:>12.0f}"
+            f"{r['projected_200_episodes_s']:>12.0f}   {_shares(r)}"
         )
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
