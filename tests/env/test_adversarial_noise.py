@@ -65,13 +65,12 @@ def test_adv_ctrl_in_the_environment_follows_the_truth():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="robust_mpc is not robust to adv_ctrl at eps = 5.5: CAV 2 "
-    "hits runner 3 at 4.9 s (11.7 m/s) from a spawn inside the safe set (its "
-    "smallest true barrier 4.41); found by issue 18's adversary, not yet mended",
-)
 def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
+    """Issue 18's adversary found it: CAV 2 hit runner 3 at 4.9 s (11.7 m/s) from a spawn
+    inside the safe set. It had committed at speed to the runner's conflict, was held up just
+    short of its zone by another crossing HDV, and hurried off from walking pace blind to the
+    runner; a committed CAV now keeps the constraint of a vehicle it cannot clear the zone ahead
+    of (tests/control/test_commitment.py has the mechanism and its negative control)."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec

@@ -4,11 +4,12 @@
 A vehicle on a lane that crosses or merges with the ego's is a case (iii) neighbour while
 neither has passed the conflict point. The ego is *committed* to a conflict
 (:func:`committed_lanes`) when even full braking can no longer stop it before the conflict
-zone; it then hurries through. Between CAVs (``cav_priority``) the lower world index goes
-first unless the other CAV reports (V2V) that it is committed; under the coordinated action
-set the shared intents reorder them (:mod:`safe_rmm.control.order`, ``priority``). Before a
-merge the ego may go ahead of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`);
-otherwise it waits at the merge's wait point.
+zone; it then hurries through, dropping the constraints of the vehicles it can clear the zone
+ahead of (:func:`cross_ahead_ok`) and keeping the others. Between CAVs (``cav_priority``) the
+lower world index goes first unless the other CAV reports (V2V) that it is committed; under the
+coordinated action set the shared intents reorder them (:mod:`safe_rmm.control.order`,
+``priority``). Before a merge the ego may go ahead of an HDV only with a safe gap
+(:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point.
 """
 
 from __future__ import annotations
@@ -63,6 +64,51 @@ def committed_lanes(
     return frozenset(
         o for o, s_e, _, _w in lane_conflicts(road, lane) if s <= s_e + clr and reach > s_e - clr
     )
+
+
+def clear_time(d: float, v: float, accel: float, cap: float) -> float:
+    """Time [s] to cover ``d`` [m] from speed ``v`` accelerating at ``accel`` up to ``cap``."""
+    if d <= 0.0:
+        return 0.0
+    v = min(max(v, 0.0), cap)
+    d_acc = (cap * cap - v * v) / (2.0 * accel)
+    if d <= d_acc:
+        return (np.sqrt(v * v + 2.0 * accel * d) - v) / accel
+    return (cap - v) / accel + (d - d_acc) / cap
+
+
+def cross_ahead_ok(
+    road: Road,
+    lane: int,
+    s_i: float,
+    v_i: float,
+    s_e: float,
+    s_o: float,
+    s_j: float,
+    v_j: float,
+    cfg: BarrierConfig,
+    clr: float,
+) -> bool:
+    """May an ego committed to a crossing drop the other vehicle's constraint and hurry?
+
+    Only if it leaves the conflict zone (``s_e + clr`` on its ``lane``) before the other can
+    enter it (``s_o - clr`` on its own lane) in the worst case: the other from the end of its
+    error box nearest the conflict, ``s_j`` [m], at its fastest perceived speed ``v_j`` [m/s],
+    kept constant (it does not react: a red-light runner); the ego from (``s_i``, ``v_i``)
+    accelerating at ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed
+    limit. Otherwise the constraint stays although the ego is committed: hurrying blindly into
+    the other's path is no way out; with it the CBF keeps the separation it can, and the
+    fallback brakes in lane (a late yield beats a blind hurry). This matters when the ego
+    committed at speed and was then held up short of the zone (by another conflict or the
+    vehicle ahead): a slow ego cannot clear ahead of a fast one.
+    """
+    t_other = (s_o - clr - s_j) / v_j if v_j > 0.0 else np.inf
+    if t_other <= 0.0:
+        return False
+    ln = road.lanes[lane]
+    k = ln.max_curvature(s_i - 2.0, s_e + clr)
+    cap = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    return clear_time(s_e + clr - s_i, v_i, cfg.merge_accel, cap) < t_other
 
 
 def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +172,9 @@ def mark_crossings(
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0]:
-                if other in mine:
+                if other in mine and cross_ahead_ok(
+                    road, lane, s_i, float(ego[3]), s_e, s_o, s[j] + es[j], vt[j] + ev[j], cfg, clr
+                ):
                     hurry = True
                     continue
                 if (

@@ -1,0 +1,94 @@
+"""Commitment at a crossing (:func:`safe_rmm.control.crossings.cross_ahead_ok`): a CAV that
+can no longer stop before a conflict zone drops the crossing vehicle's constraint only if it
+can clear the zone before that vehicle can enter it; otherwise the constraint stays.
+
+Found by issue 18's ``adv_ctrl`` adversary (intersection, episode seed 742431198): CAV 2 had
+committed at 8.8 m/s to the conflict with a red-light runner, was then held up by another
+crossing HDV and crept at 0.7-0.9 m/s just short of the runner's zone, still "committed"; once
+the other HDV had gone it hurried off from walking pace, blind to the runner, and was hit.
+"""
+
+import numpy as np
+import pytest
+from conftest import intersection_road
+
+from safe_rmm.control import crossings
+from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.crossings import (
+    clear_time,
+    committed_lanes,
+    cross_ahead_ok,
+    lane_conflicts,
+)
+from safe_rmm.control.mpc import RobustMpcCbf
+from safe_rmm.control.neighbours import select
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.world import CAV, HDV
+
+ROAD, INDEX = intersection_road()
+EGO, RUNNER = INDEX[("N", 1, "straight")], INDEX[("E", 0, "straight")]
+BC, VC = BarrierConfig(), VehicleConfig()
+CLR = 0.5 * (BC.length + BC.width) + BC.clearance
+S_E, S_O = next((s_e, s_o) for o, s_e, s_o, _ in lane_conflicts(ROAD, EGO) if o == RUNNER)
+
+
+def test_clear_time_matches_a_fine_integration():
+    for d, v, a, cap in [(8.8, 0.9, 2.0, 12.0), (20.0, 9.0, 2.0, 10.0), (3.0, 15.0, 2.0, 10.0)]:
+        x, u, t = 0.0, min(v, cap), 0.0
+        while x < d:
+            u2 = min(u + a * 1e-4, cap)
+            x, u, t = x + 0.5 * (u + u2) * 1e-4, u2, t + 1e-4
+        assert clear_time(d, v, a, cap) == pytest.approx(t, abs=2e-4)
+    assert clear_time(0.0, 5.0, 2.0, 10.0) == 0.0
+
+
+def _selection(s_ego, v_ego, s_runner, v_runner=9.75):
+    state = np.zeros((2, 4))
+    for k, (ln, s, v) in enumerate([(EGO, s_ego, v_ego), (RUNNER, s_runner, v_runner)]):
+        lane = ROAD.lanes[ln]
+        h = float(lane.heading(s))
+        state[k] = (*lane.position(s), h, v)
+    others = np.c_[state[:, :2], state[:, 3:4] * np.c_[np.cos(state[:, 2]), np.sin(state[:, 2])]]
+    bc = BC.model_copy(update={"epsilon": (0.0,) * 4})
+    sel = select(
+        np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False, others,
+        np.array([CAV, HDV]), ROAD, bc, VC, {}, None,
+    )  # fmt: skip
+    return sel, committed_lanes(ROAD, EGO, s_ego, v_ego, bc, VC)
+
+
+def test_a_committed_crawler_keeps_the_runner_it_cannot_clear_ahead_of():
+    # the found episode at 3.6 s: 0.4 m short of the zone at 0.9 m/s, runner 1.3 s from it
+    s_ego, s_runner = S_E - CLR - 0.4, S_O - CLR - 12.6
+    sel, mine = _selection(s_ego, 0.9, s_runner)
+    assert RUNNER in mine  # committed (the margin): it may not stop, it may not blindly go
+    assert not cross_ahead_ok(ROAD, EGO, s_ego, 0.9, S_E, S_O, s_runner, 9.75, BC, CLR)
+    assert [(nb.index, nb.case) for nb in sel.neighbours] == [(1, CROSSING)]
+    assert not sel.hurry
+    # the same commitment at speed, or with the runner far away, hurries through
+    for v_ego, s_r in ((9.0, s_runner - 20.0), (0.9, s_runner - 45.0)):
+        s_e = S_E - CLR - 0.2 - crossings.stop_distance(v_ego, VC)
+        sel, mine = _selection(s_e, v_ego, s_r)
+        assert RUNNER in mine
+        assert cross_ahead_ok(ROAD, EGO, s_e, v_ego, S_E, S_O, s_r, 9.75, BC, CLR)
+        assert sel.neighbours == [] and sel.hurry
+
+
+def _crawler_meets_runner(closed_loop):
+    """Closed loop from the found episode's state: robust MPC, exact perception."""
+    loop = closed_loop(
+        ROAD, (EGO, S_E - CLR - 0.4, 0.9), [(RUNNER, S_O - CLR - 12.6, 9.75, "runner")]
+    )
+    return loop.run(RobustMpcCbf(VC), 4.0)
+
+
+def test_the_crawler_waits_for_the_runner(closed_loop):
+    out = _crawler_meets_runner(closed_loop)
+    assert out["collisions"] == []
+    assert out["fallbacks"] > 0  # it stood on the fallback brake while the runner passed
+
+
+def test_negative_control_the_blind_hurry_collides(closed_loop, monkeypatch):
+    monkeypatch.setattr(crossings, "cross_ahead_ok", lambda *a: True)
+    out = _crawler_meets_runner(closed_loop)
+    assert [(c.i, c.j) for c in out["collisions"]] == [(0, 1)]
