@@ -67,6 +67,10 @@ SMOKE: dict[str, tuple[list[str], str]] = {
         ],
         "order_oracle",
     ),
+    "robustness.py": (
+        ["--episodes", "1", "--episode-time", "1", "--epsilons", "0", "5.5", "--noises", "none"],
+        "eff.ret [95% CI]",
+    ),
     "sb3_reference.py": (
         ["--work", "slot", "--episodes", "16", "--seeds", "0", "--eval-episodes", "4"],
         "MAPPO - SB3",
