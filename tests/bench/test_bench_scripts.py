@@ -54,6 +54,14 @@ SMOKE: dict[str, tuple[list[str], str]] = {
         ],
         "200 ep [s]",
     ),
+    "demand.py": (
+        ["--episodes", "2", "--episode-time", "1", "--setting", "n_cavs=6"],
+        "best_of",
+    ),
+    "oracle.py": (
+        ["--scenario", "intersection", "--episodes", "1", "--episode-time", "2"],
+        "mean exact - local",
+    ),
     "headroom.py": (
         [
             "--episodes",

@@ -6,13 +6,14 @@ action and only choose the intent level (:mod:`safe_rmm.control.order`).
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 
 import numpy as np
 
+from safe_rmm.baselines.order_search import Order, Result, Rollout, ranks_of, search
 from safe_rmm.control.actions import KEEP_LANE_MAX
+from safe_rmm.control.order import recording
 from safe_rmm.env.observation import N_EGO, PER_CONFLICT, PER_OTHER, n_lane_end
 
 
@@ -93,27 +94,28 @@ def rollout_value(env, policy, seed) -> float:
     """One episode of ``policy`` on ``env`` from ``seed``: the mean over CAVs of the discounted
     velocity + destination terms (the evaluation's efficiency return), -inf when a collision
     involves a CAV."""
+    return rollout(env, policy, seed)[0]
+
+
+def rollout(env, policy, seed) -> tuple[float, set[int]]:
+    """(:func:`rollout_value`, world indices of the CAVs whose *go* was refused at a tick)."""
     obs, _ = env.reset(seed=seed)
     policy.reset(seed)
     eff, disc, gamma = dict.fromkeys(env.possible_agents, 0.0), 1.0, env.cfg.env.gamma
+    refused: set[int] = set()
+    cav_of = dict(zip(env.possible_agents, env.world.cav_idx.tolist(), strict=True))
     while env.agents:
         obs, _, _, _, infos = env.step(policy.act(obs))
         for agent, info in infos.items():
             terms = info["reward_terms"]
             eff[agent] += disc * (terms["velocity"] + terms["destination"])
+            if info.get("controller", {}).get("intent") == "refused":
+                refused.add(cav_of[agent])
         disc *= gamma
     cav = set(env.world.cav_idx.tolist())
     if any(c.i in cav or c.j in cav for c in env.world.collisions):
-        return -math.inf
-    return float(np.mean(list(eff.values())))
-
-
-def ranks_of(order: tuple[int, ...]) -> list[int]:
-    """Intent levels realising the crossing ``order`` (CAV indices, first first)."""
-    rank = [0] * len(order)
-    for pos, k in enumerate(order):
-        rank[k] = pos
-    return rank
+        return -math.inf, refused
+    return float(np.mean(list(eff.values()))), refused
 
 
 class OrderOracle:
@@ -124,22 +126,24 @@ class OrderOracle:
     and the ``first_come`` rule are always candidates, so the oracle is never below either on
     an episode where that one is collision-free.
 
-    Search: every permutation when ``n_cavs! <= budget``; beyond, a first-improvement local
-    search (swaps of two CAVs, all pairs) from the better of the index order and the
-    first-come order of the spawn (ETA to the first conflict), until no swap improves or
-    ``budget`` rollouts are spent. This is a lower bound on the best order beyond the
-    exhaustive case, not a proof of optimality. Needs ``planner.intent_levels >= n_cavs``.
-    ``last_search`` holds the rollouts and seconds of the last episode's search.
+    Search (:func:`~safe_rmm.baselines.order_search.search`): the index order and the
+    first-come order of the spawn (ETA to the first conflict), a pair-swap local search from
+    the better, then every other permutation; an order whose episode provably replays one
+    already simulated costs no rollout. It is exact (the best of all ``n_cavs!`` orders) when
+    the permutations run out within ``budget`` rollouts, else a lower bound on the best order.
+    ``sweep`` False stops after the local search. Needs ``planner.intent_levels >= n_cavs``.
+    ``last_search`` holds the rollouts, the orders
+    covered, whether the search was exact, and the seconds of the last episode's search.
     """
 
     name = "order_oracle"
 
-    def __init__(self, env, budget: int = 24) -> None:
+    def __init__(self, env, budget: int = 24, sweep: bool = True) -> None:
         _needs_coordinated(env, "order_oracle")
         n = env.cfg.scenario.n_cavs
         if env.cfg.planner.intent_levels < n:
             raise ValueError(f"order_oracle needs planner.intent_levels >= n_cavs ({n})")
-        self.env, self.budget, self.n = env, budget, n
+        self.env, self.budget, self.n, self.sweep = env, budget, n, sweep
         self.twin = None
         self._values: dict = {}
         self.play = FixedOrder(env, range(n))
@@ -147,13 +151,16 @@ class OrderOracle:
 
     def reset(self, seed: int | None = None) -> None:
         t0 = time.perf_counter()
-        best, rollouts = self.search(seed)
+        res = self.search(seed)
+        best = res.order
         rule = self.value("first_come", seed)
-        if rule > self.value(best, seed):
+        if rule > res.value:
             best = "first_come"
         self.play = self.plan(best)
         self.last_search = {
-            "rollouts": rollouts + 1,
+            "rollouts": res.rollouts + 1,
+            "covered": res.covered,
+            "exact": res.exact,
             "seconds": time.perf_counter() - t0,
             "order": best if isinstance(best, str) else list(best),
         }
@@ -185,32 +192,30 @@ class OrderOracle:
             self._values[key] = rollout_value(self._twin(), self.plan(order), seed)
         return self._values[key]
 
-    def search(self, seed) -> tuple[tuple[int, ...], int]:
-        """(best order, rollouts spent) for episode ``seed``."""
-        n, seen = self.n, {}
+    def simulate(self, order: Order, seed) -> Rollout:
+        """One rollout of ``order`` on episode ``seed`` with its order questions logged."""
+        twin = self._twin()
+        with recording() as log:
+            value, refused = rollout(twin, self.plan(order), seed)
+        self._values = {k: v for k, v in self._values.items() if k[0] == seed}
+        self._values[(seed, order)] = value
+        levels = self.env.cfg.planner.intent_levels
+        return Rollout.of(order, value, log, refused, twin.world.cav_idx, levels)
 
-        def val(order):
-            if order not in seen:
-                seen[order] = self.value(order, seed)
-            return seen[order]
-
-        if math.factorial(n) <= self.budget:
-            best = max(itertools.permutations(range(n)), key=val)
-            return best, len(seen)
-        best = max((tuple(range(n)), self.arrival_order(seed)), key=val)
-        improved = True
-        while improved and len(seen) < self.budget:
-            improved = False
-            for a, b in itertools.combinations(range(n), 2):
-                if len(seen) >= self.budget:
-                    break
-                cand = list(best)
-                cand[a], cand[b] = cand[b], cand[a]
-                cand = tuple(cand)
-                if val(cand) > val(best):
-                    best, improved = cand, True
-                    break
-        return best, len(seen)
+    def search(self, seed) -> Result:
+        """The best order of episode ``seed`` (:func:`~safe_rmm.baselines.order_search.search`)."""
+        seeds = (self.arrival_order(seed),)
+        world_of = np.asarray(self._twin().world.cav_idx, dtype=np.int64)
+        levels = self.env.cfg.planner.intent_levels
+        return search(
+            self.n,
+            lambda o: self.simulate(o, seed),
+            world_of,
+            levels,
+            self.budget,
+            seeds,
+            sweep=self.sweep,
+        )
 
     def arrival_order(self, seed) -> tuple[int, ...]:
         """The CAVs by ETA (distance / speed, truth at spawn) to their first conflict point."""

@@ -28,9 +28,28 @@ constraints (j still yields to k this tick), so the two never both go first.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
 
 GO = 0
+_LOGS: list[set[tuple[int, int, int, int]]] = []
+
+
+@contextmanager
+def recording() -> Iterator[set[tuple[int, int, int, int]]]:
+    """Log every order question that :func:`goes_first` answers from levels while active: a
+    set of ``(i, j, level_i, level_j)`` (world indices, the levels in force). The order enters
+    the closed loop only through these answers (the rest of the controller reads the levels
+    for labels), so two level assignments that answer every logged question alike drive the
+    same episode (:mod:`safe_rmm.baselines.order_search`). Nests; the innermost log records."""
+    log: set[tuple[int, int, int, int]] = set()
+    _LOGS.append(log)
+    try:
+        yield log
+    finally:
+        _LOGS.pop()
 
 
 def ranks(n: int, cav_idx: np.ndarray, levels: np.ndarray) -> np.ndarray:
@@ -46,6 +65,12 @@ def goes_first(i: int, j: int, rank: np.ndarray | None) -> bool:
     :func:`ranks`, None: the index rule)."""
     if rank is None:
         return i < j
+    if _LOGS:
+        _LOGS[-1].add((i, j, int(rank[i]), int(rank[j])))
+    return _before(i, j, rank)
+
+
+def _before(i: int, j: int, rank: np.ndarray) -> bool:
     return (int(rank[i]), i) < (int(rank[j]), j)
 
 
@@ -59,7 +84,7 @@ def as_yielder(rank: np.ndarray, i: int, levels: int) -> np.ndarray:
 def may_gain(rank: np.ndarray, i: int, cav_idx: np.ndarray) -> bool:
     """True when the levels let CAV ``i`` go before some lower-index CAV (the only case that
     needs certifying: everywhere else the order is the index rule's or yields more)."""
-    return any(j < i and goes_first(i, int(j), rank) for j in cav_idx)
+    return any(j < i and _before(i, int(j), rank) for j in cav_idx)
 
 
 def gained(index_sel, go_sel) -> list[int]:
