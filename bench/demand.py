@@ -43,6 +43,7 @@ GRID = (
     "n_cavs=8;cav_spawn_range=[10,30];cav_speed_range=[8,11]",
 )
 CHEAP = ("keep_lane_max", "first_come", "random")
+SHORT = (*CHEAP, "order_oracle")
 
 
 def sets_of(setting: str) -> list[str]:
@@ -61,10 +62,10 @@ def headroom(cells: dict[str, dict]) -> dict:
     ref = base["efficiency_return_mean"]
     klm = np.array([r["efficiency_return"] for r in base["records"]])
     row = {"episodes": base["episodes"], "keep_lane_max": ref}
-    cands = {"best_of": ("keep_lane_max", "first_come")}
     series = {p: np.array([r["efficiency_return"] for r in c["records"]]) for p, c in cells.items()}
-    best = np.max([returns(cells[p]) for p in cands["best_of"]], axis=0)
-    series["best_of"] = np.where(np.isfinite(best), best, klm)  # all collided: the baseline
+    if "first_come" in cells:
+        best = np.max([returns(cells[p]) for p in ("keep_lane_max", "first_come")], axis=0)
+        series["best_of"] = np.where(np.isfinite(best), best, klm)  # all collided: the baseline
     for name, value in series.items():
         if name == "keep_lane_max":
             continue
@@ -82,18 +83,19 @@ def interval(h: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    cols = [p for p in ("first_come", "best_of", "random", "order_oracle") if p in rows[0]]
+    cols = ["first_come", "best_of", "random", "order_oracle"]
+    cols = [c for c in cols if any(c in r for r in rows)]
     head = f"{'setting':<54}{'eps':>4}{'KLM ret':>9}" + "".join(
         f"{c + ' % [95% CI]':>26}" for c in cols
     )
-    lines = [head + f"{'coll':>12}", "-" * (len(head) + 12)]
+    lines = [head + f"{'coll':>14}", "-" * (len(head) + 14)]
     for r in rows:
-        cells = "".join(f"{interval(r[c]):>26}" for c in cols)
-        coll = "/".join(str(v) for v in r["collision_episodes"].values())
+        cells = "".join(f"{interval(r[c]) if c in r else '-':>26}" for c in cols)
+        coll = "/".join(str(r["collision_episodes"].get(p, "-")) for p in SHORT)
         lines.append(
             f"{r['setting']:<54}{r['episodes']:>4}{r['keep_lane_max']:>9.3f}{cells}{coll:>12}"
         )
-    lines.append("coll: collision episodes of " + "/".join(rows[0]["collision_episodes"]))
+    lines.append("coll: collision episodes of " + "/".join(SHORT))
     return "\n".join(lines)
 
 
@@ -106,6 +108,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--set", action="append", default=[], help="extra config overrides")
     p.add_argument("--episode-time", type=float, help="scenario.episode_time [s]")
+    p.add_argument("--policies", nargs="+", default=list(CHEAP), help="keep_lane_max first")
     p.add_argument("--oracle", action="store_true", help="also order_oracle (slow)")
     p.add_argument("--oracle-budget", type=int, default=24, help="oracle rollouts per episode")
     p.add_argument("--json", "--out", dest="out", type=Path, default=Path("demand.json"))
@@ -114,7 +117,8 @@ def main(argv: list[str] | None = None) -> None:
     extra = list(args.set)
     if args.episode_time:
         extra.append(f"scenario.episode_time={args.episode_time}")
-    pols = CHEAP + (("order_oracle",) if args.oracle else ())
+    pols = tuple(dict.fromkeys(["keep_lane_max", *args.policies]))
+    pols += ("order_oracle",) if args.oracle else ()
     rows: list[dict] = []
     for setting in args.setting or GRID:
         cells = measure(

@@ -110,6 +110,8 @@ def compare(rows: list[dict]) -> list[dict]:
                     "policy",
                     "episodes",
                     "collision_episodes",
+                    "collision_episodes_safe_spawn",
+                    "unsafe_spawn_episodes",
                     "efficiency_return_mean",
                     "min_true_barrier",
                     "fallback_rate",
@@ -131,18 +133,23 @@ def compare(rows: list[dict]) -> list[dict]:
 
 def table(out: list[dict]) -> str:
     head = (
-        f"{'scenario':<19}{'noise':<7}{'policy':<14}{'eps':>4}{'coll':>5}{'eff.ret':>9}"
+        f"{'scenario':<19}{'noise':<7}{'policy':<14}{'eps':>4}{'coll/av':>8}{'eff.ret':>9}"
         f"{'diff to KLM [95% CI]':>30}{'share [95% CI]':>24}{'s/ep':>7}"
     )
     lines = [head, "-" * len(head)]
     for r in out:
+        coll = f"{r['collision_episodes']}/{r['collision_episodes_safe_spawn']}"
         ci = f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]"
         sh = f"{100 * r['share']:+.1f}% [{100 * r['share_low']:+.1f}, {100 * r['share_high']:+.1f}]"
         lines.append(
             f"{r['scenario']:<19}{r['noise']:<7}{r['policy']:<14}{r['episodes']:>4}"
-            f"{r['collision_episodes']:>5}{r['efficiency_return_mean']:>9.3f}"
+            f"{coll:>8}{r['efficiency_return_mean']:>9.3f}"
             f"{ci:>30}{sh:>24}{r['seconds_per_episode']:>7.1f}"
         )
+    lines.append(
+        "coll/av: collision episodes / those from a spawn inside the safe set (avoidable; the "
+        "rest were unavoidable at spawn)"
+    )
     return "\n".join(lines)
 
 

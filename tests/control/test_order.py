@@ -120,3 +120,16 @@ def test_exactly_one_of_a_crossing_pair_yields_for_every_intent_pair():
     # the index rule: CAV 1 yields
     assert _constrains(1, lanes, state, others, None)
     assert not _constrains(0, lanes, state, others, None)
+
+
+def test_recording_logs_the_questions_answered_from_levels_only():
+    from safe_rmm.control.order import recording
+
+    rank = ranks(3, np.arange(3), np.array([2, 0, 1]))
+    with recording() as log:
+        assert goes_first(1, 0, rank) and not goes_first(0, 2, rank)
+        goes_first(0, 1, None)  # the index rule: no levels read
+        assert may_gain(rank, 1, np.arange(3))  # a shortcut, not an order question
+    assert log == {(1, 0, 0, 2), (0, 2, 2, 1)}
+    goes_first(1, 2, rank)  # outside: nothing recorded
+    assert len(log) == 2
