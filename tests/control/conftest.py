@@ -16,7 +16,7 @@ import pytest
 
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import Controller, Reference, Scene
-from safe_rmm.control.lane_reports import lane_reports
+from safe_rmm.env.perception import lane_reports
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.scenarios import highway, intersection
 from safe_rmm.sim.drivers import IDM, RUNNER, STOP_GO, DriverConfig, HdvDrivers, StopGo

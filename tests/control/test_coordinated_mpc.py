@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import Reference, Scene
-from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.order import ranks
+from safe_rmm.env.perception import lane_reports
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.sim.drivers import DriverConfig, HdvDrivers
 from safe_rmm.sim.dynamics import VehicleConfig

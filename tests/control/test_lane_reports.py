@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from safe_rmm.control.barrier import PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import project
-from safe_rmm.control.lane_reports import CENTRED, lane_reports
 from safe_rmm.control.neighbours import _clip_to_reports, select
+from safe_rmm.env.perception import CENTRED, lane_reports
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road

@@ -8,9 +8,9 @@ import numpy as np
 
 import safe_rmm
 from safe_rmm.control.actions import coordinated_names, split
-from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.env.conflicts import conflict_block
 from safe_rmm.env.observation import PER_CONFLICT, n_features, n_lane_end, noise_scale
+from safe_rmm.env.perception import lane_reports
 from safe_rmm.settings import load_config
 
 COORD = ["planner.action_set=coordinated", "planner.intent_levels=3"]

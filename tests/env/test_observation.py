@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import safe_rmm
-from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.env.observation import (
     LANES,
     N_EGO,
@@ -21,6 +20,7 @@ from safe_rmm.env.observation import (
     noise_scale,
     observe,
 )
+from safe_rmm.env.perception import lane_reports
 from safe_rmm.sim.world import HDV
 
 SCENARIOS = ("intersection", "highway")

@@ -60,7 +60,7 @@ class Scene:
         refs: one :class:`Reference` per CAV.
         road: the road; time: simulation time [s]; vehicle: physical parameters.
         lane_reports: (n, n_lanes) V2V/V2I lane reports (band half-widths [m], 0: not there;
-            :mod:`safe_rmm.control.lane_reports`), given when the controller asks for them
+            :mod:`safe_rmm.env.perception`), given when the controller asks for them
             (:attr:`Controller.wants_lane_reports`), else None.
         intent: (n_cav,) int V2V intent levels of the CAV-CAV crossing order under the
             coordinated action set (:mod:`safe_rmm.control.order`), None under ``paper``

@@ -2,12 +2,12 @@
 
 One ``step`` is one decision period. Inside it, every control tick reads like the block diagram:
 
-    error = noise.error(t)                  # others perturbed, ego exact
+    percept = perception.perceive(world)    # noise on the others (ego exact), lane reports
     refs  = planner.references(...)         # z(x_i, a_i)
     res   = controller.control(scene)       # perceived state in, command out
     world.step(commands, control_period)    # truth model, physics substeps, collisions
 
-then the observations are built from the last perceived state and the rewards from the truth, one
+then the observations are built from the last percept and the rewards from the truth, one
 numba call each (:func:`~safe_rmm.env.observation.agent_view`,
 :func:`~safe_rmm.env.reward.step_terms`).
 
@@ -28,7 +28,6 @@ from pettingzoo import ParallelEnv
 from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
 from safe_rmm.control.closed_loop import FusedLoop, can_fuse
-from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -36,6 +35,7 @@ from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.observation import agent_view, view_constants
+from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, term_dict, weights
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
@@ -83,6 +83,13 @@ class CavEnv(ParallelEnv):
         self.cfg, self.noise_name, self.fused = cfg, noise, fused
         self.noise = make_noise(noise, cfg.noise)
         self.controller = controller or LaneKeepingController(cfg.simple)
+        ocfg = cfg.observation
+        self.perception = Perception(
+            self.noise,
+            reports=self.controller.wants_lane_reports
+            or ocfg.lane_features
+            or ocfg.conflict_features,
+        )
         self.render_mode = render_mode
         self.layout = _layout(cfg.scenario)
         self.scenario = SCENARIOS[cfg.scenario.name]
@@ -169,8 +176,7 @@ class CavEnv(ParallelEnv):
         self.spawn = sp
         n_cav = len(self.possible_agents)
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
-        self.noise.reset(np.random.default_rng(noise_ss), world.cav_idx, world.n)
-        self.noise.bind(world)
+        self.perception.reset(np.random.default_rng(noise_ss), world)
         self.controller.reset(n_cav, int(ctrl_ss.generate_state(1)[0]))
         self.agents = list(self.possible_agents)
         self.done = np.zeros(n_cav, dtype=bool)
@@ -191,7 +197,7 @@ class CavEnv(ParallelEnv):
             cfg.planner.n_base,
         )
         self.steps = 0
-        self.error = self.noise.error(world.time)
+        self.percept = self.perception.perceive(world)
         self.last_results = []
         obs, errors = self._observe()
         return obs, {a: {"perception_error": errors[k]} for k, a in enumerate(self.agents)}
@@ -207,8 +213,11 @@ class CavEnv(ParallelEnv):
             self._masks if self.check_masks else None,
             self.action_names,
         )
+        lanes = self.world.lane.copy()
         for k, agent in enumerate(self.possible_agents):
             self.planner.set_action(self.world, k, chosen.get(agent, 0))
+        if self.perception.with_reports and not np.array_equal(lanes, self.world.lane):
+            self.percept = self.perception.relane(self.percept, self.world)
         law = self.controller.fast_law() if self.fused else None
         if law is not None and can_fuse(self.world):
             fallback, speed_sum, hits = self._ticks_fused(law)
@@ -232,7 +241,7 @@ class CavEnv(ParallelEnv):
                     if world.cav_pos[v] >= 0:
                         hits[world.cav_pos[v]] += 1
             self.planner.update(world)
-            self._perceive(self.noise.error(world.time))
+            self.percept = self.perception.perceive(world)
             speed_sum += world.state[world.cav_idx, 3]
             self.last_results = results
         return fallback_ticks / ticks, speed_sum, hits
@@ -258,8 +267,8 @@ class CavEnv(ParallelEnv):
         if loop is None or not loop.bound_to(self.world, self.planner, law):
             loop = self._loop = FusedLoop(self.world, self.planner, law)
         speed_sum, hits, u, times = loop.run(env_cfg.ticks_per_decision, env_cfg.control_period)
-        for t in times:  # the noise stream advances once per tick, as in the generic path
-            self.error = self.noise.error(t)
+        self.perception.skip(times[:-1])  # the noise stream advances once per tick
+        self.percept = self.perception.perceive(self.world)
         self._fast_u, self._results = u, None  # ControlResults are built only when asked for
         return np.zeros(len(u)), speed_sum, hits
 
@@ -307,19 +316,26 @@ class CavEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     # ---------------------------------------------------------------- helpers
-    def _perceive(self, error: np.ndarray) -> None:
-        """Set ``truth`` (n, 4) = (x, y, vx, vy) and ``perceived`` = truth + ``error``."""
-        self.error, self.truth = error, self.world.truth()
-        self.perceived = self.truth[None, :, :] + error
+    @property
+    def truth(self) -> np.ndarray:
+        """(n, 4) true (x, y, vx, vy) [m, m/s] of this instant."""
+        return self.percept.truth
 
-    def _scene(self, reports: np.ndarray | None = None) -> Scene:
-        """What the CAVs know now; ``reports``: this instant's lane reports, if already made."""
+    @property
+    def perceived(self) -> np.ndarray:
+        """(n_cav, n, 4) (x, y, vx, vy) of every vehicle as each CAV perceives it now."""
+        return self.percept.perceived
+
+    @property
+    def error(self) -> np.ndarray:
+        """(n_cav, n, 4) this instant's perception error (own rows zero)."""
+        return self.percept.error
+
+    def _scene(self) -> Scene:
+        """What the CAVs know now (:attr:`percept`), with the planner's references."""
         world = self.world
         idx = world.cav_idx
-        if not self.controller.wants_lane_reports:
-            reports = None
-        elif reports is None:
-            reports = lane_reports(world)
+        reports = self.percept.reports if self.controller.wants_lane_reports else None
         pc = self.cfg.planner
         return Scene(
             world.state[idx],
@@ -341,13 +357,14 @@ class CavEnv(ParallelEnv):
         )
 
     def _observe(self) -> tuple[dict, np.ndarray]:
-        """Perceive the world with ``self.error`` (sets ``truth``, ``perceived`` and
-        ``progress``) and build the observations of the CAVs not done; returns them and the
-        perception errors (n_cav, n - 1, 4) of every CAV."""
-        world = self.world
-        self.truth, self.perceived, self.progress, feats, masks, errors, slots = agent_view(
+        """The observations of the CAVs not done, from this instant's :attr:`percept` (sets
+        ``progress``); returns them and the perception errors (n_cav, n - 1, 4) of every CAV."""
+        world, percept = self.world, self.percept
+        self.progress, feats, masks, errors, slots = agent_view(
             world.state,
-            self.error,
+            percept.truth,
+            percept.perceived,
+            percept.error,
             world.s,
             world.d,
             world.lane,
@@ -356,16 +373,14 @@ class CavEnv(ParallelEnv):
             world.time / self.cfg.scenario.episode_time,
             *self._view_constants,
         )
-        reports, ocfg = None, self.cfg.observation
-        if ocfg.lane_features or ocfg.conflict_features:
-            reports = lane_reports(world)
+        reports, ocfg = percept.reports, self.cfg.observation
         if ocfg.lane_features:
             feats = np.concatenate([feats, self._lane_block(reports)], axis=1)
         if ocfg.conflict_features:
             feats = np.concatenate([feats, self._conflict_block(slots, reports)], axis=1)
         if type(self.controller).action_mask is not Controller.action_mask:
             # the controller restricts the actions (MCP's shield, the MPC's lane changes)
-            scene = self._scene(reports)
+            scene = self._scene()
             masks = [
                 m if self.done[k] else self.controller.action_mask(scene, k, m)
                 for k, m in enumerate(masks)

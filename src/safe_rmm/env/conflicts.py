@@ -6,7 +6,7 @@ For each of the k observed vehicles (the slots of :func:`~safe_rmm.env.observati
 
 0. it shares a conflict point ahead with the ego: the nearest point of the ego's lane with a
    lane the vehicle is reported on (V2V for CAVs, map-matched V2I for HDVs;
-   :mod:`safe_rmm.control.lane_reports`) that the ego has not passed (by ``(L + W)/2 +
+   :mod:`safe_rmm.env.perception`) that the ego has not passed (by ``(L + W)/2 +
    clearance``) and that lies within ``cross_range``; for a CAV also one that the CAV has not
    passed (its own arc length, a V2V message like the commitment bit);
 1. the ego's arc-length distance to that point / ``pos_scale`` (exact, the ego's own state);

@@ -22,8 +22,9 @@ Layout of the float32 vector (``n_features = 12 + 6 k``):
   ``pos_scale``), and its right-of-way intent (1 go .. 0 yield; HDVs 1, they never yield)
   (:mod:`safe_rmm.env.conflicts`).
 
-:func:`agent_view` builds everything a CAV is handed at once (perceived state, ego features,
-observation, action mask, perception error) in one numba call; :func:`observe` is its
+:func:`agent_view` builds everything a CAV is handed at once from the instant's percept
+(:mod:`safe_rmm.env.perception`): ego features, observation, action mask, perception error, in
+one numba call; :func:`observe` is its
 observation part on its own.
 """
 
@@ -37,7 +38,6 @@ from pydantic import Field
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.planner import action_masks
-from safe_rmm.sim.world import kinematics
 
 N_EGO = 12
 PER_OTHER = 6
@@ -396,6 +396,8 @@ def view_constants(
 @njit(cache=True)
 def agent_view(
     state,
+    truth,
+    perceived,
     error,
     s,
     d,
@@ -424,27 +426,21 @@ def agent_view(
     n_actions,
     lat,
 ):
-    """Perceive and observe: what every CAV is handed after a decision period.
+    """Observe: what every CAV is handed after a decision period.
 
-    ``error`` (n_cav, n, 4) is the noise model's error on (x, y, vx, vy); the arguments from
+    ``truth`` (n, 4), ``perceived`` (n_cav, n, 4) and ``error`` (n_cav, n, 4) are this instant's
+    :class:`~safe_rmm.env.perception.Percept`; the arguments from
     ``cav_idx`` on stay the same all episode (see :func:`view_constants`); the lane facts
     (``speed_limit``, ``stop_s``, ``left``, ``right``, ``change_lo``, ``change_hi``) are
     (n_lanes,) arrays; the remaining arguments are those of :func:`ego_features`,
     :func:`observe` and :func:`~safe_rmm.control.planner.action_masks`.
 
     Returns:
-        truth (n, 4) true (x, y, vx, vy); perceived (n_cav, n, 4) = truth + error; progress
-        (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav, n_actions)
-        int8; others (n_cav, n - 1, 4) the perception error on the other vehicles; slots
+        progress (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav,
+        n_actions) int8; others (n_cav, n - 1, 4) the perception error on the other vehicles; slots
         (n_cav, k) the world index observed in each slot (-1: absent).
     """
-    truth = kinematics(state)
-    m, n = error.shape[0], error.shape[1]
-    perceived = np.empty((m, n, 4))
-    for k in range(m):
-        for j in range(n):
-            for c in range(4):
-                perceived[k, j, c] = truth[j, c] + error[k, j, c]
+    m = error.shape[0]
     ego = ego_features(
         state,
         s,
@@ -498,8 +494,6 @@ def agent_view(
         start_offset,
     )
     return (
-        truth,
-        perceived,
         ego[:, 0].copy(),
         features,
         masks,

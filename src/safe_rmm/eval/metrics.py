@@ -10,8 +10,8 @@ import numpy as np
 
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.crossings import committed_lanes
-from safe_rmm.control.lane_reports import lane_reports
 from safe_rmm.control.neighbours import Selection, select
+from safe_rmm.env.perception import lane_reports
 
 
 def select_from_world(
