@@ -14,6 +14,7 @@ called per tick through the generic path.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,7 +61,7 @@ class Scene:
         refs: one :class:`Reference` per CAV.
         road: the road; time: simulation time [s]; vehicle: physical parameters.
         lane_reports: (n, n_lanes) V2V/V2I lane reports (band half-widths [m], 0: not there;
-            :mod:`safe_rmm.env.perception`), given when the controller asks for them
+            :mod:`safe_rmm.control.lane_reports`), given when the controller asks for them
             (:attr:`Controller.wants_lane_reports`), else None.
         intent: (n_cav,) int V2V intent levels of the CAV-CAV crossing order under the
             coordinated action set (:mod:`safe_rmm.control.order`), None under ``paper``
@@ -113,11 +114,28 @@ class FastLaw:
     params: np.ndarray
 
 
+ActionMask = Callable[[Scene, int, np.ndarray], np.ndarray]
+"""``action_mask(scene, k, base_mask) -> mask``: the high-level actions CAV ``k`` may take,
+given the planner's ``base_mask`` (n_actions,) int8 (a controller removes those it cannot execute
+safely)."""
+
+
 class Controller:
-    """Interface of every low-level controller."""
+    """Interface of every low-level controller.
+
+    Besides :meth:`control`, a controller declares what else it offers by explicit attributes,
+    which the environment reads (never by comparing methods):
+
+    * ``wants_lane_reports``: True when it reads :attr:`Scene.lane_reports` (the environment then
+      fills them);
+    * ``action_mask``: None (the planner's mask stands), or an :data:`ActionMask` method that
+      restricts it (MCP's shield, the MPC's lane changes define one);
+    * :meth:`fast_law`: a :class:`FastLaw` for the fused closed loop, or None.
+    """
 
     name = "controller"
-    wants_lane_reports = False  # True: the environment fills Scene.lane_reports
+    wants_lane_reports = False
+    action_mask: ActionMask | None = None
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
         """Forget any warm-start or integrator state (called at every episode start)."""
@@ -125,12 +143,6 @@ class Controller:
     def control(self, scene: Scene) -> list[ControlResult]:
         """One command per CAV for the current tick."""
         raise NotImplementedError
-
-    def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
-        """The high-level actions CAV ``k`` may take, given the planner's ``base_mask``
-        (n_actions,) int8. Override to remove actions the controller cannot execute safely
-        (MCP's shield does); the default keeps the planner's mask."""
-        return base_mask
 
     def fast_law(self) -> FastLaw | None:
         """The optional fused fast path (see :class:`FastLaw`); None: use :meth:`control`."""

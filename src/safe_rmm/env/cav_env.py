@@ -378,13 +378,10 @@ class CavEnv(ParallelEnv):
             feats = np.concatenate([feats, self._lane_block(reports)], axis=1)
         if ocfg.conflict_features:
             feats = np.concatenate([feats, self._conflict_block(slots, reports)], axis=1)
-        if type(self.controller).action_mask is not Controller.action_mask:
-            # the controller restricts the actions (MCP's shield, the MPC's lane changes)
+        restrict = self.controller.action_mask  # None: the planner's masks stand
+        if restrict is not None:
             scene = self._scene()
-            masks = [
-                m if self.done[k] else self.controller.action_mask(scene, k, m)
-                for k, m in enumerate(masks)
-            ]
+            masks = [m if self.done[k] else restrict(scene, k, m) for k, m in enumerate(masks)]
         if self.cfg.planner.coordinated:  # the same base mask at every intent level
             masks = self.planner.tile(np.asarray(masks))
         obs = {
