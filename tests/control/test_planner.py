@@ -8,6 +8,7 @@ import numpy as np
 
 import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, KEEP_LANE_MAX
+from safe_rmm.control.closed_loop import plan_step
 from safe_rmm.control.registry import make_controller
 
 
@@ -90,3 +91,27 @@ def test_an_abort_recomputes_the_geometry():
     s, d, leader = w.s.copy(), w.d.copy(), w.leader.copy()
     w.update_geometry()
     assert np.array_equal(s, w.s) and np.array_equal(d, w.d) and np.array_equal(leader, w.leader)
+
+
+def test_the_planner_keeps_its_target_lane_and_never_writes_the_world():
+    # decide() re-targets the CAV's lane in the planner only; plan_step() is where the vehicle
+    # follows it (World.lane, with the Frenet values of the new lane at once)
+    env = safe_rmm.make_env("highway", seed=4)
+    env.reset()
+    w, planner, i = env.world, env.planner, env.world.cav_idx[0]
+    mask = planner.mask(w, 0)
+    act = CHANGE_LANE_LEFT if mask[CHANGE_LANE_LEFT] else CHANGE_LANE_RIGHT
+    assert mask[act]
+    start = int(w.lane[i])
+    lane, d, s = w.lane.copy(), w.d.copy(), w.s.copy()
+    actions = [KEEP_LANE_MAX] * len(env.possible_agents)
+    actions[0] = act
+    started = planner.decide(w, actions)
+    assert started[0] and not started[1:].any()
+    assert np.array_equal(w.lane, lane) and np.array_equal(w.d, d) and np.array_equal(w.s, s)
+    assert planner.target_lane[0] != start and planner.lc_from[0] == start
+    planner2 = env.planner.__class__(env.cfg.planner, env.cfg.vehicle.a_max, lane[w.cav_idx])
+    assert plan_step(w, planner2, actions)
+    assert w.lane[i] == planner2.target_lane[0] != start
+    assert abs(abs(w.d[i]) - w.lane_width) < 0.5  # now a lane width off its new centre line
+    assert planner2.lc_d0[0] == w.d[i] and planner2.lc_s0[0] == w.s[i]

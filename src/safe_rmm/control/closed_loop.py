@@ -1,17 +1,23 @@
-"""The fused closed loop: one decision period of planner -> law -> truth model in one numba call.
+"""The closed loop below the policy: planner -> controller -> vehicle.
 
-For a controller that offers a :class:`~safe_rmm.control.base.FastLaw` (stateless, per CAV, blind
-to the other vehicles), every control tick of a decision period is
+:func:`plan_step` is the planner step of a decision. The planner never writes the world;
+:func:`follow_targets` is where the vehicles take the planner's target lanes as the lanes they
+drive in.
+
+Fast path (opt-in, ``CavEnv(..., fused=True)``): for a controller that offers a
+:class:`~safe_rmm.control.base.FastLaw` (stateless, per CAV, blind to the other vehicles: lane
+keeping) and HDVs without MOBIL, :func:`run_decision` runs every tick of a decision period in one
+numba call:
 
     refs  = plan(...)                     # z(x_i, a_i): speed cap and lane-change offset
     u_cav = law(ego, refs)                # e.g. lane keeping, same function as control()
     u_hdv = hdv_kernel(...)               # IDM / runners / stop-and-go (no MOBIL)
     tick(state, u, ...)                   # truth model, substeps, collisions, geometry
-    finish_lane_changes(...)              # planner book-keeping
+    finish_lane_changes(...)              # planner book-keeping; the vehicles follow
 
-exactly as the generic path of :class:`~safe_rmm.env.cav_env.CavEnv` does with Python objects,
-with the same kernels in the same order, so both give the same numbers bit for bit. Nothing is
-skipped: physics still runs every substep with a collision check after each.
+with the same kernels in the same order as the environment's generic path, so both give the same
+numbers bit for bit (tests/env/test_fast_path.py). Nothing is skipped: physics still runs every
+substep with a collision check after each.
 """
 
 from __future__ import annotations
@@ -23,7 +29,26 @@ from safe_rmm.control.base import FastLaw
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
-from safe_rmm.sim.world import World, geometry, tick
+from safe_rmm.sim.world import World, geometry
+from safe_rmm.sim.world import tick as truth_tick
+
+
+def follow_targets(world: World, planner: Planner) -> None:
+    """The CAVs drive in their planner's target lanes from now on (Frenet frame and lane
+    corridor follow at once)."""
+    world.set_lanes(world.cav_idx, planner.target_lane)
+
+
+def plan_step(world: World, planner: Planner, actions) -> bool:
+    """The planner step of a decision: each CAV's action (``actions`` (n_cav,) ints) sets its
+    reference; a lane change re-targets its lane, which the vehicle follows at once. Returns
+    whether any lane change started (the lane reports change with it)."""
+    started = planner.decide(world, actions)
+    if not started.any():
+        return False
+    follow_targets(world, planner)
+    planner.start_changes(world, started)
+    return True
 
 
 @njit(cache=True)
@@ -72,6 +97,7 @@ def run_decision(
     lc_s0,
     lc_len,
     lc_from,
+    target_lane,
     a_lat,
     done_offset,
     timeout,
@@ -90,7 +116,8 @@ def run_decision(
     """Run ``ticks`` control ticks of ``duration`` [s] (``n_sub`` substeps each) from ``t0``.
 
     Updates in place the world's ``state``, ``crashed``, ``touching`` and ``lane`` (an aborted
-    lane change), the planner's ``changing`` and the drivers' ``phase`` / ``phase_t``. Outputs:
+    lane change), the planner's ``changing`` and ``target_lane`` and the drivers' ``phase`` /
+    ``phase_t``. Outputs:
     ``speed_sum`` (n_cav,) CAV speeds summed over the ticks [m/s], ``hits`` (n_cav,) collision
     onsets per CAV, ``u_cav`` (n_cav, 2) the last tick's CAV commands, ``geo`` (4, n) the final
     (s, d, lane heading, gap) and ``leader_out`` (n,) the final leaders; collision onsets go to
@@ -110,7 +137,7 @@ def run_decision(
             v_ref, d0, s0, length_lc = plan(
                 c,
                 i,
-                lane,
+                target_lane,
                 s,
                 changing,
                 lc_d0,
@@ -178,7 +205,7 @@ def run_decision(
             )
             for h in range(hdv_idx.shape[0]):
                 cmds[hdv_idx[h], 0], cmds[hdv_idx[h], 1] = u_hdv[h, 0], u_hdv[h, 1]
-        k_new, s, d, heading, leader, gap = tick(
+        k_new, s, d, heading, leader, gap = truth_tick(
             state,
             lane,
             cmds,
@@ -211,7 +238,7 @@ def run_decision(
             lc_len,
             lc_from,
             cav_idx,
-            lane,
+            target_lane,
             s,
             d,
             t,
@@ -219,6 +246,8 @@ def run_decision(
             timeout,
             stay_offset,
         ):
+            for c in range(cav_idx.shape[0]):  # the vehicles follow their target lanes
+                lane[cav_idx[c]] = target_lane[c]
             s, d, heading, leader, gap = geometry(
                 state, lane, length, width, pts, cum, offsets, lane_width
             )
@@ -281,6 +310,7 @@ class FusedLoop:
             planner.lc_s0,
             planner.lc_len,
             planner.lc_from,
+            planner.target_lane,
             pc.lat_accel_max,
             pc.lc_done_offset,
             pc.lc_timeout,

@@ -1,13 +1,18 @@
 """The planner z(x, a): high-level action -> reference path and acceleration (paper Sec. IV-B).
 
+The planner keeps each CAV's *target lane* (``target_lane``, HighwayEnv's ``target_lane_index``)
+in its own state and never writes the world: the closed loop (:mod:`safe_rmm.control.closed_loop`)
+makes the vehicles follow the target lanes (``World.lane`` is the lane each vehicle drives in,
+its Frenet frame and lane corridor).
+
 A lane change re-targets the CAV's lane at once and makes the reference path blend smoothly
 (smoothstep in the lateral offset) from where the vehicle is to the centre of the new lane over
 ``max(lc_min_length, v * lc_duration)`` metres. It completes when the vehicle is within
 ``lc_done_offset`` of the new centre line, or times out after ``lc_timeout`` seconds. A change
 that times out before the vehicle has even left its old lane (it is still within
 ``lc_start_offset`` of the old centre line, because the controller held the change for want of
-a safe gap) is *aborted*: the CAV is given back its old lane, so that it neither keeps steering
-for a lane it cannot enter nor stays reported on it. A change that timed out under way
+a safe gap) is *aborted*: the CAV's target goes back to its old lane, so that it neither keeps
+steering for a lane it cannot enter nor stays reported on it. A change that timed out under way
 completes. While one runs, further lane changes are masked; the throttle actions still set the
 reference acceleration.
 
@@ -103,10 +108,22 @@ def blend_offset(s, d0, s0, length):
 
 @njit(cache=True)
 def plan(
-    k, i, lane, s, changing, lc_d0, lc_s0, lc_len, a_lat, speed_limit, kappa_s, kappa, kappa_off
+    k,
+    i,
+    target_lane,
+    s,
+    changing,
+    lc_d0,
+    lc_s0,
+    lc_len,
+    a_lat,
+    speed_limit,
+    kappa_s,
+    kappa,
+    kappa_off,
 ):
     """Reference of CAV ``k`` (world index ``i``): (v_ref, d0, s0, length) of its path."""
-    v_ref = speed_cap(lane[i], s[i], a_lat, speed_limit, kappa_s, kappa, kappa_off)
+    v_ref = speed_cap(target_lane[k], s[i], a_lat, speed_limit, kappa_s, kappa, kappa_off)
     if changing[k]:
         return v_ref, lc_d0[k], lc_s0[k], lc_len[k]
     return v_ref, 0.0, 0.0, 1.0
@@ -120,7 +137,7 @@ def finish_lane_changes(
     lc_len,
     lc_from,
     cav_idx,
-    lane,
+    target_lane,
     s,
     d,
     time,
@@ -132,8 +149,8 @@ def finish_lane_changes(
 
     A change that times out with the vehicle still more than ``stay_offset`` [m] from the new
     centre line (lane width minus ``lc_start_offset``: it has not left its old lane) is aborted:
-    ``lane`` (the world's, in place) goes back to ``lc_from[k]``, the lane it started from.
-    Returns whether any lane was given back (the caller must then recompute the geometry).
+    ``target_lane[k]`` (in place) goes back to ``lc_from[k]``, the lane it started from.
+    Returns whether any target was given back (the vehicles must then follow it).
     """
     reverted = False
     for k in range(cav_idx.shape[0]):
@@ -144,7 +161,7 @@ def finish_lane_changes(
         if done or time - lc_t0[k] >= timeout:
             changing[k] = False
             if not done and abs(d[i]) > stay_offset and lc_from[k] >= 0:
-                lane[i] = lc_from[k]
+                target_lane[k] = lc_from[k]
                 reverted = True
     return reverted
 
@@ -177,6 +194,8 @@ class Planner:
     """Per-episode planner state for ``n`` CAVs (index ``k``, world index ``world.cav_idx[k]``).
 
     Attributes:
+        target_lane: (n,) int64 the lane each CAV's reference path follows (a lane change
+            re-targets it at once; an aborted one gives it back).
         action: (n,) current action of each CAV; a_ref: (n,) its reference acceleration [m/s^2].
         changing: (n,) lane change in progress; lc_t0 [s], lc_d0 [m], lc_s0 [m], lc_len [m]:
             (n,) start time, initial offset, start arc length and length of the last change;
@@ -185,8 +204,11 @@ class Planner:
             its last *go* was refused this decision period.
     """
 
-    def __init__(self, cfg: PlannerConfig, a_max: float, n: int) -> None:
+    def __init__(self, cfg: PlannerConfig, a_max: float, lanes: np.ndarray) -> None:
+        """``lanes`` (n,): the lanes the CAVs start on (their first targets)."""
+        n = len(lanes)
         self.cfg, self.a_max = cfg, a_max
+        self.target_lane = np.array(lanes, dtype=np.int64)
         self.n_base = cfg.n_base
         self.n_actions = cfg.n_actions
         self.intent = np.zeros(n, dtype=np.int64)
@@ -241,9 +263,19 @@ class Planner:
             return masks
         return np.tile(masks, (1,) * (masks.ndim - 1) + (self.n_actions // self.n_base,))
 
-    def set_action(self, world, k: int, action: int) -> None:
-        """Apply CAV ``k``'s new action (a masked lane change is treated as keep-lane); under
-        ``coordinated`` also its intent level (which lifts a refusal)."""
+    def decide(self, world, actions) -> np.ndarray:
+        """Apply each CAV's new action (``actions`` (n,) ints, one per CAV); returns (n,) bool:
+        where a lane change started (its target lane is set; :meth:`start_changes` completes
+        it once the vehicles follow their targets)."""
+        masks = self.masks(world)
+        return np.array(
+            [self.set_action(world, k, a, masks[k]) for k, a in enumerate(actions)], dtype=bool
+        )
+
+    def set_action(self, world, k: int, action: int, mask: np.ndarray) -> bool:
+        """Apply CAV ``k``'s new action, given its base-action ``mask`` (a masked lane change is
+        treated as keep-lane); under ``coordinated`` also its intent level (which lifts a
+        refusal). Returns whether a lane change started."""
         if self.cfg.coordinated:
             if action >= self.n_actions:
                 raise ValueError(f"action {action} outside 0..{self.n_actions - 1}")
@@ -254,42 +286,48 @@ class Planner:
         else:  # raises for an unknown action (negative ones count as KEEP_LANE_MAX)
             self.a_ref[k] = reference_accel(int(action), self.cfg.throttle_levels, self.a_max)
         self.action[k] = action
-        if action not in (CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT) or not self.mask(world, k)[action]:
-            return
-        i = world.cav_idx[k]
-        lane = world.road.lanes[world.lane[i]]
-        self.lc_from[k] = world.lane[i]
-        world.set_lane(i, lane.left if action == CHANGE_LANE_LEFT else lane.right)
+        if action not in (CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT) or not mask[action]:
+            return False
+        t, lane = self.table(world), self.target_lane[k]
+        self.lc_from[k] = lane
+        self.target_lane[k] = t.left[lane] if action == CHANGE_LANE_LEFT else t.right[lane]
         self.changing[k] = True
-        self.lc_t0[k] = world.time
-        self.lc_d0[k] = world.d[i]
-        self.lc_s0[k] = world.s[i]
-        self.lc_len[k] = max(self.cfg.lc_min_length, world.state[i, 3] * self.cfg.lc_duration)
+        return True
+
+    def start_changes(self, world, started: np.ndarray) -> None:
+        """Where a change ``started`` (n,) bool, record its path from where the vehicle is now
+        on its target lane (``world`` already follows the targets): start time, offset, arc
+        length and length."""
+        for k in np.flatnonzero(started):
+            i = world.cav_idx[k]
+            self.lc_t0[k] = world.time
+            self.lc_d0[k] = world.d[i]
+            self.lc_s0[k] = world.s[i]
+            self.lc_len[k] = max(self.cfg.lc_min_length, world.state[i, 3] * self.cfg.lc_duration)
 
     def refuse(self, k: int) -> None:
         """CAV ``k``'s *go* was refused: it yields (top level) until its next decision."""
         self.intent[k] = self.cfg.intent_levels - 1
         self.refused[k] = True
 
-    def update(self, world) -> None:
+    def update(self, world) -> bool:
         """Finish lane changes that reached the new centre line or timed out (aborting those
-        that timed out short of the new lane)."""
-        if finish_lane_changes(
+        that timed out short of the new lane); returns whether a target lane was given back."""
+        return finish_lane_changes(
             self.changing,
             self.lc_t0,
             self.lc_s0,
             self.lc_len,
             self.lc_from,
             world.cav_idx,
-            world.lane,
+            self.target_lane,
             world.s,
             world.d,
             world.time,
             self.cfg.lc_done_offset,
             self.cfg.lc_timeout,
             world.lane_width - self.cfg.lc_start_offset,
-        ):
-            world.update_geometry()
+        )
 
     def reference(self, world, k: int) -> Reference:
         """z(x_k, a_k): the reference of CAV ``k`` under its current action."""
@@ -297,7 +335,7 @@ class Planner:
         v_ref, d0, s0, length = plan(
             k,
             world.cav_idx[k],
-            world.lane,
+            self.target_lane,
             world.s,
             self.changing,
             self.lc_d0,
@@ -309,7 +347,7 @@ class Planner:
             t.kappa,
             t.kappa_off,
         )
-        lane = int(world.lane[world.cav_idx[k]])
+        lane = int(self.target_lane[k])
         if self.changing[k]:
             return Reference(lane, float(self.a_ref[k]), v_ref, d0, s0, length)
         return Reference(lane, float(self.a_ref[k]), v_ref)

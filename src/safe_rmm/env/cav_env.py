@@ -1,15 +1,20 @@
 """The multi-agent CAV environment: a PettingZoo ``ParallelEnv`` (SPEC 3).
 
-One ``step`` is one decision period. Inside it, every control tick reads like the block diagram:
+One ``step`` is one decision period and reads like the paper's block diagram (policy -> planner
+z(x, a) -> robust MPC-CBF -> vehicle):
 
-    percept = perception.perceive(world)    # noise on the others (ego exact), lane reports
-    refs  = planner.references(...)         # z(x_i, a_i)
-    res   = controller.control(scene)       # perceived state in, command out
-    world.step(commands, control_period)    # truth model, physics substeps, collisions
+    actions                                   # the policy's, checked against the masks
+    plan_step(world, planner, actions)        # z(x_i, a_i): references, target lanes
+    for each control tick:
+        scene = percept + references          # what the CAVs know (safe_rmm.env.perception)
+        controller.control(scene); world.step(...)  # commands -> truth model
+        planner.update(world)                 # finished / aborted lane changes
+        percept = perception.perceive(world)  # noise on the others (ego exact), lane reports
+    observations from the percept, rewards from the truth
 
-then the observations are built from the last percept and the rewards from the truth, one
-numba call each (:func:`~safe_rmm.env.observation.agent_view`,
-:func:`~safe_rmm.env.reward.step_terms`).
+(:mod:`safe_rmm.control.closed_loop` holds ``plan_step``; the observations and the
+rewards are one numba call each, :func:`~safe_rmm.env.observation.agent_view` and
+:func:`~safe_rmm.env.reward.step_terms`.)
 
 Fast path: when the controller offers a :class:`~safe_rmm.control.base.FastLaw` (the lane-keeping
 controller does) and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one
@@ -27,7 +32,7 @@ from pettingzoo import ParallelEnv
 
 from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import FusedLoop, can_fuse
+from safe_rmm.control.closed_loop import FusedLoop, can_fuse, follow_targets, plan_step
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -175,7 +180,7 @@ class CavEnv(ParallelEnv):
         self.world, self._loop = world, None  # the fused loop binds to each episode's world
         self.spawn = sp
         n_cav = len(self.possible_agents)
-        self.planner = Planner(cfg.planner, cfg.vehicle.a_max, n_cav)
+        self.planner = Planner(cfg.planner, cfg.vehicle.a_max, world.lane[world.cav_idx])
         self.perception.reset(np.random.default_rng(noise_ss), world)
         self.controller.reset(n_cav, int(ctrl_ss.generate_state(1)[0]))
         self.agents = list(self.possible_agents)
@@ -213,11 +218,7 @@ class CavEnv(ParallelEnv):
             self._masks if self.check_masks else None,
             self.action_names,
         )
-        lanes = self.world.lane.copy()
-        for k, agent in enumerate(self.possible_agents):
-            self.planner.set_action(self.world, k, chosen.get(agent, 0))
-        if self.perception.with_reports and not np.array_equal(lanes, self.world.lane):
-            self.percept = self.perception.relane(self.percept, self.world)
+        self._plan([chosen.get(agent, 0) for agent in self.possible_agents])
         law = self.controller.fast_law() if self.fused else None
         if law is not None and can_fuse(self.world):
             fallback, speed_sum, hits = self._ticks_fused(law)
@@ -225,6 +226,12 @@ class CavEnv(ParallelEnv):
             fallback, speed_sum, hits = self._ticks()
         self.steps += 1
         return self._finish_step(fallback, speed_sum, hits)
+
+    def _plan(self, actions: list[int]) -> None:
+        """The planner step z(x, a): every CAV's action sets its reference; a lane change
+        re-targets its lane, which the vehicle follows and reports at once."""
+        if plan_step(self.world, self.planner, actions) and self.perception.with_reports:
+            self.percept = self.perception.relane(self.percept, self.world)
 
     def _ticks(self):
         """The generic path: the controller, then the truth model, once per control tick."""
@@ -240,7 +247,8 @@ class CavEnv(ParallelEnv):
                 for v in (c.i, c.j):
                     if world.cav_pos[v] >= 0:
                         hits[world.cav_pos[v]] += 1
-            self.planner.update(world)
+            if self.planner.update(world):  # an aborted change: the vehicle follows it back
+                follow_targets(world, self.planner)
             self.percept = self.perception.perceive(world)
             speed_sum += world.state[world.cav_idx, 3]
             self.last_results = results

@@ -280,6 +280,11 @@ class World:
         self.lane[i] = lane
         self.update_geometry()
 
+    def set_lanes(self, idx: np.ndarray, lanes: np.ndarray) -> None:
+        """Re-assign vehicles ``idx`` (m,) to ``lanes`` (m,); Frenet values follow at once."""
+        self.lane[idx] = lanes
+        self.update_geometry()
+
     def n_substeps(self, duration: float) -> int:
         """Physics substeps in ``duration`` [s] (each at most ``substep``)."""
         return max(1, int(round(duration / self.substep)))
