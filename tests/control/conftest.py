@@ -2,7 +2,8 @@
 
 ``ClosedLoop(...)`` builds a :class:`~safe_rmm.sim.world.World` (truth model with actuator lag
 and physics substeps) on a straight highway or the default intersection, and steps it with a
-controller exactly as the environment does (perceived = truth + an optional error function).
+controller through the environment's own control tick (:func:`safe_rmm.control.closed_loop.tick`;
+perceived = truth + an optional error function, a fixed reference instead of the planner).
 Property-based tests can draw the initial conditions and the error, then check
 ``loop.run(...)`` results (``min_true_b``, ``collisions``, ``fallbacks``).
 """
@@ -15,7 +16,8 @@ import numpy as np
 import pytest
 
 from safe_rmm.control.barrier import BarrierConfig
-from safe_rmm.control.base import Controller, Reference, Scene
+from safe_rmm.control.base import CONTROL_TICK, Controller, Reference, Scene
+from safe_rmm.control.closed_loop import tick
 from safe_rmm.env.perception import lane_reports
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.scenarios import highway, intersection
@@ -105,11 +107,10 @@ class ClosedLoop:
         """Simulate; returns min true barrier, collisions, fallback count and statuses."""
         controller.reset(1)
         min_b, fallbacks, statuses = np.inf, 0, []
-        for _ in range(int(round(seconds / 0.05))):
-            res = controller.control(self.scene())[0]
+        for _ in range(int(round(seconds / CONTROL_TICK))):
+            res = tick(self.world, controller, self.scene(), CONTROL_TICK)[0][0]
             fallbacks += res.fallback
             statuses.append(res.status)
-            self.world.step(res.u[None], 0.05)
             min_b = min(min_b, true_min_barrier(self.world, barrier))
         return {
             "min_true_b": min_b,

@@ -1,8 +1,15 @@
-"""The closed loop below the policy: planner -> controller -> vehicle.
+"""The closed loop below the policy: planner -> controller -> vehicle, one control tick at a time.
 
-:func:`plan_step` is the planner step of a decision. The planner never writes the world;
-:func:`follow_targets` is where the vehicles take the planner's target lanes as the lanes they
-drive in.
+The block diagram of one decision period (the environment's step, :mod:`safe_rmm.env.cav_env`):
+
+    plan_step(world, planner, actions)     # z(x, a): references; a lane change re-targets
+    for each control tick:
+        scene = ...                         # perception (safe_rmm.env.perception) + references
+        tick(world, controller, scene, dt, planner)   # controller -> truth model -> planner
+
+:func:`tick` is the one control tick: the environment and the tests' closed loop call it. The
+planner never writes the world; :func:`follow_targets` is where the vehicles take the planner's
+target lanes as the lanes they drive in.
 
 Fast path (opt-in, ``CavEnv(..., fused=True)``): for a controller that offers a
 :class:`~safe_rmm.control.base.FastLaw` (stateless, per CAV, blind to the other vehicles: lane
@@ -15,9 +22,9 @@ numba call:
     tick(state, u, ...)                   # truth model, substeps, collisions, geometry
     finish_lane_changes(...)              # planner book-keeping; the vehicles follow
 
-with the same kernels in the same order as the environment's generic path, so both give the same
-numbers bit for bit (tests/env/test_fast_path.py). Nothing is skipped: physics still runs every
-substep with a collision check after each.
+with the same kernels in the same order as :func:`tick`, so both give the same numbers bit for
+bit (tests/env/test_fast_path.py). Nothing is skipped: physics still runs every substep with a
+collision check after each.
 """
 
 from __future__ import annotations
@@ -25,11 +32,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.base import FastLaw
+from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
-from safe_rmm.sim.world import World, geometry
+from safe_rmm.sim.world import Collision, World, geometry
 from safe_rmm.sim.world import tick as truth_tick
 
 
@@ -49,6 +56,25 @@ def plan_step(world: World, planner: Planner, actions) -> bool:
     follow_targets(world, planner)
     planner.start_changes(world, started)
     return True
+
+
+def tick(
+    world: World,
+    controller: Controller,
+    scene: Scene,
+    period: float,
+    planner: Planner | None = None,
+) -> tuple[list[ControlResult], list[Collision]]:
+    """One control tick: the controller's commands from ``scene`` (what the CAVs know now), the
+    truth model for ``period`` [s] (HDV drivers, physics substeps, collisions), then the
+    ``planner``'s lane-change book-keeping (finished and aborted changes; the vehicles follow an
+    aborted change back). Returns the controller's results (one per CAV) and the collision
+    onsets."""
+    results = controller.control(scene)
+    collisions = world.step(np.array([r.u for r in results]), period)
+    if planner is not None and planner.update(world):
+        follow_targets(world, planner)
+    return results, collisions
 
 
 @njit(cache=True)

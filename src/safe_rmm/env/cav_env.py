@@ -7,12 +7,11 @@ z(x, a) -> robust MPC-CBF -> vehicle):
     plan_step(world, planner, actions)        # z(x_i, a_i): references, target lanes
     for each control tick:
         scene = percept + references          # what the CAVs know (safe_rmm.env.perception)
-        controller.control(scene); world.step(...)  # commands -> truth model
-        planner.update(world)                 # finished / aborted lane changes
+        tick(world, controller, scene, dt, planner)  # controller -> truth model -> planner
         percept = perception.perceive(world)  # noise on the others (ego exact), lane reports
     observations from the percept, rewards from the truth
 
-(:mod:`safe_rmm.control.closed_loop` holds ``plan_step``; the observations and the
+(:mod:`safe_rmm.control.closed_loop` holds ``plan_step`` and ``tick``; the observations and the
 rewards are one numba call each, :func:`~safe_rmm.env.observation.agent_view` and
 :func:`~safe_rmm.env.reward.step_terms`.)
 
@@ -32,7 +31,7 @@ from pettingzoo import ParallelEnv
 
 from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import FusedLoop, can_fuse, follow_targets, plan_step
+from safe_rmm.control.closed_loop import FusedLoop, can_fuse, plan_step, tick
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -234,22 +233,23 @@ class CavEnv(ParallelEnv):
             self.percept = self.perception.relane(self.percept, self.world)
 
     def _ticks(self):
-        """The generic path: the controller, then the truth model, once per control tick."""
+        """The control ticks of one decision period: what the CAVs know, the controller and the
+        truth model (:func:`~safe_rmm.control.closed_loop.tick`), then perception."""
         world, env_cfg = self.world, self.cfg.env
         n_cav, ticks = len(self.possible_agents), env_cfg.ticks_per_decision
         fallback_ticks, speed_sum, hits = np.zeros(n_cav), np.zeros(n_cav), np.zeros(n_cav)
         for _ in range(ticks):
-            results = self.controller.control(self._scene())
+            results, collisions = tick(
+                world, self.controller, self._scene(), env_cfg.control_period, self.planner
+            )
+            self.percept = self.perception.perceive(world)
             if self.cfg.planner.coordinated:
                 self._note_refusals(results)
             fallback_ticks += [r.fallback for r in results]
-            for c in world.step(np.array([r.u for r in results]), env_cfg.control_period):
+            for c in collisions:
                 for v in (c.i, c.j):
                     if world.cav_pos[v] >= 0:
                         hits[world.cav_pos[v]] += 1
-            if self.planner.update(world):  # an aborted change: the vehicle follows it back
-                follow_targets(world, self.planner)
-            self.percept = self.perception.perceive(world)
             speed_sum += world.state[world.cav_idx, 3]
             self.last_results = results
         return fallback_ticks / ticks, speed_sum, hits
