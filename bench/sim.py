@@ -2,8 +2,10 @@
 
 Measures simulated seconds per wall-clock second and agent decisions per second for
 
-* ours: ``safe_rmm.make_env(scenario, seed=k)`` for ``intersection`` and ``highway`` (default
-  controller), every agent sending action 0 (KEEP_LANE_MAX, "full throttle");
+* ours: ``safe_rmm.make_env(scenario, seed=k, fused=True)`` for ``intersection`` and ``highway``
+  (default controller, lane keeping, on its fused fast path), every agent sending action 0
+  (KEEP_LANE_MAX, "full throttle"); with ``--generic`` also on the generic per-tick path
+  (``fused=False``), side by side (``fused_speedup``);
 * peer: highway-env 1.12.1 ``intersection-v0`` and ``highway-fast-v0`` with 3 controlled
   vehicles (MultiAgentAction of DiscreteMetaAction, MultiAgentObservation of Kinematics),
   every controlled vehicle sending IDLE (1), rendering off.
@@ -73,11 +75,15 @@ def _timed(
     }
 
 
-def bench_ours(scenario: str, budget: float, episode_time: float | None = None) -> dict[str, float]:
+def bench_ours(
+    scenario: str, budget: float, episode_time: float | None = None, fused: bool = True
+) -> dict[str, float]:
+    """Ours with the default (lane-keeping) controller; ``fused``: the fused decision loop
+    (:func:`safe_rmm.control.closed_loop.run_decision`), else the per-tick generic path."""
     import safe_rmm
 
     extra = {} if episode_time is None else {"episode_time": episode_time}
-    env = safe_rmm.make_env(scenario, seed=0, **extra)
+    env = safe_rmm.make_env(scenario, seed=0, fused=fused, **extra)
 
     def reset(seed: int) -> None:
         env.reset(seed=seed)
@@ -131,6 +137,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--json", type=Path, default=Path("results/bench/sim.json"))
     parser.add_argument("--only", choices=("ours", "peer", "both"), default="both")
     parser.add_argument(
+        "--generic",
+        action="store_true",
+        help="also time ours on the generic per-tick path (fused=False), for the fused loop's "
+        "speed-up",
+    )
+    parser.add_argument(
         "--episode-time",
         type=float,
         help="shorter episodes of ours [s] (smoke tests); default the scenario's",
@@ -146,6 +158,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             extra = {"episode_time": args.episode_time} if side == "ours" else {}
             result[side][name] = fn(name, args.seconds, **extra)
 
+    if args.generic and args.only != "peer":
+        result["ours_generic"] = {}
+        for name in OURS:
+            print(f"running ours-generic/{name} ...", file=sys.stderr, flush=True)
+            extra = {"episode_time": args.episode_time}
+            result["ours_generic"][name] = bench_ours(name, args.seconds, fused=False, **extra)
+        result["fused_speedup"] = {
+            name: result["ours"][name]["sim_s_per_s"] / result["ours_generic"][name]["sim_s_per_s"]
+            for name in OURS
+        }
     result["ratios"] = {
         ours: result["ours"][ours]["sim_s_per_s"] / result["peer"][peer]["sim_s_per_s"]
         if ours in result["ours"] and peer in result["peer"]
@@ -166,12 +188,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
 
     print(f"{'case':<24}{'sim-s / wall-s':>16}{'decisions / s':>16}{'episodes':>10}")
-    for side in ("ours", "peer"):
-        for name, r in result[side].items():
+    for side in ("ours", "ours_generic", "peer"):
+        for name, r in result.get(side, {}).items():
             print(
                 f"{side + '/' + name:<24}{r['sim_s_per_s']:>16.1f}"
                 f"{r['decisions_per_s']:>16.1f}{r['episodes']:>10d}"
             )
+    for name, ratio in result.get("fused_speedup", {}).items():
+        print(f"fused / generic path, {name}: {ratio:.2f}x")
     for ours, ratio in result["ratios"].items():
         if ratio is not None:
             print(f"ratio {ours} / {PAIRS[ours]}: {ratio:.1f}x (target {TARGET_RATIO}x)")

@@ -50,6 +50,7 @@ def make_env(
     config=None,
     config_file: str | None = None,
     sets=(),
+    fused: bool = False,
     **overrides,
 ):
     """Build the PettingZoo ``ParallelEnv`` of ``scenario`` (SPEC 3).
@@ -66,6 +67,7 @@ def make_env(
             (:mod:`safe_rmm.sumo`; needs the ``sumo`` extra); overrides ``env.backend``.
         config: a ready :class:`safe_rmm.settings.Config` (then no other overrides apply).
         config_file, sets: a TOML file and ``"section.field=value"`` overrides.
+        fused: opt in to the fused fast path of lane keeping (:class:`CavEnv`; same numbers).
         **overrides: a section name with a dict (``scenario={"n_lanes": 4}``) or a bare field
             name owned by exactly one section (``n_lanes=4``, ``decision_period=0.1``).
     """
@@ -86,7 +88,9 @@ def make_env(
         config = load_config(
             scenario, overrides={"env": {"backend": backend}}, base=config.model_dump(mode="json")
         )
-    return CavEnv(config, noise=noise, controller=_controller(controller, config), seed=seed)
+    return CavEnv(
+        config, noise=noise, controller=_controller(controller, config), seed=seed, fused=fused
+    )
 
 
 def _controller(controller, config):

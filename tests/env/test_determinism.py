@@ -150,8 +150,8 @@ class _NoFastLaw(LaneKeepingController):
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_fused_and_generic_paths_agree(scenario):
     """The env's docstring: the fused decision loop gives the same numbers bit for bit."""
-    fast = safe_rmm.make_env(scenario, noise="rand", seed=3)
-    slow = safe_rmm.make_env(scenario, noise="rand", seed=3, controller=_NoFastLaw())
+    fast = safe_rmm.make_env(scenario, noise="rand", seed=3, fused=True)
+    slow = safe_rmm.make_env(scenario, noise="rand", seed=3, controller=_NoFastLaw(), fused=True)
     of, _ = fast.reset()
     os_, _ = slow.reset()
     rng = np.random.default_rng(3)

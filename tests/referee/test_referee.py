@@ -87,6 +87,7 @@ def test_export_does_not_change_the_episode(tmp_path):
     """Tracing runs the substeps one at a time (and not the fused fast path): same record."""
     cfg = load_config("intersection", sets=["scenario.episode_time=5.0"])
     env = EnvSpec(cfg, "rand", "simple")()
+    env.fused = True  # opt in: the plain episode takes the fused fast path
     probe = lambda e: float(e.world.state[:, :4].sum())  # noqa: E731  (the whole state)
     plain = run_episode(env, KLM(env), 11, barrier_probe=probe, spawn_probe=probe).to_dict()
     traced = run_episode(env, KLM(env), 11, barrier_probe=probe, spawn_probe=probe, trace=True)

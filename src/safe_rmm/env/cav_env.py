@@ -15,10 +15,12 @@ z(x, a) -> robust MPC-CBF -> vehicle):
 rewards are one numba call each, :func:`~safe_rmm.env.observation.agent_view` and
 :func:`~safe_rmm.env.reward.step_terms`.)
 
-Fast path: when the controller offers a :class:`~safe_rmm.control.base.FastLaw` (the lane-keeping
-controller does) and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one
-numba call, :func:`~safe_rmm.control.closed_loop.run_decision`, built from the same kernels in the
-same order (same numbers bit for bit; ``CavEnv(..., fused=False)`` forces the generic path).
+Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
+controller offers a :class:`~safe_rmm.control.base.FastLaw` (only lane keeping, ``simple``, does)
+and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one numba call,
+:func:`~safe_rmm.control.closed_loop.run_decision`, built from the same kernels in the same order
+(same numbers bit for bit, tests/env/test_fast_path.py; about 3x the decisions per second of lane
+keeping, ``bench/sim.py --generic``).
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ class CavEnv(ParallelEnv):
         noise: name of the uncertainty model (``none``, ``rand``, ``err_t``, ``err_v``).
         controller: low-level controller (default: :class:`LaneKeepingController`).
         seed: seed of the first episode (``reset(seed=...)`` overrides it).
-        fused: allow the fused fast path when the controller offers one.
+        fused: take the fused fast path when the controller offers one (opt-in; same numbers).
     """
 
     metadata = {"name": "safe_rmm_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
@@ -82,7 +84,7 @@ class CavEnv(ParallelEnv):
         controller: Controller | None = None,
         seed: int | None = None,
         render_mode: str | None = "rgb_array",
-        fused: bool = True,
+        fused: bool = False,
     ) -> None:
         self.cfg, self.noise_name, self.fused = cfg, noise, fused
         self.noise = make_noise(noise, cfg.noise)
