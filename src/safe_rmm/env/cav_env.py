@@ -12,7 +12,7 @@ z(x, a) -> robust MPC-CBF -> vehicle):
     observations from the percept, rewards from the truth
 
 (:mod:`safe_rmm.control.closed_loop` holds ``plan_step`` and ``tick``; the observations and the
-rewards are one numba call each, :func:`~safe_rmm.env.observation.agent_view` and
+rewards are one numba call each, :func:`~safe_rmm.env.view.agent_view` and
 :func:`~safe_rmm.env.reward.step_terms`.)
 
 Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
@@ -40,9 +40,9 @@ from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
-from safe_rmm.env.observation import agent_view, view_constants
 from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, term_dict, weights
+from safe_rmm.env.view import agent_view, view_constants
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers
