@@ -42,13 +42,19 @@ from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, term_dict, weights
-from safe_rmm.env.view import agent_view, view_constants
+from safe_rmm.env.view import (
+    STATE_PER_VEHICLE,
+    agent_view,
+    conflict_features,
+    critic_state,
+    lane_block,
+    view_constants,
+)
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers
 from safe_rmm.sim.world import HDV, World
 
-STATE_PER_VEHICLE = 9
 _DEFAULT = ControlResult(np.zeros(2))
 _FAST_INFO = {
     "status": _DEFAULT.status,
@@ -383,11 +389,13 @@ class CavEnv(ParallelEnv):
             world.time / self.cfg.scenario.episode_time,
             *self._view_constants,
         )
-        reports, ocfg = percept.reports, self.cfg.observation
-        if ocfg.lane_features:
-            feats = np.concatenate([feats, self._lane_block(reports)], axis=1)
-        if ocfg.conflict_features:
-            feats = np.concatenate([feats, self._conflict_block(slots, reports)], axis=1)
+        cfg = self.cfg
+        if cfg.observation.lane_features:
+            block = lane_block(cfg.observation, world, self.lanes, percept)
+            feats = np.concatenate([feats, block], axis=1)
+        if cfg.observation.conflict_features:
+            block = conflict_features(cfg, world, slots, percept, self.planner.intent)
+            feats = np.concatenate([feats, block], axis=1)
         restrict = self.controller.action_mask  # None: the planner's masks stand
         if restrict is not None:
             scene = self._scene()
@@ -401,42 +409,6 @@ class CavEnv(ParallelEnv):
         }
         self._masks = {a: o["action_mask"] for a, o in obs.items()}
         return obs, errors
-
-    def _lane_block(self, reports: np.ndarray) -> np.ndarray:
-        """:func:`~safe_rmm.env.observation.lane_features` of every CAV, from the lane
-        ``reports`` (n, n_lanes) of this instant."""
-        world, idx = self.world, self.world.cav_idx
-        own = world.lane[idx]
-        lanes = np.stack([own, self.lanes.left[own], self.lanes.right[own]], axis=1)
-        psi = world.state[idx, 2]
-        return obs_mod.lane_features(
-            self.cfg.observation,
-            self.truth[idx],
-            idx,
-            np.stack([np.cos(psi), np.sin(psi)], axis=1),
-            self.perceived,
-            reports > 0.0,
-            lanes.astype(np.int64),
-        )
-
-    def _conflict_block(self, slots: np.ndarray, reports: np.ndarray) -> np.ndarray:
-        """:func:`~safe_rmm.env.conflicts.conflict_block` of every CAV from this instant's
-        lane ``reports`` and the observed ``slots``."""
-        from safe_rmm.env.conflicts import conflict_block
-
-        bc, pc = self.cfg.barrier, self.cfg.planner
-        clear = 0.5 * (bc.length + bc.width) + bc.clearance
-        return conflict_block(
-            self.world,
-            slots,
-            self.perceived,
-            reports > 0.0,
-            self.planner.intent,
-            pc.intent_levels,
-            self.cfg.observation.pos_scale,
-            clear,
-            bc.cross_range,
-        )
 
     @property
     def last_results(self) -> list[ControlResult]:
@@ -465,17 +437,17 @@ class CavEnv(ParallelEnv):
 
     # ---------------------------------------------------------- state/render
     def state(self) -> np.ndarray:
-        """Global state for a centralised critic, (n_vehicles * 9 + 1,) float32, true values."""
-        world, vs, ps = self.world, self.cfg.observation.vel_scale, 100.0
-        st, out = world.state, np.empty(world.n * STATE_PER_VEHICLE + 1, dtype=np.float32)
-        per = out[:-1].reshape(world.n, STATE_PER_VEHICLE)
-        per[:, 0], per[:, 1] = st[:, 0] / ps, st[:, 1] / ps
-        per[:, 2], per[:, 3] = self.truth[:, 2] / vs, self.truth[:, 3] / vs
-        per[:, 4], per[:, 5] = np.cos(st[:, 2]), np.sin(st[:, 2])
-        per[:, 6], per[:, 7], per[:, 8] = self._is_hdv, world.crashed, 0.0
-        per[world.cav_idx, 8] = self.progress
-        out[-1] = world.time / self.cfg.scenario.episode_time
-        return out
+        """Global state for a centralised critic, (n_vehicles * 9 + 1,) float32, true values
+        (:func:`~safe_rmm.env.view.critic_state`)."""
+        world, cfg = self.world, self.cfg
+        return critic_state(
+            world,
+            self.truth,
+            self._is_hdv,
+            self.progress,
+            cfg.observation.vel_scale,
+            world.time / cfg.scenario.episode_time,
+        )
 
     def episode_stats(self) -> dict:
         """Summary of the episode so far: collisions involving a CAV, whether there was one,

@@ -4,7 +4,8 @@ From the instant's :class:`~safe_rmm.env.perception.Percept` and the world it bu
 features and the observation (:mod:`safe_rmm.env.observation`), the planner's action masks
 (:func:`~safe_rmm.control.planner.action_masks`) and the perception errors on the others
 (``infos[agent]["perception_error"]``); :func:`view_constants` gathers the arguments that stay
-the same all episode.
+the same all episode. :func:`lane_block` and :func:`conflict_features` add the optional feature
+blocks, and :func:`critic_state` is the true global state of a centralised critic.
 """
 
 from __future__ import annotations
@@ -13,14 +14,19 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.planner import action_masks
+from safe_rmm.env.conflicts import conflict_block
 from safe_rmm.env.observation import (
     N_EGO,
     PER_OTHER,
     ObservationConfig,
     ego_features,
+    lane_features,
     lat_scale,
     observe_kernel,
 )
+from safe_rmm.env.perception import Percept
+
+STATE_PER_VEHICLE = 9  # critic_state's features per vehicle
 
 
 @njit(cache=True)
@@ -182,3 +188,66 @@ def agent_view(
         others_error(error, cav_idx),
         slots,
     )
+
+
+def lane_block(cfg: ObservationConfig, world, lanes, percept: Percept) -> np.ndarray:
+    """:func:`~safe_rmm.env.observation.lane_features` of every CAV (n_cav, 9) from the lane
+    reports of ``percept``; ``lanes`` is the road's :class:`~safe_rmm.control.lanes.LaneTable`."""
+    on_lane = _reported(percept)
+    idx = world.cav_idx
+    own = world.lane[idx]
+    ids = np.stack([own, lanes.left[own], lanes.right[own]], axis=1)
+    psi = world.state[idx, 2]
+    return lane_features(
+        cfg,
+        percept.truth[idx],
+        idx,
+        np.stack([np.cos(psi), np.sin(psi)], axis=1),
+        percept.perceived,
+        on_lane,
+        ids.astype(np.int64),
+    )
+
+
+def conflict_features(cfg, world, slots: np.ndarray, percept: Percept, intent) -> np.ndarray:
+    """:func:`~safe_rmm.env.conflicts.conflict_block` of every CAV from the lane reports of
+    ``percept`` and the observed ``slots`` (n_cav, k); ``cfg`` is the run configuration (its
+    barrier's body and clearance, the planner's intent levels), ``intent`` (n_cav,) the CAVs'
+    levels."""
+    bc = cfg.barrier
+    clear = 0.5 * (bc.length + bc.width) + bc.clearance
+    return conflict_block(
+        world,
+        slots,
+        percept.perceived,
+        _reported(percept),
+        intent,
+        cfg.planner.intent_levels,
+        cfg.observation.pos_scale,
+        clear,
+        bc.cross_range,
+    )
+
+
+def _reported(percept: Percept) -> np.ndarray:
+    """(n, n_lanes) bool: the lanes every vehicle is reported on."""
+    if percept.reports is None:
+        raise ValueError("the lane and conflict features need the lane reports (Perception)")
+    return percept.reports > 0.0
+
+
+def critic_state(world, truth, is_hdv, progress, vel_scale: float, time_frac: float) -> np.ndarray:
+    """Global state for a centralised critic, (n * 9 + 1,) float32, true values: per vehicle
+    x, y / 100 m, vx, vy / ``vel_scale``, cos, sin psi, is_hdv (n,), crashed, route progress
+    (CAVs, ``progress`` (n_cav,); 0 for HDVs); then ``time_frac``, the elapsed share of the
+    episode. ``truth`` (n, 4) is (x, y, vx, vy)."""
+    vs, ps = vel_scale, 100.0
+    st, out = world.state, np.empty(world.n * STATE_PER_VEHICLE + 1, dtype=np.float32)
+    per = out[:-1].reshape(world.n, STATE_PER_VEHICLE)
+    per[:, 0], per[:, 1] = st[:, 0] / ps, st[:, 1] / ps
+    per[:, 2], per[:, 3] = truth[:, 2] / vs, truth[:, 3] / vs
+    per[:, 4], per[:, 5] = np.cos(st[:, 2]), np.sin(st[:, 2])
+    per[:, 6], per[:, 7], per[:, 8] = is_hdv, world.crashed, 0.0
+    per[world.cav_idx, 8] = progress
+    out[-1] = time_frac
+    return out
