@@ -53,6 +53,33 @@ in time until the leader stops, so it is smallest at either end: at the start an
 stop. Under braking at ``beta``, ``d/dt (r_long + v^2 / (2 beta)) = 0``, so ``h`` rises by
 ``tau beta`` per second; the same holds exactly per stage of the discretised model. ``h >= 0``
 is therefore controlled-invariant, and the DT-CBF rows keep it.
+
+What is kept, exactly (one step). Fix a CAV, a control tick ``k`` and a vehicle ``j`` that
+its selection at ``k`` constrains with case ``c``: the case, the frame ``theta_k``, the scale
+and (case i) the in-path hypothesis are all chosen from the *perception*. Suppose (a) ``j``'s
+true (x, y, vx, vy) lies in the box ``z_hat +- eps``; (b) over the stage ``j``'s true position
+stays in that box's constant-velocity tube, whose along-lane velocity is clipped at 0 for the
+cases other than (iii) (``no_reverse``); (c) the QP is solved, the plan's first stage passes
+the nonlinear DT-CBF check (``MpcConfig.cbf_tol``) and is applied, not the fallback; (d) the
+worst case ``b_k`` over the box is ``>= 0``. Then the case-``c`` barrier at ``j``'s true
+position one stage later is ``>= (1 - gamma) b_k - cbf_tol >= -cbf_tol``: the vertex value is
+the exact minimum over the tube's box, which contains the truth by (a) and (b). By induction
+the barrier stays ``>= -cbf_tol`` while the pair stays selected with the same case and frame,
+with no fallback, and (a) and (b) hold. Nothing is claimed across: a pair newly selected or
+whose case changed; a fallback; a worst case already negative (recovery asks only
+``b_{k+1} >= b_k``); a vehicle that moves backward along the ego lane while (b) assumes it
+does not (an oncoming vehicle whose velocity error makes it look possibly along: it is then a
+case-i vehicle, not a crossing one); the frame turning between ticks. Contact needs more than
+a negative barrier: ``b >= 0`` of *any* case excludes overlap (coverage, above), and the
+crossing ellipse (``a v0`` = 7 m) reaches beyond the conflict zone a yielder stops at.
+
+This is the controller's own barrier. The evaluation metric
+(:func:`safe_rmm.eval.metrics.true_min_barrier`) re-selects pairs and cases from the truth,
+so it goes negative where the kept barrier does not (a vehicle whose box reaches both the ego's
+corridor and a crossing lane: case i for the controller, case iii for the metric, two
+ellipses). :mod:`safe_rmm.eval.barrier_audit` evaluates the kept barrier at the truth every
+tick and files each negative under the premise that failed; ``tests/eval/
+test_barrier_audit.py`` checks that none is left unexplained on episodes where they occur.
 """
 
 from __future__ import annotations
