@@ -38,9 +38,8 @@ GRID = (
     "n_cavs=7",
     "n_cavs=8",
     "n_cavs=6;cav_spawn_range=[10,30]",
-    "n_cavs=8;cav_spawn_range=[10,30]",
     "n_cavs=6;n_hdvs=0",
-    "n_cavs=8;cav_spawn_range=[10,30];cav_speed_range=[8,11]",
+    "n_cavs=6;cav_spawn_range=[10,25];cav_speed_range=[8,11]",
 )
 CHEAP = ("keep_lane_max", "first_come", "random")
 SHORT = (*CHEAP, "order_oracle")
@@ -73,6 +72,7 @@ def headroom(cells: dict[str, dict]) -> dict:
         row[name] = {"diff": m, "low": lo, "high": hi, "share": m / ref}
         row[name] |= {"share_low": lo / ref, "share_high": hi / ref}
     row["collision_episodes"] = {p: c["collision_episodes"] for p, c in cells.items()}
+    row["returns"] = {p: v.tolist() for p, v in series.items()}  # per episode, paired
     row["seconds_per_episode"] = {p: c["seconds_per_episode"] for p, c in cells.items()}
     return row
 
