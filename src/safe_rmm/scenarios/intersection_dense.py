@@ -11,7 +11,10 @@ rear-end a CAV that slows down for the box, a collision no controller of the CAV
 avoid). The episodes are long enough for every CAV to cross.
 
 Demand knobs (item 2 of issue 16): ``n_cavs``, ``cav_spawn_range`` (how spread the arrivals
-are), ``cav_speed_range`` and ``n_hdvs``.
+are), ``cav_speed_range`` and ``n_hdvs``. ``bench/demand.py`` measures the headroom of the
+crossing order against them; of the settings measured (6-8 CAVs, spawn ranges down to
+10-25 m, speeds up to 8-11 m/s, no HDVs) none beat the default clearly (6 episodes each, every
+interval overlapping), so the defaults stay as first tuned.
 """
 
 from __future__ import annotations
