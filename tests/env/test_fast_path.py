@@ -100,6 +100,14 @@ def test_fused_path_is_used_and_can_be_refused():
 
     assert Custom().fast_law() is None
 
+    class Declared(LaneKeepingController):  # ... unless it declares the law unchanged
+        fusable = True
+
+        def control(self, scene):
+            return super().control(scene)
+
+    assert Declared().fast_law() is not None
+
 
 def test_mobil_falls_back_to_the_generic_path():
     # MOBIL runs in Python between ticks, so the fused loop must not be used; results still agree

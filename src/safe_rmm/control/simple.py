@@ -67,9 +67,20 @@ def lane_keeping(
 
 
 class LaneKeepingController(Controller):
-    """Pure pursuit + capped reference acceleration."""
+    """Pure pursuit + capped reference acceleration.
+
+    ``fusable``: whether :meth:`fast_law` may stand in for :meth:`control` (it is exactly
+    :func:`lane_keeping`). A subclass that defines its own ``control`` is not fusable unless it
+    says so (``fusable = True``), so the fused loop never bypasses a changed law.
+    """
 
     name = "simple"
+    fusable = True
+
+    def __init_subclass__(cls, **kw) -> None:
+        super().__init_subclass__(**kw)
+        if "control" in vars(cls) and "fusable" not in vars(cls):
+            cls.fusable = False
 
     def __init__(self, cfg: SimpleConfig | None = None) -> None:
         self.cfg = cfg or SimpleConfig()
@@ -105,8 +116,7 @@ class LaneKeepingController(Controller):
         return out
 
     def fast_law(self) -> FastLaw | None:
-        # a subclass that changes control() must not be bypassed by the fused loop
-        if type(self).control is not LaneKeepingController.control:
+        if not self.fusable:
             return None
         if self._fast is None or self._fast[0] is not self.cfg:
             self._fast = (self.cfg, FastLaw(LANE_KEEPING, np.array([self.cfg.speed_gain])))
