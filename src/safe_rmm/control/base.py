@@ -100,6 +100,15 @@ class ControlResult:
     solve_time: float = 0.0
     info: dict = field(default_factory=dict)
 
+    def as_info(self) -> dict:
+        """``infos[agent]["controller"]``: status, fallback, solve time [s] and ``info``."""
+        return {
+            "status": self.status,
+            "fallback": self.fallback,
+            "solve_time": self.solve_time,
+            **self.info,
+        }
+
 
 @dataclass(frozen=True)
 class FastLaw:

@@ -55,13 +55,7 @@ from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers
 from safe_rmm.sim.world import HDV, World
 
-_DEFAULT = ControlResult(np.zeros(2))
-_FAST_INFO = {
-    "status": _DEFAULT.status,
-    "fallback": _DEFAULT.fallback,
-    "solve_time": _DEFAULT.solve_time,
-    **_DEFAULT.info,
-}  # what a FastLaw reports
+_FAST_INFO = ControlResult(np.zeros(2)).as_info()  # what a FastLaw reports
 
 
 @functools.lru_cache(maxsize=16)
@@ -425,15 +419,7 @@ class CavEnv(ParallelEnv):
         """``infos[agent]["controller"]``: how the last command of CAV ``k`` was obtained."""
         if self._results is None:  # fast path: a plain ControlResult, without building it
             return _FAST_INFO.copy()
-        if not self._results:
-            return {}
-        res = self._results[k]
-        return {
-            "status": res.status,
-            "fallback": res.fallback,
-            "solve_time": res.solve_time,
-            **res.info,
-        }
+        return self._results[k].as_info() if self._results else {}
 
     # ---------------------------------------------------------- state/render
     def state(self) -> np.ndarray:
