@@ -26,6 +26,7 @@ keeping, ``bench/sim.py --generic``).
 from __future__ import annotations
 
 import functools
+from typing import cast
 
 import numpy as np
 from gymnasium import spaces
@@ -52,7 +53,7 @@ from safe_rmm.env.view import (
 )
 from safe_rmm.scenarios import SCENARIOS, Layout
 from safe_rmm.settings import Config
-from safe_rmm.sim.drivers import HdvDrivers
+from safe_rmm.sim.drivers import HdvDrivers, StopGo
 from safe_rmm.sim.world import HDV, World
 
 _FAST_INFO = ControlResult(np.zeros(2)).as_info()  # what a FastLaw reports
@@ -127,8 +128,10 @@ class CavEnv(ParallelEnv):
         self._stop_s = np.array([stops.get(i, 0.0) for i in range(len(self.layout.road.lanes))])
         self._weights = weights(cfg.reward)
         self._root = np.random.SeedSequence(seed)
-        self.world: World | None = None
+        self._world: World | None = None
         self._loop: FusedLoop | None = None
+        self._results: list[ControlResult] | None = []  # None: built from _fast_u on demand
+        self._fast_u = np.zeros((0, 2))
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Space:
@@ -147,7 +150,14 @@ class CavEnv(ParallelEnv):
 
     @property
     def sim_time(self) -> float:
-        return self.world.time if self.world is not None else 0.0
+        return self._world.time if self._world is not None else 0.0
+
+    @property
+    def world(self) -> World:
+        """The episode's true world (after :meth:`reset`)."""
+        if self._world is None:
+            raise RuntimeError("the environment has no world before reset()")
+        return self._world
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -162,12 +172,14 @@ class CavEnv(ParallelEnv):
             cfg.scenario, self.layout, np.random.default_rng(spawn_ss), cfg.vehicle
         )
         hdv = np.nonzero(sp.kind == HDV)[0]
+        world: World
         if cfg.env.backend == "sumo":  # HDVs driven by SUMO (safe_rmm.sumo); not fusable
             from safe_rmm.sumo.backend import SumoWorld
 
             world = SumoWorld.spawn(self.layout, cfg, sp, int(drivers_ss.generate_state(1)[0]))
         else:
-            drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, sp.stop_go, cfg.drivers)
+            stop_go = cast(StopGo | None, sp.stop_go)
+            drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, stop_go, cfg.drivers)
             world = World(
                 self.layout.road,
                 cfg.vehicle,
@@ -178,7 +190,7 @@ class CavEnv(ParallelEnv):
                 cfg.env.substep,
                 self.layout.road.lanes[0].width,
             )
-        self.world, self._loop = world, None  # the fused loop binds to each episode's world
+        self._world, self._loop = world, None  # the fused loop binds to each episode's world
         self.spawn = sp
         n_cav = len(self.possible_agents)
         self.planner = Planner(cfg.planner, cfg.vehicle.a_max, world.lane[world.cav_idx])
