@@ -17,7 +17,7 @@ import pytest
 
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, Controller, Reference, Scene
-from safe_rmm.control.closed_loop import tick
+from safe_rmm.control.closed_loop import scene_of, tick
 from safe_rmm.env.perception import lane_reports
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.scenarios import highway, intersection
@@ -83,23 +83,7 @@ class ClosedLoop:
         truth = np.concatenate([w.state[:, :2], w.velocity()], axis=1)
         err = np.zeros_like(truth) if self.error is None else self.error(w.time, truth)
         err[0] = 0.0
-        idx = w.cav_idx
-        return Scene(
-            w.state[idx].copy(),
-            idx,
-            w.lane[idx],
-            w.s[idx],
-            w.d[idx],
-            (truth + err)[None],
-            w.kind,
-            w.length,
-            w.width,
-            [self.ref],
-            w.road,
-            w.time,
-            self.vehicle,
-            lane_reports(w),
-        )
+        return scene_of(w, (truth + err)[None], [self.ref], self.vehicle, lane_reports(w))
 
     def run(
         self, controller: Controller, seconds: float, barrier: BarrierConfig | None = None

@@ -7,7 +7,8 @@ The block diagram of one decision period (the environment's step, :mod:`safe_rmm
         scene = ...                         # perception (safe_rmm.env.perception) + references
         tick(world, controller, scene, dt, planner)   # controller -> truth model -> planner
 
-:func:`tick` is the one control tick: the environment and the tests' closed loop call it. The
+:func:`tick` is the one control tick and :func:`scene_of` the one way to say what the CAVs know
+at it: the environment and the tests' closed loop call both. The
 planner never writes the world; :func:`follow_targets` is where the vehicles take the planner's
 target lanes as the lanes they drive in.
 
@@ -32,10 +33,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
+from safe_rmm.control.base import Controller, ControlResult, FastLaw, Reference, Scene
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
+from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import Collision, World, geometry
 from safe_rmm.sim.world import tick as truth_tick
 
@@ -56,6 +58,39 @@ def plan_step(world: World, planner: Planner, actions) -> bool:
     follow_targets(world, planner)
     planner.start_changes(world, started)
     return True
+
+
+def scene_of(
+    world: World,
+    others: np.ndarray,
+    refs: list[Reference],
+    vehicle: VehicleConfig,
+    lane_reports: np.ndarray | None = None,
+    intent: np.ndarray | None = None,
+    intent_levels: int = 2,
+) -> Scene:
+    """What ``world``'s CAVs know now: their exact own states and Frenet values, ``others``
+    (n_cav, n, 4) the perceived (x, y, vx, vy) of every vehicle as each CAV sees it, the
+    references ``refs`` (one per CAV) and the optional V2V/V2I channels (see :class:`Scene`)."""
+    idx = world.cav_idx
+    return Scene(
+        world.state[idx],
+        idx,
+        world.lane[idx],
+        world.s[idx],
+        world.d[idx],
+        others,
+        world.kind,
+        world.length,
+        world.width,
+        refs,
+        world.road,
+        world.time,
+        vehicle,
+        lane_reports,
+        intent,
+        intent_levels,
+    )
 
 
 def tick(

@@ -34,7 +34,7 @@ from pettingzoo import ParallelEnv
 
 from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import FusedLoop, can_fuse, plan_step, tick
+from safe_rmm.control.closed_loop import FusedLoop, can_fuse, plan_step, scene_of, tick
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
@@ -355,25 +355,13 @@ class CavEnv(ParallelEnv):
 
     def _scene(self) -> Scene:
         """What the CAVs know now (:attr:`percept`), with the planner's references."""
-        world = self.world
-        idx = world.cav_idx
-        reports = self.percept.reports if self.controller.wants_lane_reports else None
-        pc = self.cfg.planner
-        return Scene(
-            world.state[idx],
-            idx,
-            world.lane[idx],
-            world.s[idx],
-            world.d[idx],
+        world, pc = self.world, self.cfg.planner
+        return scene_of(
+            world,
             self.perceived,
-            world.kind,
-            world.length,
-            world.width,
             self.planner.references(world),
-            world.road,
-            world.time,
             self.cfg.vehicle,
-            reports,
+            self.percept.reports if self.controller.wants_lane_reports else None,
             self.planner.intent.copy() if pc.coordinated else None,
             pc.intent_levels,
         )
