@@ -9,7 +9,7 @@ from pettingzoo.test import parallel_api_test
 
 import safe_rmm
 from safe_rmm.control.actions import FIRST_LEVEL, KEEP_LANE_MAX
-from safe_rmm.control.closed_loop import can_fuse
+from safe_rmm.control.fused import can_fuse
 from safe_rmm.sim.drivers import RUNNER, STOP_GO
 from safe_rmm.sumo.backend import SumoWorld
 from safe_rmm.sumo.bridge import SumoVehicleLost

@@ -112,7 +112,7 @@ class ControlResult:
 
 @dataclass(frozen=True)
 class FastLaw:
-    """A controller law the fused closed loop (:mod:`safe_rmm.control.closed_loop`) can run.
+    """A controller law the fused closed loop (:mod:`safe_rmm.control.fused`) can run.
 
     ``code`` names the numba law (e.g. :data:`safe_rmm.control.simple.LANE_KEEPING`) and
     ``params`` (p,) float64 are its parameters. The law must give exactly what

@@ -23,7 +23,7 @@ and the controller reads it from the :class:`~safe_rmm.control.base.Scene`. A re
 
 The planner state is a struct of arrays over the CAVs; the per-tick work (speed caps, offsets,
 lane-change completion, action masks) is done by the numba kernels below for all CAVs at once, and
-the fused closed loop (:mod:`safe_rmm.control.closed_loop`) calls the same kernels.
+the fused closed loop (:mod:`safe_rmm.control.fused`) calls the same kernels.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ rewards are one numba call each, :func:`~safe_rmm.env.view.agent_view` and
 Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
 controller offers a :class:`~safe_rmm.control.base.FastLaw` (only lane keeping, ``simple``, does)
 and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one numba call,
-:func:`~safe_rmm.control.closed_loop.run_decision`, built from the same kernels in the same order
+:func:`~safe_rmm.control.fused.run_decision`, built from the same kernels in the same order
 (same numbers bit for bit, tests/env/test_fast_path.py; about 3x the decisions per second of lane
 keeping, ``bench/sim.py --generic``).
 """
@@ -34,7 +34,8 @@ from pettingzoo import ParallelEnv
 
 from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import FusedLoop, can_fuse, plan_step, scene_of, tick
+from safe_rmm.control.closed_loop import plan_step, scene_of, tick
+from safe_rmm.control.fused import FusedLoop, can_fuse
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController

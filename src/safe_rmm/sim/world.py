@@ -8,7 +8,7 @@ moved by hand.
 
 The numba kernel :func:`tick` is that control tick for given commands (crash braking, substeps,
 collision checks, then the lane geometry); ``World.step`` calls it once per tick, and the fused
-closed loop (:mod:`safe_rmm.control.closed_loop`) calls the same kernel inside its own loop.
+closed loop (:mod:`safe_rmm.control.fused`) calls the same kernel inside its own loop.
 """
 
 from __future__ import annotations
