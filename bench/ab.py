@@ -8,6 +8,8 @@ controller's files reverted::
 
     mkdir -p /tmp/base && cp -r src /tmp/base/ && git show REV:src/safe_rmm/control/mpc.py \\
         > /tmp/base/src/safe_rmm/control/mpc.py      # ... for each file to compare
+
+or a whole commit's ``src`` (:func:`tree_at`, the benchmarks' ``--baseline-rev REV``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,23 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def tree_at(rev: str) -> Path:
+    """The ``src`` folder of git revision ``rev`` of this repository, exported to a temporary
+    folder (``git archive``); the benchmarks' ``--baseline-rev``."""
+    dest = Path(tempfile.mkdtemp(prefix=f"safe_rmm_{rev[:12]}_"))
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "src"], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest / "src"
+
+
+def load_text() -> str:
+    """The machine's load average (1, 5, 15 min) and core count, for every printed figure."""
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores"
 
 
 def pin_one_core() -> None:

@@ -29,7 +29,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ab import ROOT, alternate, pin_one_core, run_worker  # noqa: E402
+from ab import ROOT, alternate, load_text, pin_one_core, run_worker, tree_at  # noqa: E402
 
 SCENARIOS = ("highway", "intersection")
 POLICIES = ("keep_lane_max", "random")
@@ -122,7 +122,23 @@ def table(results: dict[str, list[dict]]) -> dict:
                 f"{name:10s} {sc:13s} {entry['sim_per_wall']:13.1f} "
                 f"{entry['sim_per_cpu']:12.1f} {rounds_txt:>30s}"
             )
-    print(f"target: >= {TARGET:g} simulated seconds per wall second (one core)")
+    names = list(report)
+    for other in names[1:]:
+        for sc in SCENARIOS:
+            a, b = report[names[0]][sc], report[other][sc]
+            print(
+                f"speed-up {other}/{names[0]} {sc:13s} sim-s/wall-s "
+                f"{b['sim_per_wall'] / a['sim_per_wall']:.2f}x, sim-s/CPU-s "
+                f"{b['sim_per_cpu'] / a['sim_per_cpu']:.2f}x"
+            )
+    for name in names:
+        worst = min(report[name][sc]["sim_per_wall"] for sc in SCENARIOS)
+        report[name]["target_met"] = worst >= TARGET
+        print(
+            f"target (>= {TARGET:g} simulated seconds per wall second, one core): "
+            f"{'met' if worst >= TARGET else 'NOT met'} by {name} (slowest scenario "
+            f"{worst:.1f}); {load_text()}"
+        )
     return report
 
 
@@ -131,6 +147,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
     ap.add_argument("--baseline", type=Path, help="before/after: the baseline tree's src folder")
+    ap.add_argument(
+        "--baseline-rev", help="before/after against this git revision's src (e.g. 417785d)"
+    )
     ap.add_argument("--repeats", type=int, default=2, help="rounds per version")
     ap.add_argument(
         "--episode-time",
@@ -166,12 +185,16 @@ def main(argv=None) -> int:
                 print(f"  round {r + 1}/{args.repeats}: {s}", file=sys.stderr, flush=True)
                 res[s].append(run_worker(Path(__file__), passed + ["--solver", s], trees["this"]))
     else:
+        if args.baseline_rev and not args.baseline:
+            args.baseline = tree_at(args.baseline_rev)
         if args.baseline:
             trees = {"baseline": args.baseline.resolve(), **trees}
         res = alternate(Path(__file__), passed, trees, args.repeats if args.baseline else 1)
     out = {
         "results": table(res),
         "trees": {k: str(v) for k, v in trees.items()},
+        "baseline_rev": args.baseline_rev,
+        "load": load_text(),
         "episodes_per_round": args.episodes * len(POLICIES),
         "target": TARGET,
     }

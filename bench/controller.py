@@ -43,9 +43,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ab import ROOT, alternate, pin_one_core, run_worker  # noqa: E402
+from ab import ROOT, alternate, load_text, pin_one_core, run_worker, tree_at  # noqa: E402
 
 SCENARIOS = ("highway", "intersection")
+TARGET_MS = 0.2  # issue 21 item 4: whole tick <= 0.2 ms median with 1-3 neighbours
 
 
 def record(episodes: int, episode_time: float | None = None) -> list[tuple[str, str, list]]:
@@ -202,6 +203,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--scenes", type=Path, help="recorded scenes: loaded if present, else saved")
     ap.add_argument("--baseline", type=Path, help="A/B mode: the baseline tree's src folder")
+    ap.add_argument(
+        "--baseline-rev", help="A/B mode against this git revision's src (e.g. 417785d)"
+    )
     ap.add_argument("--repeats", type=int, default=4, help="A/B rounds per version")
     ap.add_argument(
         "--solvers",
@@ -223,6 +227,8 @@ def main(argv=None) -> int:
     pin_one_core()
     if args.solvers:
         return solver_ab(args)
+    if args.baseline_rev and not args.baseline:
+        args.baseline = tree_at(args.baseline_rev)
     if args.baseline:
         scenes = args.scenes
         if scenes is None:  # record afresh, never reuse a stale file
@@ -231,7 +237,9 @@ def main(argv=None) -> int:
         trees = {"baseline": args.baseline.resolve(), "this": ROOT / "src"}
         res = alternate(Path(__file__), ["--scenes", str(scenes)], trees, args.repeats)
         out = ab_report(res)
+        out["speedup"] = compare(out, "baseline", "this")
         out["trees"] = {k: str(v) for k, v in trees.items()}
+        out["baseline_rev"] = args.baseline_rev
         if args.json:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(out, indent=2))
@@ -253,16 +261,38 @@ def solver_ab(args) -> int:
             )
     out = ab_report(res)
     base, *rest = args.solvers
-    for other in rest:
-        for key in ("cpu/all", "cpu/all_1nb", "cpu/all_2nb", "cpu/all_3nb"):
-            a, b = out[base].get(key, {}), out[other].get(key, {})
-            if a.get("n") and b.get("n"):
-                ratio = a["median_ms"] / b["median_ms"]
-                print(f"speed-up {base}/{other} {key:14s} median {ratio:.2f}x")
+    out["speedup"] = {other: compare(out, base, other) for other in rest}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))
     return 0
+
+
+def compare(report: dict, base: str, other: str) -> dict:
+    """Print and return the speed-up ``base`` / ``other`` of the median tick (both clocks,
+    all ticks and 1-3 neighbours, CPU time per CAV-tick) and the tick target (item 4) for
+    ``other``, with the machine load."""
+    out: dict = {"load": load_text()}
+    a, b = report[base], report[other]
+    out["cpu_per_tick"] = a["cpu_ms_per_tick"] / b["cpu_ms_per_tick"]
+    print(f"speed-up {base}/{other} CPU per CAV-tick {out['cpu_per_tick']:.2f}x")
+    for clock in ("wall", "cpu"):
+        for case in ("all", "all_1nb", "all_2nb", "all_3nb"):
+            key = f"{clock}/{case}"
+            sa, sb = a.get(key, {}), b.get(key, {})
+            if sa.get("n") and sb.get("n"):
+                out[key] = sa["median_ms"] / sb["median_ms"]
+                print(f"speed-up {base}/{other} {key:14s} median {out[key]:.2f}x")
+    meds = [b.get(f"wall/all_{m}nb", {}).get("median_ms") for m in (1, 2, 3)]
+    meds = [x for x in meds if x is not None]
+    out["target_met"] = bool(meds) and max(meds) <= TARGET_MS
+    worst = f"{max(meds):.3f}" if meds else "-"
+    print(
+        f"target (whole tick <= {TARGET_MS} ms median, 1-3 neighbours, wall clock): "
+        f"{'met' if out['target_met'] else 'NOT met'} by {other} (worst median {worst} ms); "
+        f"{out['load']}"
+    )
+    return out
 
 
 def full(args) -> int:
@@ -307,6 +337,7 @@ def full(args) -> int:
         f"{same['nlp_median_ms']:.3f} ms, QP {same['qp_median_ms']:.3f} ms, median per-tick "
         f"speed-up {same['speedup_median']:.1f}x"
     )
+    print(load_text())
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(

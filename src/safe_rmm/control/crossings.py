@@ -19,8 +19,9 @@ import numpy as np
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first
+from safe_rmm.control.select_kernels import project_box
 from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
 
 _CACHE: dict[tuple[int, int], tuple] = {}
@@ -120,10 +121,8 @@ def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarr
 def project(road: Road, lane: int, z: np.ndarray, eps):
     """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
     ln = road.lanes[lane]
-    s, d, h = project_points(np.ascontiguousarray(z[:, :2]), ln.points, ln.cum_s)
-    es, ed = box_along(h, eps[0], eps[1])
-    ev, _ = box_along(h, eps[2], eps[3])
-    return s, d, es, ed, np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3], ev
+    e0, e1, e2, e3 = (float(e) for e in eps)
+    return project_box(np.asarray(z, dtype=float), ln.points, ln.cum_s, e0, e1, e2, e3)
 
 
 def mark_crossings(

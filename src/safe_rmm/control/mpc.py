@@ -401,8 +401,9 @@ class MpcCbfBase(Controller):
     @staticmethod
     def covered(pd: ProblemData) -> bool:
         """An ellipse box already covers the ego (b = -1): no direction improves ``b``."""
-        ellipse = pd.active & (pd.par[:, 4] != STOP)
-        return bool((pd.shift[ellipse] <= -1.0 + 1e-9).any())
+        act, kind, shift = pd.active.tolist(), pd.par[:, 4].tolist(), pd.shift.tolist()
+        rows = zip(act, kind, shift, strict=True)
+        return any(a and c != STOP and b <= -1.0 + 1e-9 for a, c, b in rows)
 
     def solve(self, k: int, pd: ProblemData):
         """Return (status, inputs (N, 2) or None, extra dict)."""

@@ -249,10 +249,22 @@ class ProblemData:
         """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""
         xs = rollout(self.x0, us, dt, wb)
         val, _ = cbf_values(xs, self.cth, self.sth, self.iv, self.par)
-        res = val[:, 1:] - (1 - gamma) * val[:, :-1] - gamma * self.shift[:, None]
-        return np.where(self.active[:, None], res, np.inf), np.where(
-            self.active[:, None], val, np.inf
-        )
+        return _cbf_residual(val, self.shift, self.active, float(gamma))
+
+
+@njit(cache=True)
+def _cbf_residual(val, shift, active, gamma):
+    """(residual (m, N), barrier (m, N + 1)) of :meth:`ProblemData.nonlinear_cbf`, ``inf`` in
+    the unused slots."""
+    m, n1 = val.shape
+    res, out = np.full((m, n1 - 1), np.inf), np.full((m, n1), np.inf)
+    for j in range(m):
+        if not active[j]:
+            continue
+        for k in range(n1 - 1):
+            res[j, k] = val[j, k + 1] - (1 - gamma) * val[j, k] - gamma * shift[j]
+        out[j] = val[j]
+    return res, out
 
 
 def speed_profile(
@@ -290,14 +302,37 @@ def _nominal(x0, ubar, dt, wb, a_min, a_max, lat_accel_max, steer_max):
     return xbar, phimax
 
 
-def _empty_slots(m: int, n1: int, mode: int) -> tuple[np.ndarray, np.ndarray]:
-    """Intervals (m, n1, 4) and ellipse parameters (m, 5) of unused slots (a far-away box)."""
+@njit(cache=True)
+def _slots(iv_nb, par_nb, cases, m, n1, mode, stop_par, dt, decel):
+    """Intervals (m, n1, 4), ellipse parameters (m, 5) and the in-use flags (m,) of the slots.
+
+    The first ``len(iv_nb)`` slots hold the neighbours (``iv_nb`` their intervals, ``par_nb``
+    (k, 4) their (a, b, v0, fixed_scale), ``cases`` (k,)); unused slots a far-away box. With
+    ``stop_par`` (5,) = (tau, beta, d0, -1, STOP) (empty: no stopping barrier) the last slot
+    holds the stopping barrier when there is a wall (:func:`stop_wall`).
+    """
     iv = np.empty((m, n1, 4))
-    iv[:, :, 1] = iv[:, :, 3] = 1e3
-    iv[:, :, 0] = iv[:, :, 2] = 1e3 - 1.0
     par = np.empty((m, 5))
-    par[:] = (1.0, 1.0, 1.0, -1.0, float(mode))
-    return iv, par
+    active = np.zeros(m, dtype=np.bool_)
+    for j in range(m):
+        for k in range(n1):
+            iv[j, k, 0], iv[j, k, 1] = 1e3 - 1.0, 1e3
+            iv[j, k, 2], iv[j, k, 3] = 1e3 - 1.0, 1e3
+        par[j, 0], par[j, 1], par[j, 2], par[j, 3], par[j, 4] = 1.0, 1.0, 1.0, -1.0, mode
+    k_nb = iv_nb.shape[0]
+    if k_nb == 0:
+        return iv, par, active
+    iv[:k_nb] = iv_nb
+    for j in range(k_nb):
+        par[j, :4] = par_nb[j]
+        active[j] = True
+    if stop_par.shape[0]:
+        wall = _stop_wall(iv_nb, cases, dt, decel, stop_par[2])
+        if np.isfinite(wall):
+            iv[m - 1, :, 0] = wall
+            par[m - 1] = stop_par
+            active[m - 1] = True
+    return iv, par, active
 
 
 def slot_count(bcfg: BarrierConfig) -> int:
@@ -313,11 +348,19 @@ def stop_wall(sel: Selection, iv: np.ndarray, dt: float, decel: float, d0: float
     their frame intervals at stage times ``k dt``, so the lowest frame speed is
     ``(iv[j, 1, 0] - iv[j, 0, 0]) / dt``; ``decel`` is the other vehicles' hardest braking.
     """
+    cases = np.array([nb.case for nb in sel.neighbours[: len(iv)]], dtype=np.int64)
+    return _stop_wall(np.asarray(iv, dtype=float), cases, float(dt), float(decel), float(d0))
+
+
+@njit(cache=True)
+def _stop_wall(iv, cases, dt, decel, d0):
     wall = np.inf
-    for j, nb in enumerate(sel.neighbours[: len(iv)]):
-        if nb.case in (PRECEDING, LANE_FRONT):
-            u = max((iv[j, 1, 0] - iv[j, 0, 0]) / dt, 0.0)
-            wall = min(wall, iv[j, 0, 0] + u * u / (2.0 * decel) - d0)
+    for j in range(min(iv.shape[0], cases.shape[0])):
+        if cases[j] == PRECEDING or cases[j] == LANE_FRONT:
+            u = (iv[j, 1, 0] - iv[j, 0, 0]) / dt
+            u = 0.0 if 0.0 > u else u  # max(u, 0.0)
+            x = iv[j, 0, 0] + u * u / (2.0 * decel) - d0
+            wall = x if x < wall else wall  # min(wall, x)
     return wall
 
 
@@ -361,26 +404,23 @@ def prepare(
     if m != slot_count(bcfg):
         raise ValueError(f"prepare: {m} slots, the barrier config needs {slot_count(bcfg)}")
     nb = sel.neighbours[: bcfg.max_neighbours]
-    iv, par = _empty_slots(m, n + 1, bcfg.mode)
-    active = np.zeros(m, dtype=bool)
-    if nb:
-        iv[: len(nb)] = sel.intervals(np.arange(n + 1) * cfg.dt, eps, bcfg.no_reverse)[: len(nb)]
-        for j, nbj in enumerate(nb):
-            par[j, :4] = nbj.params.a, nbj.params.b, nbj.params.v0, nbj.fixed_speed
-        active[: len(nb)] = True
-        if bcfg.stopping:
-            d0 = vehicle.length + bcfg.stop_margin
-            wall = stop_wall(sel, iv[: len(nb)], cfg.dt, -vehicle.a_min, d0)
-            if np.isfinite(wall):
-                iv[m - 1, :, 0] = wall
-                par[m - 1] = (
-                    bcfg.stop_lag,
-                    min(bcfg.stop_decel, -vehicle.a_min),
-                    d0,
-                    -1.0,
-                    float(STOP),
-                )
-                active[m - 1] = True
+    k = len(nb)
+    iv_nb = sel.intervals(np.arange(n + 1) * cfg.dt, eps, bcfg.no_reverse)[:k]
+    par_nb = np.empty((k, 4))
+    cases = np.empty(k, dtype=np.int64)
+    for j, nbj in enumerate(nb):
+        p = nbj.params
+        par_nb[j, 0], par_nb[j, 1], par_nb[j, 2], par_nb[j, 3] = p.a, p.b, p.v0, nbj.fixed_speed
+        cases[j] = nbj.case
+    stop_par = np.empty(0)
+    if bcfg.stopping:
+        d0 = vehicle.length + bcfg.stop_margin
+        stop_par = np.array(
+            [bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0, float(STOP)]
+        )
+    iv, par, active = _slots(
+        iv_nb, par_nb, cases, m, n + 1, float(bcfg.mode), stop_par, cfg.dt, -vehicle.a_min
+    )
     cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
     b0, _ = cbf_values(x0[None, :], cth, sth, iv[:, :1], par)
     shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)
@@ -409,5 +449,14 @@ def prepare(
 
 def shift_inputs(us: np.ndarray, frac: float) -> np.ndarray:
     """Previous plan (N, 2) advanced by ``frac`` of a stage (linear interpolation)."""
-    nxt = np.vstack([us[1:], us[-1:]])
-    return (1.0 - frac) * us + frac * nxt
+    return _shift_inputs(np.asarray(us, dtype=float), float(frac))
+
+
+@njit(cache=True)
+def _shift_inputs(us, frac):
+    n, out = us.shape[0], np.empty(us.shape)
+    for k in range(n):
+        nxt = us[min(k + 1, n - 1)]
+        for j in range(us.shape[1]):
+            out[k, j] = (1.0 - frac) * us[k, j] + frac * nxt[j]
+    return out

@@ -41,8 +41,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from safe_rmm.control.barrier import (
-    CROSSING,
-    LANE_FRONT,
     LANE_REAR,
     PRECEDING,
     VERTEX,
@@ -52,6 +50,7 @@ from safe_rmm.control.barrier import (
 )
 from safe_rmm.control.crossings import mark_crossings, project
 from safe_rmm.control.lane_reports import report_bands
+from safe_rmm.control.select_kernels import frame_intervals, lane_cases, lane_heading_at
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
@@ -101,26 +100,24 @@ class Selection:
         velocity half-widths ``E_v`` mapped to the frame (exact for an axis-aligned frame, the
         enclosing box otherwise); vehicles travelling the ego's way never move backward.
         """
-        c, s = abs(np.cos(self.theta)), abs(np.sin(self.theta))
-        ep = np.array([c * eps[0] + s * eps[1], s * eps[0] + c * eps[1]])
-        ev = np.array([c * eps[2] + s * eps[3], s * eps[2] + c * eps[3]])
-        out = np.empty((len(self.neighbours), len(times), 4))
-        t = np.asarray(times)[:, None]
-        for n, nb in enumerate(self.neighbours):
-            q = self.frame(nb.z[:2])
-            qv = self.frame(nb.z[2:] + self.origin)  # rotation only
-            e_p, e_v = (0.0, 0.0) if nb.exact else (ep, ev)
-            vlo, vhi = qv - e_v, qv + e_v
-            if no_reverse and nb.case != CROSSING:
-                vlo[0], vhi[0] = max(vlo[0], 0.0), max(vhi[0], 0.0)
-            plo, phi = q - e_p, q + e_p
-            if nb.case == PRECEDING:  # in-path hypothesis: not overlapping now, lateral 0
-                plo[0] = max(plo[0], self.contact)
-                phi[0] = max(phi[0], plo[0])
-                plo[1], phi[1], vlo[1], vhi[1] = -1e9, 1e9, 0.0, 0.0
-            lo, hi = plo + t * vlo, phi + t * vhi
-            out[n] = np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], -1)
-        return out
+        nbs = self.neighbours
+        z = np.empty((len(nbs), 4))
+        case = np.empty(len(nbs), dtype=np.int64)
+        exact = np.empty(len(nbs), dtype=np.bool_)
+        for n, nb in enumerate(nbs):
+            z[n], case[n], exact[n] = nb.z[:4], nb.case, nb.exact
+        return frame_intervals(
+            z,
+            case,
+            exact,
+            float(self.theta),
+            float(self.origin[0]),
+            float(self.origin[1]),
+            np.asarray(times, dtype=float),
+            np.asarray(eps, dtype=float),
+            float(self.contact),
+            bool(no_reverse),
+        )
 
     def worst_values(self, x_i: np.ndarray, eps, mode: int = VERTEX) -> np.ndarray:
         """(m,) worst-case barrier of each neighbour at ego state ``x_i`` (4,) now."""
@@ -173,32 +170,29 @@ def select(
             None for the index rule.
     """
     eps, w_lane = cfg.epsilon, road.lanes[lane].width
-    sel = Selection(float(road.lanes[lane].heading(s_i)), np.asarray(ego[:2], dtype=float))
+    ln = road.lanes[lane]
+    sel = Selection(lane_heading_at(ln.points, ln.cum_s, s_i), np.asarray(ego[:2], dtype=float))
     sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
     s, d, es, ed, vt, ev = project(road, lane, others, eps)
     used = _reported(reports, kind, cfg)
     if used is not None:
         d, ed = _clip_to_reports(road, lane, others, reports, used, d, ed, eps)
-    ds = s - s_i
-    mine = np.arange(len(others)) == ego_index
-    along = (vt + ev >= 0.0) & ~mine  # could travel the ego's way
-    half = 0.5 * (w_lane + cfg.width)
-    if changing or abs(d_i) <= 0.5:  # the lane and the ego (a change: from it to the lane)
-        lo_c, hi_c = min(0.0, d_i) - half, max(0.0, d_i) + half
-    else:  # a change held off the new lane: the band where the ego is
-        lo_c, hi_c = d_i - half, d_i + half
-    can_corr = (d + ed > lo_c) & (d - ed < hi_c) & along
-    can_tgt = (np.abs(d) - ed < half) & along
-    sure = (d - ed > -half) & (d + ed < half)
-    case = np.full(len(others), -1)
-    ahead = (ds > 0.0) & (ds < cfg.ahead_range)
-    case[ahead & can_corr] = PRECEDING
-    if changing:
-        case[ahead & can_tgt] = LANE_FRONT
-        rear = (ds <= 0.0) & (ds > -cfg.rear_range) & can_tgt
-        case[rear] = LANE_REAR
-        _shield(case, ds, rear & sure, LANE_REAR, -1.0, cfg.length)
-    _shield(case, ds, ahead & sure & (case >= 0), -1, 1.0, cfg.length)
+    case = lane_cases(
+        s,
+        d,
+        ed,
+        vt,
+        ev,
+        int(ego_index),
+        float(s_i),
+        float(d_i),
+        bool(changing),
+        float(w_lane),
+        float(cfg.width),
+        float(cfg.length),
+        float(cfg.ahead_range),
+        float(cfg.rear_range),
+    )
     sel.hurry, stop = mark_crossings(
         case,
         ego,
@@ -235,21 +229,6 @@ def select(
     if stop < np.inf:
         sel.neighbours.insert(0, _virtual_stop(road, lane, stop, cfg))
     return sel
-
-
-def _shield(
-    case: np.ndarray, ds: np.ndarray, sure: np.ndarray, only: int, sign: float, length: float
-) -> None:
-    """Drop candidates hidden behind the nearest vehicle surely in the band (``sign`` side)."""
-    if not sure.any():
-        return
-    nearest = np.min(sign * ds[sure])
-    far = (sign * ds > nearest + length) & (case >= 0)
-    if only >= 0:
-        far &= case == only
-    else:
-        far &= case != LANE_REAR
-    case[far] = -1
 
 
 def _reported(

@@ -1,0 +1,160 @@
+"""numba kernels of the neighbour selection and the barrier frame (one robust-MPC tick).
+
+Each kernel computes, element by element and in the same order of floating-point operations,
+what :mod:`~safe_rmm.control.neighbours` and :mod:`~safe_rmm.control.crossings` computed with
+numpy on small arrays (where numpy's per-call overhead was most of the time): the results are
+bit-identical, which ``tests/control/test_select_kernels.py`` checks against the numpy forms.
+``max(x, 0.0)`` is written as Python's builtin evaluates it (``x`` unless ``0.0 > x``), so
+that signed zeros and NaNs come out the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.sim.road import project_point
+
+
+@njit(cache=True, inline="always")
+def _pymax(a, b):
+    """Python's ``max(a, b)`` for floats: ``a`` unless ``b > a``."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def project_box(z, pts, cum, e0, e1, e2, e3):
+    """Perceived states ``z`` (n, >= 4) on the lane polyline ``pts`` (arc lengths ``cum``).
+
+    Returns (s, d, E_s, E_d, v_along, E_v), each (n,): arc length and offset [m], the
+    half-widths along / across the lane of the (x, y) error box (e0, e1) [m], the speed along
+    the lane and the half-width of the (vx, vy) box (e2, e3) along it [m/s].
+    """
+    n = z.shape[0]
+    s, d = np.empty(n), np.empty(n)
+    es, ed, vt, ev = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for q in range(n):
+        s[q], d[q], h = project_point(z[q, 0], z[q, 1], pts, cum, 0, pts.shape[0])
+        ch, sh = np.cos(h), np.sin(h)
+        c, sn = np.abs(ch), np.abs(sh)
+        es[q] = c * e0 + sn * e1
+        ed[q] = sn * e0 + c * e1
+        ev[q] = c * e2 + sn * e3
+        vt[q] = ch * z[q, 2] + sh * z[q, 3]
+    return s, d, es, ed, vt, ev
+
+
+@njit(cache=True)
+def lane_heading_at(pts, cum, s):
+    """Direction of travel [rad] of the lane polyline ``pts`` at arc length ``s``
+    (:meth:`safe_rmm.sim.road.Lane.heading` for a scalar)."""
+    k = np.searchsorted(cum, s, side="right") - 1
+    k = min(max(k, 0), cum.shape[0] - 2)
+    return np.arctan2(pts[k + 1, 1] - pts[k, 1], pts[k + 1, 0] - pts[k, 0])
+
+
+@njit(cache=True)
+def frame_intervals(z, case, exact, theta, ox, oy, times, eps, contact, no_reverse):
+    """(m, len(times), 4) frame intervals of neighbours (:meth:`Selection.intervals`).
+
+    ``z`` (m, 4) perceived (x, y, vx, vy), ``case`` (m,) their cases, ``exact`` (m,) map
+    points without perception error; the frame has heading ``theta`` [rad] and origin
+    (``ox``, ``oy``) [m]; ``eps`` (4,) the error bounds; ``contact`` [m] the in-path distance.
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    ca, sa = np.abs(c), np.abs(s)
+    ep0, ep1 = ca * eps[0] + sa * eps[1], sa * eps[0] + ca * eps[1]
+    ev0, ev1 = ca * eps[2] + sa * eps[3], sa * eps[2] + ca * eps[3]
+    m, nt = z.shape[0], times.shape[0]
+    out = np.empty((m, nt, 4))
+    for n in range(m):
+        dx, dy = z[n, 0] - ox, z[n, 1] - oy
+        q0, q1 = c * dx + s * dy, -s * dx + c * dy
+        wx, wy = (z[n, 2] + ox) - ox, (z[n, 3] + oy) - oy  # rotation only
+        qv0, qv1 = c * wx + s * wy, -s * wx + c * wy
+        if exact[n]:
+            a0, a1, b0, b1 = 0.0, 0.0, 0.0, 0.0
+        else:
+            a0, a1, b0, b1 = ep0, ep1, ev0, ev1
+        vlo0, vlo1, vhi0, vhi1 = qv0 - b0, qv1 - b1, qv0 + b0, qv1 + b1
+        if no_reverse and case[n] != CROSSING:
+            vlo0, vhi0 = _pymax(vlo0, 0.0), _pymax(vhi0, 0.0)
+        plo0, plo1, phi0, phi1 = q0 - a0, q1 - a1, q0 + a0, q1 + a1
+        if case[n] == PRECEDING:  # in-path hypothesis: not overlapping now, lateral 0
+            plo0 = _pymax(plo0, contact)
+            phi0 = _pymax(phi0, plo0)
+            plo1, phi1, vlo1, vhi1 = -1e9, 1e9, 0.0, 0.0
+        for k in range(nt):
+            t = times[k]
+            out[n, k, 0] = plo0 + t * vlo0
+            out[n, k, 1] = phi0 + t * vhi0
+            out[n, k, 2] = plo1 + t * vlo1
+            out[n, k, 3] = phi1 + t * vhi1
+    return out
+
+
+@njit(cache=True)
+def _shield_nb(case, ds, sure, only, sign, length):
+    """Drop candidates hidden behind the nearest vehicle surely in the band (``sign`` side)."""
+    n = case.shape[0]
+    found, nearest = False, np.inf
+    for j in range(n):
+        if sure[j]:
+            v = sign * ds[j]
+            if not found:
+                found, nearest = True, v
+            elif v != v or nearest != nearest:
+                nearest = np.nan
+            elif v < nearest:
+                nearest = v
+    if not found:
+        return
+    for j in range(n):
+        if sign * ds[j] > nearest + length and case[j] >= 0:
+            if (only >= 0 and case[j] == only) or (only < 0 and case[j] != LANE_REAR):
+                case[j] = -1
+
+
+@njit(cache=True)
+def lane_cases(s, d, ed, vt, ev, ego_index, s_i, d_i, changing, w_lane, width, length, ahead, rear):
+    """Cases (i) and (ii) of every vehicle (-1: none), shielded (module doc of
+    :mod:`~safe_rmm.control.neighbours`): ``s``, ``d`` (n,) perceived arc length and offset on
+    the ego lane [m], ``ed`` the half-width of the box across it, ``vt`` / ``ev`` the speed
+    along it and its half-width [m/s]; the ego at (``s_i``, ``d_i``); ``w_lane`` the lane
+    width, ``width``/``length`` the body [m]; ``ahead`` / ``rear`` the look-ahead / look-back
+    ranges [m]."""
+    n = s.shape[0]
+    half = 0.5 * (w_lane + width)
+    if changing or abs(d_i) <= 0.5:  # the lane and the ego (a change: from it to the lane)
+        lo_c = (d_i if d_i < 0.0 else 0.0) - half
+        hi_c = (d_i if d_i > 0.0 else 0.0) + half
+    else:  # a change held off the new lane: the band where the ego is
+        lo_c, hi_c = d_i - half, d_i + half
+    case = np.full(n, -1, dtype=np.int64)
+    ds = np.empty(n)
+    sure = np.empty(n, dtype=np.bool_)
+    is_ahead = np.empty(n, dtype=np.bool_)
+    rear_sure = np.zeros(n, dtype=np.bool_)
+    for j in range(n):
+        ds[j] = s[j] - s_i
+        along = (vt[j] + ev[j] >= 0.0) and j != ego_index  # could travel the ego's way
+        can_corr = (d[j] + ed[j] > lo_c) and (d[j] - ed[j] < hi_c) and along
+        can_tgt = (np.abs(d[j]) - ed[j] < half) and along
+        sure[j] = (d[j] - ed[j] > -half) and (d[j] + ed[j] < half)
+        is_ahead[j] = (ds[j] > 0.0) and (ds[j] < ahead)
+        if is_ahead[j] and can_corr:
+            case[j] = PRECEDING
+        if changing:
+            if is_ahead[j] and can_tgt:
+                case[j] = LANE_FRONT
+            if (ds[j] <= 0.0) and (ds[j] > -rear) and can_tgt:
+                case[j] = LANE_REAR
+                rear_sure[j] = sure[j]
+    if changing:
+        _shield_nb(case, ds, rear_sure, LANE_REAR, -1.0, length)
+    front_sure = np.empty(n, dtype=np.bool_)
+    for j in range(n):
+        front_sure[j] = is_ahead[j] and sure[j] and case[j] >= 0
+    _shield_nb(case, ds, front_sure, -1, 1.0, length)
+    return case
