@@ -53,7 +53,7 @@ def test_project_box_is_the_numpy_projection(road):
             np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3],
             c * eps[2] + sn * eps[3],
         )
-        got = project_box(z, ln.points, ln.cum_s, *eps)
+        got = tuple(project_box(z, ln.points, ln.cum_s, *eps))
         assert all(_same(a, b) for a, b in zip(got, ref, strict=True))
         for s_i in (*s[:3], -5.0, 0.0, ln.length, ln.length + 3.0):
             k = np.clip(np.searchsorted(ln.cum_s, s_i, side="right") - 1, 0, len(ln.cum_s) - 2)

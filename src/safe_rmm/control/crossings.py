@@ -122,7 +122,10 @@ def project(road: Road, lane: int, z: np.ndarray, eps):
     """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
     ln = road.lanes[lane]
     e0, e1, e2, e3 = (float(e) for e in eps)
-    return project_box(np.asarray(z, dtype=float), ln.points, ln.cum_s, e0, e1, e2, e3)
+    s, d, es, ed, vt, ev = project_box(
+        np.asarray(z, dtype=float), ln.points, ln.cum_s, e0, e1, e2, e3
+    )
+    return s, d, es, ed, vt, ev
 
 
 def mark_crossings(

@@ -27,22 +27,22 @@ def _pymax(a, b):
 def project_box(z, pts, cum, e0, e1, e2, e3):
     """Perceived states ``z`` (n, >= 4) on the lane polyline ``pts`` (arc lengths ``cum``).
 
-    Returns (s, d, E_s, E_d, v_along, E_v), each (n,): arc length and offset [m], the
-    half-widths along / across the lane of the (x, y) error box (e0, e1) [m], the speed along
-    the lane and the half-width of the (vx, vy) box (e2, e3) along it [m/s].
+    Returns one (6, n) array, its rows (s, d, E_s, E_d, v_along, E_v): arc length and offset
+    [m], the half-widths along / across the lane of the (x, y) error box (e0, e1) [m], the
+    speed along the lane and the half-width of the (vx, vy) box (e2, e3) along it [m/s]. (One
+    array: each array a kernel returns costs a boxing, more than the work here.)
     """
     n = z.shape[0]
-    s, d = np.empty(n), np.empty(n)
-    es, ed, vt, ev = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    out = np.empty((6, n))
     for q in range(n):
-        s[q], d[q], h = project_point(z[q, 0], z[q, 1], pts, cum, 0, pts.shape[0])
+        out[0, q], out[1, q], h = project_point(z[q, 0], z[q, 1], pts, cum, 0, pts.shape[0])
         ch, sh = np.cos(h), np.sin(h)
         c, sn = np.abs(ch), np.abs(sh)
-        es[q] = c * e0 + sn * e1
-        ed[q] = sn * e0 + c * e1
-        ev[q] = c * e2 + sn * e3
-        vt[q] = ch * z[q, 2] + sh * z[q, 3]
-    return s, d, es, ed, vt, ev
+        out[2, q] = c * e0 + sn * e1
+        out[3, q] = sn * e0 + c * e1
+        out[4, q] = ch * z[q, 2] + sh * z[q, 3]
+        out[5, q] = c * e2 + sn * e3
+    return out
 
 
 @njit(cache=True)
