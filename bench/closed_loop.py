@@ -11,7 +11,10 @@ less sensitive to other load), per scenario. Single core. Prints a table, writes
 
 Before/after in the same run: ``--baseline SRC`` runs the same episodes under another tree's
 ``src`` folder and this one in fresh processes, alternating ``--repeats`` times (bench/ab.py);
+``--baseline-rev REV`` takes the baseline from a git revision (``git archive``);
 ``--solvers osqp daqp`` does the same for the QP solvers of this tree (``mpc.solver``).
+Prints the speed-ups and whether the target (>= 50 simulated seconds per wall second) is met,
+with the machine's load.
 highway-env's ``intersection-v0`` (3 controlled vehicles, no controller; ``bench/sim.py``)
 runs beside for ``--peer-seconds`` in this process.
 """

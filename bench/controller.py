@@ -23,6 +23,11 @@ thread's CPU clock (the tail of the wall clock is mostly other processes on a lo
 the CPU time per CAV-tick and the fallback rate::
 
     .venv/bin/python bench/controller.py --baseline /tmp/base/src --json results/bench/mpc_ab.json
+
+``--baseline-rev REV`` takes the baseline from a git revision (``git archive``), e.g. the
+commit before the selection kernels: ``--baseline-rev 417785d``. The A/B modes print the
+speed-up of the median tick and whether item 4's target (whole tick <= 0.2 ms median with
+1-3 neighbours) is met, with the machine's load.
 """
 
 from __future__ import annotations
