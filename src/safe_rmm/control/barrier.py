@@ -174,7 +174,7 @@ class BarrierConfig(Frozen):
     lane_reports: Literal["none", "cav", "all"] = Field(
         "all",
         description="whose lane reports narrow the lateral error box: nobody, CAVs "
-        "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see control.lane_reports",
+        "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see env.perception.lane_reports",
     )
     merge_yield: bool = Field(True, description="case iii merges: go first only with a safe gap")
     merge_accel: float = Field(

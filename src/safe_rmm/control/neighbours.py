@@ -16,7 +16,9 @@ bound ``eps`` on each component:
 * (iii) ``CROSSING``: vehicles whose box is consistent with a lane that crosses or merges with
   the ego's lane (position within the lane, velocity not robustly against it), where neither
   has passed the conflict point (robustly for the other). If the ego can no longer stop before
-  the conflict zone it is *committed*: the constraint is dropped and the ego hurries through.
+  the conflict zone it is *committed*: it drops the constraint of a vehicle it can clear the
+  zone ahead of in the worst case (:func:`~safe_rmm.control.crossings.cross_ahead_ok`) and
+  hurries through; the others' constraints stay.
   A *merge* is different: after it the other follows on the shared lane, and an HDV that does
   not react (a red-light runner) rear-ends an ego that merged too close in front. So before it
   commits, the ego may merge ahead of an HDV only if :mod:`~safe_rmm.control.merges` (the
@@ -28,7 +30,8 @@ bound ``eps`` on each component:
 
 At most ``max_neighbours`` are kept, the smallest worst-case barrier first.
 
-Lane reports (:mod:`safe_rmm.control.lane_reports`, ``BarrierConfig.lane_reports``): where a
+Lane reports (made by :func:`safe_rmm.env.perception.lane_reports`, a perception channel;
+used through :mod:`safe_rmm.control.lane_reports`; ``BarrierConfig.lane_reports``): where a
 vehicle's lanes are reported, its lateral offset interval is the intersection of the perceived
 box with the band of those lanes (:func:`_clip_to_reports`), and case (iii) takes it on exactly
 the lanes it is reported on. The error box stays as it is along the lane and for the velocity.
