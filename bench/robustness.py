@@ -132,30 +132,14 @@ def figure(rows: list[dict], path: Path) -> None:
     for noise in dict.fromkeys(r["noise"] for r in rows):
         rs = sorted((r for r in rows if r["noise"] == noise), key=lambda r: r["epsilon"])
         eps = [r["epsilon"] for r in rs]
-        m = [r["efficiency_return_mean"] for r in rs]
-        ax_e.errorbar(
-            eps,
-            m,
-            yerr=[
-                [a - r["efficiency_return_low"] for a, r in zip(m, rs, strict=True)],
-                [r["efficiency_return_high"] - a for a, r in zip(m, rs, strict=True)],
-            ],
-            marker="o",
-            capsize=3,
-            label=noise,
-        )
-        c = [r["collision_rate"] for r in rs]
-        ax_c.errorbar(
-            eps,
-            c,
-            yerr=[
-                [a - r["collision_rate_low"] for a, r in zip(c, rs, strict=True)],
-                [r["collision_rate_high"] - a for a, r in zip(c, rs, strict=True)],
-            ],
-            marker="o",
-            capsize=3,
-            label=noise,
-        )
+        for ax, mean, key in (
+            (ax_e, "efficiency_return_mean", "efficiency_return"),
+            (ax_c, "collision_rate", "collision_rate"),
+        ):
+            v = [r[mean] for r in rs]
+            low = [a - r[f"{key}_low"] for a, r in zip(v, rs, strict=True)]
+            high = [r[f"{key}_high"] - a for a, r in zip(v, rs, strict=True)]
+            ax.errorbar(eps, v, yerr=[low, high], marker="o", capsize=3, label=noise)
     n = rows[0]["episodes"] if rows else 0
     for ax, label in ((ax_e, "efficiency return"), (ax_c, "collision rate (episodes)")):
         ax.axvline(5.5, color="grey", ls=":", lw=1)
