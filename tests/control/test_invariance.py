@@ -14,7 +14,7 @@ stopping barrier.
 
 import numpy as np
 from conftest import ClosedLoop, highway_road
-from hypothesis import HealthCheck, find, given, settings
+from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
 from safe_rmm.control.barrier import BarrierConfig
@@ -54,6 +54,17 @@ fast = st.fixed_dictionaries(
         "noise_seed": st.integers(0, 2**31),
         "signs": st.lists(st.sampled_from([-1.0, 1.0]), min_size=4, max_size=4),
     }
+)
+
+
+# The negative controls search for one violating case; shrinking it (each step a 6 s closed
+# loop) would only make the counterexample smaller, so the search stops at the first one found.
+SEARCH = settings(
+    max_examples=200,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    phases=[Phase.generate],
 )
 
 
@@ -137,7 +148,7 @@ def _checked_starts(strategy, examples: int, stop_h: bool = False) -> int:
 
 
 def test_robust_mpc_keeps_the_true_barrier_nonnegative():
-    # 19 of the 20 derandomized cases start inside the safe set (hypothesis 6.173.2)
+    # 17 of the 20 derandomized cases start inside the safe set (hypothesis 6.173.2)
     assert _checked_starts(case, 20) >= 15
 
 
@@ -149,14 +160,14 @@ def test_negative_control_nonrobust_mpc_is_violated_under_the_same_noise():
     found = find(
         case,
         violated,
-        settings=settings(max_examples=200, deadline=None, derandomize=True, database=None),
+        settings=SEARCH,
     )
     assert violated(found)
 
 
 def test_robust_mpc_stops_behind_a_hard_braking_leader_from_high_speed():
-    # 10 of the 15 derandomized cases start inside both barriers (hypothesis 6.173.2)
-    assert _checked_starts(fast, 15, stop_h=True) >= 8
+    # 15 of the 40 derandomized cases start inside both barriers (hypothesis 6.173.2)
+    assert _checked_starts(fast, 40, stop_h=True) >= 12
 
 
 def test_negative_control_without_the_stopping_barrier_is_violated_from_high_speed():
@@ -170,6 +181,6 @@ def test_negative_control_without_the_stopping_barrier_is_violated_from_high_spe
     found = find(
         fast,
         violated,
-        settings=settings(max_examples=200, deadline=None, derandomize=True, database=None),
+        settings=SEARCH,
     )
     assert violated(found)
