@@ -104,6 +104,42 @@ class ClosedLoop:
         }
 
 
+def crossing_world(lanes: list[int], s, v) -> World:
+    """CAVs only, CAV ``k`` on road lane ``lanes[k]`` at arc length ``s[k]`` [m], centred, at
+    speed ``v[k]`` [m/s] along the lane (the intersection of :func:`intersection_road`)."""
+    road = intersection_road()[0]
+    n = len(s)
+    state = np.zeros((n, 6))
+    for k in range(n):
+        lane = road.lanes[lanes[k]]
+        state[k, :2], state[k, 2], state[k, 3] = lane.position(s[k]), lane.heading(s[k]), v[k]
+    drivers = HdvDrivers(
+        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), None, DriverConfig()
+    )
+    return World(
+        road,
+        VehicleConfig(),
+        state,
+        np.full(n, CAV),
+        np.array(lanes[:n]),
+        drivers,
+        0.01,
+        road.lanes[0].width,
+    )
+
+
+def crossing_scene(world: World, intent=None, levels: int = 2) -> Scene:
+    """``world``'s scene with every CAV seeing the truth (no perception error), a centred
+    reference at 15 m/s, the lane reports and the intent levels ``intent`` ((n_cav,) or None:
+    the paper's action set)."""
+    truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
+    idx = world.cav_idx
+    refs = [Reference(int(world.lane[i]), 3.924, 15.0) for i in idx]
+    others = np.repeat(truth[None], len(idx), 0)
+    intent = None if intent is None else np.asarray(intent)
+    return scene_of(world, others, refs, VehicleConfig(), lane_reports(world), intent, levels)
+
+
 @pytest.fixture
 def closed_loop():
     """Factory fixture: ``closed_loop(road, ego, others, **kw) -> ClosedLoop``."""

@@ -8,67 +8,21 @@ index rule (three): never a smaller true barrier than the index rule on the same
 """
 
 import numpy as np
-from conftest import intersection_road
+from conftest import crossing_scene, crossing_world, intersection_road
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from safe_rmm.control.barrier import BarrierConfig
-from safe_rmm.control.base import Reference, Scene
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.order import ranks
-from safe_rmm.env.perception import lane_reports
 from safe_rmm.eval.metrics import true_min_barrier
-from safe_rmm.sim.drivers import DriverConfig, HdvDrivers
-from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.world import CAV, World
 
 ROAD, INDEX = intersection_road()
 LANES = [INDEX[("S", 0, "straight")], INDEX[("W", 0, "straight")], INDEX[("N", 0, "left")]]
 
 
 def _world(s, v):
-    n = len(s)
-    state = np.zeros((n, 6))
-    for k in range(n):
-        lane = ROAD.lanes[LANES[k]]
-        state[k, :2], state[k, 2], state[k, 3] = lane.position(s[k]), lane.heading(s[k]), v[k]
-    drivers = HdvDrivers(
-        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), None, DriverConfig()
-    )
-    return World(
-        ROAD,
-        VehicleConfig(),
-        state,
-        np.full(n, CAV),
-        np.array(LANES[:n]),
-        drivers,
-        0.01,
-        ROAD.lanes[0].width,
-    )
-
-
-def _scene(w, intent):
-    idx = w.cav_idx
-    truth = np.concatenate([w.state[:, :2], w.velocity()], axis=1)
-    refs = [Reference(int(w.lane[i]), 3.924, 15.0) for i in idx]
-    return Scene(
-        w.state[idx].copy(),
-        idx,
-        w.lane[idx],
-        w.s[idx],
-        w.d[idx],
-        np.repeat(truth[None], len(idx), 0),
-        w.kind,
-        w.length,
-        w.width,
-        refs,
-        w.road,
-        w.time,
-        VehicleConfig(),
-        lane_reports(w),
-        None if intent is None else np.asarray(intent),
-        2,
-    )
+    return crossing_world(LANES, s, v)
 
 
 def _tick(s, v, intent):
@@ -76,7 +30,7 @@ def _tick(s, v, intent):
     w = _world(s, v)
     ctrl = RobustMpcCbf(barrier=BarrierConfig())
     ctrl.reset(len(s))
-    res = ctrl.control(_scene(w, intent))
+    res = ctrl.control(crossing_scene(w, intent))
     w.step(np.array([r.u for r in res]), 0.05)
     rank = None if intent is None else ranks(len(s), w.cav_idx, np.asarray(intent))
     for k, r in enumerate(res):
@@ -142,7 +96,7 @@ def _closed_loop(s, v, intent, seconds, eps, seed):
     level = np.array(intent)
     min_b, fallbacks = np.inf, 0
     for _ in range(int(round(seconds / 0.05))):
-        sc = _scene(w, None if intent is None else level)
+        sc = crossing_scene(w, None if intent is None else level)
         err = rng.choice([-eps, eps], size=sc.others.shape)
         for k, i in enumerate(w.cav_idx):
             err[k, i] = 0.0

@@ -20,6 +20,12 @@ acceleration is not perceived: ``lead_accel`` (default 0). Barriers, from PERCEI
   (j must not arrive before the ego clears, dh/dt = v_j (d_e + c_e) a / v^2). Against an HDV
   (never assumed to yield) the ego goes first if that barrier holds or it can no longer stop;
   between CAVs an order both agree on (:meth:`CbfShield._priority`) decides who yields.
+  Under the coordinated action set (``Scene.intent``, :mod:`safe_rmm.control.order`) the shared
+  intent level ranks right after commitment; a *go* that reorders that rule is certified by the
+  other CAV's yield barrier in the worst case of its box (it can still stop before the point)
+  and otherwise refused (the CAV yields this tick, ``info["intent"] = "refused"``). The other
+  CAV computes the same order from the same messages and yields, so a refusal only adds a
+  constraint: the two never both go first.
 * other CAVs are placed longitudinally from perception, laterally (lane, reference offset) from
   their shared plan (V2V); :func:`shield_mask` is MCP's masking of infeasible behaviours.
 
@@ -45,6 +51,7 @@ from safe_rmm.config import Frozen
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Controller, ControlResult, Scene
+from safe_rmm.control.order import ranks
 from safe_rmm.control.pid import PidConfig, PidController
 from safe_rmm.errors import SolveInterrupted
 from safe_rmm.sim.road import project_points
@@ -164,6 +171,7 @@ class CbfShield:
         self.cfg = cfg or ShieldConfig()
         self.qp = _Qp(self.cfg.max_rows, self.cfg)
         self.last: dict = {}
+        self.refused = False  # set by rows(): a go of the shared intents was refused
 
     def reset(self) -> None:
         """A fresh OSQP workspace, so no warm start crosses from one episode to the next."""
@@ -216,6 +224,7 @@ class CbfShield:
         self._b = -scene.vehicle.a_min  # braking capability b of every vehicle [m/s^2]
         self._view = self._seen(scene, k)  # used by _ego_on and _track during this call
         self.h_enter = np.inf  # smallest barrier on a lane being entered (for the mask)
+        self.refused = False  # a go of the shared intents refused by _conflict_rows
         for j, ln in enumerate(road.lanes):
             ego = self._ego_on(scene, k, j)
             half = 0.5 * (ln.width + scene.width[scene.ego_index[k]])
@@ -316,6 +325,9 @@ class CbfShield:
 
     def _conflict_rows(self, scene: Scene, k: int, lane: int) -> list[BarrierRow]:
         cfg, road = self.cfg, scene.road
+        rank = (
+            None if scene.intent is None else ranks(len(scene.kind), scene.ego_index, scene.intent)
+        )
         ego = self._ego_on(scene, k, lane)
         i_e, v_e, b = scene.ego_index[k], float(scene.ego[k, 3]), -scene.vehicle.a_min
         cav_lane = dict(zip(scene.ego_index.tolist(), scene.ego_lane.tolist(), strict=True))
@@ -338,8 +350,13 @@ class CbfShield:
                     kj = int(np.searchsorted(scene.ego_index, j))
                     mine = self._priority(d_e - c_e, v_e, b, i_e)
                     theirs = self._priority(sc_o - scene.ego_s[kj] - c_o, scene.ego[kj, 3], b, j)
-                    if mine < theirs:
-                        continue  # the other CAV yields to us
+                    if rank is None:
+                        if mine < theirs:
+                            continue  # the other CAV yields to us
+                    elif _by_level(mine, rank[i_e]) < _by_level(theirs, rank[j]):
+                        if mine < theirs or self._can_yield(d_o - c_o, v_o, ego):
+                            continue  # the other CAV yields to us (and can, in the worst case)
+                        self.refused = True  # a go the levels gain, refused: yield this tick
                 elif committed or first[3] >= 0.0:
                     rows.append(
                         BarrierRow(
@@ -357,6 +374,11 @@ class CbfShield:
                 )
         return rows
 
+    def _can_yield(self, d_o: float, v_o: float, ego) -> bool:
+        """Whether a vehicle ``d_o`` m before a conflict at ``v_o`` (the worst case of its box)
+        can still stop before it: its yield barrier ``d_o - SD(v_o, 0)`` is >= 0 now."""
+        return self._pair(d_o, v_o, 0.0, True, ego, self.cfg.d0_conflict)[3] >= 0.0
+
     def _first(
         self, d_o: float, v_o: float, d_clear: float, v_e: float
     ) -> tuple[float, float, float, float]:
@@ -369,6 +391,12 @@ class CbfShield:
         """Conflict order of a CAV (smaller first): committed (cannot stop before the entry ``d``
         m ahead), then arrival time, then index; from own exact states shared over V2V."""
         return (d >= self.cfg.tau * v + v * v / (2 * b), d / max(v, 1.0), i)
+
+
+def _by_level(priority: tuple, level: int) -> tuple:
+    """A CAV's :meth:`CbfShield._priority` under the coordinated set: the shared intent level
+    (0 *go* .. L-1 *yield*) ranks right after commitment, before arrival time and index."""
+    return (priority[0], int(level), *priority[1:])
 
 
 class ShieldedPid(Controller):
@@ -389,6 +417,8 @@ class ShieldedPid(Controller):
         for k, res in enumerate(self.pid.control(scene)):
             u, ok = self.shield.certify(scene, k, res.u)
             info = {**res.info, **{f"shield_{n}": v for n, v in self.shield.last.items()}}
+            if scene.intent is not None:
+                info["intent"] = self._intent(scene, k)
             if not ok:
                 u = np.array([scene.vehicle.a_min, res.u[1]])
             self.pid.applied(k, float(u[0]))
@@ -398,6 +428,14 @@ class ShieldedPid(Controller):
                 )
             )
         return out
+
+    def _intent(self, scene: Scene, k: int) -> str:
+        """CAV ``k``'s intent outcome after its :meth:`CbfShield.certify`: ``"refused"`` when a
+        *go* that reorders the paper's rule met a CAV that cannot yield in the worst case, else
+        ``"go"`` / ``"yield"`` by its level."""
+        if self.shield.refused:
+            return "refused"
+        return "yield" if scene.intent[k] == scene.intent_levels - 1 else "go"
 
     def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
         """The MCP action masking: see :func:`shield_mask`."""
