@@ -435,6 +435,7 @@ class ShieldedPid(Controller):
         ``"go"`` / ``"yield"`` by its level."""
         if self.shield.refused:
             return "refused"
+        assert scene.intent is not None  # called under the coordinated set only
         return "yield" if scene.intent[k] == scene.intent_levels - 1 else "go"
 
     def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
