@@ -41,9 +41,10 @@ import numpy as np
 
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
-from safe_rmm.control.base import Controller, ControlResult, Reference, Scene
+from safe_rmm.control.base import CONTROL_TICK, Controller, ControlResult, Reference, Scene
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.mpc_dense import DenseQpSolver
+from safe_rmm.control.mpc_layout import QpConstants
 from safe_rmm.control.mpc_model import (
     MpcConfig,
     ProblemData,
@@ -187,7 +188,9 @@ class MpcCbfBase(Controller):
     def control(self, scene: Scene) -> list[ControlResult]:
         if len(self.plans) != len(scene.refs):
             self.reset(len(scene.refs))
-        self.tick = 0.05 if self.last_tick is None else max(scene.time - self.last_tick, 0.0)
+        self.tick = (
+            CONTROL_TICK if self.last_tick is None else max(scene.time - self.last_tick, 0.0)
+        )
         self.last_tick = scene.time
         t0 = time.perf_counter()
         commits = self.commits(scene)
@@ -426,15 +429,15 @@ class RobustMpcCbf(MpcCbfBase):
         self.solvers: list[QpSolver | DenseQpSolver] = []
         v = self.vehicle
         self.cst = np.array(
-            [
-                self.cfg.dt,
-                v.wheelbase,
-                self.barrier.gamma,
-                v.a_min,
-                v.a_max,
-                v.steer_rate_max,
-                self.heading_limit(),
-            ]
+            QpConstants(
+                dt=self.cfg.dt,
+                wheelbase=v.wheelbase,
+                gamma=self.barrier.gamma,
+                a_min=v.a_min,
+                a_max=v.a_max,
+                steer_rate=v.steer_rate_max,
+                heading_alpha=self.heading_limit(),
+            )
         )
         self.w = QpSolver.weights(self.cfg, v)
 

@@ -1,7 +1,8 @@
 """The same QP as :mod:`~safe_rmm.control.mpc_qp`, condensed and solved by DAQP (dense, exact).
 
 :func:`~safe_rmm.control.mpc_qp.fill` writes the sparse form (variables ``z = (X, w)``: states
-X (4 (N + 1)), then ``w`` = inputs, CLF slacks and speed-cap slacks (5N)). Its first
+X (4 (N + 1)), then ``w`` = inputs, CLF slacks and speed-cap slacks (5N), as laid out by
+:mod:`~safe_rmm.control.mpc_layout`). Its first
 4 (N + 1) rows (initial state, linearised dynamics) are equalities whose state block is unit
 lower triangular (row r has a 1 on state r and otherwise only earlier states), so the states
 are eliminated exactly: ``X = T w + t`` by forward substitution. The other rows become dense
@@ -19,19 +20,15 @@ is expanded back to ``z`` so that the checks of :class:`~safe_rmm.control.mpc.Ro
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import daqp
 import numpy as np
 from numba import njit
 
+from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, qp_layout
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
-from safe_rmm.control.mpc_qp import (
-    INF,
-    count_active,
-    fill_problem,
-    largest_bound,
-    max_violation,
-    sizes,
-)
+from safe_rmm.control.mpc_qp import INF, count_active, fill_problem, largest_bound, max_violation
 
 DAQP_STATUS = {
     1: "solved",
@@ -45,16 +42,30 @@ DAQP_STATUS = {
 }
 
 
+class Condensed(NamedTuple):
+    """The condensed QP in ``w`` (nw = nv - nx): ``h`` (nw, nw), ``f`` (nw,), the simple bounds
+    ``xl``/``xu`` (nw,) of ``w``, and the other kept rows ``ac`` (rows - nx, nw) with bounds
+    ``bl``/``bu``."""
+
+    h: np.ndarray
+    f: np.ndarray
+    xl: np.ndarray
+    xu: np.ndarray
+    ac: np.ndarray
+    bl: np.ndarray
+    bu: np.ndarray
+
+
 @njit(cache=True)
-def condense(d_a, d_p, q, lo, hi, nx, h, f, xl, xu, ac, bl, bu):
+def condense(buf, nx, out):
     """Eliminate the states (the first ``nx`` rows and columns) of the sparse-form QP.
 
-    ``d_a`` (rows, nv), ``d_p`` (nv, nv) upper triangle, ``q`` (nv,), bounds ``lo``/``hi``
-    (rows,) as written by :func:`fill`. Writes ``h`` (nw, nw), ``f`` (nw,), the simple bounds
-    ``xl``/``xu`` (nw,) of ``w`` (from the rows with a single unit entry on one ``w``), and
-    the other kept rows ``ac`` (rows - nx, nw) with bounds ``bl``/``bu``; returns (T (nx, nw),
-    t (nx,), the number of kept rows).
+    ``buf`` is the :class:`~safe_rmm.control.mpc_layout.QpBuffers` as written by :func:`fill`.
+    Writes :class:`Condensed` ``out`` (the simple bounds from the rows with a single unit entry
+    on one ``w``); returns (T (nx, nw), t (nx,), the number of kept rows).
     """
+    d_a, d_p, q, lo, hi = buf.d_a, buf.d_p, buf.q, buf.lo, buf.hi
+    h, f, xl, xu, ac, bl, bu = out.h, out.f, out.xl, out.xu, out.ac, out.bl, out.bu
     nv = d_a.shape[1]
     nw, nr = nv - nx, d_a.shape[0]
     tm = np.zeros((nx, nw))
@@ -124,17 +135,20 @@ class DenseQpSolver:
 
     def __init__(self, n: int, m: int, cfg: MpcConfig) -> None:
         self.n, self.m, self.cfg = n, m, cfg
-        self.nv, self.nr = sizes(n, m)
-        self.nx = 4 * (n + 1)
+        self.layout = qp_layout(n, m)
+        self.nv, self.nr = self.layout.nv, self.layout.nr
+        self.nx = self.layout.u  # the states come first
         nw = self.nv - self.nx
         self.d_a, self.d_p = np.zeros((self.nr, self.nv)), np.zeros((self.nv, self.nv))
         self.q, self.lo, self.hi = np.zeros(self.nv), np.zeros(self.nr), np.zeros(self.nr)
+        self.buffers = QpBuffers(self.d_a, self.d_p, self.q, self.lo, self.hi)
         self.h, self.f = np.zeros((nw, nw)), np.zeros(nw)
         self.xl, self.xu = np.zeros(nw), np.zeros(nw)
         self.ac = np.zeros((self.nr - self.nx, nw))
         self.bl, self.bu = np.zeros(self.nr - self.nx), np.zeros(self.nr - self.nx)
+        self.condensed = Condensed(self.h, self.f, self.xl, self.xu, self.ac, self.bl, self.bu)
         self.z, self.az = np.zeros(self.nv), np.zeros(self.nr)
-        self.cbf_first = 4 + 13 * n
+        self.cbf_first = self.layout.cbf
         self._cond = None
 
     def warm(self, pd: ProblemData) -> None:
@@ -143,21 +157,7 @@ class DenseQpSolver:
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` (:func:`fill`) and condense."""
         fill_problem(self, pd, cst, w)
-        self._cond = condense(
-            self.d_a,
-            self.d_p,
-            self.q,
-            self.lo,
-            self.hi,
-            self.nx,
-            self.h,
-            self.f,
-            self.xl,
-            self.xu,
-            self.ac,
-            self.bl,
-            self.bu,
-        )
+        self._cond = condense(self.buffers, self.nx, self.condensed)
 
     def residual_tol(self) -> float:
         """The same acceptance bound on row violations as :class:`QpSolver` (OSQP's eps)."""
@@ -189,7 +189,8 @@ class DenseQpSolver:
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
-        return z[: self.nx].reshape(-1, 4), z[self.nx : self.nx + 2 * self.n].reshape(-1, 2)
+        lay = self.layout
+        return z[: lay.u].reshape(-1, N_STATE), z[lay.u : lay.ev].reshape(-1, N_INPUT)
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
         """Number of CBF rows at their bound (``z`` the last solution)."""

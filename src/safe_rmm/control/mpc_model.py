@@ -30,6 +30,7 @@ from safe_rmm.control.barrier import (
     worst_barrier,
 )
 from safe_rmm.control.base import Reference
+from safe_rmm.control.mpc_layout import QpData
 from safe_rmm.control.neighbours import Selection
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, lane_point, project_points
@@ -244,6 +245,26 @@ class ProblemData:
     a_max: float
     selection: Selection | None = None
     b0: np.ndarray | None = None
+
+    def qp_data(self) -> QpData:
+        """The arrays a QP kernel reads (:class:`~safe_rmm.control.mpc_layout.QpData`)."""
+        return QpData(
+            self.x0,
+            self.u_cur,
+            self.ubar,
+            self.xbar,
+            self.refs,
+            self.vref,
+            self.aref,
+            self.vcap,
+            self.phimax,
+            self.iv,
+            self.par,
+            self.active,
+            self.cth,
+            self.sth,
+            self.shift,
+        )
 
     def nonlinear_cbf(self, us: np.ndarray, dt: float, wb: float, gamma: float):
         """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""

@@ -1,21 +1,20 @@
 """The sparse QP of one SQP iteration of the MPC-CBF, with a fixed sparsity pattern for OSQP.
 
-Variables ``z`` (n = 9N + 4): states X_0..X_N (4 each, relative positions), inputs U_0..U_{N-1}
-(a, phi), speed-CLF slacks e_v (N), heading-CLF slacks e_psi (N), speed-cap slacks sigma (N).
-
-Rows (4 + 13N + mN), in order: initial state (4); linearised dynamics (4N); input bounds (2N);
-steering rate (N); v_{k+1} >= 0 (N); v_{k+1} - sigma_k <= v_ref (N); sigma >= 0 (N); speed CLF
-``2 (v - v_r)(a - a_r) + eta_v (v - v_r)^2 <= e_v`` (N); heading CLF
-``2 (psi - psi_r) v phi / L + eta_psi (psi - psi_r)^2 <= e_psi`` (N); the heading bound
-``|psi_{k+1} - h_{k+1}| <= alpha`` (N, see :func:`heading_bound`); the hard DT-CBF
-``b(X_{k+1}) - (1 - gamma) b(X_k) >= gamma shift`` for each neighbour slot (mN), all linearised
-around the nominal trajectory. An unused slot keeps its entries at zero and infinite bounds.
+The variables and rows are laid out by :mod:`~safe_rmm.control.mpc_layout`. The rows, all
+linearised around the nominal trajectory: initial state; dynamics; input bounds; steering rate;
+v_{k+1} >= 0; v_{k+1} - sigma_k <= v_ref; sigma >= 0; speed CLF
+``2 (v - v_r)(a - a_r) + eta_v (v - v_r)^2 <= e_v``; heading CLF
+``2 (psi - psi_r) v phi / L + eta_psi (psi - psi_r)^2 <= e_psi``; the heading bound
+``|psi_{k+1} - h_{k+1}| <= alpha`` (see :func:`heading_bound`); the hard DT-CBF
+``b(X_{k+1}) - (1 - gamma) b(X_k) >= gamma shift`` for each neighbour slot. An unused slot
+keeps its entries at zero and infinite bounds.
 
 Cost: ``((a - a_r)/a_max)^2``, ``(phi/phi_max)^2``, input increments, the lateral error
 ``n_k . (p_k - c_k) - d_ref,k`` over the lane's normal, CLF slacks, and the speed-cap slack.
-:func:`fill` writes dense matrices with numba and gathers them into the CSC data arrays; the
-OSQP workspace is driven through its compiled solver object (osqp >= 1.0), which skips the Python
-wrapper's per-call copies and clipping (``INF`` is OSQP's infinity).
+:func:`fill` writes dense matrices with numba and gathers them into the CSC data arrays of
+:func:`~safe_rmm.control.mpc_layout.pattern`; the OSQP workspace is driven through its compiled
+solver object (osqp >= 1.0), which skips the Python wrapper's per-call copies and clipping
+(``INF`` is OSQP's infinity).
 """
 
 from __future__ import annotations
@@ -27,49 +26,27 @@ import osqp
 from numba import njit
 from scipy import sparse
 
+from safe_rmm.control.mpc_layout import (
+    N_INPUT,
+    N_STATE,
+    C,
+    QpBuffers,
+    QpWeights,
+    W,
+    cbf_row,
+    dyn_row,
+    inp_row,
+    pattern,
+    qp_layout,
+    sizes,
+    ucol,
+    xcol,
+)
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData, cbf_values, step, step_jac
 from safe_rmm.errors import SolveInterrupted
 
 INF = 1e30  # == OSQP_INFTY
 CBF_ROW_NORM = 30.0
-
-
-def sizes(n: int, m: int) -> tuple[int, int]:
-    """(variables, rows) for horizon ``n`` and ``m`` neighbour slots."""
-    return 9 * n + 4, 4 + 13 * n + m * n
-
-
-def pattern(n: int, m: int) -> tuple[list, list]:
-    """Structural nonzeros (row, col) of A and of the upper triangle of P."""
-    nx = 4 * (n + 1)
-    iu, iev, iep, isg = (
-        (lambda k, j: nx + 2 * k + j),
-        (lambda k: nx + 2 * n + k),
-        (lambda k: nx + 3 * n + k),
-        (lambda k: nx + 4 * n + k),
-    )
-    a = [(i, i) for i in range(4)]
-    xcols = ((0, 2, 3), (1, 2, 3), (2, 3), (3,))
-    for k in range(n):
-        for i in range(4):
-            r = 4 + 4 * k + i
-            a += [(r, 4 * (k + 1) + i)] + [(r, 4 * k + c) for c in xcols[i]]
-            a += [(r, iu(k, j)) for j in ((0, 1) if i < 3 else (0,))]
-        a += [(4 + 4 * n + 2 * k, iu(k, 0)), (4 + 4 * n + 2 * k + 1, iu(k, 1))]
-        a += [(4 + 6 * n + k, iu(k, 1))] + ([(4 + 6 * n + k, iu(k - 1, 1))] if k else [])
-        a += [(4 + 7 * n + k, 4 * (k + 1) + 3)]
-        a += [(4 + 8 * n + k, 4 * (k + 1) + 3), (4 + 8 * n + k, isg(k)), (4 + 9 * n + k, isg(k))]
-        a += [(4 + 10 * n + k, 4 * k + 3), (4 + 10 * n + k, iu(k, 0)), (4 + 10 * n + k, iev(k))]
-        a += [(4 + 11 * n + k, 4 * k + c) for c in (2, 3)]
-        a += [(4 + 11 * n + k, iu(k, 1)), (4 + 11 * n + k, iep(k))]
-        a += [(4 + 12 * n + k, 4 * (k + 1) + 2)]
-        for j in range(m):
-            r = 4 + 13 * n + j * n + k
-            a += [(r, 4 * (k + 1) + c) for c in (0, 1, 3)] + [(r, 4 * k + c) for c in (0, 1, 3)]
-    p = [(i, i) for i in range(9 * n + 4)]
-    p += [(4 * k, 4 * k + 1) for k in range(1, n + 1)]
-    p += [(iu(k - 1, j), iu(k, j)) for k in range(1, n) for j in range(2)]
-    return a, p
 
 
 def _csc(entries: list, shape: tuple[int, int], fill: float):
@@ -108,173 +85,144 @@ def heading_bound(refs, psi_bar, k, alpha, e0):
 
 
 @njit(cache=True)
-def fill(
-    d_a,
-    d_p,
-    q,
-    lo,
-    hi,
-    n,
-    m,
-    x0,
-    u_cur,
-    ubar,
-    xbar,
-    refs,
-    vref,
-    aref,
-    vcap,
-    phimax,
-    iv,
-    par,
-    active,
-    cth,
-    sth,
-    shift,
-    cst,
-    w,
-):
-    """Write the QP of one linearisation into dense ``d_a`` (rows, n_var), ``d_p`` (upper).
-
-    ``cst`` = (dt, wheelbase, gamma, a_min, a_max, steer_rate_max, heading bound alpha or -1);
-    ``w`` = the weights of
-    :meth:`QpSolver.weights`.
-    """
-    dt, wb, gam, a_min, a_max, rate = cst[0], cst[1], cst[2], cst[3], cst[4], cst[5]
-    nx = 4 * (n + 1)
+def fill(buf, pd, n, m, cst, w):
+    """Write the QP of one linearisation into :class:`QpBuffers` ``buf`` from the tick's
+    :class:`QpData` ``pd`` (horizon ``n``, ``m`` slots); ``cst`` and ``w`` are the arrays of a
+    :class:`QpConstants` and a :class:`QpWeights`."""
+    d_a, d_p, q, lo, hi = buf.d_a, buf.d_p, buf.q, buf.lo, buf.hi
+    x0, u_cur, ubar, xbar, refs = pd.x0, pd.u_cur, pd.ubar, pd.xbar, pd.refs
+    vref, aref, vcap, phimax = pd.vref, pd.aref, pd.vcap, pd.phimax
+    dt, wb, gam, a_min, a_max = (
+        cst[C.dt],
+        cst[C.wheelbase],
+        cst[C.gamma],
+        cst[C.a_min],
+        cst[C.a_max],
+    )
+    rate = cst[C.steer_rate]
+    lay = qp_layout(n, m)
     d_a[:, :] = 0.0
     d_p[:, :] = 0.0
     q[:] = 0.0
-    for i in range(4):
-        d_a[i, i] = 1.0
+    for i in range(N_STATE):
+        d_a[i, xcol(0, i)] = 1.0
         lo[i] = hi[i] = x0[i]
     for k in range(n):
         ak, bk = step_jac(xbar[k], ubar[k], dt, wb)
         c = step(xbar[k], ubar[k], dt, wb) - ak @ xbar[k] - bk @ ubar[k]
-        for i in range(4):
-            r = 4 + 4 * k + i
-            d_a[r, 4 * (k + 1) + i] = 1.0
-            for jj in range(4):
-                d_a[r, 4 * k + jj] -= ak[i, jj]
-            for jj in range(2):
-                d_a[r, nx + 2 * k + jj] = -bk[i, jj]
+        for i in range(N_STATE):
+            r = dyn_row(lay, k, i)
+            d_a[r, xcol(k + 1, i)] = 1.0
+            for jj in range(N_STATE):
+                d_a[r, xcol(k, jj)] -= ak[i, jj]
+            for jj in range(N_INPUT):
+                d_a[r, ucol(lay, k, jj)] = -bk[i, jj]
             lo[r] = hi[r] = c[i]
-        ia, ip = nx + 2 * k, nx + 2 * k + 1
-        iev, iep, isg = nx + 2 * n + k, nx + 3 * n + k, nx + 4 * n + k
-        r = 4 + 4 * n + 2 * k
+        ia, ip = ucol(lay, k, 0), ucol(lay, k, 1)
+        iev, iep, isg = lay.ev + k, lay.ep + k, lay.sg + k
+        r = inp_row(lay, k, 0)
         d_a[r, ia] = 1.0
         lo[r], hi[r] = a_min, a_max
-        d_a[r + 1, ip] = 1.0
-        lo[r + 1], hi[r + 1] = -phimax[k], phimax[k]
-        r = 4 + 6 * n + k
+        r = inp_row(lay, k, 1)
+        d_a[r, ip] = 1.0
+        lo[r], hi[r] = -phimax[k], phimax[k]
+        r = lay.rate + k
         d_a[r, ip] = 1.0
         if k == 0:
             lo[r] = min(u_cur[1] - rate * dt, phimax[0])
             hi[r] = max(u_cur[1] + rate * dt, -phimax[0])
         else:
-            d_a[r, ip - 2] = -1.0
+            d_a[r, ucol(lay, k - 1, 1)] = -1.0
             lo[r], hi[r] = -rate * dt, rate * dt
-        iv1 = 4 * (k + 1) + 3
-        d_a[4 + 7 * n + k, iv1] = 1.0
-        lo[4 + 7 * n + k], hi[4 + 7 * n + k] = 0.0, INF
-        d_a[4 + 8 * n + k, iv1] = 1.0
-        d_a[4 + 8 * n + k, isg] = -1.0
-        lo[4 + 8 * n + k], hi[4 + 8 * n + k] = -INF, vcap
-        d_a[4 + 9 * n + k, isg] = 1.0
-        lo[4 + 9 * n + k], hi[4 + 9 * n + k] = 0.0, INF
+        iv1 = xcol(k + 1, 3)
+        r = lay.v_min + k
+        d_a[r, iv1] = 1.0
+        lo[r], hi[r] = 0.0, INF
+        r = lay.v_cap + k
+        d_a[r, iv1] = 1.0
+        d_a[r, isg] = -1.0
+        lo[r], hi[r] = -INF, vcap
+        r = lay.sg_min + k
+        d_a[r, isg] = 1.0
+        lo[r], hi[r] = 0.0, INF
         # speed CLF, linearised in (v_k, a_k)
         ev, ea = xbar[k, 3] - vref[k], ubar[k, 0] - aref[k]
-        dv, da = 2.0 * ea + 2.0 * w[8] * ev, 2.0 * ev
-        r = 4 + 10 * n + k
-        d_a[r, 4 * k + 3], d_a[r, ia], d_a[r, iev] = dv, da, -1.0
+        dv, da = 2.0 * ea + 2.0 * w[W.rate_v] * ev, 2.0 * ev
+        r = lay.clf_v + k
+        d_a[r, xcol(k, 3)], d_a[r, ia], d_a[r, iev] = dv, da, -1.0
         lo[r] = -INF
-        hi[r] = -(2.0 * ev * ea + w[8] * ev * ev) + dv * xbar[k, 3] + da * ubar[k, 0]
+        hi[r] = -(2.0 * ev * ea + w[W.rate_v] * ev * ev) + dv * xbar[k, 3] + da * ubar[k, 0]
         # heading CLF, linearised in (psi_k, v_k, phi_k)
         ep, vk, pk = xbar[k, 2] - refs[k, 5], xbar[k, 3], ubar[k, 1]
-        dpsi, dvv, dphi = 2 * vk * pk / wb + 2 * w[9] * ep, 2 * ep * pk / wb, 2 * ep * vk / wb
-        r = 4 + 11 * n + k
-        d_a[r, 4 * k + 2], d_a[r, 4 * k + 3], d_a[r, ip], d_a[r, iep] = dpsi, dvv, dphi, -1.0
+        dpsi, dvv, dphi = (
+            2 * vk * pk / wb + 2 * w[W.rate_psi] * ep,
+            2 * ep * pk / wb,
+            2 * ep * vk / wb,
+        )
+        r = lay.clf_psi + k
+        d_a[r, xcol(k, 2)], d_a[r, xcol(k, 3)], d_a[r, ip], d_a[r, iep] = dpsi, dvv, dphi, -1.0
         lo[r] = -INF
-        hi[r] = -(2 * ep * vk * pk / wb + w[9] * ep * ep) + dpsi * xbar[k, 2] + dvv * vk + dphi * pk
+        hi[r] = (
+            -(2 * ep * vk * pk / wb + w[W.rate_psi] * ep * ep)
+            + dpsi * xbar[k, 2]
+            + dvv * vk
+            + dphi * pk
+        )
         # cost: inputs, increments, slacks
-        d_p[ia, ia] += 2 * w[0]
-        q[ia] -= 2 * w[0] * aref[k]
-        d_p[ip, ip] += 2 * w[1]
-        for idx, wd, prev in ((ia, w[2], u_cur[0]), (ip, w[3], u_cur[1])):
+        d_p[ia, ia] += 2 * w[W.accel]
+        q[ia] -= 2 * w[W.accel] * aref[k]
+        d_p[ip, ip] += 2 * w[W.steer]
+        for idx, wd, prev in ((ia, w[W.daccel], u_cur[0]), (ip, w[W.dsteer], u_cur[1])):
             d_p[idx, idx] += 2 * wd
             if k == 0:
                 q[idx] -= 2 * wd * prev
             else:
-                d_p[idx - 2, idx - 2] += 2 * wd
-                d_p[idx - 2, idx] -= 2 * wd
-        d_p[iev, iev] += 2 * w[6]
-        d_p[iep, iep] += 2 * w[7]
-        d_p[isg, isg] += 2 * w[10]
-        q[isg] += w[11]
+                d_p[idx - N_INPUT, idx - N_INPUT] += 2 * wd
+                d_p[idx - N_INPUT, idx] -= 2 * wd
+        d_p[iev, iev] += 2 * w[W.clf_v]
+        d_p[iep, iep] += 2 * w[W.clf_psi]
+        d_p[isg, isg] += 2 * w[W.vcap]
+        q[isg] += w[W.vcap_lin]
     e0 = abs(wrap(x0[2] - lane_heading(refs, 0)))
     for k in range(n):
-        r = 4 + 12 * n + k
-        d_a[r, 4 * (k + 1) + 2] = 1.0
-        lo[r], hi[r] = heading_bound(refs, xbar[k + 1, 2], k + 1, cst[6], e0)
+        r = lay.heading + k
+        d_a[r, xcol(k + 1, 2)] = 1.0
+        lo[r], hi[r] = heading_bound(refs, xbar[k + 1, 2], k + 1, cst[C.heading_alpha], e0)
     for k in range(1, n + 1):  # lateral error along the lane normal
-        wl = w[4] * (w[5] if k == n else 1.0)
+        wl = w[W.lat] * (w[W.terminal] if k == n else 1.0)
         nxk, nyk = refs[k, 2], refs[k, 3]
         r0 = nxk * refs[k, 0] + nyk * refs[k, 1] + refs[k, 4]
-        d_p[4 * k, 4 * k] += 2 * wl * nxk * nxk
-        d_p[4 * k + 1, 4 * k + 1] += 2 * wl * nyk * nyk
-        d_p[4 * k, 4 * k + 1] += 2 * wl * nxk * nyk
-        q[4 * k] -= 2 * wl * r0 * nxk
-        q[4 * k + 1] -= 2 * wl * r0 * nyk
+        ix, iy = xcol(k, 0), xcol(k, 1)
+        d_p[ix, ix] += 2 * wl * nxk * nxk
+        d_p[iy, iy] += 2 * wl * nyk * nyk
+        d_p[ix, iy] += 2 * wl * nxk * nyk
+        q[ix] -= 2 * wl * r0 * nxk
+        q[iy] -= 2 * wl * r0 * nyk
     for i in range(d_p.shape[0]):
         d_p[i, i] += 1e-6
-    val, grad = cbf_values(xbar, cth, sth, iv, par)
+    val, grad = cbf_values(xbar, pd.cth, pd.sth, pd.iv, pd.par)
     for j in range(m):
         for k in range(n):
-            r = 4 + 13 * n + j * n + k
-            if not active[j]:
+            r = cbf_row(lay, j, k)
+            if not pd.active[j]:
                 lo[r], hi[r] = -INF, INF
                 continue
-            rhs = -val[j, k + 1] + (1 - gam) * val[j, k] + gam * shift[j]
+            rhs = -val[j, k + 1] + (1 - gam) * val[j, k] + gam * pd.shift[j]
             nrm = 1e-9
             for c in (0, 1, 3):
                 nrm = max(nrm, abs(grad[j, k + 1, c]), abs((1 - gam) * grad[j, k, c]))
             scale = CBF_ROW_NORM / nrm  # row equilibration: OSQP converges far faster
             for c in (0, 1, 3):
-                d_a[r, 4 * (k + 1) + c] = scale * grad[j, k + 1, c]
-                d_a[r, 4 * k + c] = -scale * (1 - gam) * grad[j, k, c]
+                d_a[r, xcol(k + 1, c)] = scale * grad[j, k + 1, c]
+                d_a[r, xcol(k, c)] = -scale * (1 - gam) * grad[j, k, c]
                 rhs += grad[j, k + 1, c] * xbar[k + 1, c] - (1 - gam) * grad[j, k, c] * xbar[k, c]
             lo[r], hi[r] = scale * rhs, INF
 
 
 def fill_problem(qp, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
-    """:func:`fill` the buffers of ``qp`` (``d_a``, ``d_p``, ``q``, ``lo``, ``hi``, sizes ``n``,
-    ``m``) from one tick's problem data ``pd``, constants ``cst`` and weights ``w``."""
-    fill(
-        qp.d_a,
-        qp.d_p,
-        qp.q,
-        qp.lo,
-        qp.hi,
-        qp.n,
-        qp.m,
-        pd.x0,
-        pd.u_cur,
-        pd.ubar,
-        pd.xbar,
-        pd.refs,
-        pd.vref,
-        pd.aref,
-        pd.vcap,
-        pd.phimax,
-        pd.iv,
-        pd.par,
-        pd.active,
-        pd.cth,
-        pd.sth,
-        pd.shift,
-        cst,
-        w,
-    )
+    """:func:`fill` the buffers of ``qp`` (its ``buffers``, sizes ``n``, ``m``) from one tick's
+    problem data ``pd``, constants ``cst`` and weights ``w``."""
+    fill(qp.buffers, pd.qp_data(), qp.n, qp.m, cst, w)
 
 
 @njit(cache=True)
@@ -333,10 +281,12 @@ class QpSolver:
 
     def __init__(self, n: int, m: int, cfg: MpcConfig) -> None:
         self.n, self.m, self.cfg = n, m, cfg
-        self.nv, self.nr = sizes(n, m)
+        self.layout = qp_layout(n, m)
+        self.nv, self.nr = self.layout.nv, self.layout.nr
         (a_mat, self.a_rows, self.a_cols), (p_mat, self.p_rows, self.p_cols) = _templates(n, m)
         self.d_a, self.d_p = np.zeros((self.nr, self.nv)), np.zeros((self.nv, self.nv))
         self.q, self.lo, self.hi = np.zeros(self.nv), np.zeros(self.nr), np.zeros(self.nr)
+        self.buffers = QpBuffers(self.d_a, self.d_p, self.q, self.lo, self.hi)
         self.ax, self.px = np.zeros(len(self.a_rows)), np.zeros(len(self.p_rows))
         self.az = np.zeros(self.nr)
         self.prob = osqp.OSQP()
@@ -361,26 +311,12 @@ class QpSolver:
             adaptive_rho_tolerance=cfg.osqp_rho_tolerance,
         )
         self.solver = self.prob._solver  # the compiled workspace behind the Python wrapper
-        self.cbf_rows = slice(4 + 13 * n, self.nr)
+        self.cbf_rows = slice(self.layout.cbf, self.nr)
 
     @staticmethod
     def weights(cfg: MpcConfig, vehicle) -> np.ndarray:
-        return np.array(
-            [
-                cfg.w_accel / vehicle.a_max**2,
-                cfg.w_steer / vehicle.steer_max**2,
-                cfg.w_daccel / vehicle.a_max**2,
-                cfg.w_dsteer / vehicle.steer_max**2,
-                cfg.w_lat / cfg.lat_scale**2,
-                cfg.w_terminal,
-                cfg.w_clf_v / cfg.clf_v_scale**2,
-                cfg.w_clf_psi / cfg.clf_psi_scale**2,
-                cfg.clf_rate_v,
-                cfg.clf_rate_psi,
-                cfg.w_vcap,
-                cfg.w_vcap_lin,
-            ]
-        )
+        """The array of :class:`QpWeights` the kernel reads (in its field order)."""
+        return np.array(QpWeights.of(cfg, vehicle))
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` and push the data into OSQP."""
@@ -393,8 +329,9 @@ class QpSolver:
     def warm(self, pd: ProblemData) -> None:
         """Primal warm start from the nominal trajectory (slacks zero); the dual is OSQP's last."""
         z = np.zeros(self.nv)
-        z[: 4 * (self.n + 1)] = pd.xbar.ravel()
-        z[4 * (self.n + 1) : 4 * (self.n + 1) + 2 * self.n] = pd.ubar.ravel()
+        lay = self.layout
+        z[: lay.u] = pd.xbar.ravel()
+        z[lay.u : lay.ev] = pd.ubar.ravel()
         self.solver.warm_start(z, None)
 
     def residual_tol(self) -> float:
@@ -421,8 +358,8 @@ class QpSolver:
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states (N + 1, 4), inputs (N, 2)) of a solution vector."""
-        nx = 4 * (self.n + 1)
-        return z[:nx].reshape(-1, 4), z[nx : nx + 2 * self.n].reshape(-1, 2)
+        lay = self.layout
+        return z[: lay.u].reshape(-1, N_STATE), z[lay.u : lay.ev].reshape(-1, N_INPUT)
 
     def active_cbf(self, z: np.ndarray, tol: float = 1e-4) -> int:
         """Number of CBF rows at their bound (``z`` the last solution)."""

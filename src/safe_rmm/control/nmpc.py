@@ -17,8 +17,9 @@ import numpy as np
 
 from safe_rmm.control.barrier import STOP, VERTEX
 from safe_rmm.control.mpc import MpcCbfBase
+from safe_rmm.control.mpc_layout import QpWeights, qp_layout
 from safe_rmm.control.mpc_model import ProblemData
-from safe_rmm.control.mpc_qp import QpSolver, heading_bound, lane_heading, wrap
+from safe_rmm.control.mpc_qp import heading_bound, lane_heading, wrap
 
 
 def _step(x, u, dt, wb):
@@ -57,12 +58,11 @@ class _Nlp:
     def __init__(self, n, m, cfg, bcfg, vehicle):
         self.n, self.m = n, m
         dt, wb, gam = cfg.dt, vehicle.wheelbase, bcfg.gamma
-        w = QpSolver.weights(cfg, vehicle)
-        nx = 4 * (n + 1)
-        z = ca.SX.sym("z", 9 * n + 4)
-        X = ca.reshape(z[:nx], 4, n + 1)
-        U = ca.reshape(z[nx : nx + 2 * n], 2, n)
-        ev, ep, sg = z[nx + 2 * n : nx + 3 * n], z[nx + 3 * n : nx + 4 * n], z[nx + 4 * n :]
+        w, lay = QpWeights.of(cfg, vehicle), qp_layout(n, m)
+        z = ca.SX.sym("z", lay.nv)
+        X = ca.reshape(z[: lay.u], 4, n + 1)
+        U = ca.reshape(z[lay.u : lay.ev], 2, n)
+        ev, ep, sg = z[lay.ev : lay.ep], z[lay.ep : lay.sg], z[lay.sg :]
         self.np_ = 2 + 6 * (n + 1) + (n + 1) + n + 1 + m * (4 * (n + 1) + 5 + 2) + 2
         p = ca.SX.sym("p", self.np_)
         ucur, refs = p[0:2], ca.reshape(p[2 : 2 + 6 * (n + 1)], n + 1, 6)
@@ -74,19 +74,20 @@ class _Nlp:
             g.append(X[:, k + 1] - _step(X[:, k], U[:, k], dt, wb))
         for k in range(n):
             a, phi = U[0, k], U[1, k]
-            f += w[0] * (a - aref[k]) ** 2 + w[1] * phi**2
+            f += w.accel * (a - aref[k]) ** 2 + w.steer * phi**2
             pa, pp = (ucur[0], ucur[1]) if k == 0 else (U[0, k - 1], U[1, k - 1])
-            f += w[2] * (a - pa) ** 2 + w[3] * (phi - pp) ** 2
-            f += w[6] * ev[k] ** 2 + w[7] * ep[k] ** 2 + w[10] * sg[k] ** 2 + w[11] * sg[k]
+            f += w.daccel * (a - pa) ** 2 + w.dsteer * (phi - pp) ** 2
+            f += w.clf_v * ev[k] ** 2 + w.clf_psi * ep[k] ** 2
+            f += w.vcap * sg[k] ** 2 + w.vcap_lin * sg[k]
             g.append(phi - pp)
             g.append(X[3, k + 1] - sg[k] - vcap)
             e_v = X[3, k] - vref[k]
-            g.append(2 * e_v * (a - aref[k]) + w[8] * e_v**2 - ev[k])
+            g.append(2 * e_v * (a - aref[k]) + w.rate_v * e_v**2 - ev[k])
             e_p = X[2, k] - refs[k, 5]
-            g.append(2 * e_p * X[3, k] * phi / wb + w[9] * e_p**2 - ep[k])
+            g.append(2 * e_p * X[3, k] * phi / wb + w.rate_psi * e_p**2 - ep[k])
         for k in range(1, n + 1):
             lat = refs[k, 2] * (X[0, k] - refs[k, 0]) + refs[k, 3] * (X[1, k] - refs[k, 1])
-            f += w[4] * (w[5] if k == n else 1.0) * (lat - refs[k, 4]) ** 2
+            f += w.lat * (w.terminal if k == n else 1.0) * (lat - refs[k, 4]) ** 2
         cth, sth = p[-2], p[-1]
         for j in range(m):
             mode = STOP if (bcfg.stopping and j == m - 1) else bcfg.mode
@@ -118,13 +119,14 @@ class _Nlp:
         return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
 
     def bounds(self, pd: ProblemData, cfg, vehicle, alpha: float = -1.0):
-        n, nx, inf = self.n, 4 * (self.n + 1), np.inf
-        lbx, ubx = np.full(9 * n + 4, -inf), np.full(9 * n + 4, inf)
+        lay, inf = qp_layout(self.n, self.m), np.inf
+        n, nx, nu = self.n, lay.u, lay.ev
+        lbx, ubx = np.full(lay.nv, -inf), np.full(lay.nv, inf)
         lbx[:4] = ubx[:4] = pd.x0
         lbx[7:nx:4] = 0.0  # v_k >= 0, k >= 1
-        lbx[nx : nx + 2 * n : 2], ubx[nx : nx + 2 * n : 2] = pd.a_min, pd.a_max
-        lbx[nx + 1 : nx + 2 * n : 2], ubx[nx + 1 : nx + 2 * n : 2] = -pd.phimax, pd.phimax
-        lbx[nx + 4 * n :] = 0.0
+        lbx[nx:nu:2], ubx[nx:nu:2] = pd.a_min, pd.a_max
+        lbx[nx + 1 : nu : 2], ubx[nx + 1 : nu : 2] = -pd.phimax, pd.phimax
+        lbx[lay.sg :] = 0.0
         if alpha >= 0.0:  # |psi_k - h_k| bound, as the QP's rows
             e0 = abs(wrap(pd.x0[2] - lane_heading(pd.refs, 0)))
             for k in range(1, n + 1):
