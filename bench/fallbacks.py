@@ -20,6 +20,15 @@ Prints the fallback rate by the number of constrained vehicles and the table of 
 writes JSON::
 
     .venv/bin/python bench/fallbacks.py --episodes 3 --json results/bench/fallbacks.json
+
+``--compare MODE ...`` instead plays the default ``robust_mpc`` (OSQP) with each
+``mpc.fallback`` mode (:mod:`safe_rmm.control.fallback`) on the same seeds, scenarios x
+policies x ``--noises``, through the evaluation path (:func:`safe_rmm.eval.pool.play`: the
+true minimum barrier of every decision step, collisions with a CAV), and prints per cell the
+fallback rate, the smallest true barrier, collisions, and against the first mode the seeds
+whose minimum barrier fell::
+
+    .venv/bin/python bench/fallbacks.py --compare brake soft_later --episodes 50
 """
 
 from __future__ import annotations
@@ -149,6 +158,53 @@ def conflict(pd, ctrl) -> list[str]:
     return ["several barriers"] if ctrl.solve(0, trial)[1] is not None else ["non-barrier rows"]
 
 
+def compare(modes: list[str], episodes: int, episode_time: float | None, noises: list[str]):
+    """{cell "scenario/policy/noise": {mode: summary}} of ``episodes`` seeds per mode."""
+    import numpy as np
+
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import EpisodeRecord
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.eval.pool import play
+    from safe_rmm.settings import load_config
+
+    extra = [] if episode_time is None else [f"scenario.episode_time={episode_time}"]
+    out: dict = {}
+    print(
+        f"{'cell':36s} {'fallback':>11s} {'episodes':>8s} {'fallback rate':>13s} "
+        f"{'min true b':>10s} {'collisions':>10s} {'seeds b fell':>12s}"
+    )
+    for sc in SCENARIOS:
+        for pol in POLICIES:
+            for noise in noises:
+                cell = out.setdefault(f"{sc}/{pol}/{noise}", {})
+                for mode in modes:
+                    cfg = load_config(sc, sets=[f"mpc.fallback={mode}", *extra])
+                    spec, policy = EnvSpec(cfg, noise, "robust_mpc"), PolicySpec("scripted", pol)
+                    recs = [play(spec, policy, s) for s in range(episodes)]
+                    recs = [r for r in recs if isinstance(r, EpisodeRecord)]
+                    mins = [r.min_true_barrier for r in recs]
+                    cell[mode] = {
+                        "episodes": len(recs),
+                        "fallback_rate": float(np.mean([r.fallback_rate for r in recs])),
+                        "min_true_barrier": float(min(mins)),
+                        "collision_events": sum(r.collision_events for r in recs),
+                        "per_seed_min_barrier": {r.seed: r.min_true_barrier for r in recs},
+                    }
+                    base = cell[modes[0]]["per_seed_min_barrier"]
+                    fell = sum(
+                        b < base[s] - 1e-9 for s, b in cell[mode]["per_seed_min_barrier"].items()
+                    )
+                    c = cell[mode]
+                    print(
+                        f"{sc + '/' + pol + '/' + noise:36s} {mode:>11s} {c['episodes']:8d} "
+                        f"{c['fallback_rate']:13.3f} {c['min_true_barrier']:10.3f} "
+                        f"{c['collision_events']:10d} {fell:12d}",
+                        flush=True,
+                    )
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=3, help="seeds per scenario x policy")
@@ -157,9 +213,22 @@ def main(argv=None) -> int:
         type=float,
         help="shorter episodes [s] (smoke tests); default the scenario's",
     )
+    ap.add_argument(
+        "--compare",
+        nargs="+",
+        choices=("brake", "first_stage", "soft_later"),
+        help="compare these mpc.fallback modes in closed loop instead",
+    )
+    ap.add_argument("--noises", nargs="+", default=["none", "err_v"], help="with --compare")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     pin_one_core()
+    if args.compare:
+        report = compare(args.compare, args.episodes, args.episode_time, args.noises)
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(report, indent=2))
+        return 0
     from safe_rmm.control.mpc import RobustMpcCbf
     from safe_rmm.control.mpc_model import MpcConfig
 

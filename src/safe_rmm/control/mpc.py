@@ -17,7 +17,8 @@ tick (path at the current lateral offset, target-lane cases dropped, the corrido
 where the ego is; status ``lane_change_held``). Otherwise the fallback applies: full braking
 in lane (``a_min``, pure-pursuit steering along the lane at the current offset), flagged
 ``fallback=True`` (penalised by the reward's p^MPC term), and the next tick is linearised
-around braking.
+around braking. ``MpcConfig(fallback="first_stage")`` first tries the problem with the barriers
+kept for the first stage only (:mod:`~safe_rmm.control.fallback`).
 
 So that a policy is not offered a change that could only wait, :meth:`~MpcCbfBase.action_mask`
 removes the lane changes whose target lane fails that check now, as MCP's shield removes the
@@ -43,6 +44,7 @@ from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, Controller, ControlResult, Reference, Scene
 from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.fallback import first_stage_solve
 from safe_rmm.control.mpc_dense import DenseQpSolver
 from safe_rmm.control.mpc_layout import QpConstants
 from safe_rmm.control.mpc_model import (
@@ -229,6 +231,8 @@ class MpcCbfBase(Controller):
             pd = self.problem(k, scene, ref, held)
             st2, us, extra = self.checked_solve(k, scene, pd)
             status = "lane_change_held" if us is not None else status
+        if us is None and self.cfg.fallback != "brake":
+            status, us, extra = first_stage_solve(self, k, scene, pd, status)
         return status, us, extra, pd
 
     def certify(

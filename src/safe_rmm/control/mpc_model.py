@@ -77,6 +77,12 @@ class MpcConfig(Frozen):
         description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
         "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)",
     )
+    fallback: Literal["brake", "first_stage", "soft_later"] = Field(
+        "brake",
+        description="after an infeasible QP: brake (full braking in lane), or first solve "
+        "with the barriers hard for the first stage only and their later stages dropped "
+        "(first_stage) or softened (soft_later), then brake (robust_mpc, control/fallback.py)",
+    )
     daqp_iter_limit: int = Field(1000, ge=1, description="DAQP active-set iteration limit")
     osqp_eps: float = Field(1e-3, gt=0, description="OSQP eps_abs = eps_rel")
     osqp_max_iter: int = Field(400, ge=10, description="OSQP iteration limit")
