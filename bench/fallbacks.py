@@ -115,17 +115,10 @@ def first_stage_feasible(pd, j: int, ctrl) -> bool:
     """Whether slot ``j``'s DT-CBF row of the first stage alone (its later stages dropped) is
     feasible: if not, no input keeps that barrier's decay over the next stage (unavoidable
     with these input bounds); if so, only the later stages conflict (a horizon effect)."""
-    from safe_rmm.control.mpc_dense import condense
-    from safe_rmm.control.mpc_qp import INF
+    from safe_rmm.control.fallback import RelaxedQp
 
-    ctrl.reset(1)
-    qp = ctrl.solvers[0]
-    qp.load(pd, ctrl.cst, ctrl.w)
-    first = 4 + 13 * qp.n + j * qp.n
-    qp.lo[first + 1 : first + qp.n] = -INF
-    qp._cond = condense(
-        qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu, qp.ac, qp.bl, qp.bu
-    )
+    qp = RelaxedQp(ctrl.cfg.horizon, ctrl.slots(), ctrl.cfg, soft=False)
+    qp.load(pd, ctrl.cst, ctrl.w)  # only slot j is active: its later stages dropped
     return bool(qp.solve()[1])
 
 
