@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from safe_rmm.marl import diagnostics
+from safe_rmm.marl import diagnostics, losses
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.networks import Actor
 from safe_rmm.marl.rollout import AgentTrajectory, EpisodeResult
@@ -94,6 +95,8 @@ def test_update_reports_every_diagnostic():
         "adv_snr_0",
         "adv_mean_2",
         "act_share_1",
+        "kl_to_init",
+        "greedy_as_init",
     ):
         assert key in out, key
     assert out["batch_rows"] == 90
@@ -117,3 +120,55 @@ def test_advantage_sign_reverses_the_actor_step():
     # Adam's first step is lr * sign(gradient) per coordinate: exactly opposite
     torch.testing.assert_close(steps[-1], -steps[1])
     assert steps[1].abs().max() > 0
+
+
+def test_kl_to_matches_the_closed_form_and_ignores_masked_actions():
+    torch.manual_seed(0)
+    actor, ref = Actor(5, 3, 16), Actor(5, 3, 16, first_bias=1.0)
+    obs = torch.randn(8, 5)
+    mask = torch.ones(8, 3, dtype=torch.int8)
+    mask[:, 2] = 0
+    with torch.no_grad():
+        p = torch.softmax(actor.net(obs)[:, :2], -1)
+        q = torch.softmax(ref.net(obs)[:, :2], -1)
+        expected = (p * (p.log() - q.log())).sum(-1)
+    torch.testing.assert_close(losses.kl_to(actor, ref, obs, mask).detach(), expected)
+    assert torch.all(losses.kl_to(actor, actor, obs, mask).abs() < 1e-6)
+
+
+def test_distance_to_init_is_zero_at_the_start_and_grows_with_a_move():
+    torch.manual_seed(0)
+    actor = Actor(5, 3, 16, first_bias=1.5)
+    initial = copy.deepcopy(actor)
+    obs, mask = torch.randn(64, 5), torch.ones(64, 3, dtype=torch.int8)
+    same = diagnostics.distance_to(actor, initial, obs, mask)
+    assert same == {"kl_to_init": pytest.approx(0.0, abs=1e-7), "greedy_as_init": 1.0}
+    with torch.no_grad():
+        actor.net[-1].bias += torch.tensor([-3.0, 0.0, 0.0])  # action 0 loses its lead
+    moved = diagnostics.distance_to(actor, initial, obs, mask)
+    assert moved["kl_to_init"] > 0.1 and moved["greedy_as_init"] < 0.5
+
+
+def test_critic_warmup_keeps_the_actor_and_trains_the_critic():
+    cfg = TrainConfig(keep_max_bias=0.0, critic_warmup=4, episodes=8)
+    learner = Learner(cfg, 6, 4, 3, np.zeros(6), seed=0)
+    actor0 = copy.deepcopy(learner.actor.state_dict())
+    critic0 = copy.deepcopy(learner.critic.state_dict())
+    warm = learner.update(_results(3), 2)  # episode 2 < 4: only the critic learns
+    for k, v in learner.actor.state_dict().items():
+        torch.testing.assert_close(v, actor0[k])
+    assert any(not torch.equal(v, critic0[k]) for k, v in learner.critic.state_dict().items())
+    assert warm["actor_moves"] == 0.0 and warm["kl_to_init"] == pytest.approx(0.0, abs=1e-7)
+    moved = learner.update(_results(3, seed=1), 4)  # the warm-up is over
+    assert moved["actor_moves"] == 1.0 and moved["kl_to_init"] > 0
+
+
+def test_the_kl_penalty_holds_the_policy_nearer_its_start_and_anneals():
+    dist = {}
+    for weight in (0.0, 10.0):
+        cfg = TrainConfig(keep_max_bias=1.5, kl_init=weight, episodes=10, kl_init_anneal=0.5)
+        learner = Learner(cfg, 6, 4, 3, np.zeros(6), seed=0)
+        dist[weight] = learner.update(_results(3), 0)["kl_to_init"]
+    assert 0 < dist[10.0] < 0.5 * dist[0.0]
+    cfg = TrainConfig(kl_init=2.0, episodes=10, kl_init_anneal=0.5)
+    assert [cfg.kl_init_weight(e) for e in (0, 2, 5, 9)] == pytest.approx([2.0, 1.2, 0.0, 0.0])

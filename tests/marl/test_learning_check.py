@@ -62,7 +62,14 @@ def _check(out, seed: int, **overrides) -> dict:
         rows = list(csv.DictReader(fh))
     log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
     share = [float(r["efficiency_return"]) / np.mean(optimum) for r in rows]
-    return {"initial": share[0], "final": share[-1], "first": log[0], "last": log[-1]}
+    per_update = log[:: settings["episodes_per_update"]]
+    return {
+        "initial": share[0],
+        "final": share[-1],
+        "first": log[0],
+        "last": log[-1],
+        "updates": per_update,
+    }
 
 
 _RUNS: dict = {}
@@ -97,6 +104,32 @@ def test_the_diagnostics_show_the_critic_learning_and_the_policy_settling(check)
     assert last["act_share_0"] < first["act_share_0"]  # fewer agents rush for the slot
     for row in (first, last):
         assert 0 <= row["clip_frac"] <= 1 and row["kl_final"] >= 0
+
+
+def test_every_update_logs_finite_diagnostics_and_the_critic_improves(check):
+    updates = check(0)["updates"]
+    assert len(updates) == UPDATES
+    keys = (
+        "explained_variance",
+        "explained_variance_after",
+        "approx_kl",
+        "kl_final",
+        "clip_frac",
+        "entropy",
+        "kl_to_init",
+        "greedy_as_init",
+        "adv_mean",
+    )
+    for row in updates:
+        for key in keys:
+            assert np.isfinite(row[key]), (row["episode"], key)
+        for key in [k for k in row if k.startswith("adv_snr_")]:
+            assert np.isfinite(row[key]), (row["episode"], key)
+    ev = [row["explained_variance"] for row in updates]
+    third = UPDATES // 3
+    assert np.mean(ev[-third:]) > np.mean(ev[:third]) + 0.2  # the critic learns the game
+    # it left the greedy trap (everyone on GO): its greedy choice differs at many states
+    assert updates[-1]["greedy_as_init"] < 0.9 and updates[-1]["kl_to_init"] > 0.1
 
 
 def test_a_flipped_advantage_fails_the_check(check):

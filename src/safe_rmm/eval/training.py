@@ -10,6 +10,7 @@ from safe_rmm.config import ConfigError, validate
 from safe_rmm.env.observation import n_features, noise_scale
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.run_folder import check_flag, check_overwrite, check_resume, recorded
+from safe_rmm.marl.config import LATER_FIELDS, TrainConfig
 from safe_rmm.marl.run import TrainingRun
 from safe_rmm.methods import get_method
 from safe_rmm.provenance import versions
@@ -42,13 +43,17 @@ def accepted_keys(method: str, seed: int, cfg) -> tuple[str, str]:
 
 def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     """sha256 of method, seed and the config less ``drop`` (train fields) and what no learned
-    method reads: the rule policy's and the simple controller's sections (so runs made before
-    those sections existed keep their identity)."""
+    method reads: the rule policy's and the simple controller's sections, and the train fields
+    of ``LATER_FIELDS`` at their defaults (so runs made before those existed keep their
+    identity)."""
     data = cfg.model_dump(mode="json")
     data.pop("rule", None)
     data.pop("simple", None)
     for name in drop:
         data["train"].pop(name, None)
+    for name in LATER_FIELDS:
+        if data["train"].get(name) == TrainConfig.model_fields[name].default:
+            data["train"].pop(name, None)
     blob = json.dumps({"method": method, "seed": seed, "config": data}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -10,6 +10,10 @@ from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
 
+# Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
+# has its default, so that the runs saved before it existed keep theirs.
+LATER_FIELDS = ("kl_init", "kl_init_anneal", "critic_warmup")
+
 
 class TrainConfig(Frozen):
     """One training run."""
@@ -52,6 +56,22 @@ class TrainConfig(Frozen):
         description="stop an update's epochs once the mean "
         "approximate KL of an epoch exceeds 1.5 x this (0: never)",
     )
+    kl_init: float = Field(
+        0.0,
+        ge=0,
+        description="weight of a penalty on KL(pi || pi_0), the policy's divergence from its "
+        "initial policy at the batch's observations [per nat]; it falls linearly to 0 at "
+        "kl_init_anneal of the episodes (0: none)",
+    )
+    kl_init_anneal: float = Field(
+        0.5, gt=0, le=1, description="share of the episodes over which kl_init falls to 0"
+    )
+    critic_warmup: int = Field(
+        0,
+        ge=0,
+        description="episodes at the start whose updates train only the critic (and the "
+        "worst-case Q); the actor stays at its initial policy (0: none)",
+    )
     max_grad_norm: float = Field(10.0, gt=0)
     value_huber: float = Field(10.0, gt=0)
     # robust parts (Safe-RMM); kappa_max = reg_weight = 0 is plain MAPPO (Safe-MM)
@@ -92,6 +112,11 @@ class TrainConfig(Frozen):
         if self.episodes_per_update > self.episodes:
             raise ValueError("episodes_per_update must not exceed episodes")
         return self
+
+    def kl_init_weight(self, episode: int) -> float:
+        """Weight of the KL penalty towards the initial policy in the update at ``episode``."""
+        end = self.kl_init_anneal * self.episodes
+        return self.kl_init * max(1.0 - episode / end, 0.0)
 
     @property
     def robust(self) -> bool:

@@ -14,12 +14,17 @@ in the advantages, how far did the policy move.
 * ``kl_final``: the approximate KL(old || new) ``E[(r - 1) - log r]`` over the whole batch after
   the update's last epoch (the trainer's ``approx_kl`` is the mean over minibatches during
   it); ``clip_frac``: the share of rows whose ratio r left ``[1 - clip, 1 + clip]``.
+* ``kl_to_init``: the mean KL(pi || pi_0) [nats] of the policy after the update against the
+  initial one, over the batch's observations; ``greedy_as_init``: the share of the batch's rows
+  at which both choose the same greedy action (1 while the greedy policy has not drifted).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+
+from safe_rmm.marl import losses
 
 
 def explained_variance(ret: torch.Tensor, values: torch.Tensor) -> float:
@@ -62,3 +67,12 @@ def policy_shift(
         kl = float((torch.expm1(log_ratio) - log_ratio).mean())
         clipped = float(((log_ratio.exp() - 1).abs() > clip).float().mean())
     return {"kl_final": kl, "clip_frac": clipped}
+
+
+def distance_to(actor, initial, obs: torch.Tensor, mask: torch.Tensor) -> dict:
+    """``kl_to_init`` and ``greedy_as_init`` (module docstring) of ``actor`` against ``initial``
+    at ``obs`` (B, F) with ``mask`` (B, A)."""
+    with torch.no_grad():
+        kl = float(losses.kl_to(actor, initial, obs, mask).mean())
+        same = actor.logits(obs, mask).argmax(-1) == initial.logits(obs, mask).argmax(-1)
+    return {"kl_to_init": kl, "greedy_as_init": float(same.float().mean())}

@@ -4,6 +4,7 @@
   zero mean / unit variance per minibatch (a common scale);
 * the state regulariser: ``max_{o' in B_eps(o)} KL(pi(.|o) || pi(.|o'))`` by a few signed-gradient
   steps inside the box (SA-PPO style), weighted by state importance (spread of Q_ over actions);
+* the penalty ``KL(pi || pi_0)`` towards the initial policy (:func:`kl_to`);
 * the worst-case TD target ``y = r + gamma (1 - d) min_{a' in A_eps(o')} Q_target(o', a')``;
 * the Huber value loss on normalised returns.
 """
@@ -54,6 +55,16 @@ def policy_loss(
 
 def _kl(p_ref: torch.Tensor, logp_ref: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
     return (p_ref * (logp_ref - F.log_softmax(logits, dim=-1))).sum(-1)
+
+
+def kl_to(actor, reference, obs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Per-sample KL(pi(.|o) || pi_ref(.|o)) (B,) [nats] of ``actor`` against ``reference``
+    (detached) at ``obs`` (B, F) over the actions ``mask`` (B, A) allows."""
+    logits = actor.logits(obs, mask)
+    with torch.no_grad():
+        logp_ref = F.log_softmax(reference.logits(obs, mask), dim=-1)
+    logp = F.log_softmax(logits, dim=-1)
+    return (logp.exp() * (logp - logp_ref)).sum(-1)
 
 
 def state_kl(

@@ -55,6 +55,8 @@ LOG_FIELDS = (
     "clip_frac",
     "explained_variance",
     "explained_variance_after",
+    "kl_to_init",
+    "greedy_as_init",
 )
 
 

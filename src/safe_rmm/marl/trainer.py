@@ -7,7 +7,8 @@
         for epoch, minibatch:
             critic step        (Huber on normalised returns)
             worst-case Q step  (TD to min over IBP-reachable a')  # robust only
-            actor step         (clipped surrogate on A_hat + kappa Q_, + lambda_reg L_reg)
+            actor step         (clipped surrogate on A_hat + kappa Q_, + lambda_reg L_reg
+                                + beta_t KL(pi || pi_0); none while the critic warms up)
         diagnostics            (explained variance, advantage SNR per action, KL, entropy)
 
 Every random choice derives from the run seed and the episode / update index, so a run resumed
@@ -15,6 +16,8 @@ from a checkpoint reproduces the uninterrupted run exactly.
 """
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import torch
@@ -51,6 +54,7 @@ class Learner:
         self.cfg, self.seed, self.gamma = cfg, seed, gamma
         self.obs_dim, self.n_actions = obs_dim, n_actions
         self.actor = Actor(obs_dim, n_actions, cfg.hidden, cfg.keep_max_bias)
+        self.actor_init = copy.deepcopy(self.actor).requires_grad_(False)  # pi_0, never trained
         self.critic = Critic(state_dim + obs_dim, cfg.hidden)
         self.q = WorstQ(obs_dim, n_actions, cfg.hidden)
         self.q_target = WorstQ(obs_dim, n_actions, cfg.hidden)
@@ -94,6 +98,8 @@ class Learner:
         cfg = self.cfg
         kappa, eps = self.schedules(episode)
         self._set_learning_rates(episode)
+        actor_moves = episode >= cfg.critic_warmup
+        kl_w = cfg.kl_init_weight(episode)
         batch = build_batch(
             [t for r in results for t in r.trajectories], self.values, self.gamma, cfg.lam
         )
@@ -112,7 +118,7 @@ class Learner:
             kls = []
             for start in range(0, len(batch), size):
                 mb = batch.rows(perm[start : start + size])
-                for k, v in self._minibatch(mb, kappa, eps, gen).items():
+                for k, v in self._minibatch(mb, kappa, eps, gen, actor_moves, kl_w).items():
                     logs.setdefault(k, []).append(v)
                 kls.append(logs["approx_kl"][-1])
             epochs += 1
@@ -122,6 +128,8 @@ class Learner:
         return {
             "kappa": kappa,
             "eps": eps,
+            "kl_init_weight": kl_w,
+            "actor_moves": float(actor_moves),
             "epochs": epochs,
             **{k: float(np.mean(v)) for k, v in logs.items()},
             **before,
@@ -137,6 +145,7 @@ class Learner:
             **diagnostics.policy_shift(
                 self.actor, batch.obs, batch.mask, batch.act, batch.logp, self.cfg.clip
             ),
+            **diagnostics.distance_to(self.actor, self.actor_init, batch.obs, batch.mask),
         }
 
     def _set_learning_rates(self, episode: int) -> None:
@@ -148,7 +157,17 @@ class Learner:
             for group in self.opt[name].param_groups:
                 group["lr"] = lr * frac
 
-    def _minibatch(self, mb: Batch, kappa: float, eps: float, gen: torch.Generator) -> dict:
+    def _minibatch(
+        self,
+        mb: Batch,
+        kappa: float,
+        eps: float,
+        gen: torch.Generator,
+        actor_moves: bool = True,
+        kl_w: float = 0.0,
+    ) -> dict:
+        """Critic, worst-case Q and (when ``actor_moves``) actor steps on one minibatch;
+        ``kl_w`` weighs the penalty on KL(pi || pi_0)."""
         cfg = self.cfg
         out = {
             "value_loss": self._step(
@@ -188,7 +207,14 @@ class Learner:
             reg = (losses.importance(q_all, mb.mask) * kl).mean()
             loss = loss + cfg.reg_weight * reg
             out["reg"] = float(reg.detach())
-        out["policy_loss"] = self._step("actor", self.actor, loss)
+        if kl_w > 0:
+            kl0 = losses.kl_to(self.actor, self.actor_init, mb.obs, mb.mask).mean()
+            loss = loss + kl_w * kl0
+            out["kl_init_loss"] = float(kl0.detach())
+        if actor_moves:
+            out["policy_loss"] = self._step("actor", self.actor, loss)
+        else:
+            out["policy_loss"] = float(loss.detach())
         return {**out, **diag}
 
     def _step(self, name: str, module: nn.Module, loss: torch.Tensor) -> float:
