@@ -55,15 +55,20 @@ def measure(
     validate = run.TrainingRun._validate
     val_s: list[float] = []
 
+    cpu: dict[str, list[float]] = {"update": [], "validation": [], "mark": []}
+
     def timed_validation(self, executor, writer):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         validate(self, executor, writer)
         val_s.append(time.perf_counter() - t0)
+        cpu["validation"].append(time.process_time() - c0)
 
     def timed(self, results, episode):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = original(self, results, episode)
         marks.append((t0, time.perf_counter() - t0, sum(r.stats["steps"] for r in results)))
+        cpu["update"].append(time.process_time() - c0)
+        cpu["mark"].append(time.process_time())
         return out
 
     trainer.Learner.update = timed
@@ -94,7 +99,18 @@ def measure(
         "learner": loop * upd / wall,
         "validation": val_total,
     }
+    cpu_parts = {}
+    if workers == 1 and len(rest) > 1:  # everything in this process: its CPU time is the work
+        loop_cpu = cpu["mark"][-1] - cpu["mark"][0] - sum(cpu["validation"][1:-1])
+        learn = sum(cpu["update"][1:]) / len(rest)
+        cpu_parts = {
+            "cpu_learner_per_update_s": learn,
+            "cpu_rollout_per_episode_s": (loop_cpu - learn * len(rest)) / (len(rest) * per_update),
+            "cpu_validation_per_episode_s": sum(cpu["validation"])
+            / (len(cpu["validation"]) * cfg.train.validate_episodes),
+        }
     return {
+        **cpu_parts,
         "method": method,
         "scenario": scenario,
         "episodes": episodes,
@@ -110,6 +126,26 @@ def measure(
         "projected_200_episodes_s": sum(parts.values()),
         "projected_200_parts_s": parts,
     }
+
+
+def budget_episodes(
+    row: dict, budget_s: float, cores: int, per_update: int, every: int, val_eps: int
+) -> int:
+    """Training episodes that fit ``budget_s`` seconds on ``cores`` idle cores, from a
+    one-worker run's CPU times: rollouts and validation episodes spread over the cores, the
+    learner's updates one after the other; a validation before the first update and every
+    ``every`` episodes (0: none) of ``val_eps`` episodes; start-up not counted."""
+
+    def seconds(n: int) -> float:
+        roll = n * row["cpu_rollout_per_episode_s"] / cores
+        learn = -(-n // per_update) * row["cpu_learner_per_update_s"]
+        validations = (1 + -(-n // every)) if every else 0
+        return roll + learn + validations * val_eps * row["cpu_validation_per_episode_s"] / cores
+
+    n = 0
+    while seconds(n + per_update) <= budget_s:
+        n += per_update
+    return n
 
 
 def _shares(row: dict) -> str:
@@ -144,6 +180,13 @@ def main(argv: list[str] | None = None) -> None:
         dest="sets",
         help="a config override section.field=value (e.g. mpc.solver=osqp)",
     )
+    ap.add_argument(
+        "--budget-s",
+        type=float,
+        default=600.0,
+        help="with --workers 1: the training episodes that fit this many seconds on 2 idle "
+        "cores, projected from the run's CPU times (default 600)",
+    )
     args = ap.parse_args(argv)
     rows = [
         measure(
@@ -169,6 +212,21 @@ def main(argv: list[str] | None = None) -> None:
             f"{r['updates_per_s']:>8.2f}{100 * r['update_share']:>6.0f}"
             f"{60 * r['episodes_per_s']:>8.1f}"
             f"{r['projected_200_episodes_s']:>12.0f}   {_shares(r)}"
+        )
+    for r in rows:
+        if "cpu_rollout_per_episode_s" not in r:
+            continue
+        d = TrainConfig()
+        fit = budget_episodes(
+            r, args.budget_s, 2, d.episodes_per_update, d.validate_every, d.validate_episodes
+        )
+        r["budget_episodes"] = {"budget_s": args.budget_s, "cores": 2, "episodes": fit}
+        print(
+            f"{r['method']} {r['scenario']}: CPU {r['cpu_rollout_per_episode_s']:.2f} s per "
+            f"episode, {r['cpu_learner_per_update_s']:.2f} s per update, "
+            f"{r['cpu_validation_per_episode_s']:.2f} s per validation episode; "
+            f"{fit} episodes fit {args.budget_s:.0f} s on 2 idle cores "
+            f"(default validation and update sizes, start-up left out)"
         )
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
