@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +50,12 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
 
 
 def train_variant(args, name: str, sets: list[str], seed: int) -> Path:
-    """Train (or find finished) one run of a variant; returns its folder."""
+    """Train (or find finished) one run of a variant; returns its folder, where ``cost.json``
+    keeps the run's wall and CPU seconds (one process: its CPU time is the run's work)."""
     folder = Path(args.out) / "runs" / name / f"seed{seed}"
+    cost = folder / "cost.json"
+    if cost.exists():
+        return folder
     base = [
         f"train.episodes={args.episodes}",
         "train.workers=1",
@@ -58,7 +63,10 @@ def train_variant(args, name: str, sets: list[str], seed: int) -> Path:
         f"train.checkpoint_every={args.episodes}",
     ]
     cfg = method_config(args.method, args.scenario, sets=[*base, *sets])
+    t0, c0 = time.perf_counter(), time.process_time()
     train(args.method, cfg, seed, folder, resume=True, progress=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    cost.write_text(json.dumps({"wall_s": wall, "cpu_s": cpu, "episodes": args.episodes}))
     return folder
 
 
@@ -91,6 +99,9 @@ def diagnostics(folder: Path) -> dict:
     per_update = rows[:: config["train"]["episodes_per_update"]]  # an update's rows share it
     last = rows[-1]
     out = {f"final_{k}": last.get(k, float("nan")) for k in DIAGNOSTICS}
+    cost = json.loads((folder / "cost.json").read_text())
+    out["train_cpu_per_episode_s"] = cost["cpu_s"] / cost["episodes"]
+    out["train_wall_per_episode_s"] = cost["wall_s"] / cost["episodes"]
     out["mean_approx_kl"] = float(np.mean([r["approx_kl"] for r in per_update]))
     out["mean_clip_frac"] = float(np.mean([r["clip_frac"] for r in per_update]))
     out["mean_explained_variance"] = float(
@@ -128,8 +139,13 @@ def main() -> None:
     ap.add_argument("--json", help="write the table here")
     args = ap.parse_args()
     variants = [parse_variant(v) for v in args.variant or ["default"]]
+    c0 = time.process_time()
     base = evaluate(args, "keep_lane_max", PolicySpec("scripted", "keep_lane_max"), [])
-    print(f"keep_lane_max: {base.mean():.3f} on {len(base)} episodes ({load_text()})")
+    eval_cpu = (time.process_time() - c0) / len(base)  # ~0 when read back from --out
+    print(
+        f"keep_lane_max: {base.mean():.3f} on {len(base)} episodes, CPU {eval_cpu:.2f} s per "
+        f"episode ({load_text()})"
+    )
     rows = []
     for name, sets in variants:
         diffs, diags = [], []
@@ -145,7 +161,8 @@ def main() -> None:
             f"{name:>24}: {row['diff']:+.3f} [{row['low']:+.3f}, {row['high']:+.3f}]  "
             f"EV {row['final_explained_variance']:.2f}  KL {row['mean_approx_kl']:.4f}  "
             f"H {row['final_entropy']:.2f}  KL0 {row['final_kl_to_init']:.3f}  "
-            f"greedy=init {row['final_greedy_as_init']:.2f}  ({load_text()})",
+            f"greedy=init {row['final_greedy_as_init']:.2f}  "
+            f"CPU {row['train_cpu_per_episode_s']:.1f} s/episode  ({load_text()})",
             flush=True,
         )
     if args.json:
@@ -156,6 +173,7 @@ def main() -> None:
             "eval_episodes": args.eval_episodes,
             "eval_seed": args.eval_seed,
             "keep_lane_max_mean": float(base.mean()),
+            "keep_lane_max_cpu_per_episode_s": eval_cpu,
             "rows": rows,
             "load": load_text(),
         }
