@@ -148,7 +148,7 @@ class _Qp:
         r = np.zeros((m, 5))
         r[:, 2] = -np.inf
         if k:
-            r[:k] = np.array([row[:5] for row in rows[:k]], dtype=float)
+            r[:k] = [(w.g_a, w.g_phi, w.rhs, w.zeta_max, w.rho) for w in rows[:k]]
         self.dense[2 : 2 + m, :2] = r[:, :2]
         rho = np.where(np.isfinite(r[:, 2]), r[:, 4], 0.0)
         q, px = np.zeros(2 + m), np.empty(2 + m)

@@ -44,6 +44,7 @@ from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, term_dict, weights
+from safe_rmm.env.summary import EpisodeSummary, outcome
 from safe_rmm.env.view import (
     STATE_PER_VEHICLE,
     agent_view,
@@ -216,6 +217,7 @@ class CavEnv(ParallelEnv):
             cfg.planner.n_base,
         )
         self.steps = 0
+        self._summary = EpisodeSummary(n_cav, cfg.env.gamma)
         self.percept = self.perception.perceive(world)
         self.last_results = []
         obs, errors = self._observe()
@@ -334,8 +336,16 @@ class CavEnv(ParallelEnv):
                 "progress": progress[k],
             }
             done[k] = term or timeout
+            self._summary.add(
+                k, infos[agent]["reward_terms"], infos[agent]["controller"].get("fallback", False)
+            )
+        self._summary.end_step()
         self.done[:] = done
         self.agents = [a for a, d in zip(self.possible_agents, done, strict=True) if not d]
+        if not self.agents:  # the episode's summary (safe_rmm.env.summary)
+            summary = self._summary.summary(world, self.arrived)
+            for info in infos.values():
+                info["episode"] = dict(summary)
         return obs, rewards, terminations, truncations, infos
 
     # ---------------------------------------------------------------- helpers
@@ -439,14 +449,7 @@ class CavEnv(ParallelEnv):
     def episode_stats(self) -> dict:
         """Summary of the episode so far: collisions involving a CAV, whether there was one,
         and the share of CAVs that arrived uncrashed (the rollout's episode statistics)."""
-        world = self.world
-        cav = set(world.cav_idx.tolist())
-        events = [c for c in world.collisions if c.i in cav or c.j in cav]
-        return {
-            "collisions": len(events),
-            "collided": bool(events),
-            "success": float(np.mean(self.arrived & ~world.crashed[world.cav_idx])),
-        }
+        return outcome(self.world, self.arrived)
 
     def render(self):
         from safe_rmm.env.render import render_frame

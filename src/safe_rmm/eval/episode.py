@@ -90,21 +90,16 @@ def _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe) -> Episode
     spawn_barrier = float(spawn_probe(env)) if spawn_probe is not None else float("nan")
     policy.reset(seed)
     gamma = env.cfg.env.gamma
-    agents = env.possible_agents
-    eff = dict.fromkeys(agents, 0.0)
-    tot = dict.fromkeys(agents, 0.0)
-    disc, steps, fallbacks, decisions = 1.0, 0, 0, 0
+    tot = dict.fromkeys(env.possible_agents, 0.0)
+    disc, steps, summary = 1.0, 0, {}
     min_b = float("inf")
     if frames is not None:
         frames.append(env.render())
     while env.agents:
         obs, rewards, _, _, infos = env.step(policy.act(obs))
         for agent, info in infos.items():
-            terms = info["reward_terms"]
-            eff[agent] += disc * (terms["velocity"] + terms["destination"])
             tot[agent] += disc * rewards[agent]
-            fallbacks += bool(info.get("controller", {}).get("fallback", False))
-            decisions += 1
+            summary = info.get("episode", summary)  # on the last step (safe_rmm.env.summary)
         disc *= gamma
         steps += 1
         if barrier_probe is not None:
@@ -115,15 +110,14 @@ def _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe) -> Episode
     cav = set(world.cav_idx.tolist())
     events = [c for c in world.collisions if c.i in cav or c.j in cav]
     hdv_events = [c for c in world.collisions if c.i not in cav and c.j not in cav]
-    success = float(np.mean(env.arrived & ~world.crashed[world.cav_idx]))
     return EpisodeRecord(
         seed=int(seed),
-        collision_events=len(events),
-        collided=bool(events),
-        efficiency_return=float(np.mean(list(eff.values()))),
+        collision_events=summary["collisions"],
+        collided=summary["collided"],
+        efficiency_return=summary["efficiency_return"],
         total_return=float(np.mean(list(tot.values()))),
-        success=success,
-        fallback_rate=fallbacks / max(decisions, 1),
+        success=summary["success"],
+        fallback_rate=summary["fallback_rate"],
         min_true_barrier=min_b if barrier_probe is not None else float("nan"),
         steps=steps,
         sim_time=float(world.time),

@@ -53,9 +53,11 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
     likely allowed one (``greedy``, validation).
 
     ``env`` is any PettingZoo ParallelEnv with observations ``{"observation", "action_mask"}``
-    and a global ``state()``. The efficiency return sums ``infos[a]["reward_terms"]``' velocity
-    and destination terms where the env reports them, else the reward; ``env.episode_stats()``
-    (where defined) adds the episode's summary (validation reads its ``collisions``).
+    and a global ``state()``. The episode's summary (validation reads its
+    ``efficiency_return`` and ``collisions``) is the one the env puts in its last infos under
+    ``"episode"`` (as Gymnasium's ``RecordEpisodeStatistics``;
+    :mod:`safe_rmm.env.summary`); an env without one gets the return as its efficiency return,
+    no fallbacks, and ``env.episode_stats()`` where defined.
     """
     gen = torch.Generator().manual_seed(int(seed))
     obs, _ = env.reset(seed=int(seed))
@@ -63,10 +65,9 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
         a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
         for a in env.possible_agents
     }
-    last, ended = {}, {}
-    eff = dict.fromkeys(env.possible_agents, 0.0)
+    last, ended, summary = {}, {}, None
     ret = dict.fromkeys(env.possible_agents, 0.0)
-    disc, fallbacks, decisions = 1.0, 0, 0
+    disc, decisions = 1.0, 0
     while env.agents:
         agents = list(env.agents)
         o = np.stack([obs[a]["observation"] for a in agents])
@@ -92,22 +93,18 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
             r["act"].append(int(act[i]))
             r["logp"].append(float(logp[i]))
             r["rew"].append(float(rewards[a]))
-            t = infos[a].get("reward_terms")  # the driving env's efficiency terms
-            eff[a] += disc * (t["velocity"] + t["destination"] if t else rewards[a])
             ret[a] += disc * rewards[a]
-            fallbacks += bool(infos[a].get("controller", {}).get("fallback", False))
+            summary = infos[a].get("episode", summary)
             decisions += 1
             last[a] = (obs[a]["observation"], obs[a]["action_mask"], nxt)
             ended[a] = bool(terms[a])
         disc *= gamma
     trajs = [_trajectory(rec[a], *last[a], ended[a]) for a in env.possible_agents if rec[a]["act"]]
-    stats = {
-        "return": float(np.mean(list(ret.values()))),
-        "efficiency_return": float(np.mean(list(eff.values()))),
-        **getattr(env, "episode_stats", dict)(),
-        "fallback_rate": fallbacks / max(decisions, 1),
-        "steps": decisions,
-    }
+    mean_return = float(np.mean(list(ret.values())))
+    if summary is None:
+        stats = getattr(env, "episode_stats", dict)()
+        summary = {"efficiency_return": mean_return, **stats, "fallback_rate": 0.0}
+    stats = {"return": mean_return, **summary, "steps": decisions}
     return EpisodeResult(int(seed), trajs, stats)
 
 
