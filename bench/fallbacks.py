@@ -151,8 +151,18 @@ def conflict(pd, ctrl) -> list[str]:
     return ["several barriers"] if ctrl.solve(0, trial)[1] is not None else ["non-barrier rows"]
 
 
-def compare(modes: list[str], episodes: int, episode_time: float | None, noises: list[str]):
-    """{cell "scenario/policy/noise": {mode: summary}} of ``episodes`` seeds per mode."""
+def compare(
+    modes: list[str],
+    episodes: int,
+    episode_time: float | None,
+    noises: list[str],
+    scenarios: tuple[str, ...] = SCENARIOS,
+    policies: tuple[str, ...] = POLICIES,
+):
+    """{cell "scenario/policy/noise": {mode: summary}} of ``episodes`` seeds per mode (each
+    summary also has ``wall_s``, the wall time of its episodes)."""
+    import time
+
     import numpy as np
 
     from safe_rmm.eval.envspec import EnvSpec
@@ -165,16 +175,18 @@ def compare(modes: list[str], episodes: int, episode_time: float | None, noises:
     out: dict = {}
     print(
         f"{'cell':36s} {'fallback':>11s} {'episodes':>8s} {'fallback rate':>13s} "
-        f"{'min true b':>10s} {'collisions':>10s} {'seeds b fell':>12s}"
+        f"{'min true b':>10s} {'collisions':>10s} {'seeds b fell':>12s} {'s/episode':>9s}"
     )
-    for sc in SCENARIOS:
-        for pol in POLICIES:
+    for sc in scenarios:
+        for pol in policies:
             for noise in noises:
                 cell = out.setdefault(f"{sc}/{pol}/{noise}", {})
                 for mode in modes:
                     cfg = load_config(sc, sets=[f"mpc.fallback={mode}", *extra])
                     spec, policy = EnvSpec(cfg, noise, "robust_mpc"), PolicySpec("scripted", pol)
+                    t0 = time.perf_counter()
                     recs = [play(spec, policy, s) for s in range(episodes)]
+                    wall = time.perf_counter() - t0
                     recs = [r for r in recs if isinstance(r, EpisodeRecord)]
                     mins = [r.min_true_barrier for r in recs]
                     cell[mode] = {
@@ -183,6 +195,7 @@ def compare(modes: list[str], episodes: int, episode_time: float | None, noises:
                         "min_true_barrier": float(min(mins)),
                         "collision_events": sum(r.collision_events for r in recs),
                         "per_seed_min_barrier": {r.seed: r.min_true_barrier for r in recs},
+                        "wall_s": wall,
                     }
                     base = cell[modes[0]]["per_seed_min_barrier"]
                     fell = sum(
@@ -192,7 +205,7 @@ def compare(modes: list[str], episodes: int, episode_time: float | None, noises:
                     print(
                         f"{sc + '/' + pol + '/' + noise:36s} {mode:>11s} {c['episodes']:8d} "
                         f"{c['fallback_rate']:13.3f} {c['min_true_barrier']:10.3f} "
-                        f"{c['collision_events']:10d} {fell:12d}",
+                        f"{c['collision_events']:10d} {fell:12d} {wall / episodes:9.2f}",
                         flush=True,
                     )
     return out
@@ -213,11 +226,20 @@ def main(argv=None) -> int:
         help="compare these mpc.fallback modes in closed loop instead",
     )
     ap.add_argument("--noises", nargs="+", default=["none", "err_v"], help="with --compare")
+    ap.add_argument("--scenarios", nargs="+", default=SCENARIOS, help="with --compare")
+    ap.add_argument("--policies", nargs="+", default=POLICIES, help="with --compare")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     pin_one_core()
     if args.compare:
-        report = compare(args.compare, args.episodes, args.episode_time, args.noises)
+        report = compare(
+            args.compare,
+            args.episodes,
+            args.episode_time,
+            args.noises,
+            args.scenarios,
+            args.policies,
+        )
         if args.json:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(report, indent=2))
