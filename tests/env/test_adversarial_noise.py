@@ -82,24 +82,28 @@ def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", [889305683, 3740186106])
+def test_robust_mpc_survives_adv_ctrl_with_an_oncoming_priority_cav(seed):
+    """Issue 18's adv_ctrl sweep (intersection, keep_lane_max, seed 18) found these: a CAV
+    turning left yields to the priority CAV coming straight from the opposite arm and stands
+    short of the zone; the velocity error made the oncoming CAV look possibly along, a case-i
+    vehicle whose approach ``no_reverse`` hid, and the yielder crept into its path. no_reverse
+    now holds only for vehicles whose reported lanes run the ego's way
+    (tests/control/test_oncoming.py has the mechanism and its negative control)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
+    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
+    assert not rec.collided, rec.collisions
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "seed, pair, reason",
     [
-        (
-            889305683,
-            (0, 1),
-            "CAV 1 (S0-left) yields to CAV 0 (N0-straight) and stands 1.3 m short of the "
-            "conflict zone; the oncoming CAV 0, whose velocity error makes it look possibly "
-            "along, becomes a case-i vehicle with no_reverse, so its approach is not predicted "
-            "and CAV 1 creeps forward (barrier.no_reverse=false: no contact)",
-        ),
-        (
-            3740186106,
-            (0, 2),
-            "the same mechanism: CAV 2 (N0-left) yields to CAV 0 (S0-straight) and stands "
-            "1.0 m short of the zone, where the left turn is only 2.65 m (centres) from the "
-            "straight lane; CAV 0 hits it at 14.1 m/s (barrier.no_reverse=false: no contact)",
-        ),
         (
             2022660619,
             (1, 4),

@@ -19,6 +19,6 @@ def test_every_negative_kept_barrier_is_a_documented_exception():
     negatives, collided = audit(env, PolicySpec("scripted", "keep_lane_max")(env), [574372308])
     assert collided == 0
     found = {n.cls for n in negatives}
-    assert {"fallback", "new", "recovery", "reverse"} <= found  # the audit sees them
+    assert {"fallback", "new", "recovery"} <= found  # the audit sees them
     assert found <= set(CLASSES) - {"unexplained"}, [n for n in negatives if n.cls == "unexplained"]
     assert min(n.value for n in negatives if n.cls == "tolerance") >= -env.controller.cfg.cbf_tol

@@ -59,18 +59,20 @@ its selection at ``k`` constrains with case ``c``: the case, the frame ``theta_k
 and (case i) the in-path hypothesis are all chosen from the *perception*. Suppose (a) ``j``'s
 true (x, y, vx, vy) lies in the box ``z_hat +- eps``; (b) over the stage ``j``'s true position
 stays in that box's constant-velocity tube, whose along-lane velocity is clipped at 0 for the
-cases other than (iii) (``no_reverse``); (c) the QP is solved, the plan's first stage passes
-the nonlinear DT-CBF check (``MpcConfig.cbf_tol``) and is applied, not the fallback; (d) the
-worst case ``b_k`` over the box is ``>= 0``. Then the case-``c`` barrier at ``j``'s true
-position one stage later is ``>= (1 - gamma) b_k - cbf_tol >= -cbf_tol``: the vertex value is
+cases other than (iii) unless ``j``'s lane report names a lane against the ego's way
+(``no_reverse``, :attr:`~safe_rmm.control.neighbours.Neighbour.forward`); (c) the QP is
+solved, the plan's first stage passes the nonlinear DT-CBF check (``MpcConfig.cbf_tol``)
+and is applied, not the fallback; (d) the worst case ``b_k`` over the box is ``>= 0``. Then
+the case-``c`` barrier at ``j``'s true position one stage later is
+``>= (1 - gamma) b_k - cbf_tol >= -cbf_tol``: the vertex value is
 the exact minimum over the tube's box, which contains the truth by (a) and (b). By induction
 the barrier stays ``>= -cbf_tol`` while the pair stays selected with the same case and frame,
 with no fallback, and (a) and (b) hold. Nothing is claimed across: a pair newly selected or
 whose case changed; a fallback; a worst case already negative (recovery asks only
 ``b_{k+1} >= b_k``); a vehicle that moves backward along the ego lane while (b) assumes it
-does not (an oncoming vehicle whose velocity error makes it look possibly along: it is then a
-case-i vehicle, not a crossing one); the frame turning between ticks. Contact needs more than
-a negative barrier: ``b >= 0`` of *any* case excludes overlap (coverage, above), and the
+does not (an unreported oncoming vehicle whose velocity error makes it look possibly along: it
+is then a case-i vehicle, not a crossing one); the frame turning between ticks. Contact needs
+more than a negative barrier: ``b >= 0`` of *any* case excludes overlap (coverage, above), and the
 crossing ellipse (``a v0`` = 7 m) reaches beyond the conflict zone a yielder stops at.
 
 This is the controller's own barrier. The evaluation metric

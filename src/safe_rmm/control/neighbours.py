@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from safe_rmm.control.barrier import (
+    CROSSING,
     LANE_REAR,
     PRECEDING,
     VERTEX,
@@ -55,7 +56,7 @@ from safe_rmm.control.crossings import mark_crossings, project
 from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.control.select_kernels import frame_intervals, lane_cases, lane_heading_at
 from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.road import Road
+from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
 
 
@@ -69,6 +70,7 @@ class Neighbour:
     z: np.ndarray
     fixed_speed: float = -1.0  # >= 0: scale by this speed (rear case), else by the ego speed
     exact: bool = False  # a map point (virtual stop): no perception error
+    forward: bool = True  # ``no_reverse`` applies: it is not reported against the ego's way
 
     @property
     def virtual(self) -> bool:
@@ -101,15 +103,17 @@ class Selection:
 
         Constant-velocity prediction of the box ``z_hat +- eps``: position half-widths ``E_p`` and
         velocity half-widths ``E_v`` mapped to the frame (exact for an axis-aligned frame, the
-        enclosing box otherwise); vehicles travelling the ego's way never move backward.
+        enclosing box otherwise); with ``no_reverse``, vehicles travelling the ego's way
+        (:attr:`Neighbour.forward`, not case iii) never move backward.
         """
         nbs = self.neighbours
         z = np.empty((len(nbs), 4))
         case = np.empty(len(nbs), dtype=np.int64)
         exact = np.empty(len(nbs), dtype=np.bool_)
+        forward = np.empty(len(nbs), dtype=np.bool_)
         for n, nb in enumerate(nbs):
-            z[n], case[n], exact[n] = nb.z[:4], nb.case, nb.exact
-        return frame_intervals(
+            z[n], case[n], exact[n], forward[n] = nb.z[:4], nb.case, nb.exact, nb.forward
+        args = (
             z,
             case,
             exact,
@@ -119,8 +123,12 @@ class Selection:
             np.asarray(times, dtype=float),
             np.asarray(eps, dtype=float),
             float(self.contact),
-            bool(no_reverse),
         )
+        out = frame_intervals(*args, bool(no_reverse))
+        if no_reverse and not forward.all():
+            back = ~forward
+            out[back] = frame_intervals(*args, False)[back]
+        return out
 
     def worst_values(self, x_i: np.ndarray, eps, mode: int = VERTEX) -> np.ndarray:
         """(m,) worst-case barrier of each neighbour at ego state ``x_i`` (4,) now."""
@@ -223,6 +231,12 @@ def select(
                 cfg.case(int(case[j])),
                 np.asarray(others[j, :4], dtype=float),
                 fixed,
+                forward=bool(
+                    case[j] == CROSSING
+                    or used is None
+                    or not used[j]
+                    or _reported_forward(road, lane, sel.theta, others[j, :2], reports[j])
+                ),
             )
         )
     keep = cfg.max_neighbours - (stop < np.inf)
@@ -242,6 +256,28 @@ def _reported(
         return None
     who = np.ones(len(kind), dtype=bool) if cfg.lane_reports == "all" else kind == CAV
     return who & (reports > 0.0).any(axis=1)
+
+
+def _reported_forward(
+    road: Road, lane: int, theta: float, xy: np.ndarray, report: np.ndarray
+) -> bool:
+    """Does every lane a vehicle at ``xy`` (2,) is reported on (``report`` (n_lanes,)) run the
+    ego's way there: the ego ``lane`` itself, or a lane whose heading at the vehicle's
+    projection is within 90 degrees of the frame heading ``theta`` [rad]?
+
+    Only such a vehicle may be assumed never to move backward along the frame
+    (``BarrierConfig.no_reverse``); an oncoming vehicle whose velocity error makes it look
+    possibly along keeps its approach in the prediction.
+    """
+    one = np.asarray(xy, dtype=float).reshape(1, 2)
+    for other in np.nonzero(report > 0.0)[0]:
+        if other == lane:
+            continue
+        ln = road.lanes[int(other)]
+        h = project_points(one, ln.points, ln.cum_s)[2][0]
+        if np.cos(h - theta) <= 0.0:
+            return False
+    return True
 
 
 def _clip_to_reports(

@@ -15,8 +15,8 @@ statement that failed at the tick before (:data:`CLASSES`, checked in this order
 * ``recovery``: the worst case over the box was already negative at the tick before, so the
   DT-CBF only asked it not to decrease;
 * ``reverse``: the other vehicle, not a crossing one, moved backward along the ego's lane at
-  the tick before, which ``barrier.no_reverse`` excludes for every vehicle that *may* travel
-  the ego's way (an oncoming vehicle whose velocity error makes it look possibly along);
+  the tick before, which ``barrier.no_reverse`` excludes for a vehicle whose reported lanes
+  run the ego's way (``Neighbour.forward``);
 * ``frame``: the barrier frame (the ego lane's heading) turned since the tick before;
 * ``tolerance``: none of these, and the value is within ``mpc.cbf_tol`` of 0 (an accepted
   plan may violate the nonlinear DT-CBF by that much);
@@ -118,7 +118,7 @@ class BarrierAudit:
                 cls = "fallback"
             elif prev[0][key] < 0.0:
                 cls = "recovery"
-            elif nb.case != CROSSING and prev[3].get(nb.index, 0.0) < 0.0:
+            elif nb.case != CROSSING and nb.forward and prev[3].get(nb.index, 0.0) < 0.0:
                 cls = "reverse"
             elif abs(prev[2] - sel.theta) > 1e-9:
                 cls = "frame"
