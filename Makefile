@@ -48,11 +48,11 @@ test-slow: venv bytecode
 
 # ruff, and the layer order of DESIGN.md as import contracts ([tool.importlinter] in pyproject).
 lint: venv
-	$(PY) -m ruff check src tests bench
+	$(PY) -m ruff check src tests bench tools
 	$(VENV)/bin/lint-imports
 
 format-check: venv
-	$(PY) -m ruff format --check src tests bench
+	$(PY) -m ruff format --check src tests bench tools
 
 # mypy on the modules without numba kernels ([tool.mypy] in pyproject.toml says which and why).
 typecheck: venv
