@@ -91,7 +91,8 @@ def _play(env, policy, seed, obs, barrier_probe, frames, spawn_probe) -> Episode
     policy.reset(seed)
     gamma = env.cfg.env.gamma
     tot = dict.fromkeys(env.possible_agents, 0.0)
-    disc, steps, summary = 1.0, 0, {}
+    disc, steps = 1.0, 0
+    summary: dict = {}
     min_b = float("inf")
     if frames is not None:
         frames.append(env.render())

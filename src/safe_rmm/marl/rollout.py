@@ -102,8 +102,8 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
     trajs = [_trajectory(rec[a], *last[a], ended[a]) for a in env.possible_agents if rec[a]["act"]]
     mean_return = float(np.mean(list(ret.values())))
     if summary is None:
-        stats = getattr(env, "episode_stats", dict)()
-        summary = {"efficiency_return": mean_return, **stats, "fallback_rate": 0.0}
+        counts: dict = getattr(env, "episode_stats", dict)()
+        summary = {"efficiency_return": mean_return, **counts, "fallback_rate": 0.0}
     stats = {"return": mean_return, **summary, "steps": decisions}
     return EpisodeResult(int(seed), trajs, stats)
 
