@@ -409,4 +409,4 @@ def test_rule_and_simple_sections_reach_their_components():
     env = safe_rmm.make_env("highway", config=cfg)
     assert env.controller.cfg.speed_gain == 2.0
     assert make_controller("simple", cfg).cfg.speed_gain == 2.0
-    assert PolicySpec("rule")(env).cfg.epsilon == 3.0
+    assert PolicySpec("rule", rule=cfg.rule)(env).cfg.epsilon == 3.0

@@ -58,7 +58,12 @@ def _evaluation_target(args, controller: str = "simple"):
             raise ArgumentError(f"--method {m.name} is learned: evaluate it with --run RUN_DIR")
         _same("--controller", args.controller, m.controller, f"method {m.name}'s")
         _same("--policy", args.policy, None, f"method {m.name}'s")
-        return cfg, PolicySpec("rule"), m.controller, {"policy": "rule", "method": m.name}
+        return (
+            cfg,
+            PolicySpec("rule", rule=cfg.rule),
+            m.controller,
+            {"policy": "rule", "method": m.name},
+        )
     policy = args.policy or "keep_lane_max"
     return cfg, PolicySpec("scripted", policy), args.controller or controller, {"policy": policy}
 

@@ -44,6 +44,7 @@ from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.noise import make_noise
 from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, term_dict, weights
+from safe_rmm.env.sections import EnvSections
 from safe_rmm.env.summary import EpisodeSummary, outcome
 from safe_rmm.env.view import (
     STATE_PER_VEHICLE,
@@ -54,7 +55,6 @@ from safe_rmm.env.view import (
     view_constants,
 )
 from safe_rmm.scenarios import SCENARIOS, Layout
-from safe_rmm.settings import Config
 from safe_rmm.sim.drivers import HdvDrivers, StopGo
 from safe_rmm.sim.world import HDV, World
 
@@ -70,7 +70,8 @@ class CavEnv(ParallelEnv):
     """CAVs as agents in one scenario, with a noise model and a low-level controller.
 
     Args:
-        cfg: the validated run configuration.
+        cfg: the environment's sections of a validated run configuration (:class:`~safe_rmm.env.
+            sections.EnvSections`; e.g. the run config :class:`safe_rmm.settings.Config`).
         noise: name of the uncertainty model (``none``, ``rand``, ``err_t``, ``err_v``).
         controller: low-level controller (default: :class:`LaneKeepingController`).
         seed: seed of the first episode (``reset(seed=...)`` overrides it).
@@ -82,7 +83,7 @@ class CavEnv(ParallelEnv):
 
     def __init__(
         self,
-        cfg: Config,
+        cfg: EnvSections,
         noise: str = "none",
         controller: Controller | None = None,
         seed: int | None = None,

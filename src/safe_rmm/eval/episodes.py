@@ -121,7 +121,7 @@ def conflict_episode(
     Args:
         cfg: the run config (scenario included).
         policy, controller: the method to show (e.g. ``PolicySpec("learned", run=...)`` and
-            ``"robust_mpc"``; ``PolicySpec("rule")``).
+            ``"robust_mpc"``; ``PolicySpec("rule", rule=cfg.rule)``).
         seeds: candidate episode seeds (one seed: render that one).
         out: the GIF path (parents created), e.g. ``episodes/<method>_<scenario>.gif``.
         noise: noise model of the rendered episode and of the probe (default ``err_v``, so the

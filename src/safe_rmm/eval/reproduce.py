@@ -175,7 +175,7 @@ def _targets(plan: Plan, scenario: str, method: str, runs: dict):
     m = get_method(method)
     if not m.learned:
         cfg = load_config(scenario, plan.config_file, plan.sets)
-        yield method, cfg, PolicySpec("rule"), {"policy": "rule", "method": method}
+        yield method, cfg, PolicySpec("rule", rule=cfg.rule), {"policy": "rule", "method": method}
         return
     for seed, folder in enumerate(runs[scenario][method]):
         _, run_cfg, policy = load_run(folder)
