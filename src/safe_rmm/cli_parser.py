@@ -176,7 +176,9 @@ def _train_parser(sub) -> None:
         help="learned method (required, unless --resume finds it in the run)",
     )
     t.add_argument(
-        "--episodes", type=positive_int, help="training episodes (default: train.episodes, 200)"
+        "--episodes",
+        type=positive_int,
+        help="training episodes (default: train.episodes, 400; the paper: 200)",
     )
     t.add_argument(
         "--workers", type=positive_int, help="rollout processes (default: train.workers, 2)"

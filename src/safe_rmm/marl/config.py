@@ -18,7 +18,14 @@ LATER_FIELDS = ("kl_init", "kl_init_anneal", "critic_warmup")
 class TrainConfig(Frozen):
     """One training run."""
 
-    episodes: int = Field(200, ge=1, description="training episodes (paper: 200)")
+    episodes: int = Field(
+        400,
+        ge=1,
+        description="training episodes: about 10 minutes of Safe-RMM on the paper's scenarios "
+        "on 2 idle cores, validation included (bench/train.py --workers 1: 440 on the "
+        "intersection, 560 on the highway; intersection_dense fits about 200); the paper's "
+        "200 is --set train.episodes=200, and reproduce's default",
+    )
     episodes_per_update: int = Field(2, ge=1, description="episodes collected per PPO update")
     workers: int = Field(2, ge=1, description="parallel rollout processes")
     ray_address: str | None = Field(None, description="run rollouts on Ray: auto, local, host:port")
