@@ -173,6 +173,7 @@ def compare(
 
     extra = [] if episode_time is None else [f"scenario.episode_time={episode_time}"]
     out: dict = {}
+    cache: dict = {}  # play's env and policy per (env spec, policy spec), as a pool worker's
     print(
         f"{'cell':36s} {'fallback':>11s} {'episodes':>8s} {'fallback rate':>13s} "
         f"{'min true b':>10s} {'collisions':>10s} {'seeds b fell':>12s} {'s/episode':>9s}"
@@ -185,7 +186,7 @@ def compare(
                     cfg = load_config(sc, sets=[f"mpc.fallback={mode}", *extra])
                     spec, policy = EnvSpec(cfg, noise, "robust_mpc"), PolicySpec("scripted", pol)
                     t0 = time.perf_counter()
-                    recs = [play(spec, policy, s) for s in range(episodes)]
+                    recs = [play(cache, spec, policy, s) for s in range(episodes)]
                     wall = time.perf_counter() - t0
                     recs = [r for r in recs if isinstance(r, EpisodeRecord)]
                     mins = [r.min_true_barrier for r in recs]

@@ -1,15 +1,13 @@
-"""Rollouts: play whole episodes with a fixed actor; the executor interface and worker state.
+"""Rollouts: play whole episodes with a fixed actor.
 
 An episode is a pure function of (actor weights, episode seed): the environment is reset with
 the seed and actions are sampled from a torch generator seeded with it, so the same episode
-comes out whichever process (or Ray worker) plays it. The executors (serial, process pool, Ray)
-are in :mod:`safe_rmm.marl.executors` and :mod:`safe_rmm.marl.ray_executor`; a worker process
-holds one environment and actor (:func:`init_worker`) and plays with :func:`play_in_worker`.
+comes out whichever process (or Ray worker) plays it. Where episodes are played (in-process,
+spawned processes, Ray) is :mod:`safe_rmm.marl.executors`.
 """
 
 from __future__ import annotations
 
-import signal
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -121,36 +119,3 @@ def _trajectory(r: dict, final_obs, final_mask, final_state, terminated) -> Agen
         np.asarray(final_state, np.float32),
         terminated,
     )
-
-
-# ------------------------------------------------- worker state and the executor interface
-_WORKER: dict = {}
-
-
-def init_worker(env_fn, actor_shape) -> None:
-    """Build this process's environment and actor (one torch thread)."""
-    # the terminal's Ctrl-C reaches the workers too: the parent decides when to stop (a solve
-    # that OSQP interrupts anyway raises SolveInterrupted, which the parent receives)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    torch.set_num_threads(1)
-    _WORKER["env"] = env_fn()
-    _WORKER["actor"] = Actor(*actor_shape)
-
-
-def play_in_worker(weights: dict, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
-    """One episode with this process's environment and the actor loaded with ``weights``."""
-    actor = _WORKER["actor"]
-    actor.load_state_dict(weights)
-    return play_episode(_WORKER["env"], actor, seed, gamma, greedy)
-
-
-class Executor:
-    """Plays a batch of episodes with given actor weights; subclasses choose where."""
-
-    def run(
-        self, weights: dict, seeds: list[int], gamma: float, greedy: bool = False
-    ) -> list[EpisodeResult]:
-        raise NotImplementedError
-
-    def close(self) -> None:
-        pass
