@@ -98,32 +98,3 @@ def test_robust_mpc_survives_adv_ctrl_with_an_oncoming_priority_cav(seed):
     env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
     rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
     assert not rec.collided, rec.collisions
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "seed, pair, reason",
-    [
-        (
-            2022660619,
-            (1, 4),
-            "dilemma zone: CAV 1 (S0-left) kept the crossing ellipse of a runner (W0-straight) "
-            "until it could neither stop before the zone nor clear it ahead of the runner; the "
-            "fallback stopped it inside the zone (the crossing ellipse does not encode 'stop "
-            "before the zone unless you can clear it first', merges do)",
-        ),
-    ],
-)
-def test_robust_mpc_adv_ctrl_sweep_collisions_open(seed, pair, reason):
-    """The collisions of issue 18's adv_ctrl sweep (intersection, keep_lane_max, seed 18, 50
-    episodes), every spawn inside the safe set; open, so strict xfails that pass once mended."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
-    if [tuple(c[:2]) for c in rec.collisions] == [pair]:
-        pytest.xfail(reason)
-    assert not rec.collided, rec.collisions

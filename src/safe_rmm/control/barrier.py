@@ -179,6 +179,11 @@ class BarrierConfig(Frozen):
         "(V2V), or CAVs and map-matched HDVs (V2V + V2I); see env.perception.lane_reports",
     )
     merge_yield: bool = Field(True, description="case iii merges: go first only with a safe gap")
+    cross_yield: bool = Field(
+        True,
+        description="case iii crossings with an HDV: stop before the zone (its geometric "
+        "start) unless the ego can clear it first (crossings.cross_ahead_ok)",
+    )
     merge_accel: float = Field(
         2.0, gt=0, description="ego acceleration assumed after a merge [m/s^2]"
     )

@@ -9,7 +9,10 @@ ahead of (:func:`cross_ahead_ok`) and keeping the others. Between CAVs (``cav_pr
 lower world index goes first unless the other CAV reports (V2V) that it is committed; under the
 coordinated action set the shared intents reorder them (:mod:`safe_rmm.control.order`,
 ``priority``). Before a merge the ego may go ahead of an HDV only with a safe gap
-(:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point.
+(:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point. Before a
+crossing, an ego that yields to an HDV it cannot clear the zone ahead of stops before the zone
+(``cross_yield``), whose start is the bodies' geometry (:func:`zone_edge`,
+:mod:`safe_rmm.control.zones`).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first
 from safe_rmm.control.select_kernels import project_box
+from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
@@ -49,6 +53,23 @@ def lane_conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, floa
 def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
     """Distance [m] to stop from ``v`` at full braking after the actuator lag and ``delay``."""
     return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
+
+
+def zone_edge(
+    road: Road, lane: int, other: int, s_e: float, s_o: float, wait: float, cfg: BarrierConfig
+) -> float:
+    """Where the conflict zone of ``lane`` with ``other`` begins on ``lane`` [m].
+
+    ``s_e - clr`` for a merge (``wait`` a number); for a crossing (``wait`` NaN) with
+    ``cfg.cross_yield``, the earlier of that and the last point at which a body touches no body
+    on the other lane with ``clearance / 2`` to spare (:func:`~safe_rmm.control.zones.
+    zone_entry`: shallow crossings begin before ``s_e - clr``).
+    """
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    if wait == wait or not cfg.cross_yield:
+        return s_e - clr
+    geo = zone_entry(road, lane, other, s_e, s_o, cfg.length, cfg.width, 0.5 * cfg.clearance)
+    return min(s_e - clr, geo)
 
 
 def committed_lanes(
@@ -150,7 +171,10 @@ def mark_crossings(
     goes_first`), or None for the index rule.
 
     Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
-    the ego lane it must stop before (a merge it may not go first at), or ``inf``.
+    the ego lane it must stop before, or ``inf``: a merge it may not go first at, or (with
+    ``cfg.cross_yield``) the zone of a crossing HDV it yields to and cannot clear the zone
+    ahead of (:func:`cross_ahead_ok`) while it can still stop before it (its geometric start,
+    :func:`zone_edge`, with ``commit_margin`` to spare).
     """
     conflicts = lane_conflicts(road, lane)
     if not conflicts:
@@ -188,7 +212,27 @@ def mark_crossings(
                     continue  # the ego goes first; CAV j yields
                 case[j] = CROSSING
                 free[j] = False
-                if (
+                if wait != wait:
+                    edge = zone_edge(road, lane, other, s_e, s_o, wait, cfg)
+                    if (
+                        cfg.cross_yield
+                        and kind[j] != CAV
+                        and s_i + stop_distance(float(ego[3]), vehicle) + cfg.commit_margin <= edge
+                        and not cross_ahead_ok(
+                            road,
+                            lane,
+                            s_i,
+                            float(ego[3]),
+                            s_e,
+                            s_o,
+                            s[j] + es[j],
+                            vt[j] + ev[j],
+                            cfg,
+                            clr,
+                        )
+                    ):
+                        stop = min(stop, edge)
+                elif (
                     wait == wait
                     and cfg.merge_yield
                     and kind[j] != CAV

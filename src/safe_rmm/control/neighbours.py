@@ -18,7 +18,12 @@ bound ``eps`` on each component:
   has passed the conflict point (robustly for the other). If the ego can no longer stop before
   the conflict zone it is *committed*: it drops the constraint of a vehicle it can clear the
   zone ahead of in the worst case (:func:`~safe_rmm.control.crossings.cross_ahead_ok`) and
-  hurries through; the others' constraints stay.
+  hurries through; the others' constraints stay. Before that, an ego that yields to a
+  crossing HDV it cannot clear the zone ahead of stops before the zone while it still can
+  (``cross_yield``; a virtual stop as below, at the zone's geometric start,
+  :func:`~safe_rmm.control.crossings.zone_edge`, which on shallow crossings lies before the
+  commitment point ``s_e - clr``), so that it does not keep the ellipse until it can neither
+  stop nor clear.
   A *merge* is different: after it the other follows on the shared lane, and an HDV that does
   not react (a red-light runner) rear-ends an ego that merged too close in front. So before it
   commits, the ego may merge ahead of an HDV only if :mod:`~safe_rmm.control.merges` (the
