@@ -1,7 +1,7 @@
 """The price of robustness (issue 18, item 6): efficiency and collisions against the robust margin.
 
 The robust MPC (``robust_mpc``) with ``keep_lane_max`` plays the same episode seeds for every
-robust margin ``barrier.epsilon`` = eps (the same on x, y, vx, vy [m, m/s]) and every noise
+robust margin ``robustness.epsilon`` = eps (the same on x, y, vx, vy [m, m/s]) and every noise
 model. The noise models keep the paper's magnitudes whatever eps is (``rand`` +-3, ``err_t`` /
 ``err_v`` up to 5.5, ``adv_ctrl`` +-``noise.adv_bound`` = 5.5): eps below 5.5 guards against
 less than the noise can do, eps above it against more. For each (eps, noise): the mean
@@ -41,7 +41,7 @@ def measure(
     """One row per (eps, noise): the cell's figures and their intervals."""
     rows = []
     for eps in epsilons:
-        cfg = load_config(scenario, sets=[*sets, f"barrier.epsilon={eps}"])
+        cfg = load_config(scenario, sets=[*sets, f"robustness.epsilon={eps}"])
         job = Job(
             cfg,
             tuple(noises),

@@ -221,6 +221,7 @@ SECTION_CHANGES = {
     "shield": {"tau": 0.5},
     "simple": {"speed_gain": 2.0},
     "rule": {"phi_s": 1.0},
+    "robustness": {"epsilon": (3.0, 3.0, 3.0, 3.0)},
 }
 
 
@@ -405,8 +406,8 @@ def test_rule_and_simple_sections_reach_their_components():
 
     default = load_config("highway")
     assert default.rule == RuleConfig() and default.simple == SimpleConfig()
-    cfg = load_config("highway", sets=["rule.epsilon=3.0", "simple.speed_gain=2.0"])
+    cfg = load_config("highway", sets=["rule.phi_s=3.0", "simple.speed_gain=2.0"])
     env = safe_rmm.make_env("highway", config=cfg)
     assert env.controller.cfg.speed_gain == 2.0
     assert make_controller("simple", cfg).cfg.speed_gain == 2.0
-    assert PolicySpec("rule", rule=cfg.rule)(env).cfg.epsilon == 3.0
+    assert PolicySpec("rule", rule=cfg.rule)(env).cfg.phi_s == 3.0

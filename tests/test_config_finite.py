@@ -65,7 +65,13 @@ def test_the_walk_finds_the_fields_of_every_section():
     assert len(paths) > 120
     for section in Config.model_fields:
         assert any(p.startswith(section + ".") for p in paths), section
-    assert {"barrier.epsilon", "noise.rand_bound", "env.decision_period", "train.episodes"} <= paths
+    assert {
+        "robustness.epsilon",
+        "barrier.epsilon",
+        "noise.rand_bound",
+        "env.decision_period",
+        "train.episodes",
+    } <= paths
 
 
 @pytest.mark.parametrize(("scenario", "path", "n"), FIELDS, ids=[f"{s}:{p}" for s, p, _ in FIELDS])
@@ -88,7 +94,7 @@ def test_non_finite_from_a_toml_file_and_overrides(tmp_path, bad):
 
 
 def test_a_finite_value_still_passes():
-    cfg = load_config("highway", sets=["barrier.epsilon=[1,2,3,4]", "env.gamma=0.9"])
+    cfg = load_config("highway", sets=["robustness.epsilon=[1,2,3,4]", "env.gamma=0.9"])
     assert cfg.barrier.epsilon == (1, 2, 3, 4) and cfg.env.gamma == 0.9
 
 

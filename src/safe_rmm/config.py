@@ -53,7 +53,8 @@ def format_validation_error(
                 loc.append(first.group())
                 msg = text
         field = ".".join(([prefix] if prefix else []) + loc) or "<config>"
-        lines.append(f"{field}: {msg} (got {e.get('input')!r})")
+        got = e.get("input")  # a whole section (a cross-field check) is not echoed
+        lines.append(f"{field}: {msg}" + ("" if isinstance(got, Mapping) else f" (got {got!r})"))
     return "invalid configuration:\n  " + "\n  ".join(lines)
 
 

@@ -8,10 +8,11 @@ naming the field.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping
 from typing import Annotated, Any
 
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from safe_rmm.baselines.rule import RuleConfig
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
@@ -21,17 +22,44 @@ from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig
 from safe_rmm.control.shield import ShieldConfig
 from safe_rmm.control.simple import SimpleConfig
-from safe_rmm.env.noise import NoiseConfig
+from safe_rmm.env.noise import NOISES, NoiseConfig
 from safe_rmm.env.observation import ObservationConfig
 from safe_rmm.env.reward import RewardConfig
 from safe_rmm.env.sections import EnvConfig
 from safe_rmm.marl.config import TrainConfig
+from safe_rmm.robustness import PERCEPTION_BOUND, RobustnessConfig
 from safe_rmm.scenarios.highway import HighwayConfig
 from safe_rmm.scenarios.intersection import IntersectionConfig
 from safe_rmm.scenarios.intersection_dense import IntersectionDenseConfig
 from safe_rmm.scenarios.limits import clipped_fields
 from safe_rmm.sim.drivers import DriverConfig
 from safe_rmm.sim.dynamics import VehicleConfig
+
+BOUND_FIELDS: dict[tuple[str, str], Callable[[RobustnessConfig], Any]] = {
+    ("barrier", "epsilon"): lambda r: r.epsilon,
+    # None is the shield's own default, PERCEPTION_BOUND: kept at that value so that the
+    # configs saved before the robustness section dump (and fingerprint) as they did
+    ("shield", "error_bound"): lambda r: None if r.uniform == PERCEPTION_BOUND else r.uniform,
+    ("rule", "epsilon"): lambda r: r.position,
+    ("rule", "epsilon_speed"): lambda r: r.speed,
+    ("train", "eps_max"): lambda r: r.uniform,
+}
+"""(section, field) of every consumer of the perception bound, and its value from the
+``robustness`` section (:mod:`safe_rmm.robustness`)."""
+
+
+def _as_bound(value: Any, width: int = 1) -> tuple[float, ...] | None:
+    """A consumer's bound as given, normalised for comparison to ``width`` components (a number
+    stands for all, None for the shield's default); None when it is no valid bound
+    (non-finite, negative, not a number), which that field's own validation then refuses."""
+    if value is None:
+        value = PERCEPTION_BOUND
+    items = value if isinstance(value, list | tuple) else [value] * width
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+        return None
+    if not all(math.isfinite(v) and v >= 0 for v in items):
+        return None
+    return tuple(float(v) for v in items)
 
 
 class Config(Frozen):
@@ -41,6 +69,7 @@ class Config(Frozen):
         IntersectionConfig | HighwayConfig | IntersectionDenseConfig, Field(discriminator="name")
     ]
     env: EnvConfig = EnvConfig()
+    robustness: RobustnessConfig = RobustnessConfig()
     noise: NoiseConfig = NoiseConfig()
     vehicle: VehicleConfig = VehicleConfig()
     drivers: DriverConfig = DriverConfig()
@@ -74,6 +103,49 @@ class Config(Frozen):
                 data = {**data, "observation": {**(obs or {}), "conflict_features": True}}
         return data
 
+    @model_validator(mode="before")
+    @classmethod
+    def _perception_bound(cls, data: Any) -> Any:
+        """Give every consumer of the perception bound (:data:`BOUND_FIELDS`) its value from the
+        ``robustness`` section; one that the configuration sets itself must agree with it (a
+        saved run's config holds them all), else it is refused naming both fields."""
+        if not isinstance(data, dict):
+            return data
+        try:
+            rob = RobustnessConfig.model_validate(data.get("robustness", {}))
+        except ValidationError:
+            return data  # the field's validation refuses it, naming it
+        data, conflicts = dict(data), []
+        for (name, field), of in BOUND_FIELDS.items():
+            want, section = of(rob), data.get(name, {})
+            if isinstance(section, BaseModel):
+                given, value = field in section.model_fields_set, getattr(section, field)
+            elif isinstance(section, dict):
+                given, value = field in section, section.get(field)
+            else:
+                continue  # not a section: its validation refuses it
+            if not given:
+                update = {field: want}
+                data[name] = (
+                    section.model_copy(update=update)
+                    if isinstance(section, BaseModel)
+                    else {**section, **update}
+                )
+                continue
+            width = len(want) if isinstance(want, tuple) else 1
+            got = _as_bound(value, width)
+            if got is not None and got != _as_bound(want, width):
+                conflicts.append(
+                    f"{name}.{field} = {value!r} contradicts robustness.epsilon = "
+                    f"{list(rob.epsilon)} (which gives {name}.{field} = {want!r})"
+                )
+        if conflicts:
+            raise ValueError(
+                "; ".join(conflicts) + ": every consumer takes its perception bound from "
+                "robustness.epsilon; set that alone (--set robustness.epsilon=...)"
+            )
+        return data
+
     @model_validator(mode="after")
     def _check(self) -> Config:
         if self.mpc.heading_bound and self.mpc.heading_margin >= self.barrier.ego_heading_max:
@@ -85,6 +157,16 @@ class Config(Frozen):
         if clipped:
             raise ValueError("; ".join(clipped))
         return self
+
+    def noise_beyond_bound(self) -> list[str]:
+        """The noise models (:data:`~safe_rmm.env.noise.NOISES`) whose error can exceed
+        ``robustness.epsilon`` on some component: where the robust guarantee does not hold."""
+        eps = self.robustness.epsilon
+        return [
+            name
+            for name in NOISES
+            if any(b > e for b, e in zip(self.noise.bounds(name), eps, strict=True))
+        ]
 
 
 PAPER_SCENARIOS = ("intersection", "highway")  # Table I; what ``reproduce`` runs by default
@@ -100,7 +182,7 @@ def load_config(
 ) -> Config:
     """Defaults < ``base`` (e.g. a method's) < TOML file < ``overrides`` < ``--set`` items,
     validated once."""
-    data: dict[str, Any] = deep_merge({}, base or {})
+    data: dict[str, Any] = deep_merge({}, _bounds_dropped(base or {}))
     if config_file:
         data = deep_merge(data, read_toml(config_file))
     if overrides:
@@ -116,6 +198,25 @@ def load_config(
     if name not in SCENARIO_NAMES:
         raise ConfigError(f"scenario.name: unknown scenario {name!r}; choose from {SCENARIO_NAMES}")
     return validate(Config, data)
+
+
+def _bounds_dropped(base: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` (e.g. a saved run's dumped config) less the consumers' bounds that its own
+    ``robustness`` section gives them: they follow the section, so that a
+    ``--set robustness.epsilon=...`` on top reaches them; a bound that disagrees is kept
+    (and refused by :class:`Config`)."""
+    data = dict(base)
+    try:
+        rob = RobustnessConfig.model_validate(data["robustness"])
+    except (KeyError, ValidationError):
+        return data
+    for (name, field), of in BOUND_FIELDS.items():
+        section, want = data.get(name), of(rob)
+        if isinstance(section, Mapping) and field in section:
+            width = len(want) if isinstance(want, tuple) else 1
+            if _as_bound(section[field], width) == _as_bound(want, width):
+                data[name] = {k: v for k, v in section.items() if k != field}
+    return data
 
 
 def _check_scenario_name(

@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 
 import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
-from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Scene
 from safe_rmm.control.pid import PidController
 from safe_rmm.control.shield import CbfShield, ShieldConfig, ShieldedPid
 from safe_rmm.env.noise import NoiseConfig
+from safe_rmm.robustness import PERCEPTION_BOUND
 
 ROBUST = ShieldConfig(robust=True)
 # highway, one lane: a CAV at 15 m/s behind a vehicle at 15 m/s that brakes hard to a stop at 1 s

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import safe_rmm
-from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.env.noise import NoiseConfig, make_noise
+from safe_rmm.robustness import PERCEPTION_BOUND
 
 
 class _World:

@@ -44,9 +44,9 @@ from pydantic import Field
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, FIRST_LEVEL, KEEP_LANE_MAX
-from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.planner import speed_cap
+from safe_rmm.robustness import PERCEPTION_BOUND
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import idm_accel
 from safe_rmm.sim.world import CAV
@@ -58,10 +58,16 @@ class RuleConfig(Frozen):
     phi_s: float = Field(1.2, ge=0, description="time headway of the safe sequencing [s]")
     delta_s: float = Field(6.74, ge=0, description="standstill part of the headway [m]")
     epsilon: float = Field(
-        PERCEPTION_BOUND, ge=0, description="worst-case shift of perceived positions [m]"
+        PERCEPTION_BOUND,
+        ge=0,
+        description="worst-case shift of perceived positions [m]; in a run config: "
+        "max of robustness.epsilon's x, y",
     )
     epsilon_speed: float = Field(
-        PERCEPTION_BOUND, ge=0, description="worst-case shift of speeds [m/s]"
+        PERCEPTION_BOUND,
+        ge=0,
+        description="worst-case shift of speeds [m/s]; in a run config: "
+        "max of robustness.epsilon's vx, vy",
     )
     clearance: float = Field(
         1.0,

@@ -93,13 +93,8 @@ from numba import njit
 from pydantic import Field, field_validator, model_validator
 
 from safe_rmm.config import Frozen
+from safe_rmm.robustness import PERCEPTION_BOUND
 from safe_rmm.sim.dynamics import BODY_LENGTH, BODY_WIDTH
-
-PERCEPTION_BOUND = 5.5
-"""Default robust bound eps [m, m/s] on each perceived component (x, y, vx, vy): the largest
-error of the paper's noise models (``err_t`` / ``err_v``: ``|e0| <= 5`` plus a 0.5 jitter). The
-noise models live above control (:mod:`safe_rmm.env.noise`); tests/test_perception_bound.py
-checks that every model's bound lies within it."""
 
 PRECEDING, LANE_FRONT, LANE_REAR, CROSSING = 0, 1, 2, 3
 CASE_NAMES = ("preceding", "lane_change_front", "lane_change_rear", "crossing")
@@ -162,7 +157,8 @@ class BarrierConfig(Frozen):
     )
     epsilon: tuple[float, float, float, float] = Field(
         (PERCEPTION_BOUND,) * 4,
-        description="robust bound on the perception error of (x, y [m], vx, vy [m/s])",
+        description="robust bound on the perception error of (x, y [m], vx, vy [m/s]); in a "
+        "run config: robustness.epsilon (safe_rmm.robustness)",
     )
     robust: Literal["vertex", "lipschitz"] = Field("vertex", description="worst-case form")
     gamma: float = Field(0.25, gt=0, le=1, description="DT-CBF rate: b+ >= (1 - gamma) b")

@@ -49,11 +49,11 @@ from scipy import sparse
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
-from safe_rmm.control.barrier import PERCEPTION_BOUND
 from safe_rmm.control.base import Controller, ControlResult, Scene
 from safe_rmm.control.order import ranks
 from safe_rmm.control.pid import PidConfig, PidController
 from safe_rmm.errors import SolveInterrupted
+from safe_rmm.robustness import PERCEPTION_BOUND
 from safe_rmm.sim.road import project_points
 
 
@@ -75,7 +75,10 @@ class ShieldConfig(Frozen):
     lead_accel: float = Field(0.0, le=0, description="front vehicle's assumed a [m/s^2]")
     robust: bool = Field(False, description="worst case over the perception error box")
     error_bound: float | None = Field(
-        None, ge=0, description="eps [m, m/s]; None: control.barrier.PERCEPTION_BOUND"
+        None,
+        ge=0,
+        description="eps [m, m/s]; None: safe_rmm.robustness.PERCEPTION_BOUND; in a run "
+        "config: max(robustness.epsilon)",
     )
     horizon: float = Field(80.0, gt=0, description="neighbour search distance [m]")
     conflict_clear: float = Field(1.0, ge=0, description="extra clearance at conflicts [m]")

@@ -27,7 +27,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.barrier import PERCEPTION_BOUND
+from safe_rmm.robustness import PERCEPTION_BOUND
 
 
 class NoiseConfig(Frozen):
@@ -43,7 +43,8 @@ class NoiseConfig(Frozen):
         PERCEPTION_BOUND,
         ge=0,
         description="adv_ctrl's error per "
-        "component [m, m/s] (default: the robust controller's epsilon)",
+        "component [m, m/s] (default: the perception bound, safe_rmm.robustness; not "
+        "tied to robustness.epsilon, which it may exceed to test a too small bound)",
     )
 
     @model_validator(mode="after")
@@ -59,13 +60,17 @@ class NoiseConfig(Frozen):
 
     def bound(self, name: str) -> float:
         """The largest |error| [m or m/s] model ``name`` can produce (its infinity-norm bound)."""
+        return max(self.bounds(name))
+
+    def bounds(self, name: str) -> tuple[float, float, float, float]:
+        """The largest |error| model ``name`` can produce on each of (x, y [m], vx, vy [m/s])."""
         if name == "none":
-            return 0.0
+            return (0.0,) * 4
         if name == "rand":
-            return max(self.rand_bound)
+            return self.rand_bound
         if name == "adv_ctrl":
-            return self.adv_bound
-        return self.target_magnitude[1] + self.target_jitter
+            return (self.adv_bound,) * 4
+        return (self.target_magnitude[1] + self.target_jitter,) * 4
 
 
 class NoiseModel:

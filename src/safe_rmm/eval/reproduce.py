@@ -196,7 +196,8 @@ def _cell_key(plan: Plan, cfg, labels: dict) -> str:
     blob = json.dumps(
         {
             "labels": labels,
-            "config": cfg.model_dump(mode="json"),
+            # the robustness section is in its consumers' fields (cells keep their keys)
+            "config": cfg.model_dump(mode="json", exclude={"robustness"}),
             "episodes": plan.budget.eval_episodes,
             "seed": plan.eval_seed,
             "run": _run_identity(labels.get("run")),
@@ -217,9 +218,10 @@ def _run_identity(folder: str | None) -> str | None:
     if (ck / "best.json").exists():
         newest.append(json.loads((ck / "best.json").read_text()).get("sha256"))
     from safe_rmm.config import validate
+    from safe_rmm.eval.run_folder import upgraded
     from safe_rmm.settings import Config
 
-    cfg = validate(Config, record["config"])
+    cfg = validate(Config, upgraded(record["config"]))
     return f"{fingerprint(record['method'], record['seed'], cfg)}:{newest}"
 
 

@@ -26,7 +26,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from safe_rmm.config import ConfigError
+from safe_rmm.config import ConfigError, validate
+from safe_rmm.settings import Config
 
 RUN_FILES = (
     "config.json",
@@ -51,7 +52,17 @@ def recorded(out: str | Path) -> dict | None:
         raise ConfigError(f"{path}: unreadable run record ({exc})") from None
     if not isinstance(record, dict) or not {"method", "seed", "config"} <= record.keys():
         raise ConfigError(f"{path}: not a training run record (method, seed, config)")
-    return record
+    return {**record, "config": upgraded(record["config"])}
+
+
+def upgraded(config: dict) -> dict:
+    """A run's saved config in today's form: one saved before the ``robustness`` section takes
+    it from its ``barrier.epsilon`` (its other consumers' recorded bounds must agree, as
+    :class:`~safe_rmm.settings.Config` checks)."""
+    barrier = config.get("barrier")
+    if "robustness" in config or not isinstance(barrier, dict) or "epsilon" not in barrier:
+        return config
+    return {**config, "robustness": {"epsilon": barrier["epsilon"]}}
 
 
 def check_flag(name: str, given: Any, recorded_value: Any, out: Path) -> None:
@@ -81,8 +92,11 @@ def check_resume(record: dict, method: str, seed: int, cfg) -> None:
     out = "the run"
     check_flag("method", method, record["method"], out)
     check_flag("seed", seed, record["seed"], out)
-    old = flatten(record["config"])
     new = flatten(cfg.model_dump(mode="json"))
+    # a field added after the run was saved has, in the run, what its config gives it now
+    # (a default, or the robustness section its consumers' fields imply)
+    saved = upgraded(record["config"])
+    old = {**flatten(validate(Config, saved).model_dump(mode="json")), **flatten(saved)}
     lines = [
         f"{k}: the run has {old.get(k)!r}, this command gives {new.get(k)!r}"
         for k in sorted(old.keys() | new.keys())

@@ -9,7 +9,13 @@ from pathlib import Path
 from safe_rmm.config import ConfigError, validate
 from safe_rmm.env.observation import n_features, noise_scale
 from safe_rmm.eval.envspec import EnvSpec
-from safe_rmm.eval.run_folder import check_flag, check_overwrite, check_resume, recorded
+from safe_rmm.eval.run_folder import (
+    check_flag,
+    check_overwrite,
+    check_resume,
+    recorded,
+    upgraded,
+)
 from safe_rmm.marl.config import LATER_FIELDS, TrainConfig
 from safe_rmm.marl.run import TrainingRun
 from safe_rmm.methods import get_method
@@ -43,12 +49,13 @@ def accepted_keys(method: str, seed: int, cfg) -> tuple[str, str]:
 
 def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     """sha256 of method, seed and the config less ``drop`` (train fields) and what no learned
-    method reads: the rule policy's and the simple controller's sections, and the train fields
-    of ``LATER_FIELDS`` at their defaults (so runs made before those existed keep their
-    identity)."""
+    method reads: the rule policy's and the simple controller's sections, the ``robustness``
+    section (added later; its values are in the fields of its consumers, ``barrier.epsilon``
+    holding all four), and the train fields of ``LATER_FIELDS`` at their defaults (so runs
+    made before those existed keep their identity)."""
     data = cfg.model_dump(mode="json")
-    data.pop("rule", None)
-    data.pop("simple", None)
+    for section in ("rule", "simple", "robustness"):
+        data.pop(section, None)
     for name in drop:
         data["train"].pop(name, None)
     for name in LATER_FIELDS:
@@ -158,7 +165,7 @@ def load_run(run_dir, which: str = "best"):
         record = json.loads((run_dir / "config.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise checkpoint.CheckpointError(f"{run_dir}: not a training run ({exc})") from None
-    cfg = validate(Config, record["config"])
+    cfg = validate(Config, upgraded(record["config"]))
     fp = accepted_keys(record["method"], record["seed"], cfg)
     found = checkpoint.best(run_dir / "checkpoints", fp) if which == "best" else None
     found = found or checkpoint.latest_good(run_dir / "checkpoints", fp)

@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
+from safe_rmm.robustness import PERCEPTION_BOUND
 
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs.
@@ -86,7 +87,12 @@ class TrainConfig(Frozen):
     kappa_schedule: Literal["linear", "exp", "constant"] = "linear"
     ramp_start: float = Field(0.2, ge=0, lt=1, description="share of episodes before the ramp")
     reg_weight: float = Field(0.0, ge=0, description="lambda_reg of the state regulariser")
-    eps_max: float = Field(5.5, ge=0, description="perturbation bound [m, m/s] on others")
+    eps_max: float = Field(
+        PERCEPTION_BOUND,
+        ge=0,
+        description="perturbation bound [m, m/s] on others; in a run config: "
+        "max(robustness.epsilon) (safe_rmm.robustness)",
+    )
     reg_steps: int = Field(5, ge=1, description="signed-gradient steps of the KL maximiser")
     wq_target: Literal["ibp", "all"] = Field("ibp", description="worst-case action set")
     tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
