@@ -183,8 +183,18 @@ def test_case_iii_crossing_vehicle_until_it_passes():
     sel, road = _intersection_scene(
         "S0-straight", 50.0, [("E0-straight", 70.0, 10.0), ("E1-straight", 110.0, 10.0)], cfg0
     )
-    assert [(n.index, n.case) for n in sel.neighbours] == [(1, CROSSING)]
+    # the approaching runner's crossing ellipse (the one past it is dropped) and, since the ego
+    # yields to a crossing HDV it cannot clear the zone ahead of, a virtual stop before the zone
+    # (barrier.cross_yield; index -1)
+    assert [(n.index, n.case) for n in sel.neighbours] == [(-1, PRECEDING), (1, CROSSING)]
     assert not sel.hurry
+    off, _ = _intersection_scene(
+        "S0-straight",
+        50.0,
+        [("E0-straight", 70.0, 10.0), ("E1-straight", 110.0, 10.0)],
+        cfg0.model_copy(update={"cross_yield": False}),
+    )
+    assert [(n.index, n.case) for n in off.neighbours] == [(1, CROSSING)]
 
 
 def test_case_iii_committed_ego_hurries_instead_of_braking():
