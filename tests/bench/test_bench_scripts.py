@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "bench"
 LIBRARIES = {"ab.py"}  # helpers imported by the scripts, not scripts
 
-# script -> (arguments of its smallest budget, a line its printed table must contain)
+# script -> (arguments of its smallest budget, a line its printed table must contain);
+# "{tmp}" in an argument stands for the test's temporary folder
 SMOKE: dict[str, tuple[list[str], str]] = {
     "sim.py": (["--seconds", "0.2", "--episode-time", "1"], "ratio intersection"),
     "sumo_backend.py": (
@@ -79,6 +80,21 @@ SMOKE: dict[str, tuple[list[str], str]] = {
         ["--episodes", "1", "--episode-time", "1", "--epsilons", "0", "5.5", "--noises", "none"],
         "eff.ret [95% CI]",
     ),
+    "ablation.py": (
+        [
+            "--out",
+            "{tmp}/ablation",
+            "--episodes",
+            "2",
+            "--seeds",
+            "0",
+            "--eval-episodes",
+            "2",
+            "--variant",
+            "short:scenario.episode_time=2",
+        ],
+        "greedy=init",
+    ),
     "sb3_reference.py": (
         ["--work", "slot", "--episodes", "16", "--seeds", "0", "--eval-episodes", "4"],
         "MAPPO - SB3",
@@ -94,6 +110,7 @@ def test_every_script_has_a_smoke_budget():
 @pytest.mark.parametrize("script", sorted(SMOKE))
 def test_script_runs_and_prints_its_table(script, tmp_path):
     args, expected = SMOKE[script]
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     out = tmp_path / "result.json"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     proc = subprocess.run(
