@@ -168,9 +168,7 @@ class BarrierConfig(Frozen):
     cross_range: float = Field(80.0, gt=0, description="case iii: distance to a conflict [m]")
     clearance: float = Field(1.0, ge=0, description="past a conflict point by (L+W)/2 + this [m]")
     commit_margin: float = Field(1.0, ge=0, description="extra stopping distance [m]")
-    cav_priority: bool = Field(
-        True, description="crossing CAVs: one order, the committed first, then index / intents"
-    )
+    cav_priority: bool = Field(True, description="crossing CAVs: lower index goes first")
     lane_reports: Literal["none", "cav", "all"] = Field(
         "all",
         description="whose lane reports narrow the lateral error box: nobody, CAVs "

@@ -5,15 +5,12 @@ A vehicle on a lane that crosses or merges with the ego's is a case (iii) neighb
 neither has passed the conflict point. The ego is *committed* to a conflict
 (:func:`committed_lanes`) when even full braking can no longer stop it before the conflict
 zone; it then hurries through, dropping the constraints of the vehicles it can clear the zone
-ahead of (:func:`cross_ahead_ok`) and keeping the others. Between CAVs (``cav_priority``) one
-order decides alone (:func:`~safe_rmm.control.order.crosses_first`): the CAV committed to the
-conflict goes first (each reports its bit over V2V); if both or neither are, the lower world
-index, or under the coordinated action set the shared intents (``priority``). The CAV that goes
-first drops the other's constraint (and hurries if it may, as above); the other keeps it, even
-if committed and able to clear ahead in the worst case, which assumes a vehicle that does not
-speed up, and one going first may. Before a merge the ego may go ahead of an HDV only with a
-safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point. Before
-a crossing, an ego that yields to an HDV it cannot clear the zone ahead of stops before the zone
+ahead of (:func:`cross_ahead_ok`) and keeping the others. Between CAVs (``cav_priority``) the
+lower world index goes first unless the other CAV reports (V2V) that it is committed; under the
+coordinated action set the shared intents reorder them (:mod:`safe_rmm.control.order`,
+``priority``). Before a merge the ego may go ahead of an HDV only with a safe gap
+(:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point. Before a
+crossing, an ego that yields to an HDV it cannot clear the zone ahead of stops before the zone
 (``cross_yield``), whose start is the bodies' geometry (:func:`zone_edge`,
 :mod:`safe_rmm.control.zones`).
 """
@@ -24,7 +21,7 @@ import numpy as np
 
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
-from safe_rmm.control.order import crosses_first
+from safe_rmm.control.order import goes_first
 from safe_rmm.control.select_kernels import project_box
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -171,8 +168,7 @@ def mark_crossings(
     """Mark case (iii) vehicles in ``case`` in place.
 
     ``priority``: (n,) intent levels of the CAV-CAV order (:func:`~safe_rmm.control.order.
-    crosses_first`), or None for the index rule; ``commits``: world index of a CAV -> the
-    lanes it is committed to (its V2V bit; the ego's own is computed here, alike).
+    goes_first`), or None for the index rule.
 
     Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
     the ego lane it must stop before, or ``inf``: a merge it may not go first at, or (with
@@ -202,17 +198,18 @@ def mark_crossings(
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0]:
-                ahead = other in mine and cross_ahead_ok(
+                if other in mine and cross_ahead_ok(
                     road, lane, s_i, float(ego[3]), s_e, s_o, s[j] + es[j], vt[j] + ev[j], cfg, clr
-                )
-                if cfg.cav_priority and kind[j] == CAV:
-                    theirs = lane in commits.get(int(j), frozenset())
-                    if crosses_first(ego_index, int(j), priority, other in mine, theirs):
-                        hurry |= ahead
-                        continue  # the ego goes first; CAV j yields
-                elif ahead:
+                ):
                     hurry = True
                     continue
+                if (
+                    cfg.cav_priority
+                    and kind[j] == CAV
+                    and goes_first(ego_index, int(j), priority)
+                    and lane not in commits.get(int(j), frozenset())
+                ):
+                    continue  # the ego goes first; CAV j yields
                 case[j] = CROSSING
                 free[j] = False
                 if wait != wait:

@@ -30,10 +30,8 @@ bound ``eps`` on each component:
   worst-case arrival of the HDV, the ego at a pessimistic speed profile) leaves a safe gap; else a
   virtual stop (an exact, standing point on the ego lane, ``index = -1``) makes it stop before
   the merge zone until the HDV has gone through.
-  Between CAVs (``cav_priority``), the one committed to the conflict goes first (each
-  reports its bit over V2V, a one-bit message, not a perceived state); if both or neither
-  are, the lower world index (or the coordinated intents); the other keeps the constraint
-  (:func:`~safe_rmm.control.order.crosses_first`: exactly one of a pair goes first).
+  Between CAVs (``cav_priority``), the lower world index goes first unless the
+  other CAV reports (V2V, a one-bit message, not a perceived state) that it is committed.
 
 At most ``max_neighbours`` are kept, the smallest worst-case barrier first.
 

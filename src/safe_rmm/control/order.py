@@ -10,13 +10,9 @@ so the more urgent level goes first and equal levels fall back on the paper's ru
 world index goes first). The key ``(q, index)`` is a strict total order on the CAVs: for two
 distinct CAVs exactly one goes first, whatever the levels, and every CAV computes the same
 answer from the same messages. The commitment bit (:func:`~safe_rmm.control.crossings.
-committed_lanes`, each CAV's own exact state, shared over V2V) ranks before it, under the index
-rule as under the levels (:func:`crosses_first`): a CAV committed to the conflict goes first
-unless the other is committed to it too; two committed CAVs, like two free ones, follow
-``(q, index)``. Each CAV of a pair reads the same two bits, so the pair's order stays strict
-(where each knows the other's lane: a CAV reports it, ``BarrierConfig.lane_reports``): never
-both first, and never both yielding but for a refused go (below). HDVs are outside the order:
-every constraint against an HDV stays as it is, and HDVs never yield.
+committed_lanes`) still overrides it, as it overrides the index rule: a CAV that can no longer
+stop before the conflict goes first. HDVs are outside the order: every constraint against an
+HDV stays as it is, and HDVs never yield.
 
 With all levels equal (e.g. every CAV on ``go``) the order is the index rule, so a policy that
 never yields drives exactly as under ``paper``.
@@ -72,18 +68,6 @@ def goes_first(i: int, j: int, rank: np.ndarray | None) -> bool:
     if _LOGS:
         _LOGS[-1].add((i, j, int(rank[i]), int(rank[j])))
     return _before(i, j, rank)
-
-
-def crosses_first(
-    i: int, j: int, rank: np.ndarray | None, committed_i: bool, committed_j: bool
-) -> bool:
-    """True when CAV ``i`` crosses before CAV ``j`` at their conflict: the committed one of the
-    two first (``committed_i``: CAV i's V2V bit for this conflict), else :func:`goes_first`
-    (levels are read, and recorded, only then). Antisymmetric in (i, committed_i) and
-    (j, committed_j) for every ``rank``."""
-    if committed_i != committed_j:
-        return committed_i
-    return goes_first(i, j, rank)
 
 
 def _before(i: int, j: int, rank: np.ndarray) -> bool:
