@@ -180,6 +180,12 @@ class BarrierConfig(Frozen):
         description="case iii crossings with an HDV: stop before the zone (its geometric "
         "start) unless the ego can clear it first (crossings.cross_ahead_ok)",
     )
+    cross_chain: bool = Field(
+        True,
+        description="case iii with HDVs: conflict zones that overlap on the ego lane (no "
+        "standing room between them) are one decision (crossings.chain_blocks): the ego "
+        "goes ahead of all their HDVs or stops before the first",
+    )
     merge_accel: float = Field(
         2.0, gt=0, description="ego acceleration assumed after a merge [m/s^2]"
     )

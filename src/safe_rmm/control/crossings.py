@@ -12,7 +12,10 @@ coordinated action set the shared intents reorder them (:mod:`safe_rmm.control.o
 (:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point. Before a
 crossing, an ego that yields to an HDV it cannot clear the zone ahead of stops before the zone
 (``cross_yield``), whose start is the bodies' geometry (:func:`zone_edge`,
-:mod:`safe_rmm.control.zones`).
+:mod:`safe_rmm.control.zones`). Zones of HDV conflicts that overlap on the ego lane (the near
+and far lanes of a straight crossing, a runner's box on two lanes) are one decision
+(``cross_chain``, :func:`chain_blocks`): a stop for one inside another the ego hurries through
+is no stop, so the ego goes ahead of all of them or stops before the first.
 """
 
 from __future__ import annotations
@@ -149,6 +152,30 @@ def project(road: Road, lane: int, z: np.ndarray, eps):
     return s, d, es, ed, vt, ev
 
 
+def chain_blocks(zones: dict) -> dict:
+    """Group conflict zones ``{key: (lo, hi)}`` (arc lengths on the ego lane [m]) that overlap
+    into blocks: a body standing between two of them would touch one. Returns ``{key: (block
+    start, block keys)}``."""
+    out: dict = {}
+    cur: list = []
+    cur_hi = -np.inf
+    for key, (lo, hi) in sorted(zones.items(), key=lambda kv: kv[1]):
+        if cur and lo >= cur_hi:
+            _close(cur, zones, out)
+            cur = []
+        cur.append(key)
+        cur_hi = max(cur_hi, hi) if len(cur) > 1 else hi
+    if cur:
+        _close(cur, zones, out)
+    return out
+
+
+def _close(keys: list, zones: dict, out: dict) -> None:
+    start, block = min(zones[k][0] for k in keys), frozenset(keys)
+    for k in keys:
+        out[k] = (start, block)
+
+
 def mark_crossings(
     case,
     ego,
@@ -175,79 +202,104 @@ def mark_crossings(
     ``cfg.cross_yield``) the zone of a crossing HDV it yields to and cannot clear the zone
     ahead of (:func:`cross_ahead_ok`) while it can still stop before it (its geometric start,
     :func:`zone_edge`, with ``commit_margin`` to spare).
+
+    With ``cfg.cross_chain`` the zones of the HDVs' conflicts that overlap on the ego lane are
+    one block (:func:`chain_blocks`, with the zones of the CAVs it yields to): an ego that can
+    no longer stop before the block (or is committed to one of its conflicts) is committed to
+    all of them, dropping each HDV it can clear the zone ahead of; before it, one HDV it cannot
+    clear ahead of, or one CAV it yields to, stops the ego before the block's start (a stop
+    inside a zone it hurries through is no stop).
     """
     conflicts = lane_conflicts(road, lane)
     if not conflicts:
         return False, np.inf
     eps = cfg.epsilon
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    mine = committed_lanes(road, lane, s_i, float(ego[3]), cfg, vehicle)
+    v_i = float(ego[3])
+    mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
+    reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     free = (case < 0) & (np.arange(len(others)) != ego_index)
-    hurry, stop = False, np.inf
+    cands = []  # (j, conflict, s_j far end, v_j fastest), in the order of the marking
     for other in sorted({c[0] for c in conflicts}):
-        if not free.any():
-            break
         s, d, es, ed, vt, ev = project(road, other, others, eps)
         w = road.lanes[other].width
         on = np.abs(d) - ed < 0.5 * w
         if used is not None:
             on = np.where(used, reports[:, other] > 0.0, on)
         on &= free & (vt + ev >= 0.0)
-        for o, s_e, s_o, wait in conflicts:
+        for c in conflicts:
+            o, s_e, s_o, wait = c
             if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0]:
-                if other in mine and cross_ahead_ok(
-                    road, lane, s_i, float(ego[3]), s_e, s_o, s[j] + es[j], vt[j] + ev[j], cfg, clr
-                ):
-                    hurry = True
-                    continue
-                if (
-                    cfg.cav_priority
-                    and kind[j] == CAV
-                    and goes_first(ego_index, int(j), priority)
-                    and lane not in commits.get(int(j), frozenset())
-                ):
-                    continue  # the ego goes first; CAV j yields
-                case[j] = CROSSING
-                free[j] = False
-                if wait != wait:
-                    edge = zone_edge(road, lane, other, s_e, s_o, wait, cfg)
-                    if (
-                        cfg.cross_yield
-                        and kind[j] != CAV
-                        and s_i + stop_distance(float(ego[3]), vehicle) + cfg.commit_margin <= edge
-                        and not cross_ahead_ok(
-                            road,
-                            lane,
-                            s_i,
-                            float(ego[3]),
-                            s_e,
-                            s_o,
-                            s[j] + es[j],
-                            vt[j] + ev[j],
-                            cfg,
-                            clr,
-                        )
-                    ):
-                        stop = min(stop, edge)
-                elif (
-                    wait == wait
-                    and cfg.merge_yield
-                    and kind[j] != CAV
-                    and s_i < s_e
-                    and not merge_ahead_ok(
-                        road,
-                        lane,
-                        s_i,
-                        float(ego[3]),
-                        s_e,
-                        s[j] + es[j] - s_o,
-                        vt[j] + ev[j],
-                        cfg,
-                        clr,
-                    )
-                ):
-                    stop = min(stop, wait)
+                cands.append((int(j), c, float(s[j] + es[j]), float(vt[j] + ev[j])))
+
+    def cav_first(j: int) -> bool:  # the CAV order lets the ego go first; CAV j yields
+        return (
+            cfg.cav_priority
+            and goes_first(ego_index, j, priority)
+            and lane not in commits.get(j, frozenset())
+        )
+
+    chain = {}
+    if cfg.cross_chain:  # the zones of the HDVs and of the CAVs the ego yields to
+        zones = {
+            c: (c[3] if c[3] == c[3] else zone_edge(road, lane, *c, cfg), c[1] + clr)
+            for j, c, _s, _v in cands
+            if kind[j] != CAV or not cav_first(j)
+        }
+        chain = chain_blocks(zones)
+    ahead = {
+        (j, c): cross_ahead_ok(road, lane, s_i, v_i, c[1], c[2], sj, vj, cfg, clr)
+        for j, c, sj, vj in cands
+    }
+    blocked = set()  # blocks with an HDV the ego yields to and cannot go first at
+    for j, c, sj, vj in cands:
+        if c not in chain:
+            continue
+        o, s_e, s_o, wait = c
+        if kind[j] == CAV:
+            no = not cav_first(j)  # the ego yields to it: it cannot hurry through the block
+        elif wait == wait:
+            no = cfg.merge_yield and s_i < s_e
+            no = no and not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr)
+        else:
+            no = cfg.cross_yield and not ahead[(j, c)]
+        if no:
+            blocked.add(chain[c][1])
+    hurry, stop = False, np.inf
+    for j, c, sj, vj in cands:
+        if not free[j]:
+            continue
+        o, s_e, s_o, wait = c
+        block = chain.get(c) if kind[j] != CAV else None
+        if block is not None:
+            committed = reach > block[0] or any(k[0] in mine for k in block[1])
+        else:
+            committed = o in mine
+        if committed and ahead[(j, c)]:
+            hurry = True
+            continue
+        if kind[j] == CAV and cav_first(j):
+            continue  # the ego goes first; CAV j yields
+        case[j] = CROSSING
+        free[j] = False
+        if block is not None:
+            if not committed and block[1] in blocked and reach <= block[0]:
+                stop = min(stop, block[0])
+            elif wait == wait and (j, c) in ahead and s_i < s_e and block[1] in blocked:
+                if not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr):
+                    stop = min(stop, wait)  # a merge keeps its wait point (committed or not)
+        elif wait != wait:
+            edge = zone_edge(road, lane, o, s_e, s_o, wait, cfg)
+            if cfg.cross_yield and kind[j] != CAV and reach <= edge and not ahead[(j, c)]:
+                stop = min(stop, edge)
+        elif (
+            cfg.merge_yield
+            and kind[j] != CAV
+            and s_i < s_e
+            and not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr)
+        ):
+            stop = min(stop, wait)
     return hurry, stop
