@@ -98,3 +98,20 @@ def test_robust_mpc_survives_adv_ctrl_with_an_oncoming_priority_cav(seed):
     env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
     rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
     assert not rec.collided, rec.collisions
+
+
+@pytest.mark.slow
+def test_robust_mpc_keeps_the_cav_order_through_a_crossing_under_adv_ctrl():
+    """A CAV-CAV crossing where the order must not flip mid-crossing (intersection, adv_ctrl,
+    keep_lane_max, episode seed 3863515468): CAV 1 (N0-left, slow) commits at 3.0 s and CAV 0
+    (S0-straight, fast) at 3.15 s. A rule that ranks the commit bit first and breaks the
+    both-committed tie by index moved CAV 1 from first to second at 3.15 s; it fell back
+    inside the zone and CAV 0 hit it at 4.65 s."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
+    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 3863515468)
+    assert not rec.collided, rec.collisions
