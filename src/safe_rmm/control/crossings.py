@@ -232,8 +232,8 @@ def mark_crossings(
             if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
-            for j in np.nonzero(live)[0]:
-                cands.append((int(j), c, float(s[j] + es[j]), float(vt[j] + ev[j])))
+            for j in np.nonzero(live)[0].tolist():
+                cands.append((j, c, float(s[j] + es[j]), float(vt[j] + ev[j])))
 
     def cav_first(j: int) -> bool:  # the CAV order lets the ego go first; CAV j yields
         return (
