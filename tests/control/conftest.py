@@ -10,11 +10,14 @@ Property-based tests can draw the initial conditions and the error, then check
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 
+import safe_rmm
+from safe_rmm.baselines.scripted import SCRIPTED
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, Controller, Reference, Scene
 from safe_rmm.control.closed_loop import scene_of, tick
@@ -144,3 +147,26 @@ def crossing_scene(world: World, intent=None, levels: int = 2) -> Scene:
 def closed_loop():
     """Factory fixture: ``closed_loop(road, ego, others, **kw) -> ClosedLoop``."""
     return ClosedLoop
+
+
+def recorded_solves(ctrl, scenario: str, seed: int, episode_time: float = 4.0) -> list:
+    """(problem before solving, status) of every QP that ``ctrl`` (a robust MPC) solves in a
+    short closed-loop episode of ``scenario`` (rand noise, random actions, seed ``seed``)."""
+    out, inner = [], ctrl.solve
+
+    def solve(k, pd):
+        before = copy.deepcopy(pd)
+        status, us, extra = inner(k, pd)
+        out.append((before, status))
+        return status, us, extra
+
+    ctrl.solve = solve
+    env = safe_rmm.make_env(
+        scenario, controller=ctrl, noise="rand", seed=seed, episode_time=episode_time
+    )
+    policy = SCRIPTED["random"]()
+    policy.reset(seed)
+    obs, _ = env.reset(seed=seed)
+    while env.agents:
+        obs, *_ = env.step(policy.act(obs))
+    return out

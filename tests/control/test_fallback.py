@@ -20,30 +20,14 @@ from safe_rmm.control.fallback import RelaxedQp
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_layout import cbf_row
 from safe_rmm.control.mpc_model import MpcConfig
+from tests.control.conftest import recorded_solves
 
 
 def _infeasible(seed: int, episode_time: float = 4.0) -> list:
     """Problems (before solving) that the default controller's QP found primal infeasible."""
     ctrl = RobustMpcCbf(cfg=MpcConfig(solver="daqp"))
-    out, inner = [], ctrl.solve
-
-    def solve(k, pd):
-        before = copy.deepcopy(pd)
-        status, us, extra = inner(k, pd)
-        if status == "primal infeasible":
-            out.append(before)
-        return status, us, extra
-
-    ctrl.solve = solve
-    env = safe_rmm.make_env(
-        "intersection", controller=ctrl, noise="rand", seed=seed, episode_time=episode_time
-    )
-    policy = SCRIPTED["random"]()
-    policy.reset(seed)
-    obs, _ = env.reset(seed=seed)
-    while env.agents:
-        obs, *_ = env.step(policy.act(obs))
-    return out
+    solves = recorded_solves(ctrl, "intersection", seed, episode_time)
+    return [pd for pd, status in solves if status == "primal infeasible"]
 
 
 @pytest.fixture(scope="module")

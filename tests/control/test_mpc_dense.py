@@ -19,38 +19,18 @@ import copy
 import numpy as np
 import pytest
 
-import safe_rmm
-from safe_rmm.baselines.scripted import SCRIPTED
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_dense import DenseQpSolver, condense
 from safe_rmm.control.mpc_model import MpcConfig, prepare
 from safe_rmm.control.mpc_qp import INF
-from tests.control.conftest import ClosedLoop, highway_road
+from tests.control.conftest import ClosedLoop, highway_road, recorded_solves
 
 CLEAN = ("solved", "primal infeasible")
 
 
 def _recorded(scenario: str, seed: int, episode_time: float = 4.0) -> list:
     """(problem before solving, OSQP status) of every solve of a short closed-loop episode."""
-    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="osqp"))
-    out, inner = [], ctrl.solve
-
-    def solve(k, pd):
-        before = copy.deepcopy(pd)
-        status, us, extra = inner(k, pd)
-        out.append((before, status))
-        return status, us, extra
-
-    ctrl.solve = solve
-    env = safe_rmm.make_env(
-        scenario, controller=ctrl, noise="rand", seed=seed, episode_time=episode_time
-    )
-    policy = SCRIPTED["random"]()
-    policy.reset(seed)
-    obs, _ = env.reset(seed=seed)
-    while env.agents:
-        obs, *_ = env.step(policy.act(obs))
-    return out
+    return recorded_solves(RobustMpcCbf(cfg=MpcConfig(solver="osqp")), scenario, seed, episode_time)
 
 
 def _infeasible() -> list:

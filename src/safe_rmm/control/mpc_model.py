@@ -254,23 +254,7 @@ class ProblemData:
 
     def qp_data(self) -> QpData:
         """The arrays a QP kernel reads (:class:`~safe_rmm.control.mpc_layout.QpData`)."""
-        return QpData(
-            self.x0,
-            self.u_cur,
-            self.ubar,
-            self.xbar,
-            self.refs,
-            self.vref,
-            self.aref,
-            self.vcap,
-            self.phimax,
-            self.iv,
-            self.par,
-            self.active,
-            self.cth,
-            self.sth,
-            self.shift,
-        )
+        return QpData(*(getattr(self, name) for name in QpData._fields))
 
     def nonlinear_cbf(self, us: np.ndarray, dt: float, wb: float, gamma: float):
         """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""
