@@ -11,7 +11,8 @@ import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.base import Scene
 from safe_rmm.control.pid import PidController
-from safe_rmm.control.shield import CbfShield, ShieldConfig, ShieldedPid
+from safe_rmm.control.shield import CbfShield, ShieldConfig
+from safe_rmm.control.shielded_pid import ShieldedPid
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.robustness import PERCEPTION_BOUND
 

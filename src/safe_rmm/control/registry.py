@@ -34,7 +34,7 @@ def _pid(cfg) -> Controller:
 
 
 def _pid_shield(cfg) -> Controller:
-    from safe_rmm.control.shield import ShieldedPid
+    from safe_rmm.control.shielded_pid import ShieldedPid
 
     return ShieldedPid(cfg.shield, cfg.pid)
 

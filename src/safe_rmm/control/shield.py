@@ -27,7 +27,8 @@ acceleration is not perceived: ``lead_accel`` (default 0). Barriers, from PERCEI
   CAV computes the same order from the same messages and yields, so a refusal only adds a
   constraint: the two never both go first.
 * other CAVs are placed longitudinally from perception, laterally (lane, reference offset) from
-  their shared plan (V2V); :func:`shield_mask` is MCP's masking of infeasible behaviours.
+  their shared plan (V2V). The controller around it and MCP's masking of infeasible
+  behaviours are in :mod:`safe_rmm.control.shielded_pid`.
 
 Robust variant (``robust=True``): every perceived state lies within ``error_bound`` (inf-norm on
 x, y, vx, vy); each barrier takes the exact worst vertex (it is monotone in the other vehicle's
@@ -48,10 +49,8 @@ from pydantic import Field
 from scipy import sparse
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
-from safe_rmm.control.base import Controller, ControlResult, Scene
+from safe_rmm.control.base import Scene
 from safe_rmm.control.order import ranks
-from safe_rmm.control.pid import PidConfig, PidController
 from safe_rmm.errors import SolveInterrupted
 from safe_rmm.robustness import PERCEPTION_BOUND
 from safe_rmm.sim.road import project_points
@@ -400,73 +399,3 @@ def _by_level(priority: tuple, level: int) -> tuple:
     """A CAV's :meth:`CbfShield._priority` under the coordinated set: the shared intent level
     (0 *go* .. L-1 *yield*) ranks right after commitment, before arrival time and index."""
     return (priority[0], int(level), *priority[1:])
-
-
-class ShieldedPid(Controller):
-    """MCP's low level: PID tracking, filtered by :class:`CbfShield`; max braking if infeasible."""
-
-    name = "shielded_pid"
-
-    def __init__(self, shield: ShieldConfig | None = None, pid: PidConfig | None = None) -> None:
-        self.pid = PidController(pid)
-        self.shield = CbfShield(shield)
-
-    def reset(self, n_agents: int, seed: int | None = None) -> None:
-        self.pid.reset(n_agents, seed)
-        self.shield.reset()
-
-    def control(self, scene: Scene) -> list[ControlResult]:
-        out = []
-        for k, res in enumerate(self.pid.control(scene)):
-            u, ok = self.shield.certify(scene, k, res.u)
-            info = {**res.info, **{f"shield_{n}": v for n, v in self.shield.last.items()}}
-            if scene.intent is not None:
-                info["intent"] = self._intent(scene, k)
-            if not ok:
-                u = np.array([scene.vehicle.a_min, res.u[1]])
-            self.pid.applied(k, float(u[0]))
-            out.append(
-                ControlResult(
-                    u, "ok" if ok else "infeasible", not ok, self.shield.last["solve_time"], info
-                )
-            )
-        return out
-
-    def _intent(self, scene: Scene, k: int) -> str:
-        """CAV ``k``'s intent outcome after its :meth:`CbfShield.certify`: ``"refused"`` when a
-        *go* that reorders the paper's rule met a CAV that cannot yield in the worst case, else
-        ``"go"`` / ``"yield"`` by its level."""
-        if self.shield.refused:
-            return "refused"
-        assert scene.intent is not None  # called under the coordinated set only
-        return "yield" if scene.intent[k] == scene.intent_levels - 1 else "go"
-
-    def action_mask(self, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
-        """The MCP action masking: see :func:`shield_mask`."""
-        return shield_mask(self.shield, scene, k, base_mask)
-
-
-def shield_mask(shield: CbfShield, scene: Scene, k: int, base_mask: np.ndarray) -> np.ndarray:
-    """``base_mask`` (n_actions,) int8 minus the behaviours whose shield QP is infeasible.
-
-    Behaviours: keep lane (every throttle action; the shield may always brake fully, so the
-    throttle level does not change feasibility), change left / right (reference = the target
-    lane, braking limited to ``lc_decel``, as MCP bounds each behaviour's acceleration range,
-    and the barriers on the target lane must hold now: the change starts from a safe gap).
-    When no behaviour is feasible the lane-keeping actions stay (the fallback brakes in lane).
-    """
-    base = np.asarray(base_mask, dtype=np.int8)
-    mask, ln = base.copy(), scene.road.lanes[int(scene.ego_lane[k])]
-    for act, target in ((CHANGE_LANE_LEFT, ln.left), (CHANGE_LANE_RIGHT, ln.right)):
-        if mask[act] and (
-            target < 0
-            or not shield.feasible(scene, k, target, -shield.cfg.lc_decel)
-            or shield.h_enter < 0.0
-        ):
-            mask[act] = 0
-    changes = mask[CHANGE_LANE_LEFT] or mask[CHANGE_LANE_RIGHT]
-    if changes and not shield.feasible(scene, k, int(scene.ego_lane[k])):
-        keep = np.ones(len(mask), dtype=bool)
-        keep[[CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT]] = False
-        mask[keep] = 0  # only the feasible lane change(s) remain
-    return mask
