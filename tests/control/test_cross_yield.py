@@ -18,7 +18,8 @@ from conftest import intersection_road
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes, lane_conflicts, stop_distance, zone_edge
 from safe_rmm.control.neighbours import select
-from safe_rmm.control.zones import _overlap, zone_entry
+from safe_rmm.control.zones import zone_entry
+from safe_rmm.sim.collision import overlaps
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV, HDV
 
@@ -35,18 +36,12 @@ def _touches(s: float, margin: float) -> bool:
     anywhere on the runner's lane (sampled every 5 cm)?"""
     ln, lo = ROAD.lanes[EGO], ROAD.lanes[RUNNER]
     so = np.arange(S_O - 40.0, S_O + 40.0, 0.05)
-    hx, hy = 0.5 * BC.length, 0.5 * BC.width
-    return bool(
-        _overlap(
-            ln.position(np.array([s]))[:, None, :],
-            ln.heading(np.array([s]))[:, None],
-            lo.position(so)[None],
-            lo.heading(so)[None],
-            hx + margin,
-            hy + margin,
-            hx,
-            hy,
-        ).any()
+    (x, y), psi = ln.position(np.array([s]))[0], float(ln.heading(np.array([s]))[0])
+    body = np.array([x, y, psi, BC.length + 2.0 * margin, BC.width + 2.0 * margin])
+    po, ho = lo.position(so), lo.heading(so)
+    return any(
+        overlaps(body, np.array([po[k, 0], po[k, 1], ho[k], BC.length, BC.width]))
+        for k in range(len(so))
     )
 
 

@@ -13,26 +13,28 @@ test).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
+from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.road import Road
 
 _CACHE: dict[tuple, tuple] = {}
 
 
-def _overlap(c1, h1, c2, h2, a1, b1, a2, b2) -> np.ndarray:
-    """Do rectangles overlap? Centres ``c1`` (..., 2), ``c2`` (..., 2), headings ``h1``,
-    ``h2`` (...) [rad], half-length / half-width (a1, b1), (a2, b2) [m]; broadcast."""
-    d = c2 - c1
-    u1 = np.stack([np.cos(h1), np.sin(h1)], -1)
-    u2 = np.stack([np.cos(h2), np.sin(h2)], -1)
-    v1 = np.stack([-u1[..., 1], u1[..., 0]], -1)
-    v2 = np.stack([-u2[..., 1], u2[..., 0]], -1)
-    out = np.ones(np.broadcast_shapes(d.shape[:-1], u1.shape[:-1], u2.shape[:-1]), dtype=bool)
-    for axis in (u1, v1, u2, v2):
-        r1 = a1 * np.abs(np.sum(u1 * axis, -1)) + b1 * np.abs(np.sum(v1 * axis, -1))
-        r2 = a2 * np.abs(np.sum(u2 * axis, -1)) + b2 * np.abs(np.sum(v2 * axis, -1))
-        out &= np.abs(np.sum(d * axis, -1)) <= r1 + r2
-    return out
+@njit(cache=True)
+def first_free(pe, he, po, ho, la, wa, lb, wb) -> int:
+    """Index of the first body (centres ``pe`` (m, 2), headings ``he`` (m,) [rad], length ``la``
+    and width ``wa`` [m]) that touches none of the bodies ``po`` (k, 2), ``ho`` (k,), ``lb`` x
+    ``wb`` (separating-axis test, :func:`~safe_rmm.sim.collision.rect_overlap`), or -1."""
+    for i in range(pe.shape[0]):
+        hit = False
+        for j in range(po.shape[0]):
+            if rect_overlap(pe[i, 0], pe[i, 1], he[i], la, wa, po[j, 0], po[j, 1], ho[j], lb, wb):
+                hit = True
+                break
+        if not hit:
+            return i
+    return -1
 
 
 def zone_entry(
@@ -50,7 +52,8 @@ def zone_entry(
     """Last arc length [m] on ``lane`` before ``s_e`` (searched back ``reach`` m every ``step``)
     at which a ``length`` x ``width`` body aligned with the lane and inflated by ``margin`` [m]
     touches no such body (not inflated) on ``other`` within ``reach`` of ``s_o`` (sampled every
-    0.25 m). Cached per road and arguments (roads are immutable)."""
+    0.25 m), or the farthest sample when every one touches. Cached per road and arguments
+    (roads are immutable)."""
     key = (id(road), lane, other, s_e, s_o, length, width, margin, reach, step)
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is road:
@@ -60,17 +63,7 @@ def zone_entry(
     po, ho = lo.position(so), lo.heading(so)
     s = np.arange(s_e, max(s_e - reach, 0.0), -step)
     pe, he = ln.position(s), ln.heading(s)
-    hits = _overlap(
-        pe[:, None, :],
-        he[:, None],
-        po[None, :, :],
-        ho[None, :],
-        0.5 * length + margin,
-        0.5 * width + margin,
-        0.5 * length,
-        0.5 * width,
-    ).any(axis=1)
-    free = np.nonzero(~hits)[0]
-    out = float(s[free[0]]) if len(free) else float(s[-1])
+    k = first_free(pe, he, po, ho, length + 2.0 * margin, width + 2.0 * margin, length, width)
+    out = float(s[k])
     _CACHE[key] = (road, out)
     return out
