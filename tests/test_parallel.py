@@ -4,6 +4,7 @@ kept between tasks, shared arguments, progress, and a setup that runs in spawned
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import pytest
@@ -71,3 +72,85 @@ def test_ray_actors_run_setup_and_keep_a_state_per_actor():
         ray.shutdown()
     assert len({r[2] for r in out}) == 2 and os.getpid() not in {r[2] for r in out}
     assert all(r[3] == "1" for r in out)
+
+
+_PARENT = """
+import sys, time
+from pathlib import Path
+
+def task(state, out, k):
+    from safe_rmm.stop import StopSignals
+    import os
+    Path(out, f"start{k}").write_text(str(os.getpid()))
+    if k == 0:  # a long job that stops at a safe point on a signal, like a training run
+        with StopSignals() as stop:
+            t0 = time.monotonic()
+            while not stop.signum and time.monotonic() - t0 < 6.0:
+                time.sleep(0.05)
+            if stop.signum:
+                Path(out, "stopped0").write_text(str(stop.signum))
+    return k
+
+if __name__ == "__main__":
+    out, kind = sys.argv[1], sys.argv[2]
+    if kind == "watched":
+        from safe_rmm.parallel import Processes
+        Processes(1).map(task, [(out, 0), (out, 1)])
+    else:  # the negative control: a bare process pool
+        import concurrent.futures as cf, multiprocessing as mp
+        with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+            list(pool.map(task, [None, None], [out, out], [0, 1]))
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"  # a zombie nobody reaps is gone too
+
+
+def _wait_for(cond, timeout: float) -> bool:
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return cond()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("kind", ["watched", "bare"])
+def test_a_worker_never_outlives_the_process_that_started_it(tmp_path, kind):
+    """Killing the parent (SIGKILL: nothing of it runs) stops its worker's task at the task's
+    safe point and ends the worker before the queued task starts; a bare process pool (the
+    negative control) leaves an orphan that goes on to the queued task."""
+    import subprocess
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(_PARENT)
+    parent = subprocess.Popen([sys.executable, str(script), str(tmp_path), kind])
+    try:
+        assert _wait_for((tmp_path / "start0").exists, 120.0)
+        time.sleep(0.2)
+        parent.kill()
+        parent.wait()
+        worker = int((tmp_path / "start0").read_text())
+        if kind == "watched":
+            assert _wait_for(lambda: not _alive(worker), 20.0)
+            assert (tmp_path / "stopped0").read_text() == str(int(signal.SIGTERM))
+            time.sleep(1.0)
+            assert not (tmp_path / "start1").exists()
+        else:
+            assert _wait_for((tmp_path / "start1").exists, 30.0)
+            assert not (tmp_path / "stopped0").exists()
+    finally:
+        parent.kill()
+        for f in tmp_path.glob("start*"):
+            pid = int(f.read_text())
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

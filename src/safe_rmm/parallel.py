@@ -8,16 +8,30 @@ an environment) and ``shared`` are arguments common to every task of one call (s
 Ray). ``setup`` runs once in every spawned process or Ray actor before its state is built
 (thread counts, signals), never in the calling process. The callers make each task a pure
 function of its arguments, so results do not depend on where, or in which worker, it ran.
+
+A spawned worker never outlives the process that started it: a watcher thread
+(:func:`_watch_parent`) notices when that process is gone (killed, or stopped by a signal it
+does not handle), sends the worker SIGTERM (a training run then stops at its next safe point
+with a checkpoint; other work ends at once) and no further task starts in it. Without it, the
+pool's queued tasks would go on running in orphans, writing the run folders that a restarted
+command writes too. :func:`stop_workers` passes a signal on to this process's workers.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing as mp
+import os
+import signal
+import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 _STATE: list = []  # this spawned process's worker state (one pool per process)
+_ORPHANED = threading.Event()  # set in a worker once the process that started it is gone
+_TASK = threading.Lock()  # held while a worker runs a task
+PARENT_POLL = 0.5  # [s] how often a worker checks that the process that started it lives
 
 
 class Pool:
@@ -53,14 +67,39 @@ class InProcess(Pool):
         return out
 
 
-def _start(setup: Callable | None, state_fn: Callable, state_args: tuple) -> None:
+def _watch_parent(parent: int) -> None:
+    """In a spawned worker: wait until the process ``parent`` (pid) is no longer this one's
+    parent, then mark the worker orphaned, send it SIGTERM and end it once its task (if any)
+    has stopped."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL)
+    _ORPHANED.set()
+    os.kill(os.getpid(), signal.SIGTERM)
+    with _TASK:
+        os._exit(1)
+
+
+def _start(setup: Callable | None, state_fn: Callable, state_args: tuple, parent: int) -> None:
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     if setup is not None:
         setup()
     _STATE[:] = [state_fn(*state_args)]
 
 
 def _call(fn: Callable, shared: tuple, task: tuple):
-    return fn(_STATE[0], *shared, *task)
+    with _TASK:
+        if _ORPHANED.is_set():  # queued before the parent went: nobody waits for it
+            os._exit(1)
+        return fn(_STATE[0], *shared, *task)
+
+
+def stop_workers(signum: int) -> None:
+    """Send ``signum`` to every live worker process this process started (e.g. from
+    :class:`~safe_rmm.stop.StopSignals`' ``on_signal``: a ``kill`` reaches only this process, a
+    terminal's Ctrl-C the whole process group)."""
+    for child in mp.active_children():
+        if child.pid is not None:
+            os.kill(child.pid, signum)
 
 
 class Processes(Pool):
@@ -77,7 +116,7 @@ class Processes(Pool):
             workers,
             mp_context=mp.get_context("spawn"),
             initializer=_start,
-            initargs=(setup, state_fn, state_args),
+            initargs=(setup, state_fn, state_args, os.getpid()),
         )
 
     def map(self, fn, tasks, shared=(), done=None):

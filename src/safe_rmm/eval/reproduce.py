@@ -17,22 +17,24 @@ when that changes.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import hashlib
 import json
-import multiprocessing as mp
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
+from safe_rmm.errors import Interrupted
 from safe_rmm.eval.evaluate import NOISE_MODELS
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.runner import Job, run_jobs, write_results
 from safe_rmm.eval.training import fingerprint, load_run, method_config, train
 from safe_rmm.methods import get_method
+from safe_rmm.parallel import Processes, stop_workers
 from safe_rmm.settings import PAPER_SCENARIOS, load_config
+from safe_rmm.stop import StopSignals
 
 METHOD_ORDER = ("safe_rmm", "safe_mm", "mcp", "mp", "rule")
 
@@ -159,15 +161,20 @@ def train_all(plan: Plan, timer: Timer) -> dict[str, dict[str, list[Path]]]:
             print(f"train {job[1]} on {job[0]}, seed {job[2]}", flush=True)
             timer.add(*_train_one(plan, *job, plan.workers, plan.progress))
         return runs
-    ctx = mp.get_context("spawn")
     bar = tqdm(total=len(todo), desc="train runs", disable=not plan.progress)
-    with cf.ProcessPoolExecutor(plan.workers, mp_context=ctx) as pool:
-        futures = [pool.submit(_train_one, plan, *job, 1, False) for job in todo]
-        for fut in cf.as_completed(futures):
-            timer.add(*fut.result())
-            bar.update()
-    bar.close()
+    pool = Processes(plan.workers)
+    try:
+        for key, seconds in pool.map(_train_task, todo, (plan,), bar.update):
+            timer.add(key, seconds)
+    finally:
+        pool.close()
+        bar.close()
     return runs
+
+
+def _train_task(state: dict, plan: Plan, scenario: str, method: str, seed: int):
+    """One training run in a worker process (in-process rollouts, no progress bar)."""
+    return _train_one(plan, scenario, method, seed, 1, False)
 
 
 def _targets(plan: Plan, scenario: str, method: str, runs: dict):
@@ -276,7 +283,32 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
 
 def reproduce(plan: Plan) -> dict:
     """Train, evaluate and write every output of ``plan``; returns a summary dict with the
-    output paths and the time spent per phase."""
+    output paths and the time spent per phase.
+
+    SIGINT or SIGTERM (to this process, or to its whole group) stop it: the signal goes on to
+    the worker processes, whose training runs stop at their next safe point with a checkpoint;
+    finished runs and cells are kept, and :class:`~safe_rmm.errors.Interrupted` says that the
+    same command continues.
+    """
+    with StopSignals(
+        "stopping: training runs checkpoint at their next safe point", stop_workers
+    ) as stop:
+        try:
+            return _phases(plan)
+        except Exception as exc:
+            if not stop.signum and not isinstance(exc, Interrupted):
+                raise
+            signum = stop.signum or getattr(exc, "signum", signal.SIGINT)
+            raise Interrupted(
+                f"{signal.Signals(signum).name}: stopped; finished training runs and evaluated "
+                f"cells are kept in {plan.out}, an unfinished run resumes from its last "
+                "checkpoint. Continue with the same command (safe-rmm reproduce --out "
+                f"{plan.out} and the same options).",
+                int(signum),
+            ) from exc
+
+
+def _phases(plan: Plan) -> dict:
     plan.out.mkdir(parents=True, exist_ok=True)
     _write_manifest(plan)
     timer = Timer(plan.out / "timing.json")

@@ -30,8 +30,8 @@ from safe_rmm.errors import Interrupted, SolveInterrupted
 from safe_rmm.marl import checkpoint
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.executors import make_executor
-from safe_rmm.marl.stop import StopSignals
 from safe_rmm.marl.trainer import Learner
+from safe_rmm.stop import StopSignals
 
 LOG_FIELDS = (
     "episode",

@@ -1,7 +1,8 @@
 """Stop a long job at a safe point on SIGINT or SIGTERM instead of in the middle of a step.
 
 Inside ``with StopSignals() as stop:`` the first SIGINT or SIGTERM only sets ``stop.signum``
-(and says so on stderr); the job checks it between steps, writes what it has and stops. A second
+(and says so on stderr) and calls ``on_signal(signum)`` if given (e.g. to pass the signal on to
+worker processes); the job checks it between steps, writes what it has and stops. A second
 signal raises ``KeyboardInterrupt`` at once. Outside the main thread (where Python cannot install
 handlers) it does nothing.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from collections.abc import Callable
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -18,8 +20,12 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class StopSignals:
     """Context manager catching SIGINT/SIGTERM into :attr:`signum` (0 while none came)."""
 
-    def __init__(self, what: str = "stopping at the next safe point") -> None:
-        self.what, self.signum = what, 0
+    def __init__(
+        self,
+        what: str = "stopping at the next safe point",
+        on_signal: Callable[[int], None] | None = None,
+    ) -> None:
+        self.what, self.signum, self.on_signal = what, 0, on_signal
         self._old: dict = {}
 
     def __enter__(self) -> StopSignals:
@@ -36,6 +42,8 @@ class StopSignals:
             file=sys.stderr,
             flush=True,
         )
+        if self.on_signal is not None:
+            self.on_signal(signum)
 
     def __exit__(self, *exc) -> None:
         for s, old in self._old.items():
