@@ -86,6 +86,19 @@ def test_sigterm_stops_the_workers_runs_at_a_checkpoint_and_the_same_command_con
         time.sleep(0.05)
     workers = [p for p in _children(proc.pid) if "spawn_main" in open(f"/proc/{p}/cmdline").read()]
     assert len(workers) == 2
+    try:
+        _stop_and_check(proc, workers, runs, out)
+    finally:  # a failure leaves no process behind
+        for pid in [proc.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert main(argv) == 0
+    assert all(_rows(r) == EPISODES for r in runs)
+    assert (out / "results.json").exists()
+
+
+def _stop_and_check(proc, workers: list[int], runs: list, out) -> None:
+    """SIGTERM to the command's own process; what must hold once it has exited."""
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 128 + signal.SIGTERM, err
@@ -100,7 +113,3 @@ def test_sigterm_stops_the_workers_runs_at_a_checkpoint_and_the_same_command_con
         assert 2 <= _rows(run) < EPISODES
         newest = max((run / "checkpoints").glob("ckpt_*.json"))
         assert json.loads(newest.read_text())["episode"] == _rows(run)  # saved where it stopped
-
-    assert main(argv) == 0
-    assert all(_rows(r) == EPISODES for r in runs)
-    assert (out / "results.json").exists()
