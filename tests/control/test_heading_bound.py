@@ -12,7 +12,8 @@ from safe_rmm.config import ConfigError
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc import RobustMpcCbf
-from safe_rmm.control.mpc_model import MpcConfig, prepare, rollout
+from safe_rmm.control.mpc_bicycle import rollout
+from safe_rmm.control.mpc_model import MpcConfig, prepare
 from safe_rmm.control.mpc_qp import heading_bound, wrap
 from safe_rmm.control.nmpc import NonlinearMpcCbf
 from safe_rmm.control.registry import make_controller

@@ -1,4 +1,4 @@
-"""MPC-CBF controllers: model, QP pattern, status handling, QP vs IPOPT, closed loop."""
+"""MPC-CBF controllers: QP pattern, status handling, QP vs IPOPT, closed loop."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import pytest
 import safe_rmm
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
-from safe_rmm.control.mpc_model import MpcConfig, prepare, rollout, step, step_jac
+from safe_rmm.control.mpc_model import MpcConfig, prepare
 from safe_rmm.control.mpc_qp import QpSolver, pattern, sizes
 from safe_rmm.control.nmpc import NonlinearMpcCbf
-from safe_rmm.sim.dynamics import VehicleConfig, bicycle_xdot
+from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
 
 VC = VehicleConfig()
@@ -24,28 +24,6 @@ INFO_KEYS = {
     "min_predicted_stop",
     "n_constrained",
 }
-
-
-def test_step_is_the_bicycle_and_its_jacobian_is_exact():
-    rng = np.random.default_rng(0)
-    for _ in range(10):
-        x = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-3, 3), rng.uniform(0.5, 15)])
-        u = rng.uniform([-5, -0.5], [3, 0.5])
-        fine = x.copy()
-        for _ in range(200):  # the continuous model, finely integrated
-            fine = fine + 5e-4 * bicycle_xdot(fine, u, VC.wheelbase)
-        # second-order scheme (the truth model's): about 1 cm per 0.1 s stage at |phi| = 0.5
-        assert step(x, u, 0.1, VC.wheelbase) == pytest.approx(fine, abs=2e-2)
-        a, b = step_jac(x, u, 0.1, VC.wheelbase)
-        h = 1e-6
-        for i in range(4):
-            e = np.eye(4)[i] * h
-            fd = (step(x + e, u, 0.1, 2.0) - step(x - e, u, 0.1, 2.0)) / (2 * h)
-            assert a[:, i] == pytest.approx(fd, abs=1e-6)
-        for i in range(2):
-            e = np.eye(2)[i] * h
-            fd = (step(x, u + e, 0.1, 2.0) - step(x, u - e, 0.1, 2.0)) / (2 * h)
-            assert b[:, i] == pytest.approx(fd, abs=1e-6)
 
 
 def _following_problem(gap=25.0, v=12.0, mpc=None, horizon=10):
@@ -192,9 +170,7 @@ def test_closed_loop_behind_a_hard_braking_vehicle_keeps_the_barrier():
     assert loop.world.state[0, 3] < 8.0  # it really slowed down
 
 
-def test_rollout_shapes():
-    xs = rollout(np.zeros(4), np.zeros((7, 2)), 0.1, 2.0)
-    assert xs.shape == (8, 4)
+def test_qp_weights_shape():
     assert QpSolver.weights(MpcConfig(), VC).shape == (12,)
 
 

@@ -7,7 +7,9 @@ from scipy import sparse
 
 from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR
 from safe_rmm.control.mpc import RobustMpcCbf
-from safe_rmm.control.mpc_model import MpcConfig, prepare, rollout, speed_profile
+from safe_rmm.control.mpc_bicycle import rollout
+from safe_rmm.control.mpc_model import MpcConfig, prepare
+from safe_rmm.control.mpc_nominal import speed_profile
 from safe_rmm.control.mpc_qp import QpSolver, a_times, max_violation
 from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import ClosedLoop, highway_road

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
-from safe_rmm.control.mpc_model import _cbf_residual, _slots, _stop_wall, shift_inputs
+from safe_rmm.control.mpc_model import _cbf_residual
+from safe_rmm.control.mpc_nominal import shift_inputs
+from safe_rmm.control.mpc_slots import _stop_wall, fill_slots
 from safe_rmm.control.select_kernels import (
     frame_intervals,
     lane_cases,
@@ -166,7 +168,7 @@ def test_slots_and_residuals_are_the_numpy_forms():
         par_nb = rng.uniform(0.5, 2.0, (k, 4))
         cases = rng.choice([PRECEDING, LANE_FRONT, LANE_REAR, CROSSING], k)
         stop = np.array([0.3, 5.0, 5.5, -1.0, 4.0]) if seed % 2 else np.empty(0)
-        iv, par, active = _slots(iv_nb, par_nb, cases, m, n1, 0.0, stop, 0.1, 6.0)
+        iv, par, active = fill_slots(iv_nb, par_nb, cases, m, n1, 0.0, stop, 0.1, 6.0)
         ref_iv = np.empty((m, n1, 4))
         ref_iv[:, :, 1] = ref_iv[:, :, 3] = 1e3
         ref_iv[:, :, 0] = ref_iv[:, :, 2] = 1e3 - 1.0

@@ -7,7 +7,9 @@ import pytest
 
 from safe_rmm.control.barrier import PRECEDING, STOP, BarrierConfig, stop_barrier
 from safe_rmm.control.base import Reference
-from safe_rmm.control.mpc_model import MpcConfig, prepare, rollout, slot_count, stop_wall
+from safe_rmm.control.mpc_bicycle import rollout
+from safe_rmm.control.mpc_model import MpcConfig, prepare
+from safe_rmm.control.mpc_slots import slot_count, stop_wall
 from safe_rmm.control.neighbours import Neighbour, Selection
 from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import highway_road

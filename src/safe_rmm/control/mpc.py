@@ -45,17 +45,13 @@ from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR, STOP, BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, Controller, ControlResult, Reference, Scene
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.fallback import first_stage_solve
+from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_dense import DenseQpSolver
 from safe_rmm.control.mpc_layout import QpConstants
-from safe_rmm.control.mpc_model import (
-    MpcConfig,
-    ProblemData,
-    prepare,
-    rollout,
-    shift_inputs,
-    slot_count,
-)
+from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare
+from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_qp import QpSolver
+from safe_rmm.control.mpc_slots import slot_count
 from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.control.order import as_yielder, gained, may_gain, ranks
 from safe_rmm.sim.dynamics import VehicleConfig

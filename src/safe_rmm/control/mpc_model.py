@@ -1,14 +1,14 @@
-"""What both MPC-CBF controllers share: config, discretised bicycle, the per-tick problem data.
+"""What both MPC-CBF controllers share: config and the per-tick problem data.
 
-The prediction model is :func:`safe_rmm.sim.dynamics.bicycle_xdot` with the input held over a
-stage of ``dt``, integrated like the truth model (constant acceleration, midpoint heading):
-``D = v dt + a dt^2 / 2``, ``psi+ = psi + D phi / L``, ``p+ = p + D (cos, sin)(psi + D phi/(2L))``,
-``v+ = v + a dt``. Positions are relative to the ego's position at the tick.
+The prediction model is the discretised bicycle of :mod:`~safe_rmm.control.mpc_bicycle`;
+positions are relative to the ego's position at the tick.
 
 :func:`prepare` freezes everything that does not depend on the decision for this tick: the
-neighbour intervals (robust CV predictions), the reference points on the lane along the nominal
+neighbour intervals (robust CV predictions) in their constraint slots
+(:mod:`~safe_rmm.control.mpc_slots`), the reference points on the lane along the nominal
 trajectory (previous plan, shifted), the reference speed profile, the pursuit headings and the
-speed-dependent steering bound. The QP (SQP iterations) and the NLP then solve the same problem.
+speed-dependent steering bound (:mod:`~safe_rmm.control.mpc_nominal`). The QP (SQP iterations)
+and the NLP then solve the same problem.
 """
 
 from __future__ import annotations
@@ -21,19 +21,15 @@ from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.barrier import (
-    LANE_FRONT,
-    PRECEDING,
-    STOP,
-    BarrierConfig,
-    stop_barrier,
-    worst_barrier,
-)
+from safe_rmm.control.barrier import STOP, BarrierConfig
 from safe_rmm.control.base import Reference
+from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_layout import QpData
+from safe_rmm.control.mpc_nominal import nominal, speed_profile, stage_refs
+from safe_rmm.control.mpc_slots import cbf_values, fill_slots, slot_count
 from safe_rmm.control.neighbours import Selection
 from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.road import Road, lane_point, project_points
+from safe_rmm.sim.road import Road
 
 
 class MpcConfig(Frozen):
@@ -105,128 +101,15 @@ class MpcConfig(Frozen):
     ipopt_max_iter: int = Field(200, ge=5, description="IPOPT iteration limit (nmpc)")
 
 
-@njit(cache=True)
-def step(x, u, dt, wb):
-    """One stage of the discretised bicycle; ``x`` (4,), ``u`` (2,) -> (4,)."""
-    v, a, phi = x[3], u[0], u[1]
-    dist = v * dt + 0.5 * a * dt * dt
-    m = x[2] + 0.5 * dist * phi / wb
-    return np.array(
-        [x[0] + dist * np.cos(m), x[1] + dist * np.sin(m), x[2] + dist * phi / wb, v + a * dt]
-    )
-
-
-@njit(cache=True)
-def step_jac(x, u, dt, wb):
-    """Jacobians (A (4, 4), B (4, 2)) of :func:`step`."""
-    v, a, phi = x[3], u[0], u[1]
-    dist = v * dt + 0.5 * a * dt * dt
-    m = x[2] + 0.5 * dist * phi / wb
-    c, s = np.cos(m), np.sin(m)
-    A, B = np.eye(4), np.zeros((4, 2))
-    dm_dd = 0.5 * phi / wb  # dm / d dist
-    for row in range(2):
-        f, df = (c, -s) if row == 0 else (s, c)
-        A[row, 2] = dist * df
-        A[row, 3] = dt * (f + dist * df * dm_dd)
-        B[row, 0] = 0.5 * dt * dt * (f + dist * df * dm_dd)
-        B[row, 1] = dist * df * 0.5 * dist / wb
-    A[2, 3] = dt * phi / wb
-    B[2, 0] = 0.5 * dt * dt * phi / wb
-    B[2, 1] = dist / wb
-    B[3, 0] = dt
-    return A, B
-
-
-@njit(cache=True)
-def rollout(x0, us, dt, wb):
-    """States (N + 1, 4) from ``x0`` under inputs ``us`` (N, 2)."""
-    xs = np.empty((us.shape[0] + 1, 4))
-    xs[0] = x0
-    for k in range(us.shape[0]):
-        xs[k + 1] = step(xs[k], us[k], dt, wb)
-    return xs
-
-
-@njit(cache=True)
-def cbf_values(xs, cth, sth, iv, par):
-    """Worst-case barrier (m, N + 1) and its gradient (m, N + 1, 4) along states ``xs``.
-
-    ``iv`` (m, N + 1, 4) frame intervals, ``par`` (m, 5) = (a, b, v0, fixed_scale, mode); a
-    ``STOP`` slot (the stopping-distance barrier) reads its wall from ``iv[j, k, 0]`` and
-    ``par[j, :3]`` = (tau, beta, scale).
-    """
-    m, n1 = iv.shape[0], xs.shape[0]
-    val, grad = np.zeros((m, n1)), np.zeros((m, n1, 4))
-    for j in range(m):
-        for k in range(n1):
-            rl = cth * xs[k, 0] + sth * xs[k, 1]
-            rt = -sth * xs[k, 0] + cth * xs[k, 1]
-            if int(par[j, 4]) == STOP:
-                b, gl, gv = stop_barrier(rl, xs[k, 3], iv[j, k, 0], par[j, 0], par[j, 1], par[j, 2])
-                val[j, k] = b
-                grad[j, k, 0], grad[j, k, 1], grad[j, k, 3] = cth * gl, sth * gl, gv
-                continue
-            b, gl, gt, gv = worst_barrier(
-                rl,
-                rt,
-                xs[k, 3],
-                iv[j, k, 0],
-                iv[j, k, 1],
-                iv[j, k, 2],
-                iv[j, k, 3],
-                par[j, 0],
-                par[j, 1],
-                par[j, 2],
-                par[j, 3],
-                int(par[j, 4]),
-            )
-            val[j, k] = b
-            grad[j, k, 0] = cth * gl - sth * gt
-            grad[j, k, 1] = sth * gl + cth * gt
-            grad[j, k, 3] = gv
-    return val, grad
-
-
-@njit(cache=True)
-def _smooth_d(s, d0, s0, length):
-    u = min(max((s - s0) / length, 0.0), 1.0)
-    return d0 * (1.0 - u * u * (3.0 - 2.0 * u))
-
-
-@njit(cache=True)
-def stage_refs(xs, ox, oy, lane, d0, s0, length, pts, cum, offsets, lane_pts, lane_cum):
-    """Reference along nominal states ``xs`` (N + 1, 4) (relative to (ox, oy)).
-
-    Returns (N + 1, 6): centre point (cx, cy) relative to the origin, unit normal (nx, ny),
-    d_ref at the projection, pursuit heading toward (s + look, d_ref(s + look)).
-    """
-    n1 = xs.shape[0]
-    xy = np.empty((n1, 2))
-    xy[:, 0], xy[:, 1] = xs[:, 0] + ox, xs[:, 1] + oy
-    sp, _, _ = project_points(xy, lane_pts, lane_cum)
-    out = np.empty((n1, 6))
-    for k in range(n1):
-        cx, cy, h = lane_point(lane, sp[k], 0.0, pts, cum, offsets)
-        out[k, 0], out[k, 1] = cx - ox, cy - oy
-        out[k, 2], out[k, 3] = -np.sin(h), np.cos(h)
-        out[k, 4] = _smooth_d(sp[k], d0, s0, length)
-        look = max(6.0, 0.9 * xs[k, 3])
-        sl = sp[k] + look
-        tx, ty, _ = lane_point(lane, sl, _smooth_d(sl, d0, s0, length), pts, cum, offsets)
-        hd = np.arctan2(ty - xy[k, 1], tx - xy[k, 0])
-        out[k, 5] = xs[k, 2] + np.arctan2(np.sin(hd - xs[k, 2]), np.cos(hd - xs[k, 2]))
-    return out
-
-
 @dataclass
 class ProblemData:
     """Everything one tick's MPC problem needs (shapes with N stages and m neighbour slots).
 
     The last slot is the stopping-distance barrier when ``BarrierConfig.stopping`` is on.
     x0 (4,) relative initial state; u_cur (2,) actual (a, phi); ubar (N, 2) nominal inputs;
-    xbar (N + 1, 4) nominal states; refs (N + 1, 6) from :func:`stage_refs`; vref (N + 1,)
-    reference speeds, aref (N,) reference accelerations, vcap [m/s]; phimax (N,) steering bound;
+    xbar (N + 1, 4) nominal states; refs (N + 1, 6) from
+    :func:`~safe_rmm.control.mpc_nominal.stage_refs`; vref (N + 1,) reference speeds, aref (N,)
+    reference accelerations, vcap [m/s]; phimax (N,) steering bound;
     iv (m, N + 1, 4) frame intervals; par (m, 5) ellipse parameters; active (m,) slot in use;
     cth, sth frame rotation; b0 (m,) worst-case barrier now; shift (m,) recovery level
     min(0, b_0); bounds of a.
@@ -278,103 +161,6 @@ def _cbf_residual(val, shift, active, gamma):
     return res, out
 
 
-def speed_profile(
-    v0: float, ref: Reference, n: int, dt: float, a_ref: float, decel: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Reference speeds (n + 1,) from ``v0`` at ``a_ref`` toward ``v_ref``, and their rates (n,)."""
-    return _speed_profile(float(v0), float(ref.v_ref), n, dt, float(a_ref), decel)
-
-
-@njit(cache=True)
-def _speed_profile(v0, v_ref, n, dt, a_ref, decel):
-    v = np.empty(n + 1)
-    v[0] = v0
-    for k in range(n):
-        up = min(v_ref, v[k] + a_ref * dt) if v[k] <= v_ref else v[k]
-        v[k + 1] = max(up, v[k] - decel * dt) if v[k] > v_ref else up
-    return v, np.diff(v) / dt
-
-
-@njit(cache=True)
-def _nominal(x0, ubar, dt, wb, a_min, a_max, lat_accel_max, steer_max):
-    """Nominal inputs clipped to [a_min, a_max] (and never reversing), their states, and the
-    speed-dependent steering bound; ``ubar`` (N, 2) is modified in place."""
-    n = ubar.shape[0]
-    for k in range(n):
-        ubar[k, 0] = min(max(ubar[k, 0], a_min), a_max)
-    xbar = rollout(x0, ubar, dt, wb)
-    if xbar[:, 3].min() < 0:  # keep the nominal physical: stop instead of reversing
-        for k in range(n):
-            ubar[k, 0] = max(ubar[k, 0], -xbar[k, 3] / dt)
-            xbar[k + 1] = step(xbar[k], ubar[k], dt, wb)
-    phimax = np.empty(n)
-    for k in range(n):
-        phimax[k] = min(steer_max, lat_accel_max * wb / max(xbar[k, 3], 1.0) ** 2)
-    return xbar, phimax
-
-
-@njit(cache=True)
-def _slots(iv_nb, par_nb, cases, m, n1, mode, stop_par, dt, decel):
-    """Intervals (m, n1, 4), ellipse parameters (m, 5) and the in-use flags (m,) of the slots.
-
-    The first ``len(iv_nb)`` slots hold the neighbours (``iv_nb`` their intervals, ``par_nb``
-    (k, 4) their (a, b, v0, fixed_scale), ``cases`` (k,)); unused slots a far-away box. With
-    ``stop_par`` (5,) = (tau, beta, d0, -1, STOP) (empty: no stopping barrier) the last slot
-    holds the stopping barrier when there is a wall (:func:`stop_wall`).
-    """
-    iv = np.empty((m, n1, 4))
-    par = np.empty((m, 5))
-    active = np.zeros(m, dtype=np.bool_)
-    for j in range(m):
-        for k in range(n1):
-            iv[j, k, 0], iv[j, k, 1] = 1e3 - 1.0, 1e3
-            iv[j, k, 2], iv[j, k, 3] = 1e3 - 1.0, 1e3
-        par[j, 0], par[j, 1], par[j, 2], par[j, 3], par[j, 4] = 1.0, 1.0, 1.0, -1.0, mode
-    k_nb = iv_nb.shape[0]
-    if k_nb == 0:
-        return iv, par, active
-    iv[:k_nb] = iv_nb
-    for j in range(k_nb):
-        par[j, :4] = par_nb[j]
-        active[j] = True
-    if stop_par.shape[0]:
-        wall = _stop_wall(iv_nb, cases, dt, decel, stop_par[2])
-        if np.isfinite(wall):
-            iv[m - 1, :, 0] = wall
-            par[m - 1] = stop_par
-            active[m - 1] = True
-    return iv, par, active
-
-
-def slot_count(bcfg: BarrierConfig) -> int:
-    """Constraint slots of one CAV's problem: the neighbours, plus one stopping barrier."""
-    return bcfg.max_neighbours + int(bcfg.stopping)
-
-
-def stop_wall(sel: Selection, iv: np.ndarray, dt: float, decel: float, d0: float) -> float:
-    """The stopping barrier's wall ``W`` [m] in the frame (:mod:`~safe_rmm.control.barrier`).
-
-    The nearest worst-case stopping point of the vehicles ahead on the ego's way (case i,
-    the front of case ii, virtual stops), minus ``d0``; ``inf`` when there is none. ``iv`` are
-    their frame intervals at stage times ``k dt``, so the lowest frame speed is
-    ``(iv[j, 1, 0] - iv[j, 0, 0]) / dt``; ``decel`` is the other vehicles' hardest braking.
-    """
-    cases = np.array([nb.case for nb in sel.neighbours[: len(iv)]], dtype=np.int64)
-    return _stop_wall(np.asarray(iv, dtype=float), cases, float(dt), float(decel), float(d0))
-
-
-@njit(cache=True)
-def _stop_wall(iv, cases, dt, decel, d0):
-    wall = np.inf
-    for j in range(min(iv.shape[0], cases.shape[0])):
-        if cases[j] == PRECEDING or cases[j] == LANE_FRONT:
-            u = (iv[j, 1, 0] - iv[j, 0, 0]) / dt
-            u = 0.0 if 0.0 > u else u  # max(u, 0.0)
-            x = iv[j, 0, 0] + u * u / (2.0 * decel) - d0
-            wall = x if x < wall else wall  # min(wall, x)
-    return wall
-
-
 def prepare(
     ego: np.ndarray,
     ref: Reference,
@@ -391,7 +177,7 @@ def prepare(
     n, wb = cfg.horizon, vehicle.wheelbase
     x0 = np.array([0.0, 0.0, ego[2], ego[3]])
     ubar = ubar.copy()
-    xbar, phimax = _nominal(
+    xbar, phimax = nominal(
         x0, ubar, cfg.dt, wb, vehicle.a_min, vehicle.a_max, cfg.lat_accel_max, vehicle.steer_max
     )
     lane = road.lanes[ref.lane]
@@ -429,7 +215,7 @@ def prepare(
         stop_par = np.array(
             [bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0, float(STOP)]
         )
-    iv, par, active = _slots(
+    iv, par, active = fill_slots(
         iv_nb, par_nb, cases, m, n + 1, float(bcfg.mode), stop_par, cfg.dt, -vehicle.a_min
     )
     cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
@@ -456,18 +242,3 @@ def prepare(
         sel,
         b0[:, 0],
     )
-
-
-def shift_inputs(us: np.ndarray, frac: float) -> np.ndarray:
-    """Previous plan (N, 2) advanced by ``frac`` of a stage (linear interpolation)."""
-    return _shift_inputs(np.asarray(us, dtype=float), float(frac))
-
-
-@njit(cache=True)
-def _shift_inputs(us, frac):
-    n, out = us.shape[0], np.empty(us.shape)
-    for k in range(n):
-        nxt = us[min(k + 1, n - 1)]
-        for j in range(us.shape[1]):
-            out[k, j] = (1.0 - frac) * us[k, j] + frac * nxt[j]
-    return out

@@ -26,6 +26,7 @@ import osqp
 from numba import njit
 from scipy import sparse
 
+from safe_rmm.control.mpc_bicycle import step, step_jac
 from safe_rmm.control.mpc_layout import (
     N_INPUT,
     N_STATE,
@@ -42,7 +43,8 @@ from safe_rmm.control.mpc_layout import (
     ucol,
     xcol,
 )
-from safe_rmm.control.mpc_model import MpcConfig, ProblemData, cbf_values, step, step_jac
+from safe_rmm.control.mpc_model import MpcConfig, ProblemData
+from safe_rmm.control.mpc_slots import cbf_values
 from safe_rmm.errors import SolveInterrupted
 
 INF = 1e30  # == OSQP_INFTY
