@@ -399,7 +399,7 @@ def test_config_error_is_a_value_error():
 def test_rule_and_simple_sections_reach_their_components():
     """``--set rule.*`` / ``simple.*`` reach the rule policy and the lane-keeping controller
     (the env's default one and the registry's); the defaults are the components' own."""
-    from safe_rmm.baselines.rule import RuleConfig
+    from safe_rmm.baselines.rule_config import RuleConfig
     from safe_rmm.control.registry import make_controller
     from safe_rmm.control.simple import SimpleConfig
     from safe_rmm.eval.policies import PolicySpec

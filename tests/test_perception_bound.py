@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 import safe_rmm
-from safe_rmm.baselines.rule import RuleConfig
+from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.config import ConfigError, validate
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.shield import ShieldConfig

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
-from safe_rmm.baselines.rule import RuleConfig
+from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc_model import MpcConfig

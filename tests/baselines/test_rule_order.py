@@ -4,7 +4,8 @@ answer from both CAVs of every pair; the paper's scenarios keep the index rule."
 import itertools
 
 import safe_rmm
-from safe_rmm.baselines.rule import RuleConfig, RulePolicy
+from safe_rmm.baselines.rule import RulePolicy
+from safe_rmm.baselines.rule_config import RuleConfig
 
 
 def _pairs(env):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from safe_rmm.baselines.rule import RuleConfig, RulePolicy
+from safe_rmm.baselines.rule import RulePolicy
+from safe_rmm.baselines.rule_config import RuleConfig
 
 
 @dataclass(frozen=True)
