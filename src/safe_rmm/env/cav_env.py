@@ -11,9 +11,11 @@ z(x, a) -> robust MPC-CBF -> vehicle):
         percept = perception.perceive(world)  # noise on the others (ego exact), lane reports
     observations from the percept, rewards from the truth
 
-(:mod:`safe_rmm.control.closed_loop` holds ``plan_step`` and ``tick``; the observations and the
-rewards are one numba call each, :func:`~safe_rmm.env.view.agent_view` and
-:func:`~safe_rmm.env.reward.step_terms`.)
+(:mod:`safe_rmm.control.closed_loop` holds ``plan_step`` and ``tick``, :mod:`safe_rmm.env.ticks`
+the loop over the ticks; the observations (:mod:`safe_rmm.env.observe`) and the rewards are one
+numba call each, :func:`~safe_rmm.env.view.agent_view` and :func:`~safe_rmm.env.reward.
+step_terms`; :mod:`safe_rmm.env.step_dicts` makes the per-agent dicts, :mod:`safe_rmm.env.
+episode_world` the world at reset and :mod:`safe_rmm.env.spaces` the spaces.)
 
 Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
 controller offers a :class:`~safe_rmm.control.base.FastLaw` (only lane keeping, ``simple``, does)
@@ -26,36 +28,31 @@ keeping, ``bench/sim.py --generic``).
 from __future__ import annotations
 
 import functools
-from typing import cast
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from safe_rmm.control.actions import action_names, coordinated_names
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.closed_loop import plan_step, scene_of, tick
+from safe_rmm.control.closed_loop import plan_step
 from safe_rmm.control.fused import FusedLoop, can_fuse
 from safe_rmm.control.lanes import lane_table
+from safe_rmm.control.order import ranks
 from safe_rmm.control.planner import Planner
 from safe_rmm.control.simple import LaneKeepingController
-from safe_rmm.env import observation as obs_mod
 from safe_rmm.env.action_check import check_actions
+from safe_rmm.env.episode_world import build_world
 from safe_rmm.env.noise import make_noise
+from safe_rmm.env.observe import EpisodeView, observe
 from safe_rmm.env.perception import Perception
-from safe_rmm.env.reward import step_terms, term_dict, weights
+from safe_rmm.env.reward import step_terms, weights
 from safe_rmm.env.sections import EnvSections
+from safe_rmm.env.spaces import env_spaces
+from safe_rmm.env.step_dicts import CavStep, step_dicts
 from safe_rmm.env.summary import EpisodeSummary, outcome
-from safe_rmm.env.view import (
-    STATE_PER_VEHICLE,
-    agent_view,
-    conflict_features,
-    critic_state,
-    lane_block,
-    view_constants,
-)
+from safe_rmm.env.ticks import LoopParts, TickStats, run_ticks, scene_now
+from safe_rmm.env.view import critic_state, view_constants
 from safe_rmm.scenarios import SCENARIOS, Layout
-from safe_rmm.sim.drivers import HdvDrivers, StopGo
 from safe_rmm.sim.world import HDV, World
 
 _FAST_INFO = ControlResult(np.zeros(2)).as_info()  # what a FastLaw reports
@@ -109,23 +106,8 @@ class CavEnv(ParallelEnv):
         self.decision_period = cfg.env.decision_period
         self.n_vehicles = n_cav + cfg.scenario.n_hdvs
         self.n_actions = cfg.planner.n_actions
-        self.action_names = (  # index-aligned with the action space
-            coordinated_names(cfg.planner.throttle_levels, cfg.planner.intent_levels)
-            if cfg.planner.coordinated
-            else action_names(cfg.planner.throttle_levels)
-        )
-        self._obs_space = spaces.Dict(
-            {
-                "observation": spaces.Box(
-                    -np.inf, np.inf, (obs_mod.n_features(cfg.observation),), np.float32
-                ),
-                "action_mask": spaces.Box(0, 1, (self.n_actions,), np.int8),
-            }
-        )
-        self._act_space = spaces.Discrete(self.n_actions)
-        self.state_space = spaces.Box(
-            -np.inf, np.inf, (self.n_vehicles * STATE_PER_VEHICLE + 1,), np.float32
-        )
+        sp = env_spaces(cfg, self.n_vehicles)  # action_names index-aligned with the actions
+        self._obs_space, self._act_space, self.state_space, self.action_names = sp
         self.lanes = lane_table(self.layout.road)
         stops = self.layout.signal.stop_s if self.layout.signal is not None else {}
         self._stop_s = np.array([stops.get(i, 0.0) for i in range(len(self.layout.road.lanes))])
@@ -174,25 +156,7 @@ class CavEnv(ParallelEnv):
         sp = self.scenario.spawn(
             cfg.scenario, self.layout, np.random.default_rng(spawn_ss), cfg.vehicle
         )
-        hdv = np.nonzero(sp.kind == HDV)[0]
-        world: World
-        if cfg.env.backend == "sumo":  # HDVs driven by SUMO (safe_rmm.sumo); not fusable
-            from safe_rmm.sumo.backend import SumoWorld
-
-            world = SumoWorld.spawn(self.layout, cfg, sp, int(drivers_ss.generate_state(1)[0]))
-        else:
-            stop_go = cast(StopGo | None, sp.stop_go)
-            drivers = HdvDrivers(hdv, sp.behaviour, sp.v_des, stop_go, cfg.drivers)
-            world = World(
-                self.layout.road,
-                cfg.vehicle,
-                sp.state,
-                sp.kind,
-                sp.lane,
-                drivers,
-                cfg.env.substep,
-                self.layout.road.lanes[0].width,
-            )
+        world = build_world(cfg, self.layout, sp, drivers_ss)  # built-in drivers or SUMO
         self._world, self._loop = world, None  # the fused loop binds to each episode's world
         self.spawn = sp
         n_cav = len(self.possible_agents)
@@ -203,7 +167,7 @@ class CavEnv(ParallelEnv):
         self.done = np.zeros(n_cav, dtype=bool)
         self.arrived = np.zeros(n_cav, dtype=bool)
         self._is_hdv = (world.kind == HDV).astype(float)
-        self._view_constants = view_constants(
+        constants = view_constants(
             cfg.observation,
             world.cav_idx,
             self._is_hdv,
@@ -217,6 +181,7 @@ class CavEnv(ParallelEnv):
             cfg.planner.lc_start_offset,
             cfg.planner.n_base,
         )
+        self._view = EpisodeView(self.possible_agents, self.lanes, constants)
         self.steps = 0
         self._summary = EpisodeSummary(n_cav, cfg.env.gamma)
         self.percept = self.perception.perceive(world)
@@ -228,21 +193,21 @@ class CavEnv(ParallelEnv):
     def step(self, actions: dict):
         """One decision period; ``actions`` holds a valid, unmasked action index for every agent
         in ``self.agents`` (checked: :mod:`safe_rmm.env.action_check`)."""
-        chosen = check_actions(
+        chosen = check_actions(  # the policy's actions, checked against the masks
             actions,
             self.agents,
             self.possible_agents,
             self._masks if self.check_masks else None,
             self.action_names,
         )
-        self._plan([chosen.get(agent, 0) for agent in self.possible_agents])
+        self._plan([chosen.get(agent, 0) for agent in self.possible_agents])  # z(x, a)
         law = self.controller.fast_law() if self.fused else None
-        if law is not None and can_fuse(self.world):
-            fallback, speed_sum, hits = self._ticks_fused(law)
+        if law is not None and can_fuse(self.world):  # controller -> vehicle, every tick
+            stats = self._ticks_fused(law)
         else:
-            fallback, speed_sum, hits = self._ticks()
+            stats = self._ticks()
         self.steps += 1
-        return self._finish_step(fallback, speed_sum, hits)
+        return self._finish_step(stats)
 
     def _plan(self, actions: list[int]) -> None:
         """The planner step z(x, a): every CAV's action sets its reference; a lane change
@@ -250,44 +215,27 @@ class CavEnv(ParallelEnv):
         if plan_step(self.world, self.planner, actions) and self.perception.with_reports:
             self.percept = self.perception.relane(self.percept, self.world)
 
-    def _ticks(self):
-        """The control ticks of one decision period: what the CAVs know, the controller and the
-        truth model (:func:`~safe_rmm.control.closed_loop.tick`), then perception."""
-        world, env_cfg = self.world, self.cfg.env
-        n_cav, ticks = len(self.possible_agents), env_cfg.ticks_per_decision
-        fallback_ticks, speed_sum, hits = np.zeros(n_cav), np.zeros(n_cav), np.zeros(n_cav)
-        for _ in range(ticks):
-            results, collisions = tick(
-                world, self.controller, self._scene(), env_cfg.control_period, self.planner
-            )
-            self.percept = self.perception.perceive(world)
-            if self.cfg.planner.coordinated:
-                self._note_refusals(results)
-            fallback_ticks += [r.fallback for r in results]
-            for c in collisions:
-                for v in (c.i, c.j):
-                    if world.cav_pos[v] >= 0:
-                        hits[world.cav_pos[v]] += 1
-            speed_sum += world.state[world.cav_idx, 3]
-            self.last_results = results
-        return fallback_ticks / ticks, speed_sum, hits
+    def _ticks(self) -> TickStats:
+        """The control ticks of one decision period (:func:`~safe_rmm.env.ticks.run_ticks`):
+        what the CAVs know, the controller and the truth model, then perception."""
+        run = run_ticks(self._parts, self.percept)
+        self.percept = run.percept
+        if run.results is not None:
+            self.last_results = run.results
+        return run.stats
 
-    def _note_refusals(self, results: list[ControlResult]) -> None:
-        """A refused *go* yields until the CAV's next decision (:meth:`Planner.refuse`)."""
-        for k, r in enumerate(results):
-            if r.info.get("intent") == "refused":
-                self.planner.refuse(k)
+    @property
+    def _parts(self) -> LoopParts:
+        return LoopParts(self.cfg, self.world, self.controller, self.planner, self.perception)
 
     def priority(self) -> np.ndarray | None:
         """(n,) intent levels of the CAV order in force (:mod:`safe_rmm.control.order`), None
         under ``paper``."""
         if not self.cfg.planner.coordinated:
             return None
-        from safe_rmm.control.order import ranks
-
         return ranks(self.world.n, self.world.cav_idx, self.planner.intent)
 
-    def _ticks_fused(self, law: FastLaw):
+    def _ticks_fused(self, law: FastLaw) -> TickStats:
         """The fast path: the same ticks in one numba call (a fast law never falls back)."""
         env_cfg, loop = self.cfg.env, self._loop
         if loop is None or not loop.bound_to(self.world, self.planner, law):
@@ -296,11 +244,11 @@ class CavEnv(ParallelEnv):
         self.perception.skip(times[:-1])  # the noise stream advances once per tick
         self.percept = self.perception.perceive(self.world)
         self._fast_u, self._results = u, None  # ControlResults are built only when asked for
-        return np.zeros(len(u)), speed_sum, hits
+        return TickStats(np.zeros(len(u)), speed_sum, hits)
 
-    def _finish_step(self, fallback, speed_sum, hits):
+    def _finish_step(self, stats: TickStats):
         """Observations from the last perceived state, rewards from the truth, then the done
-        flags; ``fallback``, ``speed_sum``, ``hits`` (n_cav,) summarise the step's ticks."""
+        flags (:mod:`safe_rmm.env.step_dicts`); ``stats`` summarise the step's ticks."""
         cfg, world, last = self.cfg, self.world, self.progress
         obs, errors = self._observe()
         terms = step_terms(
@@ -308,46 +256,33 @@ class CavEnv(ParallelEnv):
             last,
             self.done,
             self.arrived,
-            speed_sum,
+            stats.speed_sum,
             cfg.env.ticks_per_decision,
             self.lanes.speed_limit,
             world.lane,
             world.cav_idx,
-            hits,
-            fallback,
+            stats.hits,
+            stats.fallback,
             self._weights,
         ).tolist()
-        crashed = world.crashed[world.cav_idx].tolist()
-        arrived, progress = self.arrived.tolist(), self.progress.tolist()
+        cav = CavStep(
+            terms,
+            errors,
+            world.crashed[world.cav_idx].tolist(),
+            self.arrived.tolist(),
+            self.progress.tolist(),
+            self.done.tolist(),
+        )
         timeout = world.time >= cfg.scenario.episode_time - 1e-9
-        rewards, terminations, truncations, infos = {}, {}, {}, {}
-        done = self.done.tolist()
-        for k, agent in enumerate(self.possible_agents):
-            if done[k]:
-                continue
-            rewards[agent] = float(sum(terms[k]))
-            terminations[agent] = term = crashed[k] or arrived[k]
-            truncations[agent] = timeout and not term
-            infos[agent] = {
-                "reward_terms": term_dict(terms[k]),
-                "perception_error": errors[k],
-                "controller": self._ctrl_info(k),
-                "crashed": crashed[k],
-                "arrived": arrived[k],
-                "progress": progress[k],
-            }
-            done[k] = term or timeout
-            self._summary.add(
-                k, infos[agent]["reward_terms"], infos[agent]["controller"].get("fallback", False)
-            )
+        out = step_dicts(self.possible_agents, cav, timeout, self._ctrl_info, self._summary)
         self._summary.end_step()
-        self.done[:] = done
-        self.agents = [a for a, d in zip(self.possible_agents, done, strict=True) if not d]
+        self.done[:] = out.done
+        self.agents = [a for a, d in zip(self.possible_agents, out.done, strict=True) if not d]
         if not self.agents:  # the episode's summary (safe_rmm.env.summary)
             summary = self._summary.summary(world, self.arrived)
-            for info in infos.values():
+            for info in out.infos.values():
                 info["episode"] = dict(summary)
-        return obs, rewards, terminations, truncations, infos
+        return obs, out.rewards, out.terminations, out.truncations, out.infos
 
     # ---------------------------------------------------------------- helpers
     @property
@@ -367,52 +302,13 @@ class CavEnv(ParallelEnv):
 
     def _scene(self) -> Scene:
         """What the CAVs know now (:attr:`percept`), with the planner's references."""
-        world, pc = self.world, self.cfg.planner
-        return scene_of(
-            world,
-            self.perceived,
-            self.planner.references(world),
-            self.cfg.vehicle,
-            self.percept.reports if self.controller.wants_lane_reports else None,
-            self.planner.intent.copy() if pc.coordinated else None,
-            pc.intent_levels,
-        )
+        return scene_now(self._parts, self.percept)
 
     def _observe(self) -> tuple[dict, np.ndarray]:
         """The observations of the CAVs not done, from this instant's :attr:`percept` (sets
-        ``progress``); returns them and the perception errors (n_cav, n - 1, 4) of every CAV."""
-        world, percept = self.world, self.percept
-        self.progress, feats, masks, errors, slots = agent_view(
-            world.state,
-            percept.truth,
-            percept.perceived,
-            percept.error,
-            world.s,
-            world.d,
-            world.lane,
-            world.crashed,
-            self.planner.changing,
-            world.time / self.cfg.scenario.episode_time,
-            *self._view_constants,
-        )
-        cfg = self.cfg
-        if cfg.observation.lane_features:
-            block = lane_block(cfg.observation, world, self.lanes, percept)
-            feats = np.concatenate([feats, block], axis=1)
-        if cfg.observation.conflict_features:
-            block = conflict_features(cfg, world, slots, percept, self.planner.intent)
-            feats = np.concatenate([feats, block], axis=1)
-        restrict = self.controller.action_mask  # None: the planner's masks stand
-        if restrict is not None:
-            scene = self._scene()
-            masks = [m if self.done[k] else restrict(scene, k, m) for k, m in enumerate(masks)]
-        if self.cfg.planner.coordinated:  # the same base mask at every intent level
-            masks = self.planner.tile(np.asarray(masks))
-        obs = {
-            a: {"observation": feats[k], "action_mask": masks[k]}
-            for k, a in enumerate(self.possible_agents)
-            if not self.done[k]
-        }
+        ``progress``; :func:`~safe_rmm.env.observe.observe`); returns them and the perception
+        errors (n_cav, n - 1, 4) of every CAV."""
+        obs, errors, self.progress = observe(self._parts, self.percept, self._view, self.done)
         self._masks = {a: o["action_mask"] for a, o in obs.items()}
         return obs, errors
 
