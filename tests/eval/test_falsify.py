@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from safe_rmm.cli import main
-from safe_rmm.eval.falsify import INVALID, Target, _poly_gap, body_gap, falsify
-from safe_rmm.eval.falsify_space import decode, dimension
+from safe_rmm.eval.falsify import INVALID, Target, _poly_gap, _spawn_rng, body_gap, falsify
+from safe_rmm.eval.falsify_space import decode, describe, dimension
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.scenarios import SCENARIOS
 from safe_rmm.settings import load_config
@@ -64,6 +64,13 @@ def test_falsify_finds_and_replays_the_collisions_of_a_blind_controller(tmp_path
     assert s["best_objective"] < 0 < INVALID
     case = json.loads(open(s["cases"][0]).read())
     assert case["class"] in ("avoidable", "unavoidable_at_spawn") and case["collisions"]
+    # the case file describes the spawn the episode started from (what --replay plays)
+    layout = SCENARIOS[cfg.scenario.name].layout(cfg.scenario)
+    base = SCENARIOS[cfg.scenario.name].spawn(
+        cfg.scenario, layout, _spawn_rng(case["episode_seed"]), cfg.vehicle
+    )
+    start = decode(cfg.scenario, layout, base, np.asarray(case["u"]), cfg.vehicle)
+    assert case["spawn"] == json.loads(json.dumps(describe(cfg.scenario, start)))
     assert main(["falsify", "--replay", s["cases"][0], "--out", str(tmp_path / "r")]) == 0
     assert "as recorded" in capsys.readouterr().out
     assert (tmp_path / "r" / "case_0000.gif").stat().st_size > 0

@@ -223,7 +223,7 @@ class World:
         lane_width: float,
     ) -> None:
         self.road, self.vehicle, self.drivers = road, vehicle, drivers
-        self.state = np.ascontiguousarray(state, dtype=np.float64)
+        self.state = np.array(state, dtype=np.float64, order="C")  # its own: the spawn stays
         self.kind = np.asarray(kind, dtype=np.int64)
         self.lane = np.asarray(lane, dtype=np.int64).copy()
         n = len(self.kind)
