@@ -20,6 +20,7 @@ from safe_rmm.control.barrier import (
     worst_barrier,
 )
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.dynamics import VehicleConfig, bicycle_xdot
@@ -129,7 +130,9 @@ def _highway_scene(others, ego=(0.0, 3.75, 10.0), lane=1, changing=False, d=0.0)
 
 def _select(scene, cfg=CFG):
     ego, z, kind, road, s, lane, changing, d = scene
-    return select(ego, 0, lane, s, d, changing, z, kind, road, cfg, VC)
+    return select(
+        EgoView(ego, 0, lane, s, d, changing), Seen(z, kind), SelectContext(road, cfg, VC)
+    )
 
 
 def test_case_i_picks_nearest_ahead_in_lane_only():
@@ -174,7 +177,8 @@ def _intersection_scene(ego_lane_name, ego_s, others, cfg=CFG, kind=None):
         h = float(ln.heading(s))
         z.append([*ln.position(s), v * np.cos(h), v * np.sin(h)])
     kind = np.array([0] + [1] * len(others)) if kind is None else kind
-    return select(ego, 0, lane.id, ego_s, 0.0, False, np.array(z), kind, road, cfg, VC), road
+    view = EgoView(ego, 0, lane.id, ego_s, 0.0, False)
+    return select(view, Seen(np.array(z), kind), SelectContext(road, cfg, VC)), road
 
 
 def test_case_iii_crossing_vehicle_until_it_passes():

@@ -22,6 +22,7 @@ from safe_rmm.control.crossings import (
 )
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV, HDV
 
@@ -51,9 +52,10 @@ def _selection(s_ego, v_ego, s_runner, v_runner=9.75):
     others = np.c_[state[:, :2], state[:, 3:4] * np.c_[np.cos(state[:, 2]), np.sin(state[:, 2])]]
     bc = BC.model_copy(update={"epsilon": (0.0,) * 4})
     sel = select(
-        np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False, others,
-        np.array([CAV, HDV]), ROAD, bc, VC, {}, None,
-    )  # fmt: skip
+        EgoView(np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False),
+        Seen(others, np.array([CAV, HDV]), {}),
+        SelectContext(ROAD, bc, VC),
+    )
     return sel, committed_lanes(ROAD, EGO, s_ego, v_ego, bc, VC)
 
 

@@ -18,6 +18,7 @@ from conftest import intersection_road
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes, lane_conflicts, stop_distance, zone_edge
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.collision import overlaps
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -71,9 +72,10 @@ def _selection(s_ego, v_ego, s_runner, v_runner=9.75, cfg=BC, runner_kind=HDV):
     others = np.c_[state[:, :2], state[:, 3:4] * np.c_[np.cos(state[:, 2]), np.sin(state[:, 2])]]
     cfg = cfg.model_copy(update={"epsilon": (0.0,) * 4})
     return select(
-        np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False, others,
-        np.array([CAV, runner_kind]), ROAD, cfg, VC, {}, None,
-    )  # fmt: skip
+        EgoView(np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False),
+        Seen(others, np.array([CAV, runner_kind]), {}),
+        SelectContext(ROAD, cfg, VC),
+    )
 
 
 def _stops(sel) -> list[float]:

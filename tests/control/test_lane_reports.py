@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from safe_rmm.control.barrier import PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import project
 from safe_rmm.control.neighbours import _clip_to_reports, select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.env.perception import CENTRED, lane_reports
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road, project_points
@@ -58,7 +59,11 @@ def _highway(others, cfg):
     reports = np.zeros((len(z), len(road.lanes)))
     for j, y in enumerate([3.75] + [o[4] for o in others]):
         reports[j, int(round(y / 3.75))] = CENTRED
-    return select(ego, 0, 1, 50.0, 0.0, False, z, kind, road, cfg, VC, None, reports)
+    return select(
+        EgoView(ego, 0, 1, 50.0, 0.0, False),
+        Seen(z, kind, None, reports),
+        SelectContext(road, cfg, VC),
+    )
 
 
 def test_reports_remove_the_lateral_ambiguity_of_the_error_box():
@@ -79,19 +84,9 @@ def test_a_reported_vehicle_in_the_ego_lane_stays_constrained():
     reports = np.zeros((2, len(road.lanes)))
     reports[:, 1] = CENTRED
     sel = select(
-        np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0]),
-        0,
-        1,
-        50.0,
-        0.0,
-        False,
-        z,
-        np.array([0, 1]),
-        road,
-        BarrierConfig(),
-        VC,
-        None,
-        reports,
+        EgoView(np.array([0.0, 3.75, 0.0, 10.0, 0.0, 0.0]), 0, 1, 50.0, 0.0, False),
+        Seen(z, np.array([0, 1]), None, reports),
+        SelectContext(road, BarrierConfig(), VC),
     )
     assert [(n.index, n.case) for n in sel.neighbours] == [(1, PRECEDING)]
 

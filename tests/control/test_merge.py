@@ -12,6 +12,7 @@ from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.registry import make_controller
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.eval.episode import run_episode
 from safe_rmm.eval.metrics import select_from_world, true_min_barrier
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -64,7 +65,11 @@ def _scene(runner_s, runner_v, kind_other=1, ego_s=70.0, ego_v=5.0):
     )
     cfg0 = CFG.model_copy(update={"epsilon": (0.0,) * 4})
     return (
-        select(ego, 0, ego_ln.id, ego_s, 0.0, False, z, np.array([0, kind_other]), road, cfg0, VC),
+        select(
+            EgoView(ego, 0, ego_ln.id, ego_s, 0.0, False),
+            Seen(z, np.array([0, kind_other])),
+            SelectContext(road, cfg0, VC),
+        ),
         road,
         ego_ln,
     )

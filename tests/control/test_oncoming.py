@@ -17,6 +17,7 @@ from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV
 
@@ -50,7 +51,9 @@ def _standing_yielder(s_oncoming: float, reported: bool):
         reports[0, ONCOMING] = reports[1, EGO] = 0.5
     ego = np.r_[pe, he, 0.0, 0.0, 0.0]
     return select(
-        ego, 1, EGO, 84.53, 0.0, False, others, np.array([CAV, CAV]), ROAD, BC, VC, {}, reports
+        EgoView(ego, 1, EGO, 84.53, 0.0, False),
+        Seen(others, np.array([CAV, CAV]), {}, reports),
+        SelectContext(ROAD, BC, VC),
     )
 
 

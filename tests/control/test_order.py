@@ -14,6 +14,7 @@ from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.order import as_yielder, goes_first, may_gain, ranks
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.world import CAV, HDV
@@ -91,20 +92,9 @@ def _constrains(k, lanes, state, others, rank):
         q: committed_lanes(ROAD, lanes[q], s[q], float(state[q, 3]), BC, VC) for q in range(2)
     }
     sel = select(
-        np.r_[state[k], 0.0, 0.0],
-        k,
-        lanes[k],
-        s[k],
-        0.0,
-        False,
-        others,
-        np.array([CAV, CAV]),
-        ROAD,
-        BC,
-        VC,
-        commits,
-        None,
-        rank,
+        EgoView(np.r_[state[k], 0.0, 0.0], k, lanes[k], s[k], 0.0, False),
+        Seen(others, np.array([CAV, CAV]), commits, None, rank),
+        SelectContext(ROAD, BC, VC),
     )
     return any(nb.index == 1 - k and nb.case == CROSSING for nb in sel.neighbours)
 

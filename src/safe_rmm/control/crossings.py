@@ -26,6 +26,7 @@ from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first
 from safe_rmm.control.select_kernels import project_box
+from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
@@ -177,25 +178,13 @@ def _close(keys: list, zones: dict, out: dict) -> None:
 
 
 def mark_crossings(
-    case,
-    ego,
-    ego_index,
-    lane,
-    s_i,
-    others,
-    kind,
-    road,
-    cfg,
-    vehicle,
-    commits,
-    reports=None,
-    used=None,
-    priority=None,
+    ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks
 ) -> tuple[bool, float]:
-    """Mark case (iii) vehicles in ``case`` in place.
+    """Mark case (iii) vehicles in ``marks.case`` in place (the lane reports of ``marks.used``
+    place a vehicle on exactly its reported lanes).
 
-    ``priority``: (n,) intent levels of the CAV-CAV order (:func:`~safe_rmm.control.order.
-    goes_first`), or None for the index rule.
+    ``seen.priority``: (n,) intent levels of the CAV-CAV order (:func:`~safe_rmm.control.
+    order.goes_first`), or None for the index rule.
 
     Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
     the ego lane it must stop before, or ``inf``: a merge it may not go first at, or (with
@@ -210,12 +199,15 @@ def mark_crossings(
     clear ahead of, or one CAV it yields to, stops the ego before the block's start (a stop
     inside a zone it hurries through is no stop).
     """
+    road, cfg, vehicle = ctx
+    lane, s_i, ego_index, v_i = ego.lane, ego.s, ego.index, ego.v
+    others, kind, reports, priority = seen.others, seen.kind, seen.reports, seen.priority
+    commits, (case, used) = seen.commits or {}, marks
     conflicts = lane_conflicts(road, lane)
     if not conflicts:
         return False, np.inf
     eps = cfg.epsilon
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    v_i = float(ego[3])
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     free = (case < 0) & (np.arange(len(others)) != ego_index)
@@ -224,7 +216,7 @@ def mark_crossings(
         s, d, es, ed, vt, ev = project(road, other, others, eps)
         w = road.lanes[other].width
         on = np.abs(d) - ed < 0.5 * w
-        if used is not None:
+        if used is not None and reports is not None:
             on = np.where(used, reports[:, other] > 0.0, on)
         on &= free & (vt + ev >= 0.0)
         for c in conflicts:

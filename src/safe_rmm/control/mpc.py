@@ -54,6 +54,7 @@ from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.mpc_slots import slot_count
 from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.control.order import as_yielder, gained, may_gain, ranks
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import pursuit_steer
@@ -148,22 +149,19 @@ class MpcCbfBase(Controller):
         bc, vc = self.selection_barrier(), scene.vehicle
         commits = self.commits(scene) if commits is None else commits
         rank = self.priority(scene) if rank is False else rank
+        ctx = SelectContext(scene.road, bc, vc)
         out = [
             select(
-                scene.ego[k],
-                int(i),
-                int(scene.ego_lane[k]),
-                float(scene.ego_s[k]),
-                float(scene.ego_d[k]),
-                self.changing(scene, k) if changing is None else changing,
-                scene.others[k],
-                scene.kind,
-                scene.road,
-                bc,
-                vc,
-                commits,
-                scene.lane_reports,
-                rank,
+                EgoView(
+                    scene.ego[k],
+                    int(i),
+                    int(scene.ego_lane[k]),
+                    float(scene.ego_s[k]),
+                    float(scene.ego_d[k]),
+                    self.changing(scene, k) if changing is None else changing,
+                ),
+                Seen(scene.others[k], scene.kind, commits, scene.lane_reports, rank),
+                ctx,
             )
             for k, i in enumerate(scene.ego_index)
             if only is None or k == only
@@ -287,19 +285,9 @@ class MpcCbfBase(Controller):
         """The constrained neighbours CAV ``k`` would have if it started a change to lane
         ``target`` now (at arc length ``s_t`` and offset ``d_t`` [m] on it)."""
         return select(
-            scene.ego[k],
-            int(scene.ego_index[k]),
-            target,
-            s_t,
-            d_t,
-            True,
-            scene.others[k],
-            scene.kind,
-            scene.road,
-            self.selection_barrier(),
-            scene.vehicle,
-            commits,
-            scene.lane_reports,
+            EgoView(scene.ego[k], int(scene.ego_index[k]), target, s_t, d_t, True),
+            Seen(scene.others[k], scene.kind, commits, scene.lane_reports),
+            SelectContext(scene.road, self.selection_barrier(), scene.vehicle),
         )
 
     def selection_barrier(self) -> BarrierConfig:

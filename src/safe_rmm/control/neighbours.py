@@ -60,7 +60,7 @@ from safe_rmm.control.barrier import (
 from safe_rmm.control.crossings import mark_crossings, project
 from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.control.select_kernels import frame_intervals, lane_cases, lane_heading_at
-from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
 
@@ -157,74 +157,17 @@ class Selection:
         )
 
 
-def select(
-    ego: np.ndarray,
-    ego_index: int,
-    lane: int,
-    s_i: float,
-    d_i: float,
-    changing: bool,
-    others: np.ndarray,
-    kind: np.ndarray,
-    road: Road,
-    cfg: BarrierConfig,
-    vehicle: VehicleConfig,
-    commits: dict[int, frozenset[int]] | None = None,
-    reports: np.ndarray | None = None,
-    priority: np.ndarray | None = None,
-) -> Selection:
-    """Constrained vehicles of one CAV (module doc).
-
-    Args:
-        ego: (>=4,) exact own state (x, y, psi, v); ego_index: its world index.
-        lane, s_i, d_i: its lane and Frenet coordinates; changing: a lane change is under way.
-        others: (n, 4) perceived (x, y, vx, vy) of every vehicle (own row ignored).
-        kind: (n,) CAV / HDV; commits: world index of a CAV -> lanes it is committed to.
-        reports: (n, n_lanes) lane-report band half-widths [m] (0: not on that lane), or None
-            (used per ``cfg.lane_reports``).
-        priority: (n,) intent levels of the CAV order (:mod:`safe_rmm.control.order`), or
-            None for the index rule.
-    """
-    eps, w_lane = cfg.epsilon, road.lanes[lane].width
+def select(ego: EgoView, seen: Seen, ctx: SelectContext) -> Selection:
+    """Constrained vehicles of one CAV (module doc): the ego's exact ``ego`` view, what it
+    perceives and is told (``seen``: the reports used per ``ctx.barrier.lane_reports``), the
+    road and configs ``ctx``."""
+    road, cfg, lane = ctx.road, ctx.barrier, ego.lane
+    others, reports, eps = seen.others, seen.reports, cfg.epsilon
     ln = road.lanes[lane]
-    sel = Selection(lane_heading_at(ln.points, ln.cum_s, s_i), np.asarray(ego[:2], dtype=float))
+    sel = Selection(lane_heading_at(ln.points, ln.cum_s, ego.s), np.asarray(ego.state[:2], float))
     sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
-    s, d, es, ed, vt, ev = project(road, lane, others, eps)
-    used = _reported(reports, kind, cfg)
-    if used is not None:
-        d, ed = _clip_to_reports(road, lane, others, reports, used, d, ed, eps)
-    case = lane_cases(
-        s,
-        d,
-        ed,
-        vt,
-        ev,
-        int(ego_index),
-        float(s_i),
-        float(d_i),
-        bool(changing),
-        float(w_lane),
-        float(cfg.width),
-        float(cfg.length),
-        float(cfg.ahead_range),
-        float(cfg.rear_range),
-    )
-    sel.hurry, stop = mark_crossings(
-        case,
-        ego,
-        ego_index,
-        lane,
-        s_i,
-        others,
-        kind,
-        road,
-        cfg,
-        vehicle,
-        commits or {},
-        reports,
-        used,
-        priority,
-    )
+    case, used = marks = _lane_marks(ego, seen, ctx)
+    sel.hurry, stop = mark_crossings(ego, seen, ctx, marks)
     for j in np.nonzero(case >= 0)[0]:
         fixed = -1.0
         if case[j] == LANE_REAR:
@@ -246,11 +189,38 @@ def select(
         )
     keep = cfg.max_neighbours - (stop < np.inf)
     if len(sel.neighbours) > keep:
-        order = np.argsort(sel.worst_values(np.asarray(ego[:4], float), eps, cfg.mode))
+        order = np.argsort(sel.worst_values(np.asarray(ego.state[:4], float), eps, cfg.mode))
         sel.neighbours = [sel.neighbours[n] for n in order[:keep]]
     if stop < np.inf:
         sel.neighbours.insert(0, _virtual_stop(road, lane, stop, cfg))
     return sel
+
+
+def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
+    """Cases (i) and (ii) of every vehicle on the ego lane (shielded), and whose lane reports
+    are used (their offset intervals cut by the reported bands first)."""
+    road, cfg, lane, eps = ctx.road, ctx.barrier, ego.lane, ctx.barrier.epsilon
+    s, d, es, ed, vt, ev = project(road, lane, seen.others, eps)
+    used = _reported(seen.reports, seen.kind, cfg)
+    if used is not None:
+        d, ed = _clip_to_reports(road, lane, seen.others, seen.reports, used, d, ed, eps)
+    case = lane_cases(
+        s,
+        d,
+        ed,
+        vt,
+        ev,
+        int(ego.index),
+        float(ego.s),
+        float(ego.d),
+        bool(ego.changing),
+        float(road.lanes[lane].width),
+        float(cfg.width),
+        float(cfg.length),
+        float(cfg.ahead_range),
+        float(cfg.rear_range),
+    )
+    return Marks(case, used)
 
 
 def _reported(

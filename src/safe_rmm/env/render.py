@@ -211,6 +211,7 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
     from safe_rmm.control.barrier import BarrierConfig
     from safe_rmm.control.crossings import committed_lanes
     from safe_rmm.control.neighbours import select
+    from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 
     world = env.world
     ctrl = getattr(env, "controller", None)
@@ -235,18 +236,11 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
     }
     changing = bool(env.planner.changing[k]) or abs(float(world.d[i])) > 0.5
     sel = select(
-        world.state[i],
-        i,
-        int(world.lane[i]),
-        float(world.s[i]),
-        float(world.d[i]),
-        changing,
-        env.perceived[k],
-        world.kind,
-        world.road,
-        sel_cfg,
-        world.vehicle,
-        commits,
+        EgoView(
+            world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]), changing
+        ),
+        Seen(env.perceived[k], world.kind, commits),
+        SelectContext(world.road, sel_cfg, world.vehicle),
     )
     v = max(float(world.state[i, 3]), 0.0)
     axes, binding = [], []

@@ -11,6 +11,7 @@ import numpy as np
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.neighbours import Selection, select
+from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.env.perception import lane_reports
 
 
@@ -38,21 +39,13 @@ def select_from_world(
         )
         for j in world.cav_idx
     }
+    lane = int(world.lane[i])
+    changing = 0.5 < abs(world.d[i]) < world.road.lanes[lane].width - 0.5
+    reports = lane_reports(world) if cfg.lane_reports != "none" else None
     return select(
-        world.state[i],
-        i,
-        int(world.lane[i]),
-        float(world.s[i]),
-        float(world.d[i]),
-        0.5 < abs(world.d[i]) < world.road.lanes[int(world.lane[i])].width - 0.5,
-        truth,
-        world.kind,
-        world.road,
-        cfg0,
-        world.vehicle,
-        commits,
-        lane_reports(world) if cfg.lane_reports != "none" else None,
-        priority,
+        EgoView(world.state[i], i, lane, float(world.s[i]), float(world.d[i]), changing),
+        Seen(truth, world.kind, commits, reports, priority),
+        SelectContext(world.road, cfg0, world.vehicle),
     )
 
 

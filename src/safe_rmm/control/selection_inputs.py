@@ -1,0 +1,64 @@
+"""What the neighbour selection of one CAV is given, as three small records.
+
+:func:`safe_rmm.control.neighbours.select` and its case (iii) pass
+:func:`safe_rmm.control.crossings.mark_crossings` read the ego's exact view of itself
+(:class:`EgoView`), what it perceives of the others and is told by them (:class:`Seen`), and the
+fixed context of the tick (:class:`SelectContext`: road, barrier and vehicle configs). Grouped
+this way, a caller names each quantity once instead of passing fourteen in a row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.sim.dynamics import VehicleConfig
+from safe_rmm.sim.road import Road
+
+
+@dataclass(frozen=True, slots=True)
+class EgoView:
+    """The ego CAV, known exactly, placed on the lane it is selected on."""
+
+    state: np.ndarray  # (>= 4,) exact own state (x, y, psi, v, ...) [m, m, rad, m/s]
+    index: int  # its world index (its own row of the perceived states is ignored)
+    lane: int  # the lane it is selected on (a lane change's target lane when trying one)
+    s: float  # arc length on ``lane`` [m]
+    d: float  # lateral offset from ``lane``'s centre line [m]
+    changing: bool  # a lane change is under way (case ii applies)
+
+    @property
+    def v(self) -> float:
+        """Its speed [m/s] (``state[3]``)."""
+        return float(self.state[3])
+
+
+class Seen(NamedTuple):
+    """What the ego perceives of the other vehicles and is told by them (V2V / V2I)."""
+
+    others: np.ndarray  # (n, 4) perceived (x, y, vx, vy) of every vehicle [m, m/s]
+    kind: np.ndarray  # (n,) CAV / HDV (:data:`safe_rmm.sim.world.CAV`)
+    commits: dict[int, frozenset[int]] | None = None  # world index of a CAV -> lanes it is
+    # committed to (:func:`~safe_rmm.control.crossings.committed_lanes`); None: nobody
+    reports: np.ndarray | None = None  # (n, n_lanes) lane-report band half-widths [m] (0: not
+    # on that lane; used per ``BarrierConfig.lane_reports``), or None: no reports
+    priority: np.ndarray | None = None  # (n,) intent levels of the CAV order
+    # (:mod:`safe_rmm.control.order`), or None for the index rule
+
+
+class SelectContext(NamedTuple):
+    """The fixed context of a selection: the road and the configs it is made with."""
+
+    road: Road
+    barrier: BarrierConfig  # the selection's barrier config (epsilon 0 for a non-robust one)
+    vehicle: VehicleConfig  # braking and actuator lag of the ego (commitment)
+
+
+class Marks(NamedTuple):
+    """The per-vehicle state of one selection pass that case (iii) reads and extends."""
+
+    case: np.ndarray  # (n,) int64 case of each vehicle so far (-1: none); updated in place
+    used: np.ndarray | None  # (n,) bool: whose lane reports are used, or None for nobody
