@@ -22,7 +22,7 @@ from safe_rmm.control.crossings import (
 )
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
-from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
+from safe_rmm.control.selection_inputs import Approach, EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV, HDV
 
@@ -30,7 +30,8 @@ ROAD, INDEX = intersection_road()
 EGO, RUNNER = INDEX[("N", 1, "straight")], INDEX[("E", 0, "straight")]
 BC, VC = BarrierConfig(), VehicleConfig()
 CLR = 0.5 * (BC.length + BC.width) + BC.clearance
-S_E, S_O = next((s_e, s_o) for o, s_e, s_o, _ in lane_conflicts(ROAD, EGO) if o == RUNNER)
+CONFLICT = next(c for c in lane_conflicts(ROAD, EGO) if c.other == RUNNER)
+S_E, S_O = CONFLICT.s_e, CONFLICT.s_o
 
 
 def test_clear_time_matches_a_fine_integration():
@@ -59,12 +60,19 @@ def _selection(s_ego, v_ego, s_runner, v_runner=9.75):
     return sel, committed_lanes(ROAD, EGO, s_ego, v_ego, bc, VC)
 
 
+def _clears_ahead(s_ego, v_ego, s_runner, v_runner=9.75):
+    """:func:`cross_ahead_ok` for the ego at (s_ego, v_ego) and the runner at s_runner."""
+    ego = EgoView(np.array([0.0, 0.0, 0.0, v_ego]), 0, EGO, s_ego, 0.0, False)
+    ctx = SelectContext(ROAD, BC, VC)
+    return cross_ahead_ok(ego, ctx, CONFLICT, Approach(s_runner, v_runner))
+
+
 def test_a_committed_crawler_keeps_the_runner_it_cannot_clear_ahead_of():
     # the found episode at 3.6 s: 0.4 m short of the zone at 0.9 m/s, runner 1.3 s from it
     s_ego, s_runner = S_E - CLR - 0.4, S_O - CLR - 12.6
     sel, mine = _selection(s_ego, 0.9, s_runner)
     assert RUNNER in mine  # committed (the margin): it may not stop, it may not blindly go
-    assert not cross_ahead_ok(ROAD, EGO, s_ego, 0.9, S_E, S_O, s_runner, 9.75, BC, CLR)
+    assert not _clears_ahead(s_ego, 0.9, s_runner)
     assert [(nb.index, nb.case) for nb in sel.neighbours] == [(1, CROSSING)]
     assert not sel.hurry
     # the same commitment at speed, or with the runner far away, hurries through
@@ -72,7 +80,7 @@ def test_a_committed_crawler_keeps_the_runner_it_cannot_clear_ahead_of():
         s_e = S_E - CLR - 0.2 - crossings.stop_distance(v_ego, VC)
         sel, mine = _selection(s_e, v_ego, s_r)
         assert RUNNER in mine
-        assert cross_ahead_ok(ROAD, EGO, s_e, v_ego, S_E, S_O, s_r, 9.75, BC, CLR)
+        assert _clears_ahead(s_e, v_ego, s_r)
         assert sel.neighbours == [] and sel.hurry
 
 

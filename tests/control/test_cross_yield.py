@@ -18,7 +18,7 @@ from conftest import intersection_road
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes, lane_conflicts, stop_distance, zone_edge
 from safe_rmm.control.neighbours import select
-from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
+from safe_rmm.control.selection_inputs import Conflict, EgoView, Seen, SelectContext
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.collision import overlaps
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -29,7 +29,7 @@ EGO, RUNNER = INDEX[("S", 0, "left")], INDEX[("W", 0, "straight")]
 BC, VC = BarrierConfig(), VehicleConfig()
 CLR = 0.5 * (BC.length + BC.width) + BC.clearance
 S_E, S_O = next((s_e, s_o) for o, s_e, s_o, _ in lane_conflicts(ROAD, EGO) if o == RUNNER)
-EDGE = zone_edge(ROAD, EGO, RUNNER, S_E, S_O, np.nan, BC)
+EDGE = zone_edge(ROAD, EGO, Conflict(RUNNER, S_E, S_O, np.nan), BC)
 
 
 def _touches(s: float, margin: float) -> bool:
@@ -53,14 +53,15 @@ def test_the_shallow_crossing_begins_before_s_e_minus_clr():
     assert _touches(EDGE + 0.1, 0.5 * BC.clearance)  # the last free point (0.1 m steps)
     # without cross_yield the zone begins where it did
     off = BC.model_copy(update={"cross_yield": False})
-    assert zone_edge(ROAD, EGO, RUNNER, S_E, S_O, np.nan, off) == S_E - CLR
+    assert zone_edge(ROAD, EGO, Conflict(RUNNER, S_E, S_O, np.nan), off) == S_E - CLR
 
 
 def test_zone_entry_never_lies_after_s_e_minus_clr_on_any_crossing():
     for lane in range(len(ROAD.lanes)):
-        for o, s_e, s_o, wait in lane_conflicts(ROAD, lane):
+        for c in lane_conflicts(ROAD, lane):
+            o, s_e, s_o, wait = c
             if wait != wait:
-                assert zone_edge(ROAD, lane, o, s_e, s_o, wait, BC) <= s_e - CLR
+                assert zone_edge(ROAD, lane, c, BC) <= s_e - CLR
                 assert zone_entry(ROAD, lane, o, s_e, s_o, BC.length, BC.width, 0.0) <= s_e
 
 

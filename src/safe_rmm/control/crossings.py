@@ -26,7 +26,14 @@ from safe_rmm.control.barrier import CROSSING, BarrierConfig
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first
 from safe_rmm.control.select_kernels import project_box
-from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
+from safe_rmm.control.selection_inputs import (
+    Approach,
+    Conflict,
+    EgoView,
+    Marks,
+    Seen,
+    SelectContext,
+)
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
@@ -35,7 +42,7 @@ from safe_rmm.sim.world import CAV
 _CACHE: dict[tuple[int, int], tuple] = {}
 
 
-def lane_conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, float], ...]:
+def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
     """Cached conflicts of ``lane`` (roads are immutable).
 
     Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
@@ -47,7 +54,7 @@ def lane_conflicts(road: Road, lane: int) -> tuple[tuple[int, float, float, floa
     if hit is None or hit[0] is not road:
         kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
         out = tuple(
-            (o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
+            Conflict(o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
             for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True)
         )
         hit = _CACHE[key] = (road, out)
@@ -59,21 +66,20 @@ def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> floa
     return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
 
 
-def zone_edge(
-    road: Road, lane: int, other: int, s_e: float, s_o: float, wait: float, cfg: BarrierConfig
-) -> float:
-    """Where the conflict zone of ``lane`` with ``other`` begins on ``lane`` [m].
+def zone_edge(road: Road, lane: int, c: Conflict, cfg: BarrierConfig) -> float:
+    """Where the conflict zone of ``lane`` with ``c.other`` begins on ``lane`` [m].
 
-    ``s_e - clr`` for a merge (``wait`` a number); for a crossing (``wait`` NaN) with
+    ``s_e - clr`` for a merge (``c.wait`` a number); for a crossing (``c.wait`` NaN) with
     ``cfg.cross_yield``, the earlier of that and the last point at which a body touches no body
     on the other lane with ``clearance / 2`` to spare (:func:`~safe_rmm.control.zones.
     zone_entry`: shallow crossings begin before ``s_e - clr``).
     """
     clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
-    if wait == wait or not cfg.cross_yield:
-        return s_e - clr
-    geo = zone_entry(road, lane, other, s_e, s_o, cfg.length, cfg.width, 0.5 * cfg.clearance)
-    return min(s_e - clr, geo)
+    if c.wait == c.wait or not cfg.cross_yield:
+        return c.s_e - clr
+    half = 0.5 * cfg.clearance
+    geo = zone_entry(road, lane, c.other, c.s_e, c.s_o, cfg.length, cfg.width, half)
+    return min(c.s_e - clr, geo)
 
 
 def committed_lanes(
@@ -103,38 +109,30 @@ def clear_time(d: float, v: float, accel: float, cap: float) -> float:
     return (cap - v) / accel + (d - d_acc) / cap
 
 
-def cross_ahead_ok(
-    road: Road,
-    lane: int,
-    s_i: float,
-    v_i: float,
-    s_e: float,
-    s_o: float,
-    s_j: float,
-    v_j: float,
-    cfg: BarrierConfig,
-    clr: float,
-) -> bool:
-    """May an ego committed to a crossing drop the other vehicle's constraint and hurry?
+def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approach) -> bool:
+    """May an ego committed to the crossing ``c`` drop the other vehicle's constraint and hurry?
 
-    Only if it leaves the conflict zone (``s_e + clr`` on its ``lane``) before the other can
-    enter it (``s_o - clr`` on its own lane) in the worst case: the other from the end of its
-    error box nearest the conflict, ``s_j`` [m], at its fastest perceived speed ``v_j`` [m/s],
-    kept constant (it does not react: a red-light runner); the ego from (``s_i``, ``v_i``)
-    accelerating at ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed
-    limit. Otherwise the constraint stays although the ego is committed: hurrying blindly into
-    the other's path is no way out; with it the CBF keeps the separation it can, and the
-    fallback brakes in lane (a late yield beats a blind hurry). This matters when the ego
-    committed at speed and was then held up short of the zone (by another conflict or the
-    vehicle ahead): a slow ego cannot clear ahead of a fast one.
+    Only if it leaves the conflict zone (``s_e + clr`` on its lane, ``clr`` half a body length
+    and width plus the clearance) before the other can enter it (``s_o - clr`` on its own lane)
+    in the worst case: the other from the end of its error box nearest the conflict,
+    ``other.s`` [m], at its fastest perceived speed ``other.v`` [m/s], kept constant (it does
+    not react: a red-light runner); the ego from (``ego.s``, ``ego.v``) accelerating at
+    ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed limit.
+    Otherwise the constraint stays although the ego is committed: hurrying blindly into the
+    other's path is no way out; with it the CBF keeps the separation it can, and the fallback
+    brakes in lane (a late yield beats a blind hurry). This matters when the ego committed at
+    speed and was then held up short of the zone (by another conflict or the vehicle ahead): a
+    slow ego cannot clear ahead of a fast one.
     """
-    t_other = (s_o - clr - s_j) / v_j if v_j > 0.0 else np.inf
+    cfg = ctx.barrier
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    t_other = (c.s_o - clr - other.s) / other.v if other.v > 0.0 else np.inf
     if t_other <= 0.0:
         return False
-    ln = road.lanes[lane]
-    k = ln.max_curvature(s_i - 2.0, s_e + clr)
+    ln = ctx.road.lanes[ego.lane]
+    k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
     cap = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
-    return clear_time(s_e + clr - s_i, v_i, cfg.merge_accel, cap) < t_other
+    return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) < t_other
 
 
 def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +209,7 @@ def mark_crossings(
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     free = (case < 0) & (np.arange(len(others)) != ego_index)
-    cands = []  # (j, conflict, s_j far end, v_j fastest), in the order of the marking
+    cands = []  # (j, conflict, its worst-case approach), in the order of the marking
     for other in sorted({c[0] for c in conflicts}):
         s, d, es, ed, vt, ev = project(road, other, others, eps)
         w = road.lanes[other].width
@@ -225,7 +223,7 @@ def mark_crossings(
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0].tolist():
-                cands.append((j, c, float(s[j] + es[j]), float(vt[j] + ev[j])))
+                cands.append((j, c, Approach(float(s[j] + es[j]), float(vt[j] + ev[j]))))
 
     def cav_first(j: int) -> bool:  # the CAV order lets the ego go first; CAV j yields
         return (
@@ -237,17 +235,14 @@ def mark_crossings(
     chain = {}
     if cfg.cross_chain:  # the zones of the HDVs and of the CAVs the ego yields to
         zones = {
-            c: (c[3] if c[3] == c[3] else zone_edge(road, lane, *c, cfg), c[1] + clr)
-            for j, c, _s, _v in cands
+            c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr)
+            for j, c, _a in cands
             if kind[j] != CAV or not cav_first(j)
         }
         chain = chain_blocks(zones)
-    ahead = {
-        (j, c): cross_ahead_ok(road, lane, s_i, v_i, c[1], c[2], sj, vj, cfg, clr)
-        for j, c, sj, vj in cands
-    }
+    ahead = {(j, c): cross_ahead_ok(ego, ctx, c, a) for j, c, a in cands}
     blocked = set()  # blocks with an HDV the ego yields to and cannot go first at
-    for j, c, sj, vj in cands:
+    for j, c, a in cands:
         if c not in chain:
             continue
         o, s_e, s_o, wait = c
@@ -255,13 +250,13 @@ def mark_crossings(
             no = not cav_first(j)  # the ego yields to it: it cannot hurry through the block
         elif wait == wait:
             no = cfg.merge_yield and s_i < s_e
-            no = no and not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr)
+            no = no and not merge_ahead_ok(ego, ctx, c, a)
         else:
             no = cfg.cross_yield and not ahead[(j, c)]
         if no:
             blocked.add(chain[c][1])
     hurry, stop = False, np.inf
-    for j, c, sj, vj in cands:
+    for j, c, a in cands:
         if not free[j]:
             continue
         o, s_e, s_o, wait = c
@@ -281,17 +276,14 @@ def mark_crossings(
             if not committed and block[1] in blocked and reach <= block[0]:
                 stop = min(stop, block[0])
             elif wait == wait and (j, c) in ahead and s_i < s_e and block[1] in blocked:
-                if not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr):
+                if not merge_ahead_ok(ego, ctx, c, a):
                     stop = min(stop, wait)  # a merge keeps its wait point (committed or not)
         elif wait != wait:
-            edge = zone_edge(road, lane, o, s_e, s_o, wait, cfg)
+            edge = zone_edge(road, lane, c, cfg)
             if cfg.cross_yield and kind[j] != CAV and reach <= edge and not ahead[(j, c)]:
                 stop = min(stop, edge)
         elif (
-            cfg.merge_yield
-            and kind[j] != CAV
-            and s_i < s_e
-            and not merge_ahead_ok(road, lane, s_i, v_i, s_e, sj - s_o, vj, cfg, clr)
+            cfg.merge_yield and kind[j] != CAV and s_i < s_e and not merge_ahead_ok(ego, ctx, c, a)
         ):
             stop = min(stop, wait)
     return hurry, stop

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from safe_rmm.control.selection_inputs import Approach, Conflict, EgoView, SelectContext
 from safe_rmm.sim.road import Road
 
 MERGE_APART = 4.85  # [m] centre distance beyond which two 4.5 x 1.8 m bodies cannot touch
@@ -54,21 +55,23 @@ def merge_gap_ok(gap_e, v_e, v_curve, v_limit, accel, gap_j, v_j, need, clear, h
     return True
 
 
-def merge_ahead_ok(road, lane, s_i, v_i, s_e, gap_j, v_j, cfg, clr) -> bool:
-    """:func:`merge_gap_ok` for the ego at (s_i, v_i) on ``lane`` merging at ``s_e``."""
-    ln = road.lanes[lane]
-    k = ln.max_curvature(s_i - 2.0, s_e + clr)
+def merge_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approach) -> bool:
+    """:func:`merge_gap_ok` for the ego at (``ego.s``, ``ego.v``) on ``ego.lane`` merging at
+    ``c.s_e`` ahead of a vehicle approaching the merge as ``other`` on lane ``c.other``."""
+    cfg, ln = ctx.barrier, ctx.road.lanes[ego.lane]
+    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
     v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
-    need = cfg.length + cfg.clearance + cfg.merge_headway * max(v_j, 0.0)
+    need = cfg.length + cfg.clearance + cfg.merge_headway * max(other.v, 0.0)
     return bool(
         merge_gap_ok(
-            s_i - s_e,
-            v_i,
+            ego.s - c.s_e,
+            ego.v,
             v_curve,
             ln.speed_limit,
             cfg.merge_accel,
-            gap_j,
-            max(v_j, 0.0),
+            other.s - c.s_o,
+            max(other.v, 0.0),
             need,
             clr,
             cfg.merge_horizon,

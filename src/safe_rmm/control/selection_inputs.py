@@ -4,7 +4,9 @@
 :func:`safe_rmm.control.crossings.mark_crossings` read the ego's exact view of itself
 (:class:`EgoView`), what it perceives of the others and is told by them (:class:`Seen`), and the
 fixed context of the tick (:class:`SelectContext`: road, barrier and vehicle configs). Grouped
-this way, a caller names each quantity once instead of passing fourteen in a row.
+this way, a caller names each quantity once instead of passing fourteen in a row. Case (iii)
+adds two: a :class:`Conflict` of the ego lane with another lane and the worst-case
+:class:`Approach` of a vehicle on that lane.
 """
 
 from __future__ import annotations
@@ -62,3 +64,21 @@ class Marks(NamedTuple):
 
     case: np.ndarray  # (n,) int64 case of each vehicle so far (-1: none); updated in place
     used: np.ndarray | None  # (n,) bool: whose lane reports are used, or None for nobody
+
+
+class Conflict(NamedTuple):
+    """A conflict of a lane with another lane (:func:`~safe_rmm.control.crossings.
+    lane_conflicts`)."""
+
+    other: int  # the other lane
+    s_e: float  # arc length of the conflict point on this lane [m]
+    s_o: float  # arc length of the conflict point on the other lane [m]
+    wait: float  # a merge's wait point on this lane [m] (:func:`~safe_rmm.control.merges.
+    # merge_wait`); NaN for a crossing
+
+
+class Approach(NamedTuple):
+    """The worst case of a vehicle approaching a conflict on its lane: it does not react."""
+
+    s: float  # arc length of its error box's end nearest the conflict, on its lane [m]
+    v: float  # its fastest perceived speed along its lane [m/s], kept constant
