@@ -257,6 +257,12 @@ class BarrierConfig(Frozen):
         return VERTEX if self.robust == "vertex" else LIPSCHITZ
 
     @property
+    def zone_clear(self) -> float:
+        """How far before and past a conflict point a body still occupies it [m]: half its
+        length and width plus ``clearance`` (``clr`` of :mod:`~safe_rmm.control.crossings`)."""
+        return 0.5 * (self.length + self.width) + self.clearance
+
+    @property
     def ego_heading_max(self) -> float:
         """The ego heading error [rad] every case's coverage assumes (the smallest)."""
         return min(c.ego_heading_max for c in (self.preceding, self.lane_change, self.crossing))

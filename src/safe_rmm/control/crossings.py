@@ -74,7 +74,7 @@ def zone_edge(road: Road, lane: int, c: Conflict, cfg: BarrierConfig) -> float:
     on the other lane with ``clearance / 2`` to spare (:func:`~safe_rmm.control.zones.
     zone_entry`: shallow crossings begin before ``s_e - clr``).
     """
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    clr = cfg.zone_clear
     if c.wait == c.wait or not cfg.cross_yield:
         return c.s_e - clr
     half = 0.5 * cfg.clearance
@@ -91,7 +91,7 @@ def committed_lanes(
     (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
     fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
     """
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    clr = cfg.zone_clear
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
     return frozenset(
         o for o, s_e, _, _w in lane_conflicts(road, lane) if s <= s_e + clr and reach > s_e - clr
@@ -125,7 +125,7 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     slow ego cannot clear ahead of a fast one.
     """
     cfg = ctx.barrier
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    clr = cfg.zone_clear
     t_other = (c.s_o - clr - other.s) / other.v if other.v > 0.0 else np.inf
     if t_other <= 0.0:
         return False
@@ -205,7 +205,7 @@ def mark_crossings(
     if not conflicts:
         return False, np.inf
     eps = cfg.epsilon
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    clr = cfg.zone_clear
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     free = (case < 0) & (np.arange(len(others)) != ego_index)

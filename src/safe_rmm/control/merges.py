@@ -59,7 +59,7 @@ def merge_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     """:func:`merge_gap_ok` for the ego at (``ego.s``, ``ego.v``) on ``ego.lane`` merging at
     ``c.s_e`` ahead of a vehicle approaching the merge as ``other`` on lane ``c.other``."""
     cfg, ln = ctx.barrier, ctx.road.lanes[ego.lane]
-    clr = 0.5 * (cfg.length + cfg.width) + cfg.clearance
+    clr = cfg.zone_clear
     k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
     v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
     need = cfg.length + cfg.clearance + cfg.merge_headway * max(other.v, 0.0)

@@ -215,7 +215,7 @@ def conflict_features(cfg, world, slots: np.ndarray, percept: Percept, intent) -
     barrier's body and clearance, the planner's intent levels), ``intent`` (n_cav,) the CAVs'
     levels."""
     bc = cfg.barrier
-    clear = 0.5 * (bc.length + bc.width) + bc.clearance
+    clear = bc.zone_clear
     return conflict_block(
         world,
         slots,
