@@ -20,6 +20,8 @@ is no stop, so the ego goes ahead of all of them or stops before the first.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
@@ -198,20 +200,72 @@ def mark_crossings(
     inside a zone it hurries through is no stop).
     """
     road, cfg, vehicle = ctx
-    lane, s_i, ego_index, v_i = ego.lane, ego.s, ego.index, ego.v
-    others, kind, reports, priority = seen.others, seen.kind, seen.reports, seen.priority
-    commits, (case, used) = seen.commits or {}, marks
-    conflicts = lane_conflicts(road, lane)
-    if not conflicts:
+    lane, s_i, v_i, (case, _used) = ego.lane, ego.s, ego.v, marks
+    if not lane_conflicts(road, lane):
         return False, np.inf
-    eps = cfg.epsilon
-    clr = cfg.zone_clear
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
-    free = (case < 0) & (np.arange(len(others)) != ego_index)
-    cands = []  # (j, conflict, its worst-case approach), in the order of the marking
+    cands, free = _candidates(ego, seen, ctx, marks)
+    chain, blocked = _chain(ego, seen, ctx, cands)
+    hurry, stop = False, np.inf
+    for j, c, a, ahead in cands:
+        if not free[j]:
+            continue
+        o, s_e, s_o, wait = c
+        hdv = seen.kind[j] != CAV
+        block = chain.get(c) if hdv else None
+        if block is not None:
+            committed = reach > block[0] or any(k[0] in mine for k in block[1])
+        else:
+            committed = o in mine
+        if committed and ahead:
+            hurry = True
+            continue
+        if not hdv and _cav_first(ego, seen, cfg, j):
+            continue  # the ego goes first; CAV j yields
+        case[j] = CROSSING
+        free[j] = False
+        if block is not None:
+            if not committed and block[1] in blocked and reach <= block[0]:
+                stop = min(stop, block[0])
+            elif wait == wait and s_i < s_e and block[1] in blocked:
+                if not merge_ahead_ok(ego, ctx, c, a):
+                    stop = min(stop, wait)  # a merge keeps its wait point (committed or not)
+        elif wait != wait:
+            edge = zone_edge(road, lane, c, cfg)
+            if cfg.cross_yield and hdv and reach <= edge and not ahead:
+                stop = min(stop, edge)
+        elif cfg.merge_yield and hdv and s_i < s_e and not merge_ahead_ok(ego, ctx, c, a):
+            stop = min(stop, wait)
+    return hurry, stop
+
+
+class _Candidate(NamedTuple):
+    """A vehicle that may be a case (iii) neighbour at one conflict of the ego lane."""
+
+    j: int  # its world index
+    conflict: Conflict
+    approach: Approach  # its worst case
+    ahead: bool  # the ego can clear the zone ahead of it (:func:`cross_ahead_ok`)
+
+
+def _candidates(
+    ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks
+) -> tuple[list[_Candidate], np.ndarray]:
+    """Case (iii) candidates, in the order of the marking, and who is still free.
+
+    A candidate is a vehicle without a case yet (``free`` (n,) bool, the ego excluded) whose box
+    can be on the conflict's other lane (on exactly its reported lanes where ``marks.used``),
+    not robustly travelling it backward, where neither the ego nor it is past the conflict
+    point (by ``clr``) and both are within ``cross_range`` of it.
+    """
+    road, cfg, lane, s_i = ctx.road, ctx.barrier, ego.lane, ego.s
+    others, reports, (case, used) = seen.others, seen.reports, marks
+    conflicts, clr = lane_conflicts(road, lane), cfg.zone_clear
+    free = (case < 0) & (np.arange(len(others)) != ego.index)
+    cands = []
     for other in sorted({c[0] for c in conflicts}):
-        s, d, es, ed, vt, ev = project(road, other, others, eps)
+        s, d, es, ed, vt, ev = project(road, other, others, cfg.epsilon)
         w = road.lanes[other].width
         on = np.abs(d) - ed < 0.5 * w
         if used is not None and reports is not None:
@@ -223,67 +277,49 @@ def mark_crossings(
                 continue
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0].tolist():
-                cands.append((j, c, Approach(float(s[j] + es[j]), float(vt[j] + ev[j]))))
+                a = Approach(float(s[j] + es[j]), float(vt[j] + ev[j]))
+                cands.append(_Candidate(j, c, a, cross_ahead_ok(ego, ctx, c, a)))
+    return cands, free
 
-    def cav_first(j: int) -> bool:  # the CAV order lets the ego go first; CAV j yields
-        return (
-            cfg.cav_priority
-            and goes_first(ego_index, j, priority)
-            and lane not in commits.get(j, frozenset())
-        )
 
-    chain = {}
-    if cfg.cross_chain:  # the zones of the HDVs and of the CAVs the ego yields to
-        zones = {
-            c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr)
-            for j, c, _a in cands
-            if kind[j] != CAV or not cav_first(j)
-        }
-        chain = chain_blocks(zones)
-    ahead = {(j, c): cross_ahead_ok(ego, ctx, c, a) for j, c, a in cands}
-    blocked = set()  # blocks with an HDV the ego yields to and cannot go first at
-    for j, c, a in cands:
+def _cav_first(ego: EgoView, seen: Seen, cfg: BarrierConfig, j: int) -> bool:
+    """Does the CAV order let the ego go first at a conflict with CAV ``j`` (j yields)?"""
+    commits = seen.commits or {}
+    return (
+        cfg.cav_priority
+        and goes_first(ego.index, j, seen.priority)
+        and ego.lane not in commits.get(j, frozenset())
+    )
+
+
+def _chain(
+    ego: EgoView, seen: Seen, ctx: SelectContext, cands: list[_Candidate]
+) -> tuple[dict, set]:
+    """The blocks of overlapping zones (``cfg.cross_chain``; :func:`chain_blocks` of the zones
+    of the HDVs' conflicts and of the CAVs the ego yields to) and those of them blocked: with a
+    vehicle the ego yields to and cannot go first at. Without ``cross_chain``: no blocks."""
+    road, cfg, lane, kind = ctx.road, ctx.barrier, ego.lane, seen.kind
+    if not cfg.cross_chain:
+        return {}, set()
+    clr = cfg.zone_clear
+    zones = {
+        c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr)
+        for j, c, _a, _ok in cands
+        if kind[j] != CAV or not _cav_first(ego, seen, cfg, j)
+    }
+    chain = chain_blocks(zones)
+    blocked = set()
+    for j, c, a, ahead in cands:
         if c not in chain:
             continue
         o, s_e, s_o, wait = c
         if kind[j] == CAV:
-            no = not cav_first(j)  # the ego yields to it: it cannot hurry through the block
+            no = not _cav_first(ego, seen, cfg, j)  # it cannot hurry through the block
         elif wait == wait:
-            no = cfg.merge_yield and s_i < s_e
+            no = cfg.merge_yield and ego.s < s_e
             no = no and not merge_ahead_ok(ego, ctx, c, a)
         else:
-            no = cfg.cross_yield and not ahead[(j, c)]
+            no = cfg.cross_yield and not ahead
         if no:
             blocked.add(chain[c][1])
-    hurry, stop = False, np.inf
-    for j, c, a in cands:
-        if not free[j]:
-            continue
-        o, s_e, s_o, wait = c
-        block = chain.get(c) if kind[j] != CAV else None
-        if block is not None:
-            committed = reach > block[0] or any(k[0] in mine for k in block[1])
-        else:
-            committed = o in mine
-        if committed and ahead[(j, c)]:
-            hurry = True
-            continue
-        if kind[j] == CAV and cav_first(j):
-            continue  # the ego goes first; CAV j yields
-        case[j] = CROSSING
-        free[j] = False
-        if block is not None:
-            if not committed and block[1] in blocked and reach <= block[0]:
-                stop = min(stop, block[0])
-            elif wait == wait and (j, c) in ahead and s_i < s_e and block[1] in blocked:
-                if not merge_ahead_ok(ego, ctx, c, a):
-                    stop = min(stop, wait)  # a merge keeps its wait point (committed or not)
-        elif wait != wait:
-            edge = zone_edge(road, lane, c, cfg)
-            if cfg.cross_yield and kind[j] != CAV and reach <= edge and not ahead[(j, c)]:
-                stop = min(stop, edge)
-        elif (
-            cfg.merge_yield and kind[j] != CAV and s_i < s_e and not merge_ahead_ok(ego, ctx, c, a)
-        ):
-            stop = min(stop, wait)
-    return hurry, stop
+    return chain, blocked
