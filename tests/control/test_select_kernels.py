@@ -21,6 +21,7 @@ from safe_rmm.control.select_kernels import (
     lane_heading_at,
     project_box,
 )
+from safe_rmm.control.selection_inputs import ON_CENTRE
 from safe_rmm.sim.road import project_points
 from tests.control.conftest import highway_road, intersection_road
 
@@ -195,3 +196,18 @@ def test_slots_and_residuals_are_the_numpy_forms():
         assert _same(
             shift_inputs(us, frac), (1.0 - frac) * us + frac * np.vstack([us[1:], us[-1:]])
         )
+
+
+@pytest.mark.parametrize("inside", [True, False])
+def test_an_ego_within_on_centre_has_its_lane_as_corridor(inside):
+    """Not changing lanes and within ``ON_CENTRE`` of its lane's centre, the ego's corridor is
+    the lane (a vehicle ahead near the lane's far edge is preceding); just beyond it (a held
+    change) the band where the ego is, which that vehicle is not in. (Ties the kernel to the
+    constant: numba's cache does not see a change of an imported global.)"""
+    w, width = 3.5, 1.8
+    half = 0.5 * (w + width)
+    d_i = -(ON_CENTRE - 0.05) if inside else -(ON_CENTRE + 0.05)
+    s, d = np.array([10.0, 30.0]), np.array([0.0, half - 0.5 * ON_CENTRE])
+    zero, vt = np.zeros(2), np.array([0.0, 8.0])
+    case = lane_cases(s, d, zero, vt, zero, 0, 10.0, d_i, False, w, width, 4.5, 60.0, 30.0)
+    assert list(case) == ([-1, PRECEDING] if inside else [-1, -1])

@@ -54,7 +54,7 @@ from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.mpc_slots import slot_count
 from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.control.order import as_yielder, gained, may_gain, ranks
-from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
+from safe_rmm.control.selection_inputs import ON_CENTRE, EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import pursuit_steer
@@ -169,7 +169,7 @@ class MpcCbfBase(Controller):
         return out[0] if only is not None else out
 
     @staticmethod
-    def changing(scene: Scene, k: int, offset: float = 0.5) -> bool:
+    def changing(scene: Scene, k: int, offset: float = ON_CENTRE) -> bool:
         """A lane change is under way (planner) or the CAV is still off its lane centre."""
         return scene.refs[k].d0 != 0.0 or abs(float(scene.ego_d[k])) > offset
 

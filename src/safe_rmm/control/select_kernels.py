@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.control.selection_inputs import ON_CENTRE
 from safe_rmm.sim.road import project_point
 
 
@@ -126,7 +127,9 @@ def lane_cases(s, d, ed, vt, ev, ego_index, s_i, d_i, changing, w_lane, width, l
     ranges [m]."""
     n = s.shape[0]
     half = 0.5 * (w_lane + width)
-    if changing or abs(d_i) <= 0.5:  # the lane and the ego (a change: from it to the lane)
+    # ON_CENTRE is frozen into the cached kernel: after changing it, clear this module's
+    # numba cache (test_select_kernels ties the two)
+    if changing or abs(d_i) <= ON_CENTRE:  # the lane and the ego (a change: from it to the lane)
         lo_c = (d_i if d_i < 0.0 else 0.0) - half
         hi_c = (d_i if d_i > 0.0 else 0.0) + half
     else:  # a change held off the new lane: the band where the ego is

@@ -20,6 +20,10 @@ from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 
+ON_CENTRE = 0.5
+"""[m] A CAV within this of its lane's centre line is on the lane: no lane change is under way
+(``EgoView.changing``), and a held change's band is the lane's own (case ii)."""
+
 
 @dataclass(frozen=True, slots=True)
 class EgoView:
@@ -30,7 +34,7 @@ class EgoView:
     lane: int  # the lane it is selected on (a lane change's target lane when trying one)
     s: float  # arc length on ``lane`` [m]
     d: float  # lateral offset from ``lane``'s centre line [m]
-    changing: bool  # a lane change is under way (case ii applies)
+    changing: bool  # a lane change is under way (case ii applies; off-centre by ``ON_CENTRE``)
 
     @property
     def v(self) -> float:

@@ -211,7 +211,7 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
     from safe_rmm.control.barrier import BarrierConfig
     from safe_rmm.control.crossings import committed_lanes
     from safe_rmm.control.neighbours import select
-    from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
+    from safe_rmm.control.selection_inputs import ON_CENTRE, EgoView, Seen, SelectContext
 
     world = env.world
     ctrl = getattr(env, "controller", None)
@@ -234,7 +234,7 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
         )
         for j in world.cav_idx
     }
-    changing = bool(env.planner.changing[k]) or abs(float(world.d[i])) > 0.5
+    changing = bool(env.planner.changing[k]) or abs(float(world.d[i])) > ON_CENTRE
     sel = select(
         EgoView(
             world.state[i], i, int(world.lane[i]), float(world.s[i]), float(world.d[i]), changing

@@ -11,7 +11,7 @@ import numpy as np
 from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.neighbours import Selection, select
-from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
+from safe_rmm.control.selection_inputs import ON_CENTRE, EgoView, Seen, SelectContext
 from safe_rmm.env.perception import lane_reports
 
 
@@ -22,8 +22,8 @@ def select_from_world(
     as the controller gets (for evaluation); ``priority``: the CAV order's levels in force
     (:mod:`safe_rmm.control.order`), None for the index rule.
 
-    The CAV counts as changing lanes while it is off both lane centres (``0.5 < |d| < w -
-    0.5``): a change that the controller holds at the old centre is not one.
+    The CAV counts as changing lanes while it is off both lane centres (``ON_CENTRE < |d| < w -
+    ON_CENTRE``, 0.5 m): a change that the controller holds at the old centre is not one.
     """
     cfg0 = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0)})
     truth = np.concatenate([world.state[:, :2], world.velocity()], axis=1)
@@ -40,7 +40,7 @@ def select_from_world(
         for j in world.cav_idx
     }
     lane = int(world.lane[i])
-    changing = 0.5 < abs(world.d[i]) < world.road.lanes[lane].width - 0.5
+    changing = ON_CENTRE < abs(world.d[i]) < world.road.lanes[lane].width - ON_CENTRE
     reports = lane_reports(world) if cfg.lane_reports != "none" else None
     return select(
         EgoView(world.state[i], i, lane, float(world.s[i]), float(world.d[i]), changing),
@@ -56,7 +56,7 @@ def true_min_barrier(
 
     Neighbours are selected as the controller would (:func:`neighbours.select`) but from the
     TRUE state with zero error; a CAV counts as changing lanes while it is off both lane
-    centres (``0.5 < |d| < w - 0.5`` m; a held change is not one). Crashed
+    centres (``ON_CENTRE < |d| < w - ON_CENTRE``; a held change is not one). Crashed
     CAVs and virtual stops (not vehicles) are skipped. Returns ``inf`` when no CAV has a
     constrained vehicle. ``priority`` as in :func:`select_from_world`.
     """
