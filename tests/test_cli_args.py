@@ -16,10 +16,12 @@ def test_names_match_the_registries():
     from safe_rmm.baselines.scripted import SCRIPTED
     from safe_rmm.control.registry import CONTROLLERS
     from safe_rmm.env.noise import NOISES
+    from safe_rmm.eval.evaluate import NOISE_MODELS
     from safe_rmm.methods import LEARNED, METHODS
     from safe_rmm.settings import SCENARIO_NAMES
 
     assert cli_args.NOISES == tuple(sorted(NOISES))
+    assert cli_args.PAPER_NOISES == NOISE_MODELS  # reproduce's default columns
     assert cli_args.CONTROLLERS == tuple(sorted(CONTROLLERS))
     assert cli_args.POLICIES == tuple(sorted(SCRIPTED))
     assert cli_args.METHODS == tuple(sorted(METHODS))

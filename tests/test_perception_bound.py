@@ -25,7 +25,9 @@ def test_every_noise_model_lies_within_the_section():
     cfg, eps = NoiseConfig(), RobustnessConfig().epsilon
     bounds = {name: cfg.bounds(name) for name in NOISES}
     assert all(b <= e for bs in bounds.values() for b, e in zip(bs, eps, strict=True)), bounds
-    assert max(cfg.bound(name) for name in NOISES) == max(eps)  # tight: err_t / err_v, adv_ctrl
+    assert max(cfg.bound(name) for name in NOISES) == max(
+        eps
+    )  # tight: err_t / err_v, the adversaries
     assert load_config("intersection").noise_beyond_bound() == []
 
 
@@ -34,9 +36,13 @@ def test_every_noise_model_lies_within_the_section():
     [
         (["noise.rand_bound=[3,3,3,6]"], ["rand"]),
         (["noise.adv_bound=5.6"], ["adv_ctrl"]),
+        (["noise.adv_policy_bound=5.6"], ["adv_policy"]),
         (["noise.target_jitter=0.6"], ["err_t", "err_v"]),
-        (["robustness.epsilon=[5.5,5.5,5.5,2.9]"], ["rand", "err_t", "err_v", "adv_ctrl"]),
-        (["robustness.epsilon=5"], ["err_t", "err_v", "adv_ctrl"]),
+        (
+            ["robustness.epsilon=[5.5,5.5,5.5,2.9]"],
+            ["rand", "err_t", "err_v", "adv_ctrl", "adv_policy"],
+        ),
+        (["robustness.epsilon=5"], ["err_t", "err_v", "adv_ctrl", "adv_policy"]),
     ],
 )
 def test_a_noise_beyond_the_section_is_detected(sets, beyond):

@@ -186,6 +186,7 @@ def cmd_train(args) -> None:
 def cmd_reproduce(args) -> None:
     from dataclasses import replace
 
+    from safe_rmm.eval.evaluate import NOISE_MODELS
     from safe_rmm.eval.reproduce import METHOD_ORDER, PAPER, QUICK, Plan, reproduce
     from safe_rmm.settings import PAPER_SCENARIOS, SCENARIO_NAMES
 
@@ -211,6 +212,7 @@ def cmd_reproduce(args) -> None:
         sets=tuple(_backend_sets(args)),
         progress=not args.no_progress,
         gifs=not args.no_gifs,
+        noises=tuple(dict.fromkeys([*NOISE_MODELS, *(args.add_noise or ())])),
     )
     summary = reproduce(plan)
     print((plan.out / "table.md").read_text())

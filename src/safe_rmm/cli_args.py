@@ -3,7 +3,7 @@
 Everything here uses the standard library only, so that a mistyped count or path fails in a
 fraction of a second instead of after numpy, numba and torch have loaded. The registry names are
 spelled out here for the same reason; ``tests/test_cli_args.py`` keeps them equal to the
-registries (``NOISES``, ``CONTROLLERS``, ``SCRIPTED``, ``METHODS``).
+registries (``NOISES``, ``PAPER_NOISES``, ``CONTROLLERS``, ``SCRIPTED``, ``METHODS``).
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import argparse
 from pathlib import Path
 
 SCENARIOS = ("intersection", "highway", "intersection_dense")
-NOISES = ("adv_ctrl", "err_t", "err_v", "none", "rand")
+NOISES = ("adv_ctrl", "adv_policy", "err_t", "err_v", "none", "rand")
+PAPER_NOISES = ("none", "rand", "err_v", "err_t")  # Table I's columns (eval.evaluate.NOISE_MODELS)
 CONTROLLERS = ("mpc", "nonlinear_mpc", "pid", "pid_shield", "robust_mpc", "simple")
 POLICIES = ("first_come", "free_lane", "keep_lane_max", "order_oracle", "random")
 METHODS = ("mcp", "mp", "rule", "safe_mm", "safe_rmm")

@@ -15,6 +15,7 @@ from safe_rmm.cli_args import (
     LEARNED,
     METHODS,
     NOISES,
+    PAPER_NOISES,
     POLICIES,
     SCENARIOS,
     DefaultsFormatter,
@@ -230,6 +231,13 @@ def _reproduce_parser(sub) -> None:
         help="only these methods (repeatable; default all five)",
     )
     p.add_argument("--seed", type=seed_int, default=0, help="seed of the evaluation episodes")
+    p.add_argument(
+        "--add-noise",
+        choices=[n for n in NOISES if n not in PAPER_NOISES],
+        action="append",
+        help="a noise column beyond the paper's four (repeatable; adv_policy: learned "
+        "methods only, the rule-based policy has no action distribution to attack)",
+    )
     p.add_argument("--no-gifs", action="store_true", help="skip the rendered episodes")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _backend(p)

@@ -35,7 +35,8 @@ def _episode(model, times=TIMES):
 
 # ------------------------------------------------------------------------------------- registry
 def test_registry_holds_the_spec_models():
-    assert set(NOISES) == set(MODELS) | {"adv_ctrl"}  # the adversary: test_adversarial_noise
+    # the adversaries: test_adversarial_noise (adv_ctrl), test_policy_attack (adv_policy)
+    assert set(NOISES) == set(MODELS) | {"adv_ctrl", "adv_policy"}
     for name in MODELS:
         model = make_noise(name, NoiseConfig())
         assert isinstance(model, NOISES[name])

@@ -5,7 +5,10 @@ A policy maps the observation dict of every live agent to an action dict. ``rand
 uniformly among the actions its mask allows, from its own seeded generator. ``free_lane`` is
 full throttle plus a one-line lane choice from the observation's lane block: a reference for
 what a learned policy could find on the same observation and controller.
-Each class takes the environment (``cls(env)``); only ``free_lane`` reads it. The crossing-order
+Each class takes the environment (``cls(env)``); only ``free_lane`` reads it. The deterministic
+ones that act on the observation alone (``keep_lane_max``, ``free_lane``) give one-hot
+``probabilities`` for the policy adversary (noise ``adv_policy``); ``random`` gives none (its
+draws are its own stream). The crossing-order
 policies of the coordinated action set, ``first_come`` and ``order_oracle``, live in
 :mod:`safe_rmm.baselines.coordination`.
 """
@@ -31,6 +34,11 @@ class KeepLaneMax:
 
     def act(self, observations: dict) -> dict:
         return {agent: 0 for agent in observations}
+
+    def probabilities(self, features: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """One-hot (B, A) on action 0, whatever the observation (the policy adversary's probe:
+        nothing to attack)."""
+        return one_hot(np.zeros(len(features), dtype=int), np.shape(masks)[1])
 
 
 class RandomPolicy:
@@ -77,6 +85,12 @@ class FreeLane:
             for agent, ob in observations.items()
         }
 
+    def probabilities(self, features: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """One-hot (B, A) on the chosen actions (the policy adversary's probe: its harm is a
+        changed choice)."""
+        chosen = [self.choose(x, m) for x, m in zip(features, masks, strict=True)]
+        return one_hot(np.asarray(chosen, dtype=int), np.shape(masks)[1])
+
     def choose(self, x: np.ndarray, mask: np.ndarray) -> int:
         """One agent's action from its observation ``x`` (F,) and ``mask`` (A,)."""
         own, left, right = (
@@ -87,6 +101,13 @@ class FreeLane:
             if mask[change] and lane[0] > 0 and lane[2] > best:
                 best, action = lane[2], change
         return action
+
+
+def one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
+    """(B, n_actions) rows with a 1 at ``actions`` (B,): a deterministic policy's probabilities."""
+    out = np.zeros((len(actions), n_actions))
+    out[np.arange(len(actions)), actions] = 1.0
+    return out
 
 
 def _first_come(env):

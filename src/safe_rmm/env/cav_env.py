@@ -9,6 +9,7 @@ z(x, a) -> robust MPC-CBF -> vehicle):
         scene = percept + references          # what the CAVs know (safe_rmm.env.perception)
         tick(world, controller, scene, dt, planner)  # controller -> truth model -> planner
         percept = perception.perceive(world)  # noise on the others (ego exact), lane reports
+    noise.decide(...)                         # adv_policy: its error for the next decision
     observations from the percept, rewards from the truth
 
 (:mod:`safe_rmm.control.closed_loop` holds ``plan_step`` and ``tick``, :mod:`safe_rmm.env.ticks`
@@ -28,6 +29,7 @@ keeping, ``bench/sim.py --generic``).
 from __future__ import annotations
 
 import functools
+from dataclasses import replace
 
 import numpy as np
 from gymnasium import spaces
@@ -43,7 +45,7 @@ from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env.action_check import check_actions
 from safe_rmm.env.episode_world import build_world
 from safe_rmm.env.noise import make_noise
-from safe_rmm.env.observe import EpisodeView, observe
+from safe_rmm.env.observe import EpisodeView, observe, views
 from safe_rmm.env.perception import Perception
 from safe_rmm.env.reward import step_terms, weights
 from safe_rmm.env.sections import EnvSections
@@ -69,7 +71,8 @@ class CavEnv(ParallelEnv):
     Args:
         cfg: the environment's sections of a validated run configuration (:class:`~safe_rmm.env.
             sections.EnvSections`; e.g. the run config :class:`safe_rmm.settings.Config`).
-        noise: name of the uncertainty model (``none``, ``rand``, ``err_t``, ``err_v``).
+        noise: name of the uncertainty model (:data:`~safe_rmm.env.noise.NOISES`; ``adv_policy``
+            needs its probe before the first reset: ``env.noise.set_probe``).
         controller: low-level controller (default: :class:`LaneKeepingController`).
         seed: seed of the first episode (``reset(seed=...)`` overrides it).
         fused: take the fused fast path when the controller offers one (opt-in; same numbers).
@@ -186,6 +189,7 @@ class CavEnv(ParallelEnv):
         self._summary = EpisodeSummary(n_cav, cfg.env.gamma)
         self.percept = self.perception.perceive(world)
         self.last_results = []
+        self._decide_noise()
         obs, errors = self._observe()
         return obs, {a: {"perception_error": errors[k]} for k, a in enumerate(self.agents)}
 
@@ -250,6 +254,7 @@ class CavEnv(ParallelEnv):
         """Observations from the last perceived state, rewards from the truth, then the done
         flags (:mod:`safe_rmm.env.step_dicts`); ``stats`` summarise the step's ticks."""
         cfg, world, last = self.cfg, self.world, self.progress
+        self._decide_noise()
         obs, errors = self._observe()
         terms = step_terms(
             self.progress,
@@ -303,6 +308,21 @@ class CavEnv(ParallelEnv):
     def _scene(self) -> Scene:
         """What the CAVs know now (:attr:`percept`), with the planner's references."""
         return scene_now(self._parts, self.percept)
+
+    def _decide_noise(self) -> None:
+        """At a decision: a noise model that chooses its error against the policy
+        (``adv_policy``) does so from the observations that candidate errors would give; the
+        percept then carries its choice (held over the decision period's ticks)."""
+        live = (~self.done).astype(float)
+        if self.noise.decide(self._candidate_view, live):
+            self.percept = self.perception.perceive(self.world)
+
+    def _candidate_view(self, error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Features (n_cav, F) and masks (n_cav, A) of every CAV had it perceived this
+        instant's truth + ``error`` (n_cav, n, 4); nothing in the environment changes."""
+        percept = replace(self.percept, error=error, perceived=self.percept.truth[None] + error)
+        got = views(self._parts, percept, self._view, self.done)
+        return got.feats, np.asarray(got.masks)
 
     def _observe(self) -> tuple[dict, np.ndarray]:
         """The observations of the CAVs not done, from this instant's :attr:`percept` (sets

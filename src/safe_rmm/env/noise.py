@@ -19,6 +19,12 @@ ego is exact). Models (paper values are the defaults):
   to the controller's ``barrier.epsilon`` the true state sits on the edge of the box the
   controller guards against: a direct test of the robust guarantee. It reads the true state of
   the world it is bound to (:meth:`NoiseModel.bind`).
+* ``adv_policy`` (adversarial, against the high-level policy): at each decision, every CAV sees
+  the other vehicles at the point of the box ``+-adv_policy_bound`` that moves the policy's
+  action distribution farthest (KL) from the clean one, held over the decision period's control
+  ticks; the search is :mod:`safe_rmm.env.policy_attack`'s and needs a probe of the policy
+  (:class:`~safe_rmm.env.policy_attack.Probe`, set by whoever builds the policy:
+  :meth:`AdvPolicy.set_probe`); without one the episode refuses to start.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
+from safe_rmm.env.policy_attack import Attack, NoProbeError, Probe, Search, View, worst_error
 from safe_rmm.robustness import PERCEPTION_BOUND
 
 
@@ -45,6 +52,22 @@ class NoiseConfig(Frozen):
         description="adv_ctrl's error per "
         "component [m, m/s] (default: the perception bound, safe_rmm.robustness; not "
         "tied to robustness.epsilon, which it may exceed to test a too small bound)",
+    )
+
+    adv_policy_bound: float = Field(
+        PERCEPTION_BOUND,
+        ge=0,
+        description="adv_policy's box half-width per component [m, m/s] (default: the "
+        "perception bound)",
+    )
+    adv_policy_vertices: int = Field(
+        8, ge=0, description="adv_policy: random box vertices tried per decision"
+    )
+    adv_policy_sweeps: int = Field(
+        1,
+        ge=0,
+        description="adv_policy: refinement passes per decision (per-vehicle box vertices, "
+        "then per-component moves)",
     )
 
     @model_validator(mode="after")
@@ -70,6 +93,8 @@ class NoiseConfig(Frozen):
             return self.rand_bound
         if name == "adv_ctrl":
             return (self.adv_bound,) * 4
+        if name == "adv_policy":
+            return (self.adv_policy_bound,) * 4
         return (self.target_magnitude[1] + self.target_jitter,) * 4
 
 
@@ -94,6 +119,12 @@ class NoiseModel:
     def error(self, time: float) -> np.ndarray:
         """(n_cav, n, 4) error at simulation time ``time`` [s]; own rows zero."""
         return np.zeros((len(self.observers), self.n, 4))
+
+    def decide(self, view: View, live: np.ndarray) -> bool:
+        """At a decision of the policy (after the last tick's perception): models that choose
+        their error against the policy do so here (:class:`AdvPolicy`) and return True; the
+        others keep their stream untouched and return False."""
+        return False
 
     def _targeted(self, mask: np.ndarray) -> np.ndarray:
         """Per-vehicle e0 jittered, for the vehicles in ``mask`` (n,), broadcast to observers."""
@@ -157,12 +188,51 @@ class AdvCtrl(NoiseModel):
         return np.concatenate([sign * b, sign * b], axis=-1) * (1.0 - self._ego)
 
 
+class AdvPolicy(NoiseModel):
+    """The policy adversary: its error is chosen at each decision (:meth:`decide`) and held."""
+
+    name = "adv_policy"
+    probe: Probe | None = None
+
+    def set_probe(self, probe: Probe | None) -> None:
+        """The policy to attack (None: none; :meth:`reset` then refuses)."""
+        self.probe = probe
+
+    def reset(self, rng, observers, n) -> None:
+        if self.probe is None:
+            raise NoProbeError(
+                "noise adv_policy attacks the high-level policy and needs its probe "
+                "(AdvPolicy.set_probe; evaluation sets it for policies with action "
+                "probabilities); none was set"
+            )
+        super().reset(rng, observers, n)
+        self.held = super().error(0.0)
+        self.last: Attack | None = None  # the last decision's search (its KL, its cost)
+
+    def decide(self, view: View, live: np.ndarray) -> bool:
+        """Choose the error of the coming decision period: ``view`` maps an error (n_cav, n, 4)
+        to the observations (features, masks) it gives; ``live`` (n_cav,) marks the CAVs still
+        driving. Returns True (the percept must be rebuilt)."""
+        assert self.probe is not None  # reset refused otherwise
+        cfg = self.cfg
+        search = Search(cfg.adv_policy_bound, cfg.adv_policy_vertices, cfg.adv_policy_sweeps)
+        free = (1.0 - self._ego[..., 0]) * live[:, None]
+        probe = self.probe
+        self.last = worst_error(lambda e: probe(*view(e)), free, search, self.rng)
+        self.held = self.last.error
+        return True
+
+    def error(self, time: float) -> np.ndarray:
+        return self.held
+
+
 NOISES: dict[str, type[NoiseModel]] = {
     "none": NoiseModel,
     "rand": RandNoise,
     "err_t": ErrT,
     "err_v": ErrV,
     "adv_ctrl": AdvCtrl,
+    "adv_policy": AdvPolicy,
 }
 
 

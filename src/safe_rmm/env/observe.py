@@ -36,8 +36,20 @@ class Observed(NamedTuple):
     progress: np.ndarray
 
 
-def observe(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndarray) -> Observed:
-    """The observations at this instant; ``done`` (n_cav,) the CAVs left out."""
+class Views(NamedTuple):
+    """What every CAV (done or not) would be handed from one percept: route progress (n_cav,),
+    features (n_cav, F), action masks (one (A,) per CAV) and perception errors (n_cav, n - 1,
+    4)."""
+
+    progress: np.ndarray
+    feats: np.ndarray
+    masks: list
+    errors: np.ndarray
+
+
+def views(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndarray) -> Views:
+    """The features and masks of every CAV from ``percept``; ``done`` (n_cav,) the CAVs whose
+    masks the controller is not asked to restrict."""
     world, cfg, planner = parts.world, parts.cfg, parts.planner
     progress, feats, masks, errors, slots = agent_view(
         world.state,
@@ -64,6 +76,12 @@ def observe(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndar
         masks = [m if done[k] else restrict(scene, k, m) for k, m in enumerate(masks)]
     if cfg.planner.coordinated:  # the same base mask at every intent level
         masks = planner.tile(np.asarray(masks))
+    return Views(progress, feats, masks, errors)
+
+
+def observe(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndarray) -> Observed:
+    """The observations at this instant; ``done`` (n_cav,) the CAVs left out."""
+    progress, feats, masks, errors = views(parts, percept, view, done)
     obs = {
         a: {"observation": feats[k], "action_mask": masks[k]}
         for k, a in enumerate(view.agents)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 from safe_rmm.baselines.rule import RulePolicy
 from safe_rmm.baselines.rule_config import RuleConfig
+from safe_rmm.config import ConfigError
+from safe_rmm.env.noise import AdvPolicy
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,13 @@ class PolicySpec:
             raise ValueError("PolicySpec('rule') needs its section: rule=cfg.rule")
 
     def __call__(self, env):
+        """The policy for ``env``; under noise ``adv_policy`` it is also the adversary's probe
+        (:func:`attach_probe`)."""
+        policy = self._build(env)
+        attach_probe(env, policy)
+        return policy
+
+    def _build(self, env):
         if self.kind == "scripted":
             from safe_rmm.baselines.scripted import SCRIPTED
 
@@ -36,3 +45,20 @@ class PolicySpec:
 
             return load_run(self.run, self.checkpoint)[2]
         raise ValueError(f"unknown policy kind {self.kind!r}")
+
+
+def attach_probe(env, policy) -> None:
+    """Under noise ``adv_policy``, make ``policy`` the adversary's target: its
+    ``probabilities(features, masks)`` (learned policies; the scripted ``keep_lane_max`` and
+    ``free_lane``). A policy without them (``rule``, ``random``, the crossing-order ones, which
+    read more than their observation or draw their own randomness) is refused here."""
+    if not isinstance(env.noise, AdvPolicy):
+        return
+    probe = getattr(policy, "probabilities", None)
+    if probe is None:
+        name = getattr(policy, "name", type(policy).__name__)
+        raise ConfigError(
+            f"noise adv_policy attacks the policy's action distribution; policy {name!r} "
+            "offers none (learned policies, keep_lane_max and free_lane do)"
+        )
+    env.noise.set_probe(probe)

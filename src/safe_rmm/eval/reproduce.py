@@ -1,8 +1,9 @@
 """``safe-rmm reproduce``: the paper's Table I in one command (SPEC 8).
 
 Trains every learned method on every scenario (noise-free, ``seeds`` training seeds), then
-evaluates all five methods under every noise model on the same episode seeds, and writes the
-tables, figures and rendered episodes. Everything lands under ``out``:
+evaluates all five methods under the paper's four noise models (``Plan.noises``; more columns,
+e.g. the adversaries ``adv_ctrl`` and ``adv_policy``, with ``--add-noise``) on the same episode
+seeds, and writes the tables, figures and rendered episodes. Everything lands under ``out``:
 
     runs/<scenario>/<method>/seed<k>/      training runs (resumable, see marl/run.py)
     cells/<scenario>/<method>[_seed<k>].json  evaluated cells of one (method, training seed)
@@ -68,6 +69,14 @@ class Plan:
     sets: tuple[str, ...] = ()
     progress: bool = True
     gifs: bool = True
+    noises: tuple[str, ...] = NOISE_MODELS
+
+    def method_noises(self, method: str) -> tuple[str, ...]:
+        """The noise columns of ``method``: ``adv_policy`` attacks a policy's action
+        distribution, which the rule-based policy does not have (its cell is left out)."""
+        if get_method(method).learned:
+            return self.noises
+        return tuple(n for n in self.noises if n != "adv_policy")
 
 
 class Timer:
@@ -199,9 +208,11 @@ def _targets(plan: Plan, scenario: str, method: str, runs: dict):
         yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
 
 
-def _cell_key(plan: Plan, cfg, labels: dict) -> str:
+def _cell_key(plan: Plan, cfg, labels: dict, noises: tuple[str, ...] = NOISE_MODELS) -> str:
+    extra = {} if noises == NOISE_MODELS else {"noises": list(noises)}  # old keys stay valid
     blob = json.dumps(
         {
+            **extra,
             "labels": labels,
             # the robustness section is in its consumers' fields (cells keep their keys)
             "config": cfg.model_dump(mode="json", exclude={"robustness"}),
@@ -241,7 +252,8 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
         for method in plan.methods:
             for name, cfg, policy, labels in _targets(plan, scenario, method, runs):
                 path = plan.out / "cells" / scenario / f"{name}.json"
-                key = _cell_key(plan, cfg, labels)
+                noises = plan.method_noises(method)
+                key = _cell_key(plan, cfg, labels, noises)
                 saved = json.loads(path.read_text()) if path.exists() else {}
                 if saved.get("key") == key:
                     cells += saved["cells"]
@@ -252,7 +264,7 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
                         key,
                         Job(
                             cfg,
-                            NOISE_MODELS,
+                            noises,
                             policy,
                             get_method(method).controller,
                             plan.budget.eval_episodes,
@@ -336,6 +348,7 @@ def _write_manifest(plan: Plan) -> None:
         "budget": asdict(plan.budget),
         "scenarios": list(plan.scenarios),
         "methods": list(plan.methods),
+        "noises": list(plan.noises),
         "eval_seed": plan.eval_seed,
         "config_file": plan.config_file,
         "sets": list(plan.sets),

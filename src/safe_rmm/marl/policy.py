@@ -22,6 +22,14 @@ class LearnedPolicy:
     def reset(self, seed: int | None = None) -> None:
         self.gen = torch.Generator().manual_seed(int(seed or 0))
 
+    def probabilities(self, features: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """pi(. | o): the actor's action probabilities (B, A) of ``features`` (B, F) with
+        ``masks`` (B, A) (the policy adversary's probe, :mod:`safe_rmm.env.policy_attack`)."""
+        obs = torch.as_tensor(np.asarray(features, dtype=np.float32))
+        with torch.no_grad():
+            logits = self.actor.logits(obs, torch.as_tensor(np.asarray(masks)))
+            return logits.softmax(1).double().numpy()
+
     def act(self, observations: dict) -> dict:
         if not observations:
             return {}
