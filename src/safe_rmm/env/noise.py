@@ -36,6 +36,10 @@ from safe_rmm.config import Frozen
 from safe_rmm.env.policy_attack import Attack, NoProbeError, Probe, Search, View, worst_error
 from safe_rmm.robustness import PERCEPTION_BOUND
 
+# Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
+# has its default, so that the runs saved before it existed keep theirs.
+LATER_FIELDS = ("adv_policy_bound", "adv_policy_vertices", "adv_policy_sweeps")
+
 
 class NoiseConfig(Frozen):
     """Magnitudes of the uncertainty models; components are (x [m], y [m], vx, vy [m/s])."""

@@ -6,7 +6,9 @@ import hashlib
 import json
 from pathlib import Path
 
-from safe_rmm.config import ConfigError, validate
+from safe_rmm.config import ConfigError, Frozen, validate
+from safe_rmm.env.noise import LATER_FIELDS as LATER_NOISE
+from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import n_features, noise_scale
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.run_folder import (
@@ -16,7 +18,8 @@ from safe_rmm.eval.run_folder import (
     recorded,
     upgraded,
 )
-from safe_rmm.marl.config import LATER_FIELDS, TrainConfig
+from safe_rmm.marl.config import LATER_FIELDS as LATER_TRAIN
+from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.run import TrainingRun
 from safe_rmm.methods import get_method
 from safe_rmm.provenance import versions
@@ -51,18 +54,37 @@ def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     """sha256 of method, seed and the config less ``drop`` (train fields) and what no learned
     method reads: the rule policy's and the simple controller's sections, the ``robustness``
     section (added later; its values are in the fields of its consumers, ``barrier.epsilon``
-    holding all four), and the train fields of ``LATER_FIELDS`` at their defaults (so runs
-    made before those existed keep their identity)."""
-    data = cfg.model_dump(mode="json")
+    holding all four), and the fields added later at their defaults (:func:`without_later`)."""
+    data = without_later(cfg.model_dump(mode="json"))
     for section in ("rule", "simple", "robustness"):
         data.pop(section, None)
     for name in drop:
         data["train"].pop(name, None)
-    for name in LATER_FIELDS:
-        if data["train"].get(name) == TrainConfig.model_fields[name].default:
-            data["train"].pop(name, None)
     blob = json.dumps({"method": method, "seed": seed, "config": data}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+LATER: dict[str, tuple[type[Frozen], tuple[str, ...]]] = {
+    "train": (TrainConfig, LATER_TRAIN),
+    "noise": (NoiseConfig, LATER_NOISE),
+}
+"""Per section: its config class and the fields added after runs and cells were saved."""
+
+
+def without_later(data: dict) -> dict:
+    """A config dump (``model_dump(mode="json")``, modified in place and returned) without the
+    fields of :data:`LATER` that hold their defaults: what identifies a run or a cell stays what
+    it was before those fields existed."""
+    for section, (model, names) in LATER.items():
+        for name in names:
+            default = model.model_fields[name].default
+            if section in data and data[section].get(name) == _json(default):
+                data[section].pop(name)
+    return data
+
+
+def _json(value):
+    return list(value) if isinstance(value, tuple) else value
 
 
 def resolve_training(
