@@ -43,6 +43,21 @@ def test_evaluate_a_learned_run_under_adv_policy(run, tmp_path):
     assert cell["noise"] == "adv_policy" and cell["method"] == "mp" and cell["episodes"] == 1
 
 
+def test_a_learned_policy_evaluated_in_this_process_uses_one_torch_thread(run):
+    """Its forward passes are tiny; a second thread made each about 40x dearer under load
+    (the adversary calls the policy about 150 times per decision)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        env = EnvSpec(load_config("highway"), "none", "simple")()
+        PolicySpec("learned", run=str(run))(env)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_keep_lane_max_is_not_attacked_and_plays_the_none_episodes(tmp_path):
     """Its probabilities ignore the observation: the adversary's error stays zero."""
     args = ["--scenario", "highway", "--policy", "keep_lane_max", "--episodes", "2"]

@@ -41,8 +41,14 @@ class PolicySpec:
         if self.kind == "rule":
             return RulePolicy(env, self.rule)
         if self.kind == "learned":
+            import torch
+
             from safe_rmm.eval.training import load_run
 
+            # its forward passes are tiny (one row per CAV): a second torch thread only adds
+            # wake-ups, about 40x per call on a loaded 2-core machine. Spawned evaluation
+            # workers set this already; an in-process evaluation plays like them.
+            torch.set_num_threads(1)
             return load_run(self.run, self.checkpoint)[2]
         raise ValueError(f"unknown policy kind {self.kind!r}")
 
