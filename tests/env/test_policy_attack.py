@@ -251,3 +251,70 @@ def test_in_the_env_a_blind_probe_or_a_zero_bound_plays_the_none_episode():
 
 def test_in_the_env_the_attack_is_seeded():
     assert _same(_play(_env(_sensitive), seed=8), _play(_env(_sensitive), seed=8))
+
+
+# ------------------------------------------------------ the controller's masks (robust MPC)
+def _mpc_env(masks: str):
+    """The intersection under the robust MPC (whose action masks depend on the perceived
+    state), ``adv_policy`` scoring candidates with ``masks``; counts the controller's mask
+    calls."""
+    env = safe_rmm.make_env(
+        "intersection",
+        noise="adv_policy",
+        controller="robust_mpc",
+        seed=0,
+        sets=[f"noise.adv_policy_masks={masks}"],
+    )
+    env.noise.set_probe(_sensitive)
+    narrow, env.calls = env.controller.action_mask, []
+
+    def counted(scene, k, m):
+        env.calls.append(k)
+        return narrow(scene, k, m)
+
+    env.controller.action_mask = counted
+    return env
+
+
+def _mpc_decisions(env, steps: int = 4) -> list:
+    """Per decision: (the controller's mask calls of its search, the search's KL (n_cav,),
+    the exact KL of the held error: its own masks against the clean state's)."""
+    obs, _ = env.reset(seed=2)
+    rows = []
+    for _ in range(steps):
+        calls, got, held = len(env.calls), env.noise.last.kl, env.noise.held.copy()
+        del env.calls[:]
+        clean = _sensitive(*env._candidate_view(np.zeros_like(held)))
+        exact = kl(clean, _sensitive(*env._candidate_view(held)))
+        feats, masks = env._candidate_view(held)
+        for a in env.agents:  # what the policy is handed: the held error's own observation
+            i = env.possible_agents.index(a)
+            assert np.array_equal(obs[a]["observation"], feats[i])
+            assert np.array_equal(obs[a]["action_mask"], masks[i])
+        rows.append((calls, got, exact))
+        del env.calls[:]
+        obs, *_ = env.step({a: 0 for a in obs})
+        if not env.agents:
+            break
+    return rows
+
+
+def test_clean_masks_compute_the_controllers_masks_twice_and_report_the_exact_kl():
+    """Scored with the clean percept's masks, a decision asks the controller for masks twice
+    per CAV (clean state, chosen error) and its KL is the chosen error's exact one; scored with
+    each candidate's own (the negative control of the cost), once per evaluation."""
+    clean, exact = _mpc_decisions(_mpc_env("clean")), _mpc_decisions(_mpc_env("exact"))
+    n_cav = len(_mpc_env("clean").possible_agents)
+    for calls, got, want in clean[1:]:  # the first row: reset's decision
+        assert calls <= 2 * n_cav + n_cav  # + the observation's own masks after the step
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert any(np.any(w > 0) for _, _, w in clean)  # the attack does something
+    for calls, got, want in exact[1:]:
+        assert calls > 10 * n_cav
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def test_without_controller_masks_clean_and_exact_masks_play_the_same_episode():
+    """Lane keeping restricts no mask: scoring with the clean masks is then exact."""
+    exact = _play(_env(_sensitive, ["noise.adv_policy_masks=exact"]), seed=5)
+    assert _same(_play(_env(_sensitive, ["noise.adv_policy_masks=clean"]), seed=5), exact)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import get_args
 
 from safe_rmm.config import validate
 from safe_rmm.eval.run_folder import upgraded
@@ -34,13 +35,16 @@ def test_a_later_field_away_from_its_default_changes_the_identity():
     for section, (model, names) in LATER.items():
         for name in names:
             data = json.loads(json.dumps(SAVED["config"]))
-            default = model.model_fields[name].default
-            data.setdefault(section, {})[name] = _other(default)
+            field = model.model_fields[name]
+            data.setdefault(section, {})[name] = _other(field.default, field.annotation)
             assert run_key(SAVED["method"], SAVED["seed"], _cfg(data)) != RUN_KEY, name
 
 
-def _other(default):
-    """A valid value other than ``default`` (halved, or 1 for a zero)."""
+def _other(default, annotation):
+    """A valid value other than ``default`` (another choice of a Literal, one more, halved, or
+    1 for a zero)."""
+    if isinstance(default, str):
+        return next(c for c in get_args(annotation) if c != default)
     if isinstance(default, int):
         return default + 1
     return default / 2 if default else 1.0

@@ -317,11 +317,14 @@ class CavEnv(ParallelEnv):
         if self.noise.decide(self._candidate_view, live):
             self.percept = self.perception.perceive(self.world)
 
-    def _candidate_view(self, error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _candidate_view(
+        self, error: np.ndarray, restrict: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Features (n_cav, F) and masks (n_cav, A) of every CAV had it perceived this
-        instant's truth + ``error`` (n_cav, n, 4); nothing in the environment changes."""
+        instant's truth + ``error`` (n_cav, n, 4) (``restrict`` False: the planner's masks,
+        without the controller's); nothing in the environment changes."""
         percept = replace(self.percept, error=error, perceived=self.percept.truth[None] + error)
-        got = views(self._parts, percept, self._view, self.done)
+        got = views(self._parts, percept, self._view, self.done, restrict)
         return got.feats, np.asarray(got.masks)
 
     def _observe(self) -> tuple[dict, np.ndarray]:

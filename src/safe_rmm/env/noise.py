@@ -29,16 +29,30 @@ ego is exact). Models (paper values are the defaults):
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.env.policy_attack import Attack, NoProbeError, Probe, Search, View, worst_error
+from safe_rmm.env.policy_attack import (
+    Attack,
+    NoProbeError,
+    Probe,
+    Search,
+    View,
+    attack_policy,
+)
 from safe_rmm.robustness import PERCEPTION_BOUND
 
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs.
-LATER_FIELDS = ("adv_policy_bound", "adv_policy_vertices", "adv_policy_sweeps")
+LATER_FIELDS = (
+    "adv_policy_bound",
+    "adv_policy_vertices",
+    "adv_policy_sweeps",
+    "adv_policy_masks",
+)
 
 
 class NoiseConfig(Frozen):
@@ -72,6 +86,13 @@ class NoiseConfig(Frozen):
         ge=0,
         description="adv_policy: refinement passes per decision (per-vehicle box vertices, "
         "then per-component moves)",
+    )
+    adv_policy_masks: Literal["exact", "clean"] = Field(
+        "exact",
+        description="adv_policy: the action masks its candidates are scored with: 'exact' "
+        "(each candidate's own, the controller's recomputed per candidate) or 'clean' "
+        "(those of the error-free percept, computed once per decision: about 2x faster "
+        "over the robust MPC; the policy is still handed the chosen error's own masks)",
     )
 
     @model_validator(mode="after")
@@ -215,14 +236,14 @@ class AdvPolicy(NoiseModel):
 
     def decide(self, view: View, live: np.ndarray) -> bool:
         """Choose the error of the coming decision period: ``view`` maps an error (n_cav, n, 4)
-        to the observations (features, masks) it gives; ``live`` (n_cav,) marks the CAVs still
-        driving. Returns True (the percept must be rebuilt)."""
+        to the observations (features, masks) it gives (:data:`View`); ``live`` (n_cav,)
+        marks the CAVs still driving. Returns True (the percept must be rebuilt)."""
         assert self.probe is not None  # reset refused otherwise
         cfg = self.cfg
         search = Search(cfg.adv_policy_bound, cfg.adv_policy_vertices, cfg.adv_policy_sweeps)
         free = (1.0 - self._ego[..., 0]) * live[:, None]
-        probe = self.probe
-        self.last = worst_error(lambda e: probe(*view(e)), free, search, self.rng)
+        exact = cfg.adv_policy_masks == "exact"
+        self.last = attack_policy(self.probe, view, free, search, self.rng, exact)
         self.held = self.last.error
         return True
 

@@ -47,9 +47,15 @@ class Views(NamedTuple):
     errors: np.ndarray
 
 
-def views(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndarray) -> Views:
+def views(
+    parts: LoopParts,
+    percept: Percept,
+    view: EpisodeView,
+    done: np.ndarray,
+    restrict: bool = True,
+) -> Views:
     """The features and masks of every CAV from ``percept``; ``done`` (n_cav,) the CAVs whose
-    masks the controller is not asked to restrict."""
+    masks the controller is not asked to restrict (``restrict`` False: none's)."""
     world, cfg, planner = parts.world, parts.cfg, parts.planner
     progress, feats, masks, errors, slots = agent_view(
         world.state,
@@ -70,10 +76,10 @@ def views(parts: LoopParts, percept: Percept, view: EpisodeView, done: np.ndarra
     if cfg.observation.conflict_features:
         block = conflict_features(cfg, world, slots, percept, planner.intent)
         feats = np.concatenate([feats, block], axis=1)
-    restrict = parts.controller.action_mask  # None: the planner's masks stand
-    if restrict is not None:
+    narrow = parts.controller.action_mask  # None: the planner's masks stand
+    if narrow is not None and restrict:
         scene = scene_now(parts, percept)
-        masks = [m if done[k] else restrict(scene, k, m) for k, m in enumerate(masks)]
+        masks = [m if done[k] else narrow(scene, k, m) for k, m in enumerate(masks)]
     if cfg.planner.coordinated:  # the same base mask at every intent level
         masks = planner.tile(np.asarray(masks))
     return Views(progress, feats, masks, errors)

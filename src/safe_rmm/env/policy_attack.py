@@ -34,6 +34,10 @@ observed slot, another into it) can be missed; on the highway, against a probe t
 nearest vehicle's speed, about 1 in 20 (decision, CAV) pairs had a better point among 100
 random ones (tests/env/test_policy_attack.py checks 90 % against 30).
 
+Over the robust MPC the controller's action masks are about half of the search's time;
+``noise.adv_policy_masks = "clean"`` scores the candidates with the clean percept's masks
+instead (:func:`attack_policy`), a search through the features only.
+
 A deterministic policy (one-hot probabilities) is attacked on "does the chosen action change":
 the KL of a changed action is ``-log(FLOOR)``, of an unchanged one 0.
 """
@@ -48,8 +52,9 @@ import numpy as np
 
 FLOOR = 1e-9  # probabilities are clipped below at this before the log (masked actions)
 
-View = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-"""An error (n_cav, n, 4) -> the observations it gives: features (n_cav, F), masks (n_cav, A)."""
+View = Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray]]
+"""An error (n_cav, n, 4) and whether the controller's masks are wanted -> the observations it
+gives: features (n_cav, F), masks (n_cav, A) (without the controller: the planner's masks)."""
 
 
 class Probe(Protocol):
@@ -128,6 +133,34 @@ def worst_error(
                     cand[:, j, c] = value * free[:, j]
                     inc.consider(cand, ties=value == 0.0)
     return inc.attack()
+
+
+def attack_policy(
+    probe: Probe,
+    view: View,
+    free: np.ndarray,
+    search: Search,
+    rng: np.random.Generator,
+    exact_masks: bool = False,
+) -> Attack:
+    """:func:`worst_error` against ``probe`` through the candidates' observations ``view``.
+
+    With ``exact_masks`` every candidate is scored with its own action masks, the controller's
+    included (for the robust MPC about 85 % of the search's time). Without, candidates are
+    scored with the masks of the clean percept (computed once): the search moves the policy
+    through its features only, and the returned KL is that of the chosen error with its own
+    masks (what the policy is then handed; one evaluation more). ``free`` and ``rng`` as in
+    :func:`worst_error`.
+    """
+    if exact_masks:
+        return worst_error(lambda e: probe(*view(e, True)), free, search, rng)
+    zero = np.zeros(np.shape(free) + (4,))
+    feats, masks = view(zero, True)
+    found = worst_error(lambda e: probe(view(e, False)[0], masks), free, search, rng)
+    if not found.error.any():
+        return found
+    got = kl(probe(feats, masks), probe(*view(found.error, True)))
+    return Attack(found.error, got, found.evaluations + 1)
 
 
 # (17, 4): no error, then the 16 vertices of one vehicle's box (signs of x, y, vx, vy)
