@@ -78,10 +78,16 @@ def test_a_policy_without_probabilities_is_refused(tmp_path, capsys):
 
 
 def test_reproduce_adds_the_column_for_learned_methods_only(tmp_path):
+    """... in a cell file of its own: the paper's cells of a finished reproduce are kept."""
     args = ["reproduce", "--quick", "--train-episodes", "2", "--episodes", "1", "--workers", "1"]
     args += ["--scenario", "highway", "--method", "mp", "--method", "rule", "--no-gifs"]
-    args += ["--no-progress", "--set", "scenario.episode_time=1", "--add-noise", "adv_policy"]
+    args += ["--no-progress", "--set", "scenario.episode_time=1"]
     assert main([*args, "--out", str(tmp_path)]) == 0
+    paper_cells = {p: p.stat().st_mtime_ns for p in tmp_path.glob("cells/*/*.json")}
+    assert main([*args, "--add-noise", "adv_policy", "--out", str(tmp_path)]) == 0
+    now = {p: p.stat().st_mtime_ns for p in tmp_path.glob("cells/*/*.json")}
+    assert {p: now[p] for p in paper_cells} == paper_cells  # nothing evaluated again
+    assert sorted(p.name for p in set(now) - set(paper_cells)) == ["mp_seed0__adv_policy.json"]
     got = {(c["method"], c["noise"]) for c in _cells(tmp_path)}
     paper = {"none", "rand", "err_v", "err_t"}
     assert got == {("mp", n) for n in paper | {"adv_policy"}} | {("rule", n) for n in paper}

@@ -7,6 +7,7 @@ seeds, and writes the tables, figures and rendered episodes. Everything lands un
 
     runs/<scenario>/<method>/seed<k>/      training runs (resumable, see marl/run.py)
     cells/<scenario>/<method>[_seed<k>].json  evaluated cells of one (method, training seed)
+    cells/<scenario>/<method>[_seed<k>]__<noise>.json  an added column's cell (--add-noise)
     results.json, table*.{md,csv,tex}, figures/, episodes/, timing.json, reproduce.json
 
 Each finished piece is kept, so an interrupted ``reproduce`` continues where it stopped: a
@@ -23,6 +24,7 @@ import json
 import signal
 import time
 from dataclasses import dataclass
+from itertools import product
 from pathlib import Path
 
 from tqdm import tqdm
@@ -208,6 +210,15 @@ def _targets(plan: Plan, scenario: str, method: str, runs: dict):
         yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
 
 
+def _cell_groups(noises: tuple[str, ...]) -> list[tuple[str, tuple[str, ...]]]:
+    """The cell files of one (method, training seed): (file suffix, noises). The paper's
+    columns share one file (its key as before any column was added); each added column has
+    its own (``__<noise>``), so adding or dropping one evaluates nothing else again."""
+    paper = tuple(n for n in noises if n in NOISE_MODELS)
+    groups = [("", paper)] if paper else []
+    return groups + [(f"__{n}", (n,)) for n in noises if n not in NOISE_MODELS]
+
+
 def _cell_key(plan: Plan, cfg, labels: dict, noises: tuple[str, ...] = NOISE_MODELS) -> str:
     extra = {} if noises == NOISE_MODELS else {"noises": list(noises)}  # old keys stay valid
     blob = json.dumps(
@@ -250,9 +261,10 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
     for scenario in plan.scenarios:
         pending: list[tuple[Path, str, Job]] = []
         for method in plan.methods:
-            for name, cfg, policy, labels in _targets(plan, scenario, method, runs):
-                path = plan.out / "cells" / scenario / f"{name}.json"
-                noises = plan.method_noises(method)
+            for (name, cfg, policy, labels), (suffix, noises) in product(
+                _targets(plan, scenario, method, runs), _cell_groups(plan.method_noises(method))
+            ):
+                path = plan.out / "cells" / scenario / f"{name}{suffix}.json"
                 key = _cell_key(plan, cfg, labels, noises)
                 saved = json.loads(path.read_text()) if path.exists() else {}
                 if saved.get("key") == key:
