@@ -33,7 +33,14 @@ from safe_rmm.errors import Interrupted
 from safe_rmm.eval.evaluate import NOISE_MODELS
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.runner import Job, run_jobs, write_results
-from safe_rmm.eval.training import fingerprint, load_run, method_config, train, without_later
+from safe_rmm.eval.training import (
+    CELL_LATER,
+    fingerprint,
+    load_run,
+    method_config,
+    train,
+    without_later,
+)
 from safe_rmm.methods import get_method
 from safe_rmm.parallel import Processes, stop_workers
 from safe_rmm.settings import PAPER_SCENARIOS, load_config
@@ -226,7 +233,9 @@ def _cell_key(plan: Plan, cfg, labels: dict, noises: tuple[str, ...] = NOISE_MOD
             **extra,
             "labels": labels,
             # the robustness section is in its consumers' fields (cells keep their keys)
-            "config": without_later(cfg.model_dump(mode="json", exclude={"robustness"})),
+            "config": without_later(
+                cfg.model_dump(mode="json", exclude={"robustness"}), CELL_LATER
+            ),
             "episodes": plan.budget.eval_episodes,
             "seed": plan.eval_seed,
             "run": _run_identity(labels.get("run")),

@@ -68,14 +68,21 @@ LATER: dict[str, tuple[type[Frozen], tuple[str, ...]]] = {
     "train": (TrainConfig, LATER_TRAIN),
     "noise": (NoiseConfig, LATER_NOISE),
 }
-"""Per section: its config class and the fields added after runs and cells were saved."""
+"""Per section: its config class and the fields added after runs were saved."""
+
+CELL_LATER = ("noise",)
+"""The sections of :data:`LATER` whose fields ``reproduce``'s cell keys leave out: the training
+section's later fields were already in the keys of the cells saved before the noise section's
+(those of docs/reference, 049c2b2), so they stay in."""
 
 
-def without_later(data: dict) -> dict:
+def without_later(data: dict, sections: tuple[str, ...] = tuple(LATER)) -> dict:
     """A config dump (``model_dump(mode="json")``, modified in place and returned) without the
-    fields of :data:`LATER` that hold their defaults: what identifies a run or a cell stays what
-    it was before those fields existed."""
+    fields of :data:`LATER` in ``sections`` that hold their defaults: what identifies a run or
+    a cell stays what it was before those fields existed."""
     for section, (model, names) in LATER.items():
+        if section not in sections:
+            continue
         for name in names:
             default = model.model_fields[name].default
             if section in data and data[section].get(name) == _json(default):
