@@ -24,10 +24,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.runner import Job, run_jobs
+from safe_rmm.eval.stats import paired_t as paired
 from safe_rmm.settings import load_config
 
 CROSSING = ("keep_lane_max", "random", "first_come", "order_oracle")
@@ -43,15 +43,6 @@ def config(scenario: str, sets: list[str]):
         scenario,
         sets=["planner.action_set=coordinated", f"planner.intent_levels={max(n, 2)}", *sets],
     )
-
-
-def paired(diff: np.ndarray) -> tuple[float, float, float]:
-    """(mean, low, high) of a paired difference, 95 % t-interval."""
-    m = float(np.mean(diff))
-    if len(diff) < 2:
-        return m, float("nan"), float("nan")
-    half = float(stats.t.ppf(0.975, len(diff) - 1) * np.std(diff, ddof=1) / np.sqrt(len(diff)))
-    return m, m - half, m + half
 
 
 def measure(

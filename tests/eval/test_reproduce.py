@@ -35,6 +35,8 @@ def test_reproduce_writes_everything_and_resumes(tmp_path, capsys):
         "table.csv",
         "table.tex",
         "table_details.md",
+        "table_pairs.md",
+        "table_pairs.csv",
         "figures/training_intersection.png",
         "figures/training_highway.png",
         "figures/noise_comparison.png",

@@ -8,7 +8,8 @@ seeds, and writes the tables, figures and rendered episodes. Everything lands un
     runs/<scenario>/<method>/seed<k>/      training runs (resumable, see marl/run.py)
     cells/<scenario>/<method>[_seed<k>].json  evaluated cells of one (method, training seed)
     cells/<scenario>/<method>[_seed<k>]__<noise>.json  an added column's cell (--add-noise)
-    results.json, table*.{md,csv,tex}, figures/, episodes/, timing.json, reproduce.json
+    results.json, table*.{md,csv,tex} (table_pairs: paired differences), figures/, episodes/,
+    timing.json, reproduce.json
 
 Each finished piece is kept, so an interrupted ``reproduce`` continues where it stopped: a
 training run resumes from its last good checkpoint, and the evaluations of each scenario that
@@ -384,9 +385,10 @@ def _write_manifest(plan: Plan) -> None:
 def write_outputs(plan: Plan, cells: list[dict], runs: dict) -> list[Path]:
     """Tables, figures and (optionally) one rendered conflict episode per method/scenario."""
     from safe_rmm.eval.figures import noise_comparison, training_figures
+    from safe_rmm.eval.table_pairs import write_pairs
     from safe_rmm.eval.tables import write_tables
 
-    written = list(write_tables(cells, plan.out))
+    written = list(write_tables(cells, plan.out)) + write_pairs(cells, plan.out)
     fig = plan.out / "figures"
     written += training_figures(runs, fig)
     written.append(noise_comparison(cells, fig / "noise_comparison.png"))

@@ -3,6 +3,8 @@
 * :func:`clopper_pearson`: exact two-sided interval of a binomial proportion (collision rates).
 * :func:`bootstrap_mean_ci`: percentile bootstrap interval of a mean (efficiency returns), from
   a seeded :class:`numpy.random.Generator`, so the same seed gives the same interval.
+* :func:`paired_t`: the 95 % t-interval of a mean paired difference (two policies on the same
+  episodes).
 * :func:`aggregate_cells`: one summary per (scenario, noise, method) from result cells of
   :func:`safe_rmm.eval.evaluate.summarise`, over however many training seeds (``train_seed``)
   there are: per-seed mean, std (``ddof=1``; 0 for one seed), min and max of every cell metric,
@@ -19,7 +21,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import beta
+from scipy.stats import beta, t
 
 METRICS = (
     "collision_episodes",
@@ -47,6 +49,20 @@ def clopper_pearson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
     lo = 0.0 if k == 0 else float(beta.ppf(alpha / 2, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(1 - alpha / 2, k + 1, n - k))
     return lo, hi
+
+
+def paired_t(diff: Iterable[float], level: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high) of the paired differences ``diff`` (n,): Student's t-interval at
+    ``level``; NaNs dropped; fewer than two values give NaN bounds."""
+    d = np.asarray(list(diff), dtype=float)
+    d = d[~np.isnan(d)]
+    if len(d) == 0:
+        return math.nan, math.nan, math.nan
+    m = float(d.mean())
+    if len(d) < 2:
+        return m, math.nan, math.nan
+    half = float(t.ppf(0.5 + level / 2, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d)))
+    return m, m - half, m + half
 
 
 def bootstrap_mean_ci(
