@@ -187,7 +187,8 @@ def cmd_reproduce(args) -> None:
     from dataclasses import replace
 
     from safe_rmm.eval.evaluate import NOISE_MODELS
-    from safe_rmm.eval.reproduce import METHOD_ORDER, PAPER, QUICK, Plan, reproduce
+    from safe_rmm.eval.reproduce import reproduce
+    from safe_rmm.eval.reproduce_plan import METHOD_ORDER, PAPER, QUICK, Plan
     from safe_rmm.settings import PAPER_SCENARIOS, SCENARIO_NAMES
 
     budget = QUICK if args.quick else PAPER

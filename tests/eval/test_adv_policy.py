@@ -1,7 +1,7 @@
 """The policy adversary ``adv_policy`` through evaluation: ``evaluate --noise adv_policy`` for a
 learned run and for the scripted policies that have action probabilities, refused for those
 that have none, and ``reproduce --add-noise`` adding its column (learned methods only) while
-the default columns stay the paper's four."""
+the default columns stay the paper's four (tests/eval/test_reproduce_plan.py)."""
 
 from __future__ import annotations
 
@@ -94,9 +94,3 @@ def test_reproduce_adds_the_column_for_learned_methods_only(tmp_path):
     assert "adv_policy" in (tmp_path / "table.md").read_text()
     manifest = json.loads((tmp_path / "reproduce.json").read_text())
     assert manifest["noises"] == ["none", "rand", "err_v", "err_t", "adv_policy"]
-
-
-def test_reproduce_keeps_the_papers_columns_by_default():
-    from safe_rmm.eval.reproduce import Plan
-
-    assert Plan.__dataclass_fields__["noises"].default == ("none", "rand", "err_v", "err_t")

@@ -57,15 +57,3 @@ def test_without_later_drops_only_defaults():
     for section, (_, names) in LATER.items():
         assert all(name not in kept[section] for name in names)
         assert {k: v for k, v in full[section].items() if k not in names} == kept[section]
-
-
-def test_a_cell_saved_before_later_fields_keeps_its_key(tmp_path):
-    """reproduce's key of the RULE cells at the paper's budget, as 049c2b2 computed it (the
-    cells of docs/reference): a new field in a cell's config must be listed too."""
-    from safe_rmm.eval import reproduce
-
-    plan = reproduce.Plan(out=tmp_path, budget=reproduce.PAPER)
-    want = {"intersection": "a136452c01096954", "highway": "e465d41e1c9489b0"}
-    for scenario, key in want.items():
-        ((_, cfg, _, labels),) = reproduce._targets(plan, scenario, "rule", {})
-        assert reproduce._cell_key(plan, cfg, labels) == key, scenario

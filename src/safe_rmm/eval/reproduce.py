@@ -16,303 +16,28 @@ training run resumes from its last good checkpoint, and the evaluations of each 
 finished are read back.
 A cell file records the fingerprint of what produced it (run, config, budget) and is redone
 when that changes.
+
+This module runs the phases in order and writes the outputs; the plan and timer are in
+:mod:`.reproduce_plan`, the training phase in :mod:`.reproduce_train` and the cells phase in
+:mod:`.reproduce_cells`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import signal
 import time
-from dataclasses import dataclass
-from itertools import product
 from pathlib import Path
 
-from tqdm import tqdm
-
 from safe_rmm.errors import Interrupted
-from safe_rmm.eval.evaluate import NOISE_MODELS
-from safe_rmm.eval.policies import PolicySpec
-from safe_rmm.eval.runner import Job, run_jobs, write_results
-from safe_rmm.eval.training import (
-    CELL_LATER,
-    fingerprint,
-    load_run,
-    method_config,
-    train,
-    without_later,
-)
+from safe_rmm.eval.reproduce_cells import evaluate_all, targets
+from safe_rmm.eval.reproduce_plan import Plan, Timer
+from safe_rmm.eval.reproduce_train import train_all
+from safe_rmm.eval.runner import write_results
 from safe_rmm.methods import get_method
-from safe_rmm.parallel import Processes, stop_workers
-from safe_rmm.settings import PAPER_SCENARIOS, load_config
+from safe_rmm.parallel import stop_workers
+from safe_rmm.settings import load_config
 from safe_rmm.stop import StopSignals
-
-METHOD_ORDER = ("safe_rmm", "safe_mm", "mcp", "mp", "rule")
-
-
-@dataclass(frozen=True)
-class Budget:
-    """How much to train and evaluate: episodes per training run, evaluation episodes per cell,
-    number of training seeds."""
-
-    train_episodes: int
-    eval_episodes: int
-    seeds: int = 1
-
-
-PAPER = Budget(train_episodes=200, eval_episodes=50)
-QUICK = Budget(train_episodes=16, eval_episodes=10)
-
-
-@dataclass
-class Plan:
-    """One ``reproduce`` invocation (see :func:`reproduce`)."""
-
-    out: Path
-    budget: Budget
-    scenarios: tuple[str, ...] = PAPER_SCENARIOS
-    methods: tuple[str, ...] = METHOD_ORDER
-    workers: int = 2
-    ray: str | None = None
-    eval_seed: int = 0
-    config_file: str | None = None
-    sets: tuple[str, ...] = ()
-    progress: bool = True
-    gifs: bool = True
-    noises: tuple[str, ...] = NOISE_MODELS
-
-    def method_noises(self, method: str) -> tuple[str, ...]:
-        """The noise columns of ``method``: ``adv_policy`` attacks a policy's action
-        distribution, which the rule-based policy does not have (its cell is left out)."""
-        if get_method(method).learned:
-            return self.noises
-        return tuple(n for n in self.noises if n != "adv_policy")
-
-
-class Timer:
-    """Wall-clock seconds: per phase (``wall``: train, evaluate, outputs; they add up to the
-    command's time) and per piece of work (``parts``: one training run, one scenario's
-    evaluation; runs in parallel overlap). Saved to ``timing.json`` after each addition and
-    accumulated over resumed invocations."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        saved = json.loads(path.read_text()) if path.exists() else {}
-        self.wall: dict[str, float] = saved.get("wall", {})
-        self.parts: dict[str, float] = saved.get("parts", {})
-
-    def add(self, name: str, seconds: float) -> None:
-        self.parts[name] = self.parts.get(name, 0.0) + seconds
-        self._save()
-
-    def phase(self, name: str, seconds: float) -> None:
-        self.wall[name] = self.wall.get(name, 0.0) + seconds
-        self._save()
-
-    @property
-    def total(self) -> float:
-        return sum(self.wall.values())
-
-    def _save(self) -> None:
-        self.path.write_text(
-            json.dumps({"wall": self.wall, "total_s": self.total, "parts": self.parts}, indent=1)
-        )
-
-
-def run_dir(plan: Plan, scenario: str, method: str, seed: int) -> Path:
-    return plan.out / "runs" / scenario / method / f"seed{seed}"
-
-
-def _train_sets(plan: Plan, workers: int) -> list[str]:
-    sets = list(plan.sets) + [
-        f"train.episodes={plan.budget.train_episodes}",
-        f"train.workers={workers}",
-    ]
-    if plan.ray:
-        sets.append(f"train.ray_address={plan.ray}")
-    return sets
-
-
-def _finished(folder: Path, episodes: int) -> bool:
-    log = folder / "log.jsonl"
-    return (
-        log.exists()
-        and sum(1 for _ in log.open()) >= episodes
-        and any((folder / "checkpoints").glob("*.json"))
-    )
-
-
-def _train_one(
-    plan: Plan, scenario: str, method: str, seed: int, workers: int, progress: bool
-) -> tuple[str, float]:
-    """Train (resuming) one run; returns its timing key and wall seconds."""
-    import torch
-
-    torch.set_num_threads(1)
-    folder = run_dir(plan, scenario, method, seed)
-    cfg = method_config(method, scenario, plan.config_file, _train_sets(plan, workers))
-    t0 = time.perf_counter()
-    train(method, cfg, seed, folder, resume=True, progress=progress)
-    return f"train/{scenario}/{method}", time.perf_counter() - t0
-
-
-def train_all(plan: Plan, timer: Timer) -> dict[str, dict[str, list[Path]]]:
-    """Train (or resume, or skip when finished) every learned method; scenario -> method ->
-    run folders, one per training seed.
-
-    Locally the runs themselves go in parallel, ``plan.workers`` at a time, each with in-process
-    rollouts (no per-run worker start-up; results do not depend on the executor). On Ray, runs
-    go one after the other, each spreading its rollouts over the cluster.
-    """
-    runs: dict[str, dict[str, list[Path]]] = {}
-    todo = []
-    for scenario in plan.scenarios:
-        for method in plan.methods:
-            if not get_method(method).learned:
-                continue
-            for seed in range(plan.budget.seeds):
-                folder = run_dir(plan, scenario, method, seed)
-                runs.setdefault(scenario, {}).setdefault(method, []).append(folder)
-                if not _finished(folder, plan.budget.train_episodes):
-                    todo.append((scenario, method, seed))
-    if plan.ray or plan.workers <= 1 or len(todo) <= 1:
-        for job in todo:
-            print(f"train {job[1]} on {job[0]}, seed {job[2]}", flush=True)
-            timer.add(*_train_one(plan, *job, plan.workers, plan.progress))
-        return runs
-    bar = tqdm(total=len(todo), desc="train runs", disable=not plan.progress)
-    pool = Processes(plan.workers)
-    try:
-        for key, seconds in pool.map(_train_task, todo, (plan,), bar.update):
-            timer.add(key, seconds)
-    finally:
-        pool.close()
-        bar.close()
-    return runs
-
-
-def _train_task(state: dict, plan: Plan, scenario: str, method: str, seed: int):
-    """One training run in a worker process (in-process rollouts, no progress bar)."""
-    return _train_one(plan, scenario, method, seed, 1, False)
-
-
-def _targets(plan: Plan, scenario: str, method: str, runs: dict):
-    """(name, config, policy, labels) of each evaluation of ``method`` on ``scenario``."""
-    m = get_method(method)
-    if not m.learned:
-        cfg = load_config(scenario, plan.config_file, plan.sets)
-        yield method, cfg, PolicySpec("rule", rule=cfg.rule), {"policy": "rule", "method": method}
-        return
-    for seed, folder in enumerate(runs[scenario][method]):
-        _, run_cfg, policy = load_run(folder)
-        cfg = load_config(
-            scenario, plan.config_file, plan.sets, base=run_cfg.model_dump(mode="json")
-        )
-        labels = {
-            "policy": "learned",
-            "method": method,
-            "train_seed": seed,
-            "run": str(folder),
-            "checkpoint": policy.checkpoint,
-        }
-        yield f"{method}_seed{seed}", cfg, PolicySpec("learned", run=str(folder)), labels
-
-
-def _cell_groups(noises: tuple[str, ...]) -> list[tuple[str, tuple[str, ...]]]:
-    """The cell files of one (method, training seed): (file suffix, noises). The paper's
-    columns share one file (its key as before any column was added); each added column has
-    its own (``__<noise>``), so adding or dropping one evaluates nothing else again."""
-    paper = tuple(n for n in noises if n in NOISE_MODELS)
-    groups = [("", paper)] if paper else []
-    return groups + [(f"__{n}", (n,)) for n in noises if n not in NOISE_MODELS]
-
-
-def _cell_key(plan: Plan, cfg, labels: dict, noises: tuple[str, ...] = NOISE_MODELS) -> str:
-    extra = {} if noises == NOISE_MODELS else {"noises": list(noises)}  # old keys stay valid
-    blob = json.dumps(
-        {
-            **extra,
-            "labels": labels,
-            # the robustness section is in its consumers' fields (cells keep their keys)
-            "config": without_later(
-                cfg.model_dump(mode="json", exclude={"robustness"}), CELL_LATER
-            ),
-            "episodes": plan.budget.eval_episodes,
-            "seed": plan.eval_seed,
-            "run": _run_identity(labels.get("run")),
-        },
-        sort_keys=True,
-    )
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def _run_identity(folder: str | None) -> str | None:
-    """The run's fingerprint, newest and best checkpoints, so retraining invalidates its
-    cells."""
-    if folder is None:
-        return None
-    record = json.loads((Path(folder) / "config.json").read_text())
-    ck = Path(folder) / "checkpoints"
-    newest = sorted(p.name for p in ck.glob("ckpt_*.json"))[-1:]
-    if (ck / "best.json").exists():
-        newest.append(json.loads((ck / "best.json").read_text()).get("sha256"))
-    from safe_rmm.config import validate
-    from safe_rmm.eval.run_folder import upgraded
-    from safe_rmm.settings import Config
-
-    cfg = validate(Config, upgraded(record["config"]))
-    return f"{fingerprint(record['method'], record['seed'], cfg)}:{newest}"
-
-
-def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
-    """Every method x scenario x noise cell, reading back the ones already done; the rest of a
-    scenario's evaluations share one process pool (or Ray)."""
-    cells: list[dict] = []
-    for scenario in plan.scenarios:
-        pending: list[tuple[Path, str, Job]] = []
-        for method in plan.methods:
-            for (name, cfg, policy, labels), (suffix, noises) in product(
-                _targets(plan, scenario, method, runs), _cell_groups(plan.method_noises(method))
-            ):
-                path = plan.out / "cells" / scenario / f"{name}{suffix}.json"
-                key = _cell_key(plan, cfg, labels, noises)
-                saved = json.loads(path.read_text()) if path.exists() else {}
-                if saved.get("key") == key:
-                    cells += saved["cells"]
-                    continue
-                pending.append(
-                    (
-                        path,
-                        key,
-                        Job(
-                            cfg,
-                            noises,
-                            policy,
-                            get_method(method).controller,
-                            plan.budget.eval_episodes,
-                            plan.eval_seed,
-                            labels,
-                        ),
-                    )
-                )
-        if not pending:
-            continue
-        t0 = time.perf_counter()
-        got = run_jobs(
-            [job for *_, job in pending],
-            plan.workers,
-            plan.progress,
-            plan.ray,
-            desc=f"evaluate {scenario}",
-        )
-        timer.add(f"evaluate/{scenario}", time.perf_counter() - t0)
-        for (path, key, _), job_cells in zip(pending, got, strict=True):
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"key": key, "cells": job_cells}))
-            tmp.replace(path)
-            cells += job_cells
-    return cells
 
 
 def reproduce(plan: Plan) -> dict:
@@ -419,7 +144,7 @@ def render_episodes(plan: Plan, runs: dict, noise: str = "err_v") -> list[Path]:
             load_config(scenario, plan.config_file, plan.sets), noise, seeds
         ).seed
         for method in todo:
-            _, cfg, policy, _ = next(_targets(plan, scenario, method, runs))
+            _, cfg, policy, _ = next(targets(plan, scenario, method, runs))
             path = plan.out / "episodes" / f"{method}_{scenario}.gif"
             controller = get_method(method).controller
             got = conflict_episode(

@@ -1,0 +1,113 @@
+"""``reproduce``'s cells phase without evaluating: the cell keys (pinned: the values 049c2b2
+computed, whose cells docs/reference holds; an added column's key as computed when columns got
+files of their own), what changes them, and that a cell file is read back while its key holds
+and redone, and rewritten, when it does not.
+
+A config field added without joining its section's ``LATER_FIELDS`` changes every key, so
+every saved cell is evaluated again (the pins fail first)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from safe_rmm.eval import reproduce_cells
+from safe_rmm.eval.reproduce_cells import cell_key, evaluate_all, targets
+from safe_rmm.eval.reproduce_plan import PAPER, QUICK, Plan, Timer
+from safe_rmm.methods import get_method
+from safe_rmm.settings import load_config
+
+from .test_run_identity import SAVED
+
+PAPER_NOISES = ("none", "rand", "err_v", "err_t")
+RULE = {"policy": "rule", "method": "rule"}
+RULE_KEY, LEARNED_KEY = "c4a1e6ab10ea7d2f", "bc1d67a02904d444"  # computed at 049c2b2
+RULE_ADV_KEY = "7c6290f6ca326830"  # the adv_policy column's own file (cf77ff2)
+PAPER_RULE_KEYS = {"intersection": "a136452c01096954", "highway": "e465d41e1c9489b0"}  # 049c2b2
+
+
+@pytest.fixture
+def run(tmp_path, monkeypatch):
+    """A run folder ``seed0`` (relative, so its label is the same in every test) with the
+    config saved at 049c2b2, one checkpoint and a best one."""
+    monkeypatch.chdir(tmp_path)
+    ck = tmp_path / "seed0" / "checkpoints"
+    ck.mkdir(parents=True)
+    (tmp_path / "seed0" / "config.json").write_text(json.dumps(SAVED))
+    (ck / "ckpt_000002.json").write_text("{}")
+    (ck / "best.json").write_text(json.dumps({"sha256": "ab12"}))
+    labels = {"policy": "learned", "method": "safe_rmm", "train_seed": 0, "run": "seed0"}
+    return ck, {**labels, "checkpoint": "best@2"}
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config("highway", None, ())
+
+
+def test_the_cell_keys_are_the_ones_the_saved_cells_carry(tmp_path, cfg, run):
+    plan = Plan(out=tmp_path, budget=QUICK)
+    assert cell_key(plan, cfg, RULE) == RULE_KEY
+    assert cell_key(plan, cfg, RULE, PAPER_NOISES) == RULE_KEY  # the paper's columns: old keys
+    assert cell_key(plan, cfg, RULE, ("adv_policy",)) == RULE_ADV_KEY
+    assert cell_key(plan, cfg, run[1]) == LEARNED_KEY
+    paper = Plan(out=tmp_path, budget=PAPER)  # the RULE cells of docs/reference
+    for scenario, key in PAPER_RULE_KEYS.items():
+        ((_, scenario_cfg, _, labels),) = targets(paper, scenario, "rule", {})
+        assert cell_key(paper, scenario_cfg, labels) == key, scenario
+
+
+def test_the_budget_the_seed_the_config_and_retraining_change_the_key(tmp_path, cfg, run):
+    plan = Plan(out=tmp_path, budget=QUICK)
+    assert cell_key(replace(plan, budget=replace(QUICK, eval_episodes=11)), cfg, RULE) != RULE_KEY
+    assert cell_key(replace(plan, eval_seed=1), cfg, RULE) != RULE_KEY
+    other = load_config("highway", None, ("scenario.n_cavs=2",))
+    assert cell_key(plan, other, RULE) != RULE_KEY
+    assert cell_key(replace(plan, workers=7, progress=False), cfg, RULE) == RULE_KEY
+    ck, labels = run
+    (ck / "ckpt_000004.json").write_text("{}")  # trained further: its cells are redone
+    assert cell_key(plan, cfg, labels) != LEARNED_KEY
+
+
+def test_the_rule_based_method_is_one_target_without_a_run(tmp_path):
+    plan = Plan(out=tmp_path, budget=QUICK, scenarios=("highway",))
+    (got,) = list(targets(plan, "highway", "rule", {}))
+    name, cfg, policy, labels = got
+    assert (name, policy.kind, labels) == ("rule", "rule", RULE)
+    assert cfg.scenario.name == "highway"
+
+
+def _rule_cells(plan, noise_tag: str) -> list[dict]:
+    return [{"method": "rule", "noise": n, "tag": noise_tag} for n in plan.method_noises("rule")]
+
+
+def test_a_cell_file_is_read_back_while_its_key_holds(tmp_path, monkeypatch, cfg):
+    plan = Plan(out=tmp_path, budget=QUICK, scenarios=("highway",), methods=("rule",))
+    calls = []
+
+    def fake_run_jobs(jobs, *args, **kwargs):
+        calls.append(jobs)
+        return [_rule_cells(plan, "new") for _ in jobs]
+
+    monkeypatch.setattr(reproduce_cells, "run_jobs", fake_run_jobs)
+    path = tmp_path / "cells" / "highway" / "rule.json"
+    path.parent.mkdir(parents=True)
+    key = cell_key(plan, load_config("highway", None, ()), RULE)
+    path.write_text(json.dumps({"key": key, "cells": _rule_cells(plan, "saved")}))
+    timer = Timer(tmp_path / "timing.json")
+    assert evaluate_all(plan, {}, timer) == _rule_cells(plan, "saved")
+    assert calls == [] and timer.parts == {}
+
+    path.write_text(json.dumps({"key": "stale", "cells": _rule_cells(plan, "saved")}))
+    assert evaluate_all(plan, {}, timer) == _rule_cells(plan, "new")
+    ((job,),) = calls
+    assert (job.noises, job.controller, job.episodes, job.labels) == (
+        PAPER_NOISES,
+        get_method("rule").controller,
+        QUICK.eval_episodes,
+        RULE,
+    )
+    assert json.loads(path.read_text()) == {"key": key, "cells": _rule_cells(plan, "new")}
+    assert list(timer.parts) == ["evaluate/highway"]
