@@ -13,17 +13,9 @@ from safe_rmm.control.mpc_qp import QpSolver, pattern, sizes
 from safe_rmm.control.nmpc import NonlinearMpcCbf
 from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
+from tests.control.test_mpc_base import INFO_KEYS
 
 VC = VehicleConfig()
-INFO_KEYS = {
-    "status",
-    "fallback",
-    "solve_time",
-    "active_constraints",
-    "min_predicted_b",
-    "min_predicted_stop",
-    "n_constrained",
-}
 
 
 def _following_problem(gap=25.0, v=12.0, mpc=None, horizon=10):
@@ -59,15 +51,6 @@ def test_filled_matrices_stay_inside_the_fixed_pattern():
     pm[tuple(np.array(p_ent).T)] = True
     assert not np.any(qp.d_p[~pm])
     assert (qp.nv, qp.nr) == sizes(10, ctrl.slots())
-
-
-def test_infeasible_problem_falls_back_to_full_braking():
-    ctrl = RobustMpcCbf()
-    loop = ClosedLoop(highway_road(), (1, 20.0, 15.0), [(1, 29.0, 0.0, "idm")])
-    res = ctrl.control(loop.scene())[0]
-    assert res.fallback and res.status != "solved"
-    assert res.u[0] == VC.a_min
-    assert set(res.info) == INFO_KEYS and res.info["fallback"]
 
 
 @pytest.mark.parametrize(

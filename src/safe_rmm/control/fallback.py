@@ -12,11 +12,11 @@ barrier slot's DT-CBF row hard for the first stage only, its stages 1..N-1
 * softened (``"soft_later"``): a slack per row with an exact penalty, so that the plan keeps
   the later decay wherever it can and violates it least where it cannot.
 
-The plan is checked exactly like a full solve (:meth:`~safe_rmm.control.mpc.MpcCbfBase.
+The plan is checked exactly like a full solve (:meth:`~safe_rmm.control.mpc_base.MpcCbfBase.
 checked_solve`: a clean solve, the hard rows within tolerance, the *nonlinear* first-stage
 DT-CBF within ``cbf_tol``) and applied with the mode's name as status (``fallback=False``).
 Only when it fails too does the in-lane full braking of
-:func:`~safe_rmm.control.mpc.fallback_command` apply. An ellipse box that already covers the
+:func:`~safe_rmm.control.mpc_base.fallback_command` apply. An ellipse box that already covers the
 ego (``barrier_violated``) is left to braking. The relaxed QP is always solved by DAQP
 (condensed, exact, no warm start: an episode stays independent of earlier solves), whatever
 ``mpc.solver`` the full solve used.

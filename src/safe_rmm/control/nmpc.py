@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from safe_rmm.control.barrier import STOP, VERTEX
-from safe_rmm.control.mpc import MpcCbfBase
+from safe_rmm.control.mpc_base import MpcCbfBase
 from safe_rmm.control.mpc_layout import QpWeights, qp_layout
 from safe_rmm.control.mpc_model import ProblemData
 from safe_rmm.control.mpc_qp import heading_bound, lane_heading, wrap

@@ -58,7 +58,7 @@ def make_controller(name: str, cfg) -> Controller:
 
 def fresh_controller(ctrl: Controller) -> Controller:
     """A new controller of the same kind and settings as ``ctrl`` (for a twin environment)."""
-    from safe_rmm.control.mpc import MpcCbfBase
+    from safe_rmm.control.mpc_base import MpcCbfBase
 
     if isinstance(ctrl, MpcCbfBase):
         return type(ctrl)(ctrl.vehicle, ctrl.cfg, ctrl.barrier)

@@ -1,6 +1,8 @@
-"""The robust MPC's action mask: a lane change is offered exactly when the controller would start
-it, i.e. when its first control tick does not find the target lane unsafe (under every noise
-model, so also for perturbed views)."""
+"""The robust MPC's neighbour selection (control/mpc_selection.py): the selection of one CAV is
+its entry in everyone's, the non-robust controller selects with epsilon 0, a change under way
+is the planner's offset or an off-centre CAV; and the action mask: a lane change is offered
+exactly when the controller would start it, i.e. when its first control tick does not find the
+target lane unsafe (under every noise model, so also for perturbed views)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,16 @@ import pytest
 
 import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, KEEP_LANE_MAX
+from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.base import Reference
+from safe_rmm.control.mpc import RobustMpcCbf
+from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.registry import make_controller
+from safe_rmm.control.selection_inputs import ON_CENTRE
+from tests.control.conftest import crossing_scene, crossing_world, intersection_road
+
+ROAD, INDEX = intersection_road()
+CROSSING = [INDEX[("S", 0, "straight")], INDEX[("W", 0, "straight")], INDEX[("N", 0, "left")]]
 
 
 def _env(noise: str, name: str = "robust_mpc"):
@@ -86,3 +97,40 @@ def test_the_nonlinear_peer_masks_the_same_changes():
         b, _ = nlp.reset(seed=seed)
         for agent in a:
             assert np.array_equal(a[agent]["action_mask"], b[agent]["action_mask"])
+
+
+def _signature(sel) -> list[tuple]:
+    return [(nb.index, nb.case, nb.z.tolist(), nb.exact, nb.forward) for nb in sel.neighbours]
+
+
+@pytest.mark.parametrize("intent", [None, [0, 1, 0]])
+def test_the_selection_of_one_cav_is_its_entry_in_everyones(intent):
+    scene = crossing_scene(crossing_world(CROSSING, [55.0, 58.0, 50.0], [8.0, 7.0, 6.0]), intent)
+    ctrl = RobustMpcCbf(barrier=BarrierConfig())
+    every = ctrl.selections(scene)
+    assert len(every) == 3 and any(sel.neighbours for sel in every)
+    for k in range(3):
+        one = ctrl.selections(scene, k)
+        assert _signature(one) == _signature(every[k]), k
+        assert (one.theta, one.hurry) == (every[k].theta, every[k].hurry)
+
+
+def test_the_non_robust_controller_selects_with_epsilon_zero():
+    barrier = BarrierConfig()
+    robust = RobustMpcCbf(barrier=barrier)
+    assert robust.selection_barrier() is barrier
+    plain = RobustMpcCbf(cfg=MpcConfig(robust=False), barrier=barrier).selection_barrier()
+    assert plain.epsilon == (0.0, 0.0, 0.0, 0.0) and any(e > 0 for e in barrier.epsilon)
+    assert plain.model_dump(exclude={"epsilon"}) == barrier.model_dump(exclude={"epsilon"})
+
+
+def test_a_change_is_under_way_on_the_planners_offset_or_off_centre():
+    scene = crossing_scene(crossing_world(CROSSING[:1], [40.0], [8.0]))
+    assert not RobustMpcCbf.changing(scene, 0)
+    lane = scene.refs[0].lane
+    scene.refs[0] = Reference(lane, 1.0, 15.0, d0=3.5, s0=40.0, length=30.0)
+    assert RobustMpcCbf.changing(scene, 0)
+    scene.refs[0] = Reference(lane, 1.0, 15.0)
+    scene.ego_d[0] = 1.5 * ON_CENTRE
+    assert RobustMpcCbf.changing(scene, 0)
+    assert not RobustMpcCbf.changing(scene, 0, offset=2.0 * ON_CENTRE)
