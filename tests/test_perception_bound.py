@@ -11,7 +11,7 @@ import safe_rmm
 from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.config import ConfigError, validate
 from safe_rmm.control.barrier import BarrierConfig
-from safe_rmm.control.shield import ShieldConfig
+from safe_rmm.control.shield_config import ShieldConfig
 from safe_rmm.env.noise import NOISES, NoiseConfig
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.run_folder import check_resume, upgraded

@@ -20,7 +20,7 @@ from safe_rmm.control.barrier import BarrierConfig
 from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig
-from safe_rmm.control.shield import ShieldConfig
+from safe_rmm.control.shield_config import ShieldConfig
 from safe_rmm.control.simple import SimpleConfig
 from safe_rmm.env.noise import NOISES, NoiseConfig
 from safe_rmm.env.observation import ObservationConfig

@@ -1,4 +1,5 @@
-"""CBF shield (MCP low level): conflicts where PID alone collides, infeasibility, action masking."""
+"""CBF shield (MCP low level): conflicts where PID alone collides, infeasibility, action masking
+(its QP, rows and parameters: test_shield_qp.py, test_shield_rows.py, test_shield_config.py)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.base import Scene
 from safe_rmm.control.pid import PidController
-from safe_rmm.control.shield import CbfShield, ShieldConfig
+from safe_rmm.control.shield import CbfShield
+from safe_rmm.control.shield_config import ShieldConfig
 from safe_rmm.control.shielded_pid import ShieldedPid
-from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.robustness import PERCEPTION_BOUND
 
 ROBUST = ShieldConfig(robust=True)
@@ -61,12 +62,6 @@ def test_pid_alone_collides_and_the_shield_prevents_it(scenario, kw, seed):
 def test_robust_shield_prevents_collisions_under_noise(scenario, kw, seed, noise):
     assert cav_collisions(scenario, PidController(), seed, noise, **kw) >= 1
     assert cav_collisions(scenario, ShieldedPid(ROBUST), seed, noise, **kw) == 0
-
-
-def test_default_error_bound_covers_the_evaluation_noise():
-    noise = NoiseConfig()
-    assert PERCEPTION_BOUND == noise.bound("err_v") >= noise.bound("rand")
-    assert ROBUST.eps == PERCEPTION_BOUND and ShieldConfig().eps == 0.0
 
 
 def scene_of(env, edits: dict[int, dict[str, float]]) -> Scene:

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from conftest import crossing_scene, crossing_world, intersection_road
 
-from safe_rmm.control.shield import CbfShield, ShieldConfig
+from safe_rmm.control.shield import CbfShield
+from safe_rmm.control.shield_config import ShieldConfig
 from safe_rmm.control.shielded_pid import ShieldedPid
 
 ROAD, INDEX = intersection_road()

@@ -9,7 +9,8 @@ import numpy as np
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.base import Controller, ControlResult, Scene
 from safe_rmm.control.pid import PidConfig, PidController
-from safe_rmm.control.shield import CbfShield, ShieldConfig
+from safe_rmm.control.shield import CbfShield
+from safe_rmm.control.shield_config import ShieldConfig
 
 
 class ShieldedPid(Controller):
