@@ -18,6 +18,9 @@ numba call each, :func:`~safe_rmm.env.view.agent_view` and :func:`~safe_rmm.env.
 step_terms`; :mod:`safe_rmm.env.step_dicts` makes the per-agent dicts, :mod:`safe_rmm.env.
 episode_world` the world at reset and :mod:`safe_rmm.env.spaces` the spaces.)
 
+The parts of the environment, built once, and its read-only views (spaces, world, percept,
+last results, critic state, rendering) are in :mod:`safe_rmm.env.env_base`.
+
 Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
 controller offers a :class:`~safe_rmm.control.base.FastLaw` (only lane keeping, ``simple``, does)
 and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one numba call,
@@ -28,44 +31,28 @@ keeping, ``bench/sim.py --generic``).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import replace
 
 import numpy as np
-from gymnasium import spaces
-from pettingzoo import ParallelEnv
 
-from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
+from safe_rmm.control.base import FastLaw, Scene
 from safe_rmm.control.closed_loop import plan_step
 from safe_rmm.control.fused import FusedLoop, can_fuse
-from safe_rmm.control.lanes import lane_table
 from safe_rmm.control.order import ranks
 from safe_rmm.control.planner import Planner
-from safe_rmm.control.simple import LaneKeepingController
 from safe_rmm.env.action_check import check_actions
+from safe_rmm.env.env_base import CavEnvBase
 from safe_rmm.env.episode_world import build_world
-from safe_rmm.env.noise import make_noise
 from safe_rmm.env.observe import EpisodeView, observe, views
-from safe_rmm.env.perception import Perception
-from safe_rmm.env.reward import step_terms, weights
-from safe_rmm.env.sections import EnvSections
-from safe_rmm.env.spaces import env_spaces
+from safe_rmm.env.reward import step_terms
 from safe_rmm.env.step_dicts import CavStep, step_dicts
-from safe_rmm.env.summary import EpisodeSummary, outcome
+from safe_rmm.env.summary import EpisodeSummary
 from safe_rmm.env.ticks import LoopParts, TickStats, run_ticks, scene_now
-from safe_rmm.env.view import critic_state, view_constants
-from safe_rmm.scenarios import SCENARIOS, Layout
-from safe_rmm.sim.world import HDV, World
-
-_FAST_INFO = ControlResult(np.zeros(2)).as_info()  # what a FastLaw reports
+from safe_rmm.env.view import view_constants
+from safe_rmm.sim.world import HDV
 
 
-@functools.lru_cache(maxsize=16)
-def _layout(scenario_cfg) -> Layout:
-    return SCENARIOS[scenario_cfg.name].layout(scenario_cfg)
-
-
-class CavEnv(ParallelEnv):
+class CavEnv(CavEnvBase):
     """CAVs as agents in one scenario, with a noise model and a low-level controller.
 
     Args:
@@ -78,74 +65,7 @@ class CavEnv(ParallelEnv):
         fused: take the fused fast path when the controller offers one (opt-in; same numbers).
     """
 
-    metadata = {"name": "safe_rmm_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
     check_masks = True  # step refuses masked actions (False: a test sends one on purpose)
-
-    def __init__(
-        self,
-        cfg: EnvSections,
-        noise: str = "none",
-        controller: Controller | None = None,
-        seed: int | None = None,
-        render_mode: str | None = "rgb_array",
-        fused: bool = False,
-    ) -> None:
-        self.cfg, self.noise_name, self.fused = cfg, noise, fused
-        self.noise = make_noise(noise, cfg.noise)
-        self.controller = controller or LaneKeepingController(cfg.simple)
-        ocfg = cfg.observation
-        self.perception = Perception(
-            self.noise,
-            reports=self.controller.wants_lane_reports
-            or ocfg.lane_features
-            or ocfg.conflict_features,
-        )
-        self.render_mode = render_mode
-        self.layout = _layout(cfg.scenario)
-        self.scenario = SCENARIOS[cfg.scenario.name]
-        n_cav = cfg.scenario.n_cavs
-        self.possible_agents = [f"cav_{i}" for i in range(n_cav)]
-        self.agents: list[str] = []
-        self.decision_period = cfg.env.decision_period
-        self.n_vehicles = n_cav + cfg.scenario.n_hdvs
-        self.n_actions = cfg.planner.n_actions
-        sp = env_spaces(cfg, self.n_vehicles)  # action_names index-aligned with the actions
-        self._obs_space, self._act_space, self.state_space, self.action_names = sp
-        self.lanes = lane_table(self.layout.road)
-        stops = self.layout.signal.stop_s if self.layout.signal is not None else {}
-        self._stop_s = np.array([stops.get(i, 0.0) for i in range(len(self.layout.road.lanes))])
-        self._weights = weights(cfg.reward)
-        self._root = np.random.SeedSequence(seed)
-        self._world: World | None = None
-        self._loop: FusedLoop | None = None
-        self._results: list[ControlResult] | None = []  # None: built from _fast_u on demand
-        self._fast_u = np.zeros((0, 2))
-
-    # ----------------------------------------------------------------- spaces
-    def observation_space(self, agent: str) -> spaces.Space:
-        self._known(agent)
-        return self._obs_space
-
-    def action_space(self, agent: str) -> spaces.Space:
-        """``Discrete(n_actions)``; ``.sample(mask=obs[agent]["action_mask"])`` draws an
-        allowed action (``self.action_names`` names them)."""
-        self._known(agent)
-        return self._act_space
-
-    def _known(self, agent: str) -> None:
-        if agent not in self.possible_agents:
-            raise ValueError(f"unknown agent {agent!r}; the agents are {self.possible_agents}")
-
-    @property
-    def sim_time(self) -> float:
-        return self._world.time if self._world is not None else 0.0
-
-    @property
-    def world(self) -> World:
-        """The episode's true world (after :meth:`reset`)."""
-        if self._world is None:
-            raise RuntimeError("the environment has no world before reset()")
-        return self._world
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -289,22 +209,6 @@ class CavEnv(ParallelEnv):
                 info["episode"] = dict(summary)
         return obs, out.rewards, out.terminations, out.truncations, out.infos
 
-    # ---------------------------------------------------------------- helpers
-    @property
-    def truth(self) -> np.ndarray:
-        """(n, 4) true (x, y, vx, vy) [m, m/s] of this instant."""
-        return self.percept.truth
-
-    @property
-    def perceived(self) -> np.ndarray:
-        """(n_cav, n, 4) (x, y, vx, vy) of every vehicle as each CAV perceives it now."""
-        return self.percept.perceived
-
-    @property
-    def error(self) -> np.ndarray:
-        """(n_cav, n, 4) this instant's perception error (own rows zero)."""
-        return self.percept.error
-
     def _scene(self) -> Scene:
         """What the CAVs know now (:attr:`percept`), with the planner's references."""
         return scene_now(self._parts, self.percept)
@@ -334,49 +238,3 @@ class CavEnv(ParallelEnv):
         obs, errors, self.progress = observe(self._parts, self.percept, self._view, self.done)
         self._masks = {a: o["action_mask"] for a, o in obs.items()}
         return obs, errors
-
-    @property
-    def last_results(self) -> list[ControlResult]:
-        """The controller's results of the last control tick, one per CAV ([] before a step)."""
-        if self._results is None:
-            self._results = [ControlResult(row) for row in self._fast_u]
-        return self._results
-
-    @last_results.setter
-    def last_results(self, results: list[ControlResult]) -> None:
-        self._results = results
-
-    def _ctrl_info(self, k: int) -> dict:
-        """``infos[agent]["controller"]``: how the last command of CAV ``k`` was obtained."""
-        if self._results is None:  # fast path: a plain ControlResult, without building it
-            return _FAST_INFO.copy()
-        return self._results[k].as_info() if self._results else {}
-
-    # ---------------------------------------------------------- state/render
-    def state(self) -> np.ndarray:
-        """Global state for a centralised critic, (n_vehicles * 9 + 1,) float32, true values
-        (:func:`~safe_rmm.env.view.critic_state`)."""
-        world, cfg = self.world, self.cfg
-        return critic_state(
-            world,
-            self.truth,
-            self._is_hdv,
-            self.progress,
-            cfg.observation.vel_scale,
-            world.time / cfg.scenario.episode_time,
-        )
-
-    def episode_stats(self) -> dict:
-        """Summary of the episode so far: collisions involving a CAV, whether there was one,
-        and the share of CAVs that arrived uncrashed (the rollout's episode statistics)."""
-        return outcome(self.world, self.arrived)
-
-    def render(self):
-        from safe_rmm.env.render import render_frame
-
-        return render_frame(self)
-
-    def close(self) -> None:
-        close = getattr(self.world, "close", None)  # the SUMO backend ends its simulation
-        if close is not None:
-            close()
