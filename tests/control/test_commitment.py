@@ -99,6 +99,13 @@ def test_the_crawler_waits_for_the_runner(closed_loop):
 
 
 def test_negative_control_the_blind_hurry_collides(closed_loop, monkeypatch):
-    monkeypatch.setattr(crossings, "cross_ahead_ok", lambda *a: True)
+    real = crossings.crossing_candidates
+
+    def blind(*args):  # every candidate's cross_ahead_ok forced true
+        rows = real(*args)
+        rows[:, 4] = 1.0
+        return rows
+
+    monkeypatch.setattr(crossings, "crossing_candidates", blind)
     out = _crawler_meets_runner(closed_loop)
     assert [(c.i, c.j) for c in out["collisions"]] == [(0, 1)]

@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.crossing_kernels import crossing_candidates
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first
 from safe_rmm.control.select_kernels import project_box
@@ -42,6 +43,7 @@ from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
 
 _CACHE: dict[tuple[int, int], tuple] = {}
+_NO_REPORTS = np.zeros((0, 0))
 
 
 def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
@@ -51,6 +53,18 @@ def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
     crossing; for a merge it is the last arc length on this lane whose centre is at least
     ``merges.MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
     """
+    return _cached(road, lane)[1]
+
+
+def conflict_table(road: Road, lane: int) -> tuple:
+    """The conflicts of ``lane`` as arrays for :func:`~safe_rmm.control.select_kernels.
+    crossing_candidates` (cached): other lane (k,) int64, s_e, s_o (k,) [m], the sorted other
+    lanes (m,) int64 and their widths (m,) [m]."""
+    return _cached(road, lane)[2]
+
+
+def _cached(road: Road, lane: int) -> tuple:
+    """(road, conflicts, table) of ``lane``, computed once per road."""
     key = (id(road), lane)
     hit = _CACHE.get(key)
     if hit is None or hit[0] is not road:
@@ -59,8 +73,16 @@ def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
             Conflict(o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
             for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True)
         )
-        hit = _CACHE[key] = (road, out)
-    return hit[1]
+        lanes = np.array(sorted({c.other for c in out}), dtype=np.int64)
+        table = (
+            np.array([c.other for c in out], dtype=np.int64),
+            np.array([c.s_e for c in out], dtype=float),
+            np.array([c.s_o for c in out], dtype=float),
+            lanes,
+            np.array([road.lanes[int(o)].width for o in lanes], dtype=float),
+        )
+        hit = _CACHE[key] = (road, out, table)
+    return hit
 
 
 def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
@@ -259,26 +281,32 @@ def _candidates(
     not robustly travelling it backward, where neither the ego nor it is past the conflict
     point (by ``clr``) and both are within ``cross_range`` of it.
     """
-    road, cfg, lane, s_i = ctx.road, ctx.barrier, ego.lane, ego.s
+    road, cfg, lane = ctx.road, ctx.barrier, ego.lane
     others, reports, (case, used) = seen.others, seen.reports, marks
-    conflicts, clr = lane_conflicts(road, lane), cfg.zone_clear
+    conflicts, ln = lane_conflicts(road, lane), road.lanes[lane]
     free = (case < 0) & (np.arange(len(others)) != ego.index)
-    cands = []
-    for other in sorted({c[0] for c in conflicts}):
-        s, d, es, ed, vt, ev = project(road, other, others, cfg.epsilon)
-        w = road.lanes[other].width
-        on = np.abs(d) - ed < 0.5 * w
-        if used is not None and reports is not None:
-            on = np.where(used, reports[:, other] > 0.0, on)
-        on &= free & (vt + ev >= 0.0)
-        for c in conflicts:
-            o, s_e, s_o, wait = c
-            if o != other or s_i > s_e + clr or s_e - s_i > cfg.cross_range:
-                continue
-            live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
-            for j in np.nonzero(live)[0].tolist():
-                a = Approach(float(s[j] + es[j]), float(vt[j] + ev[j]))
-                cands.append(_Candidate(j, c, a, cross_ahead_ok(ego, ctx, c, a)))
+    if used is None or reports is None:
+        used, reports = np.zeros(len(others), dtype=bool), _NO_REPORTS
+    rows = crossing_candidates(
+        np.asarray(others, dtype=float),
+        free,
+        used,
+        reports,
+        conflict_table(road, lane),
+        (road.pts, road.cum, road.offsets),
+        (float(ego.s), ego.v, ln.cum_s, ln.kappa, float(ln.speed_limit)),
+        (
+            np.asarray(cfg.epsilon, dtype=float),
+            cfg.zone_clear,
+            float(cfg.cross_range),
+            float(cfg.merge_accel),
+            float(cfg.merge_lat_accel),
+        ),
+    )
+    cands = [
+        _Candidate(int(j), conflicts[int(q)], Approach(a_s, a_v), ok > 0.0)
+        for j, q, a_s, a_v, ok in rows.tolist()
+    ]
     return cands, free
 
 

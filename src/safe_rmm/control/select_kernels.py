@@ -19,9 +19,15 @@ from safe_rmm.sim.road import project_point
 
 
 @njit(cache=True, inline="always")
-def _pymax(a, b):
+def pymax(a, b):
     """Python's ``max(a, b)`` for floats: ``a`` unless ``b > a``."""
     return b if b > a else a
+
+
+@njit(cache=True, inline="always")
+def pymin(a, b):
+    """Python's ``min(a, b)`` for floats: ``a`` unless ``b < a``."""
+    return b if b < a else a
 
 
 @njit(cache=True)
@@ -80,11 +86,11 @@ def frame_intervals(z, case, exact, theta, ox, oy, times, eps, contact, no_rever
             a0, a1, b0, b1 = ep0, ep1, ev0, ev1
         vlo0, vlo1, vhi0, vhi1 = qv0 - b0, qv1 - b1, qv0 + b0, qv1 + b1
         if no_reverse and case[n] != CROSSING:
-            vlo0, vhi0 = _pymax(vlo0, 0.0), _pymax(vhi0, 0.0)
+            vlo0, vhi0 = pymax(vlo0, 0.0), pymax(vhi0, 0.0)
         plo0, plo1, phi0, phi1 = q0 - a0, q1 - a1, q0 + a0, q1 + a1
         if case[n] == PRECEDING:  # in-path hypothesis: not overlapping now, lateral 0
-            plo0 = _pymax(plo0, contact)
-            phi0 = _pymax(phi0, plo0)
+            plo0 = pymax(plo0, contact)
+            phi0 = pymax(phi0, plo0)
             plo1, phi1, vlo1, vhi1 = -1e9, 1e9, 0.0, 0.0
         for k in range(nt):
             t = times[k]
