@@ -19,6 +19,7 @@ from safe_rmm.control.select_kernels import (
     frame_intervals,
     lane_cases,
     lane_heading_at,
+    lane_marks,
     project_box,
 )
 from safe_rmm.control.selection_inputs import ON_CENTRE
@@ -211,3 +212,37 @@ def test_an_ego_within_on_centre_has_its_lane_as_corridor(inside):
     zero, vt = np.zeros(2), np.array([0.0, 8.0])
     case = lane_cases(s, d, zero, vt, zero, 0, 10.0, d_i, False, w, width, 4.5, 60.0, 30.0)
     assert list(case) == ([-1, PRECEDING] if inside else [-1, -1])
+
+
+@pytest.mark.parametrize("road", [highway_road(), intersection_road()[0]], ids=["hw", "ix"])
+def test_lane_marks_is_project_clip_and_lane_cases(road):
+    """The fused :func:`lane_marks` equals its steps: :func:`~safe_rmm.control.crossings.
+    project`, ``neighbours._clip_to_reports`` where reports are used, :func:`lane_cases`."""
+    from safe_rmm.control.crossings import project
+    from safe_rmm.control.neighbours import _clip_to_reports
+
+    rng = np.random.default_rng(6)
+    marked = 0
+    for seed in range(120):
+        n, lane = 2 + seed % 9, seed % len(road.lanes)
+        ln = road.lanes[lane]
+        z = _states(rng, n, road)
+        s_i, d_i = rng.uniform(0.0, ln.length), rng.choice([0.0, 0.3, -0.9, 2.0])
+        for j in range(n):  # most of them near the ego's lane and the ego
+            if rng.random() < 0.7:
+                z[j, :2] = ln.position(s_i + rng.uniform(-40.0, 70.0), rng.uniform(-4.0, 4.0))
+        eps = rng.uniform(0.0, 1.0, 4) * (seed % 4 != 0)
+        reports = np.where(rng.random((n, len(road.lanes))) < 0.3, rng.uniform(0.5, 2.0), 0.0)
+        used = rng.random(n) < 0.6 if seed % 2 else None
+        for changing in (False, True):
+            ego = (seed % n, s_i, d_i, changing)
+            body = (ln.width, 1.8, 4.5, 60.0, 30.0)
+            s, d, _, ed, vt, ev = project(road, lane, z, eps)
+            if used is not None:
+                d, ed = _clip_to_reports(road, lane, z, reports, used, d, ed, eps)
+            ref = lane_cases(s, d, ed, vt, ev, *ego, *body)
+            pack = (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1])))
+            got = lane_marks(z, reports, used, pack, lane, eps, ego, body)
+            assert _same(got, ref), seed
+            marked += int((got >= 0).sum())
+    assert marked > 100

@@ -57,9 +57,9 @@ from safe_rmm.control.barrier import (
     CaseParams,
     worst_barrier,
 )
-from safe_rmm.control.crossings import mark_crossings, project
+from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.lane_reports import report_bands
-from safe_rmm.control.select_kernels import frame_intervals, lane_cases, lane_heading_at
+from safe_rmm.control.select_kernels import frame_intervals, lane_heading_at, lane_marks
 from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
@@ -200,25 +200,22 @@ def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
     """Cases (i) and (ii) of every vehicle on the ego lane (shielded), and whose lane reports
     are used (their offset intervals cut by the reported bands first)."""
     road, cfg, lane, eps = ctx.road, ctx.barrier, ego.lane, ctx.barrier.epsilon
-    s, d, es, ed, vt, ev = project(road, lane, seen.others, eps)
     used = _reported(seen.reports, seen.kind, cfg)
-    if used is not None:
-        d, ed = _clip_to_reports(road, lane, seen.others, seen.reports, used, d, ed, eps)
-    case = lane_cases(
-        s,
-        d,
-        ed,
-        vt,
-        ev,
-        int(ego.index),
-        float(ego.s),
-        float(ego.d),
-        bool(ego.changing),
-        float(road.lanes[lane].width),
-        float(cfg.width),
-        float(cfg.length),
-        float(cfg.ahead_range),
-        float(cfg.rear_range),
+    case = lane_marks(
+        np.asarray(seen.others, dtype=float),
+        seen.reports,
+        used,
+        (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1]))),
+        int(lane),
+        np.asarray(eps, dtype=float),
+        (int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
+        (
+            float(road.lanes[lane].width),
+            float(cfg.width),
+            float(cfg.length),
+            float(cfg.ahead_range),
+            float(cfg.rear_range),
+        ),
     )
     return Marks(case, used)
 

@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.control.selection_inputs import ON_CENTRE
 from safe_rmm.sim.road import project_point
 
@@ -167,3 +168,31 @@ def lane_cases(s, d, ed, vt, ev, ego_index, s_i, d_i, changing, w_lane, width, l
         front_sure[j] = is_ahead[j] and sure[j] and case[j] >= 0
     _shield_nb(case, ds, front_sure, -1, 1.0, length)
     return case
+
+
+@njit(cache=True)
+def lane_marks(z, reports, used, road, lane, eps, ego, body):
+    """Cases (i) and (ii) of every vehicle (:func:`lane_cases`) from the perceived states
+    ``z`` (n, >= 4) projected on ``lane`` (:func:`project_box`), their offset intervals cut by
+    the reported bands first where ``used`` is an (n,) bool array
+    (:func:`~safe_rmm.control.lane_reports.report_bands`, ``reports`` (n, n_lanes)), as
+    :func:`~safe_rmm.control.neighbours._lane_marks` did in steps.
+
+    ``road`` the packed road (pts, cum, offsets, radius: the error radius [m] of the bands);
+    ``eps`` (4,) the error bounds; ``ego`` (world index, s, d [m], changing); ``body`` (lane
+    width, body width, body length, ahead range, rear range) [m].
+    """
+    pts, cum, offsets, radius = road
+    a, b = offsets[lane], offsets[lane + 1]
+    p = project_box(z, pts[a:b], cum[a:b], eps[0], eps[1], eps[2], eps[3])
+    d, ed = p[1], p[3]
+    if used is not None:
+        lo, hi = d - ed, d + ed
+        xy = np.ascontiguousarray(z[:, :2])
+        report_bands(xy, reports, used, lo, hi, lane, pts, cum, offsets, radius, 1.0)
+        d, ed = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    index, s_i, d_i, changing = ego
+    w_lane, width, length, ahead, rear = body
+    return lane_cases(
+        p[0], d, ed, p[4], p[5], index, s_i, d_i, changing, w_lane, width, length, ahead, rear
+    )
