@@ -36,6 +36,7 @@ from safe_rmm.control.selection_inputs import (
     Marks,
     Seen,
     SelectContext,
+    constants,
 )
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.dynamics import VehicleConfig
@@ -295,13 +296,7 @@ def _candidates(
         conflict_table(road, lane),
         (road.pts, road.cum, road.offsets),
         (float(ego.s), ego.v, ln.cum_s, ln.kappa, float(ln.speed_limit)),
-        (
-            np.asarray(cfg.epsilon, dtype=float),
-            cfg.zone_clear,
-            float(cfg.cross_range),
-            float(cfg.merge_accel),
-            float(cfg.merge_lat_accel),
-        ),
+        constants(cfg).cross,
     )
     cands = [
         _Candidate(int(j), conflicts[int(q)], Approach(a_s, a_v), ok > 0.0)

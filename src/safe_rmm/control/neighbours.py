@@ -58,9 +58,10 @@ from safe_rmm.control.barrier import (
     worst_barrier,
 )
 from safe_rmm.control.crossings import mark_crossings
+from safe_rmm.control.lane_reports import _centre_point as centre_point
 from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.control.select_kernels import frame_intervals, lane_heading_at, lane_marks
-from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
+from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext, constants
 from safe_rmm.sim.road import Road, project_points
 from safe_rmm.sim.world import CAV
 
@@ -165,7 +166,7 @@ def select(ego: EgoView, seen: Seen, ctx: SelectContext) -> Selection:
     others, reports, eps = seen.others, seen.reports, cfg.epsilon
     ln = road.lanes[lane]
     sel = Selection(lane_heading_at(ln.points, ln.cum_s, ego.s), np.asarray(ego.state[:2], float))
-    sel.contact = 0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width
+    sel.contact = constants(cfg).contact
     case, used = marks = _lane_marks(ego, seen, ctx)
     sel.hurry, stop = mark_crossings(ego, seen, ctx, marks)
     for j in np.nonzero(case >= 0)[0]:
@@ -199,23 +200,17 @@ def select(ego: EgoView, seen: Seen, ctx: SelectContext) -> Selection:
 def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
     """Cases (i) and (ii) of every vehicle on the ego lane (shielded), and whose lane reports
     are used (their offset intervals cut by the reported bands first)."""
-    road, cfg, lane, eps = ctx.road, ctx.barrier, ego.lane, ctx.barrier.epsilon
+    road, cfg, lane, const = ctx.road, ctx.barrier, ego.lane, constants(ctx.barrier)
     used = _reported(seen.reports, seen.kind, cfg)
     case = lane_marks(
         np.asarray(seen.others, dtype=float),
         seen.reports,
         used,
-        (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1]))),
+        (road.pts, road.cum, road.offsets, const.radius),
         int(lane),
-        np.asarray(eps, dtype=float),
+        const.eps,
         (int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
-        (
-            float(road.lanes[lane].width),
-            float(cfg.width),
-            float(cfg.length),
-            float(cfg.ahead_range),
-            float(cfg.rear_range),
-        ),
+        (float(road.lanes[lane].width), *const.body),
     )
     return Marks(case, used)
 
@@ -226,8 +221,8 @@ def _reported(
     """(n,) bool: whose lane reports are used (``cfg.lane_reports``), or None for nobody."""
     if reports is None or cfg.lane_reports == "none":
         return None
-    who = np.ones(len(kind), dtype=bool) if cfg.lane_reports == "all" else kind == CAV
-    return who & (reports > 0.0).any(axis=1)
+    on = (reports > 0.0).any(axis=1)
+    return on if cfg.lane_reports == "all" else (kind == CAV) & on
 
 
 def _reported_forward(
@@ -294,6 +289,6 @@ def _virtual_stop(road: Road, lane: int, stop: float, cfg: BarrierConfig) -> Nei
     The preceding ellipse keeps the ego at least ``a v0`` behind a standing point, so the point
     sits that far past ``stop``.
     """
-    p = cfg.preceding
-    xy = road.lanes[lane].position(stop + p.a * p.v0)
-    return Neighbour(-1, PRECEDING, p, np.array([xy[0], xy[1], 0.0, 0.0]), exact=True)
+    p, ln = cfg.preceding, road.lanes[lane]
+    x, y = centre_point(ln.points, ln.cum_s, float(stop + p.a * p.v0))  # Lane.position's
+    return Neighbour(-1, PRECEDING, p, np.array([x, y, 0.0, 0.0]), exact=True)

@@ -86,3 +86,40 @@ class Approach(NamedTuple):
 
     s: float  # arc length of its error box's end nearest the conflict, on its lane [m]
     v: float  # its fastest perceived speed along its lane [m/s], kept constant
+
+
+class Constants(NamedTuple):
+    """What the selection derives from its :class:`~safe_rmm.control.barrier.BarrierConfig`,
+    computed once per config object (:func:`constants`)."""
+
+    eps: np.ndarray  # (4,) the error bounds ``epsilon`` as an array [m, m, m/s, m/s]
+    radius: float  # the position error radius hypot(eps_x, eps_y) [m]
+    contact: float  # smallest non-overlapping centre distance in the ego's path [m]
+    cross: tuple  # (eps, zone_clear, cross_range, merge_accel, merge_lat_accel): the ``cfg``
+    # of :func:`~safe_rmm.control.crossing_kernels.crossing_candidates`
+    body: tuple  # (width, length, ahead_range, rear_range) [m]: the ``body`` of
+    # :func:`~safe_rmm.control.select_kernels.lane_marks` after the lane width
+
+
+_CONSTANTS: dict[int, tuple[BarrierConfig, Constants]] = {}
+
+
+def constants(cfg: BarrierConfig) -> Constants:
+    """The :class:`Constants` of ``cfg``, cached per config object (configs are frozen; a
+    few recent ones are kept: a non-robust controller copies its config per selection)."""
+    hit = _CONSTANTS.get(id(cfg))
+    if hit is not None and hit[0] is cfg:
+        return hit[1]
+    if len(_CONSTANTS) >= 16:
+        _CONSTANTS.clear()
+    eps = np.asarray(cfg.epsilon, dtype=float)
+    clr, rng, acc, lat = cfg.zone_clear, cfg.cross_range, cfg.merge_accel, cfg.merge_lat_accel
+    out = Constants(
+        eps,
+        float(np.hypot(eps[0], eps[1])),
+        0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width,
+        (eps, float(clr), float(rng), float(acc), float(lat)),
+        (float(cfg.width), float(cfg.length), float(cfg.ahead_range), float(cfg.rear_range)),
+    )
+    _CONSTANTS[id(cfg)] = (cfg, out)
+    return out
