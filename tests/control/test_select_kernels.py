@@ -21,6 +21,8 @@ from safe_rmm.control.select_kernels import (
     lane_heading_at,
     lane_marks,
     project_box,
+    reported_forward,
+    reported_rows,
 )
 from safe_rmm.control.selection_inputs import ON_CENTRE
 from safe_rmm.sim.road import project_points
@@ -246,3 +248,36 @@ def test_lane_marks_is_project_clip_and_lane_cases(road):
             assert _same(got, ref), seed
             marked += int((got >= 0).sum())
     assert marked > 100
+
+
+@pytest.mark.parametrize("road", [highway_road(), intersection_road()[0]], ids=["hw", "ix"])
+def test_reported_rows_and_forward_are_the_numpy_forms(road):
+    """:func:`reported_rows` and :func:`reported_forward` against the numpy forms of
+    ``neighbours._reported`` and ``neighbours._reported_forward`` they replaced."""
+    rng = np.random.default_rng(7)
+    n_lanes, verdicts = len(road.lanes), set()
+    for seed in range(200):
+        n = 1 + seed % 8
+        reports = np.where(rng.random((n, n_lanes)) < 0.3, rng.uniform(0.5, 2.0), 0.0)
+        if seed % 5 == 0:
+            reports[0, 0] = np.nan  # neither reported nor used
+        kind = rng.integers(0, 2, n)
+        for only in (-1, 0):
+            who = np.ones(n, dtype=bool) if only < 0 else kind == only
+            assert _same(reported_rows(reports, kind, only), who & (reports > 0.0).any(axis=1))
+        z, lane = _states(rng, n, road), seed % n_lanes
+        theta = rng.uniform(-np.pi, np.pi)
+        for j in range(n):
+            ref = True
+            for other in np.nonzero(reports[j] > 0.0)[0]:
+                ln = road.lanes[int(other)]
+                h = project_points(z[j : j + 1, :2].copy(), ln.points, ln.cum_s)[2][0]
+                if other != lane and np.cos(h - theta) <= 0.0:
+                    ref = False
+                    break
+            got = reported_forward(
+                z[j, 0], z[j, 1], reports[j], lane, theta, road.pts, road.cum, road.offsets
+            )
+            assert got == ref, seed
+            verdicts.add(bool(got))
+    assert verdicts == {True, False}

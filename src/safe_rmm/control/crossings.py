@@ -226,9 +226,11 @@ def mark_crossings(
     lane, s_i, v_i, (case, _used) = ego.lane, ego.s, ego.v, marks
     if not lane_conflicts(road, lane):
         return False, np.inf
+    cands, free = _candidates(ego, seen, ctx, marks)
+    if not cands:
+        return False, np.inf
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
-    cands, free = _candidates(ego, seen, ctx, marks)
     chain, blocked = _chain(ego, seen, ctx, cands)
     hurry, stop = False, np.inf
     for j, c, a, ahead in cands:
@@ -285,7 +287,9 @@ def _candidates(
     road, cfg, lane = ctx.road, ctx.barrier, ego.lane
     others, reports, (case, used) = seen.others, seen.reports, marks
     conflicts, ln = lane_conflicts(road, lane), road.lanes[lane]
-    free = (case < 0) & (np.arange(len(others)) != ego.index)
+    free = case < 0
+    if 0 <= ego.index < len(free):
+        free[ego.index] = False  # (np.arange(n) != ego.index)
     if used is None or reports is None:
         used, reports = np.zeros(len(others), dtype=bool), _NO_REPORTS
     rows = crossing_candidates(

@@ -60,9 +60,15 @@ from safe_rmm.control.barrier import (
 from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.lane_reports import _centre_point as centre_point
 from safe_rmm.control.lane_reports import report_bands
-from safe_rmm.control.select_kernels import frame_intervals, lane_heading_at, lane_marks
+from safe_rmm.control.select_kernels import (
+    frame_intervals,
+    lane_heading_at,
+    lane_marks,
+    reported_forward,
+    reported_rows,
+)
 from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext, constants
-from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
 
 
@@ -169,25 +175,20 @@ def select(ego: EgoView, seen: Seen, ctx: SelectContext) -> Selection:
     sel.contact = constants(cfg).contact
     case, used = marks = _lane_marks(ego, seen, ctx)
     sel.hurry, stop = mark_crossings(ego, seen, ctx, marks)
-    for j in np.nonzero(case >= 0)[0]:
+    for j, cj in enumerate(case.tolist()):
+        if cj < 0:
+            continue
         fixed = -1.0
-        if case[j] == LANE_REAR:
+        if cj == LANE_REAR:
             fixed = float(np.hypot(abs(others[j, 2]) + eps[2], abs(others[j, 3]) + eps[3]))
-        sel.neighbours.append(
-            Neighbour(
-                int(j),
-                int(case[j]),
-                cfg.case(int(case[j])),
-                np.asarray(others[j, :4], dtype=float),
-                fixed,
-                forward=bool(
-                    case[j] == CROSSING
-                    or used is None
-                    or not used[j]
-                    or _reported_forward(road, lane, sel.theta, others[j, :2], reports[j])
-                ),
-            )
+        forward = (
+            cj == CROSSING
+            or used is None
+            or not used[j]
+            or _reported_forward(road, lane, sel.theta, others[j, :2], reports[j])
         )
+        z = np.asarray(others[j, :4], dtype=float)
+        sel.neighbours.append(Neighbour(j, cj, cfg.case(cj), z, fixed, forward=bool(forward)))
     keep = cfg.max_neighbours - (stop < np.inf)
     if len(sel.neighbours) > keep:
         order = np.argsort(sel.worst_values(np.asarray(ego.state[:4], float), eps, cfg.mode))
@@ -221,8 +222,7 @@ def _reported(
     """(n,) bool: whose lane reports are used (``cfg.lane_reports``), or None for nobody."""
     if reports is None or cfg.lane_reports == "none":
         return None
-    on = (reports > 0.0).any(axis=1)
-    return on if cfg.lane_reports == "all" else (kind == CAV) & on
+    return reported_rows(reports, kind, -1 if cfg.lane_reports == "all" else CAV)
 
 
 def _reported_forward(
@@ -236,15 +236,10 @@ def _reported_forward(
     (``BarrierConfig.no_reverse``); an oncoming vehicle whose velocity error makes it look
     possibly along keeps its approach in the prediction.
     """
-    one = np.asarray(xy, dtype=float).reshape(1, 2)
-    for other in np.nonzero(report > 0.0)[0]:
-        if other == lane:
-            continue
-        ln = road.lanes[int(other)]
-        h = project_points(one, ln.points, ln.cum_s)[2][0]
-        if np.cos(h - theta) <= 0.0:
-            return False
-    return True
+    pts, cum, offsets = road.pts, road.cum, road.offsets
+    return bool(
+        reported_forward(float(xy[0]), float(xy[1]), report, lane, theta, pts, cum, offsets)
+    )
 
 
 def _clip_to_reports(

@@ -196,3 +196,35 @@ def lane_marks(z, reports, used, road, lane, eps, ego, body):
     return lane_cases(
         p[0], d, ed, p[4], p[5], index, s_i, d_i, changing, w_lane, width, length, ahead, rear
     )
+
+
+@njit(cache=True)
+def reported_rows(reports, kind, only):
+    """(n,) bool: whose lane reports are used, the vehicles reported on some lane
+    (``reports`` (n, n_lanes) band half-widths [m], > 0 somewhere) whose ``kind`` (n,) is
+    ``only`` (any kind where ``only`` < 0)."""
+    n = reports.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for j in range(n):
+        if only >= 0 and kind[j] != only:
+            continue
+        for q in range(reports.shape[1]):
+            if reports[j, q] > 0.0:
+                out[j] = True
+                break
+    return out
+
+
+@njit(cache=True)
+def reported_forward(x, y, report, lane, theta, pts, cum, offsets):
+    """Does every lane that a vehicle at (``x``, ``y``) [m] is reported on (``report``
+    (n_lanes,) > 0) run the ego's way there: the ego ``lane`` itself, or a lane whose heading
+    at the vehicle's projection is within 90 degrees of the frame heading ``theta`` [rad]
+    (``cos(h - theta) > 0``)? ``pts``, ``cum``, ``offsets``: the packed road."""
+    for other in range(report.shape[0]):
+        if not report[other] > 0.0 or other == lane:
+            continue
+        h = project_point(x, y, pts, cum, offsets[other], offsets[other + 1])[2]
+        if np.cos(h - theta) <= 0.0:
+            return False
+    return True
