@@ -147,7 +147,8 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     other's path is no way out; with it the CBF keeps the separation it can, and the fallback
     brakes in lane (a late yield beats a blind hurry). This matters when the ego committed at
     speed and was then held up short of the zone (by another conflict or the vehicle ahead): a
-    slow ego cannot clear ahead of a fast one.
+    slow ego cannot clear ahead of a fast one. (:func:`mark_crossings` evaluates it compiled,
+    in :func:`~safe_rmm.control.crossing_kernels.crossing_candidates`.)
     """
     cfg = ctx.barrier
     clr = cfg.zone_clear
@@ -158,12 +159,6 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
     cap = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
     return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) < t_other
-
-
-def box_along(h: np.ndarray, e0: float, e1: float) -> tuple[np.ndarray, np.ndarray]:
-    """Half-widths of an (x, y) box of half-widths (e0, e1) along / across headings ``h``."""
-    c, s = np.abs(np.cos(h)), np.abs(np.sin(h))
-    return c * e0 + s * e1, s * e0 + c * e1
 
 
 def project(road: Road, lane: int, z: np.ndarray, eps):

@@ -259,7 +259,8 @@ def _clip_to_reports(
     within the error radius of j's perceived position projected on L and projected on the ego
     lane; the band is that offset range widened by the report's half-width. An empty
     intersection (a report inconsistent with the perception) keeps the perceived interval.
-    (:func:`safe_rmm.control.lane_reports.report_bands`.)
+    (:func:`safe_rmm.control.lane_reports.report_bands`.) :func:`select` runs the same steps
+    inside :func:`~safe_rmm.control.select_kernels.lane_marks`; this is their tested form.
     """
     lo, hi = d - ed, d + ed
     report_bands(
