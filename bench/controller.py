@@ -301,7 +301,7 @@ def compare(report: dict, base: str, other: str) -> dict:
 
 
 def full(args) -> int:
-    from safe_rmm.control.barrier import BarrierConfig
+    from safe_rmm.control.barrier_config import BarrierConfig
     from safe_rmm.control.mpc import RobustMpcCbf
     from safe_rmm.control.mpc_model import MpcConfig
     from safe_rmm.control.nmpc import NonlinearMpcCbf

@@ -54,7 +54,7 @@ CASE_NAMES = {0: "i preceding", 1: "ii lane front", 2: "ii lane rear", 3: "iii c
 
 def slot_case(pd, j: int) -> str:
     """The case name of slot ``j`` of problem ``pd``."""
-    from safe_rmm.control.barrier import STOP
+    from safe_rmm.control.barrier_config import STOP
 
     if int(pd.par[j, 4]) == STOP:
         return "stopping"

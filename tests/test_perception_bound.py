@@ -10,7 +10,7 @@ import pytest
 import safe_rmm
 from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.config import ConfigError, validate
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.shield_config import ShieldConfig
 from safe_rmm.env.noise import NOISES, NoiseConfig
 from safe_rmm.eval.policies import PolicySpec

@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.config import ConfigError, Frozen, deep_merge, parse_sets, read_toml, validate
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.control.pid import PidConfig
 from safe_rmm.control.planner import PlannerConfig

@@ -18,7 +18,7 @@ import pytest
 
 import safe_rmm
 from safe_rmm.baselines.scripted import SCRIPTED
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, Controller, Reference, Scene
 from safe_rmm.control.closed_loop import scene_of, tick
 from safe_rmm.env.perception import lane_reports

@@ -1,11 +1,13 @@
-"""The ellipse barrier: Lie derivatives, robust forms, coverage of the bodies, case selection."""
+"""The ellipse barrier: Lie derivatives, robust forms, coverage of the bodies, case selection
+(the config and its validator: test_barrier_config.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import (
+from safe_rmm.control.barrier import ellipse, lie_derivatives, robust_cbf_condition, worst_barrier
+from safe_rmm.control.barrier_config import (
     CROSSING,
     LANE_FRONT,
     LANE_REAR,
@@ -13,31 +15,15 @@ from safe_rmm.control.barrier import (
     PRECEDING,
     VERTEX,
     BarrierConfig,
-    CaseParams,
-    ellipse,
-    lie_derivatives,
-    robust_cbf_condition,
-    worst_barrier,
 )
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
-from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.sim.collision import rect_overlap
 from safe_rmm.sim.dynamics import VehicleConfig, bicycle_xdot
 from tests.control.conftest import highway_road, intersection_road
 
 CFG = BarrierConfig()
 VC = VehicleConfig()
-
-
-def test_default_epsilon_covers_evaluation_noise():
-    nc = NoiseConfig()
-    assert min(CFG.epsilon) >= max(nc.bound(n) for n in ("rand", "err_t", "err_v")) == 5.5
-
-
-def test_validator_rejects_ellipse_smaller_than_bodies():
-    with pytest.raises(ValueError, match="does not cover"):
-        BarrierConfig(preceding=CaseParams(a=0.5, b=0.5, v0=1.0))
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.7, np.pi / 2])

@@ -13,7 +13,7 @@ import pytest
 from conftest import intersection_road
 
 from safe_rmm.control import crossings
-from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import (
     clear_time,
     committed_lanes,

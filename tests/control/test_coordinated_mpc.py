@@ -12,7 +12,7 @@ from conftest import crossing_scene, crossing_world, intersection_road
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.order import ranks
 from safe_rmm.eval.metrics import true_min_barrier

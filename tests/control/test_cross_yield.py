@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import intersection_road
 
-from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes, lane_conflicts, stop_distance, zone_edge
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.selection_inputs import Conflict, EgoView, Seen, SelectContext

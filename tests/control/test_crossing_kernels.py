@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from conftest import intersection_road
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.crossing_kernels import clear_time_nb, max_curvature
 from safe_rmm.control.crossings import (
     _candidates,

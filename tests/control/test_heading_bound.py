@@ -9,7 +9,7 @@ import pytest
 
 import safe_rmm
 from safe_rmm.config import ConfigError
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_bicycle import rollout

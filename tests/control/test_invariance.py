@@ -17,7 +17,7 @@ from conftest import ClosedLoop, highway_road
 from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_model import MpcConfig
 from safe_rmm.eval.metrics import true_min_barrier

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safe_rmm.control.barrier import PRECEDING, BarrierConfig
+from safe_rmm.control.barrier_config import PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import project
 from safe_rmm.control.neighbours import _clip_to_reports, select
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext

@@ -7,7 +7,7 @@ import pytest
 
 from safe_rmm import make_env
 from safe_rmm.baselines.scripted import KeepLaneMax
-from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
 from safe_rmm.control.neighbours import select

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import safe_rmm
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_model import MpcConfig, prepare
 from safe_rmm.control.mpc_qp import QpSolver, pattern, sizes

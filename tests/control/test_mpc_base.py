@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_base import fallback_command, held_reference

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import sparse
 
-from safe_rmm.control.barrier import LANE_FRONT, LANE_REAR
+from safe_rmm.control.barrier_config import LANE_FRONT, LANE_REAR
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_model import MpcConfig, prepare

@@ -11,7 +11,7 @@ import pytest
 
 import safe_rmm
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, KEEP_LANE_MAX
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_model import MpcConfig

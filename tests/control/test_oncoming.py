@@ -13,7 +13,7 @@ import numpy as np
 from conftest import intersection_road
 
 from safe_rmm.control import neighbours
-from safe_rmm.control.barrier import CROSSING, PRECEDING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, PRECEDING, BarrierConfig
 from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select

@@ -10,7 +10,7 @@ from conftest import intersection_road
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
 from safe_rmm.control.crossings import committed_lanes
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.order import as_yielder, goes_first, may_gain, ranks

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.control.barrier_config import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
 from safe_rmm.control.mpc_model import _cbf_residual
 from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_slots import _stop_wall, fill_slots

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.selection_inputs import constants
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import PRECEDING, STOP, BarrierConfig, stop_barrier
+from safe_rmm.control.barrier import stop_barrier
+from safe_rmm.control.barrier_config import PRECEDING, STOP, BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_model import MpcConfig, prepare
@@ -66,7 +67,7 @@ def test_wall_is_below_every_true_stopping_point_in_the_box():
 
 
 def test_wall_ignores_crossing_and_rear_vehicles():
-    from safe_rmm.control.barrier import CROSSING, LANE_REAR
+    from safe_rmm.control.barrier_config import CROSSING, LANE_REAR
 
     for case in (CROSSING, LANE_REAR):
         sel = _selection([20.0, 0.0, 5.0, 0.0], case)

@@ -6,7 +6,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier import BarrierConfig, ellipse, worst_barrier
+from safe_rmm.control.barrier import ellipse, worst_barrier
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.env.render import (
     CAPTION_PX,
     CRASH_C,

@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from safe_rmm.control.barrier import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
 from safe_rmm.control.crossing_kernels import crossing_candidates
 from safe_rmm.control.merges import merge_ahead_ok, merge_wait
 from safe_rmm.control.order import goes_first

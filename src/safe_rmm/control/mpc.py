@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc_base import MpcCbfBase
 from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_dense import DenseQpSolver

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from safe_rmm.control.barrier import STOP, BarrierConfig
+from safe_rmm.control.barrier_config import STOP, BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, ControlResult, Reference, Scene
 from safe_rmm.control.fallback import first_stage_solve
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare

@@ -21,7 +21,7 @@ from numba import njit
 from pydantic import Field
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.barrier import STOP, BarrierConfig
+from safe_rmm.control.barrier_config import STOP, BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc_bicycle import rollout
 from safe_rmm.control.mpc_layout import QpData

@@ -12,14 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.barrier import (
-    LANE_FRONT,
-    PRECEDING,
-    STOP,
-    BarrierConfig,
-    stop_barrier,
-    worst_barrier,
-)
+from safe_rmm.control.barrier import stop_barrier, worst_barrier
+from safe_rmm.control.barrier_config import LANE_FRONT, PRECEDING, STOP, BarrierConfig
 from safe_rmm.control.neighbours import Selection
 
 

@@ -48,14 +48,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from safe_rmm.control.barrier import (
+from safe_rmm.control.barrier import worst_barrier
+from safe_rmm.control.barrier_config import (
     CROSSING,
     LANE_REAR,
     PRECEDING,
     VERTEX,
     BarrierConfig,
     CaseParams,
-    worst_barrier,
 )
 from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.lane_reports import _centre_point as centre_point

@@ -15,7 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from safe_rmm.control.barrier import STOP, VERTEX
+from safe_rmm.control.barrier_config import STOP, VERTEX
 from safe_rmm.control.mpc_base import MpcCbfBase
 from safe_rmm.control.mpc_layout import QpWeights, qp_layout
 from safe_rmm.control.mpc_model import ProblemData

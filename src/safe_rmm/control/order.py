@@ -90,7 +90,7 @@ def may_gain(rank: np.ndarray, i: int, cav_idx: np.ndarray) -> bool:
 def gained(index_sel, go_sel) -> list[int]:
     """Positions in ``index_sel.neighbours`` of the crossing neighbours that the index rule
     constrains and the go order drops (the CAVs the ego now goes before)."""
-    from safe_rmm.control.barrier import CROSSING
+    from safe_rmm.control.barrier_config import CROSSING
 
     kept = {nb.index for nb in go_sel.neighbours}
     return [

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.barrier import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.control.barrier_config import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
 from safe_rmm.control.lane_reports import report_bands
 from safe_rmm.control.selection_inputs import ON_CENTRE
 from safe_rmm.sim.road import project_point

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 
@@ -89,7 +89,7 @@ class Approach(NamedTuple):
 
 
 class Constants(NamedTuple):
-    """What the selection derives from its :class:`~safe_rmm.control.barrier.BarrierConfig`,
+    """What the selection derives from its :class:`~safe_rmm.control.barrier_config.BarrierConfig`,
     computed once per config object (:func:`constants`)."""
 
     eps: np.ndarray  # (4,) the error bounds ``epsilon`` as an array [m, m, m/s, m/s]

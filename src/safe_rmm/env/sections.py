@@ -13,7 +13,7 @@ from typing import Literal, Protocol
 from pydantic import Field, model_validator
 
 from safe_rmm.config import Frozen
-from safe_rmm.control.barrier import BarrierConfig
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK
 from safe_rmm.control.planner import PlannerConfig
 from safe_rmm.control.simple import SimpleConfig

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safe_rmm.control.barrier import CASE_NAMES, CROSSING
+from safe_rmm.control.barrier_config import CASE_NAMES, CROSSING
 
 CLASSES = ("first", "new", "fallback", "recovery", "reverse", "frame", "tolerance", "unexplained")
 
