@@ -1,4 +1,4 @@
-"""Commitment at a crossing (:func:`safe_rmm.control.crossings.cross_ahead_ok`): a CAV that
+"""Commitment at a crossing (:func:`safe_rmm.control.commitment.cross_ahead_ok`): a CAV that
 can no longer stop before a conflict zone drops the crossing vehicle's constraint only if it
 can clear the zone before that vehicle can enter it; otherwise the constraint stays.
 
@@ -14,14 +14,10 @@ from conftest import intersection_road
 
 from safe_rmm.control import crossings
 from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
-from safe_rmm.control.crossings import (
-    clear_time,
-    committed_lanes,
-    cross_ahead_ok,
-    lane_conflicts,
-)
+from safe_rmm.control.commitment import clear_time, committed_lanes, cross_ahead_ok, stop_distance
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.control.selection_inputs import Approach, EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV, HDV
@@ -77,7 +73,7 @@ def test_a_committed_crawler_keeps_the_runner_it_cannot_clear_ahead_of():
     assert not sel.hurry
     # the same commitment at speed, or with the runner far away, hurries through
     for v_ego, s_r in ((9.0, s_runner - 20.0), (0.9, s_runner - 45.0)):
-        s_e = S_E - CLR - 0.2 - crossings.stop_distance(v_ego, VC)
+        s_e = S_E - CLR - 0.2 - stop_distance(v_ego, VC)
         sel, mine = _selection(s_e, v_ego, s_r)
         assert RUNNER in mine
         assert _clears_ahead(s_e, v_ego, s_r)
@@ -109,3 +105,26 @@ def test_negative_control_the_blind_hurry_collides(closed_loop, monkeypatch):
     monkeypatch.setattr(crossings, "crossing_candidates", blind)
     out = _crawler_meets_runner(closed_loop)
     assert [(c.i, c.j) for c in out["collisions"]] == [(0, 1)]
+
+
+def test_stop_distance_is_full_braking_after_the_lag_and_delay():
+    for v in (0.0, 3.0, 12.0):
+        x, u, t, dt = 0.0, v, 0.0, 1e-4
+        while u > 0.0:
+            if t >= VC.accel_lag + 0.05:
+                u = max(u + VC.a_min * dt, 0.0)
+            x, t = x + u * dt, t + dt
+        assert stop_distance(v, VC) == pytest.approx(x, abs=2e-3)
+
+
+def test_committed_only_between_the_last_stop_and_the_end_of_the_zone():
+    """Committed once full braking (plus the margin) reaches the zone, until past it; negative
+    controls: just short of that reach, and beyond the zone's end, it is not committed."""
+    v = 8.0
+    reach = stop_distance(v, VC) + BC.commit_margin
+    before = S_E - CLR - reach
+    assert RUNNER not in committed_lanes(ROAD, EGO, before - 0.1, v, BC, VC)
+    assert RUNNER in committed_lanes(ROAD, EGO, before + 0.1, v, BC, VC)
+    assert RUNNER in committed_lanes(ROAD, EGO, S_E + CLR - 0.1, v, BC, VC)
+    assert RUNNER not in committed_lanes(ROAD, EGO, S_E + CLR + 0.1, v, BC, VC)
+    assert RUNNER not in committed_lanes(ROAD, EGO, before + 0.1, 0.0, BC, VC)  # it can stop

@@ -5,7 +5,7 @@ without it, each collides as on main 2aeaeb2.
 Found by a 200-episode sweep on main 2aeaeb2 (intersection, robust_mpc, keep_lane_max,
 adv_ctrl, seed 1000), all from spawns inside the safe set. One cause, with variants in what
 holds the ego back: *a hurry held up by a chained conflict*. A CAV committed to crossing ahead
-of a red-light runner A drops A's constraint (:func:`~safe_rmm.control.crossings.
+of a red-light runner A drops A's constraint (:func:`~safe_rmm.control.commitment.
 cross_ahead_ok`: it assumes the ego accelerates through A's zone) while it keeps another
 obligation whose stop point lies before the exit of A's zone (``s_e + clr``): runner B's
 crossing ellipse or ``cross_yield`` stop where B's zone begins before A's ends (the near and

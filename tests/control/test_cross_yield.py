@@ -16,8 +16,10 @@ import pytest
 from conftest import intersection_road
 
 from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
-from safe_rmm.control.crossings import committed_lanes, lane_conflicts, stop_distance, zone_edge
+from safe_rmm.control.commitment import committed_lanes, stop_distance
+from safe_rmm.control.crossings import zone_edge
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.control.selection_inputs import Conflict, EgoView, Seen, SelectContext
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.collision import overlaps
@@ -139,7 +141,7 @@ def test_no_stop_when_it_can_go_first_cannot_stop_before_the_zone_or_the_other_i
 def test_robust_mpc_yields_before_a_crossing_zone(noise, seed, pair, cross_yield):
     """From spawns inside the safe set (intersection, keep_lane_max), a CAV kept the crossing
     ellipse of a red-light runner (an HDV, which goes first unless the CAV can clear the zone
-    ahead of it, :func:`~safe_rmm.control.crossings.cross_ahead_ok`) while it could still stop,
+    ahead of it, :func:`~safe_rmm.control.commitment.cross_ahead_ok`) while it could still stop,
     until it could neither stop before the zone nor clear it ahead of the runner (the
     constraint kept); the fallback stopped it inside the zone and the runner hit it. A
     yielder now stops before the zone (its geometric start) unless it can clear it first

@@ -2,7 +2,7 @@
 
 :func:`~safe_rmm.control.crossing_kernels.crossing_candidates` against the numpy candidate scan
 below (the form of ``crossings._candidates`` before the kernel: :func:`~safe_rmm.control.
-crossings.project` per conflicting lane, numpy masks, :func:`~safe_rmm.control.crossings.
+crossings.project` per conflicting lane, numpy masks, :func:`~safe_rmm.control.commitment.
 cross_ahead_ok` per candidate), on random scenes of the intersection: vehicles near and on its
 lanes, standing or reversing, some placed by lane reports, the ego anywhere on a lane with
 conflicts. Equality is exact (the same candidates in the same order, the same floats).
@@ -14,14 +14,10 @@ import numpy as np
 from conftest import intersection_road
 
 from safe_rmm.control.barrier_config import BarrierConfig
+from safe_rmm.control.commitment import clear_time, cross_ahead_ok
 from safe_rmm.control.crossing_kernels import clear_time_nb, max_curvature
-from safe_rmm.control.crossings import (
-    _candidates,
-    clear_time,
-    cross_ahead_ok,
-    lane_conflicts,
-    project,
-)
+from safe_rmm.control.crossings import _candidates, project
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.control.selection_inputs import Approach, EgoView, Marks, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 

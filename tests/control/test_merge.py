@@ -8,10 +8,10 @@ import pytest
 from safe_rmm import make_env
 from safe_rmm.baselines.scripted import KeepLaneMax
 from safe_rmm.control.barrier_config import CROSSING, PRECEDING, BarrierConfig
-from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.merges import MERGE_APART, merge_gap_ok
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.registry import make_controller
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.eval.episode import run_episode
 from safe_rmm.eval.metrics import select_from_world, true_min_barrier

@@ -14,9 +14,9 @@ from conftest import intersection_road
 
 from safe_rmm.control import neighbours
 from safe_rmm.control.barrier_config import CROSSING, PRECEDING, BarrierConfig
-from safe_rmm.control.crossings import lane_conflicts
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
-from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.commitment import committed_lanes
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.order import as_yielder, goes_first, may_gain, ranks
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext

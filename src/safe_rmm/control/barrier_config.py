@@ -113,7 +113,7 @@ class BarrierConfig(Frozen):
     cross_yield: bool = Field(
         True,
         description="case iii crossings with an HDV: stop before the zone (its geometric "
-        "start) unless the ego can clear it first (crossings.cross_ahead_ok)",
+        "start) unless the ego can clear it first (commitment.cross_ahead_ok)",
     )
     cross_chain: bool = Field(
         True,

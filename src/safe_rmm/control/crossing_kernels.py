@@ -2,7 +2,7 @@
 
 :func:`crossing_candidates` is the candidate scan of :func:`~safe_rmm.control.crossings.
 _candidates` in one compiled pass: the projection of every free vehicle on each conflicting
-lane, the tests of the conflicts, and :func:`~safe_rmm.control.crossings.cross_ahead_ok` per
+lane, the tests of the conflicts, and :func:`~safe_rmm.control.commitment.cross_ahead_ok` per
 candidate, with the same floating-point operations in the same order as the Python forms, so
 that the results are bit-identical (``tests/control/test_crossing_kernels.py``).
 """
@@ -35,7 +35,7 @@ def max_curvature(cum, kappa, s0, s1):
 
 @njit(cache=True)
 def clear_time_nb(d, v, accel, cap):
-    """:func:`safe_rmm.control.crossings.clear_time`: time [s] to cover ``d`` [m] from speed
+    """:func:`safe_rmm.control.commitment.clear_time`: time [s] to cover ``d`` [m] from speed
     ``v`` accelerating at ``accel`` [m/s^2] up to ``cap`` [m/s]."""
     if d <= 0.0:
         return 0.0
@@ -73,7 +73,7 @@ def _project_free(z, free, used, reports, lane, half, road, eps):
 
 @njit(cache=True)
 def _ahead_ok(s_e, s_o, a_s, a_v, ego, cfg):
-    """:func:`safe_rmm.control.crossings.cross_ahead_ok` of one candidate (arguments as in
+    """:func:`safe_rmm.control.commitment.cross_ahead_ok` of one candidate (arguments as in
     :func:`crossing_candidates`)."""
     s_i, v_i, ego_cum, kappa, limit = ego
     _eps, clr, _range, accel, lat = cfg
@@ -98,7 +98,7 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
     clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2]).
 
     Returns (c, 5): world index, conflict index, the approach (s [m], v [m/s]) and 1.0 where
-    the ego can clear the zone ahead of it (:func:`~safe_rmm.control.crossings.
+    the ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.
     cross_ahead_ok`), else 0.0.
     """
     other, s_e, s_o, lanes, widths = table

@@ -3,19 +3,20 @@
 
 A vehicle on a lane that crosses or merges with the ego's is a case (iii) neighbour while
 neither has passed the conflict point. The ego is *committed* to a conflict
-(:func:`committed_lanes`) when even full braking can no longer stop it before the conflict
-zone; it then hurries through, dropping the constraints of the vehicles it can clear the zone
-ahead of (:func:`cross_ahead_ok`) and keeping the others. Between CAVs (``cav_priority``) the
-lower world index goes first unless the other CAV reports (V2V) that it is committed; under the
-coordinated action set the shared intents reorder them (:mod:`safe_rmm.control.order`,
-``priority``). Before a merge the ego may go ahead of an HDV only with a safe gap
-(:mod:`safe_rmm.control.merges`); otherwise it waits at the merge's wait point. Before a
-crossing, an ego that yields to an HDV it cannot clear the zone ahead of stops before the zone
-(``cross_yield``), whose start is the bodies' geometry (:func:`zone_edge`,
-:mod:`safe_rmm.control.zones`). Zones of HDV conflicts that overlap on the ego lane (the near
-and far lanes of a straight crossing, a runner's box on two lanes) are one decision
-(``cross_chain``, :func:`chain_blocks`): a stop for one inside another the ego hurries through
-is no stop, so the ego goes ahead of all of them or stops before the first.
+(:func:`~safe_rmm.control.commitment.committed_lanes`) when even full braking can no longer stop
+it before the conflict zone; it then hurries through, dropping the constraints of the vehicles
+it can clear the zone ahead of (:func:`~safe_rmm.control.commitment.cross_ahead_ok`) and keeping
+the others. Between CAVs (``cav_priority``) the lower world index goes first unless the other
+CAV reports (V2V) that it is committed; under the coordinated action set the shared intents
+reorder them (:mod:`safe_rmm.control.order`, ``priority``). Before a merge the ego may go ahead
+of an HDV only with a safe gap (:mod:`safe_rmm.control.merges`); otherwise it waits at the
+merge's wait point. Before a crossing, an ego that yields to an HDV it cannot clear the zone
+ahead of stops before the zone (``cross_yield``), whose start is the bodies' geometry
+(:func:`zone_edge`, :mod:`safe_rmm.control.zones`). Zones of HDV conflicts that overlap on the
+ego lane (the near and far lanes of a straight crossing, a runner's box on two lanes) are one
+decision (``cross_chain``, :func:`chain_blocks`): a stop for one inside another the ego hurries
+through is no stop, so the ego goes ahead of all of them or stops before the first. The
+conflicts of each lane are :mod:`safe_rmm.control.road_conflicts`.
 """
 
 from __future__ import annotations
@@ -25,9 +26,11 @@ from typing import NamedTuple
 import numpy as np
 
 from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
+from safe_rmm.control.commitment import committed_lanes, stop_distance
 from safe_rmm.control.crossing_kernels import crossing_candidates
-from safe_rmm.control.merges import merge_ahead_ok, merge_wait
+from safe_rmm.control.merges import merge_ahead_ok
 from safe_rmm.control.order import goes_first
+from safe_rmm.control.road_conflicts import conflict_table, lane_conflicts
 from safe_rmm.control.select_kernels import project_box
 from safe_rmm.control.selection_inputs import (
     Approach,
@@ -39,56 +42,10 @@ from safe_rmm.control.selection_inputs import (
     constants,
 )
 from safe_rmm.control.zones import zone_entry
-from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 from safe_rmm.sim.world import CAV
 
-_CACHE: dict[tuple[int, int], tuple] = {}
 _NO_REPORTS = np.zeros((0, 0))
-
-
-def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
-    """Cached conflicts of ``lane`` (roads are immutable).
-
-    Each is (other lane, s on this lane, s on the other, s_wait): ``s_wait`` is NaN for a
-    crossing; for a merge it is the last arc length on this lane whose centre is at least
-    ``merges.MERGE_APART`` from the other lane's centre line (where a yielding ego waits).
-    """
-    return _cached(road, lane)[1]
-
-
-def conflict_table(road: Road, lane: int) -> tuple:
-    """The conflicts of ``lane`` as arrays for :func:`~safe_rmm.control.select_kernels.
-    crossing_candidates` (cached): other lane (k,) int64, s_e, s_o (k,) [m], the sorted other
-    lanes (m,) int64 and their widths (m,) [m]."""
-    return _cached(road, lane)[2]
-
-
-def _cached(road: Road, lane: int) -> tuple:
-    """(road, conflicts, table) of ``lane``, computed once per road."""
-    key = (id(road), lane)
-    hit = _CACHE.get(key)
-    if hit is None or hit[0] is not road:
-        kinds = [c.kind for c in road.conflicts if lane in (c.lane_a, c.lane_b)]
-        out = tuple(
-            Conflict(o, s_e, s_o, merge_wait(road, lane, o, s_e) if kind == "merge" else np.nan)
-            for (o, s_e, s_o), kind in zip(road.conflicts_of(lane), kinds, strict=True)
-        )
-        lanes = np.array(sorted({c.other for c in out}), dtype=np.int64)
-        table = (
-            np.array([c.other for c in out], dtype=np.int64),
-            np.array([c.s_e for c in out], dtype=float),
-            np.array([c.s_o for c in out], dtype=float),
-            lanes,
-            np.array([road.lanes[int(o)].width for o in lanes], dtype=float),
-        )
-        hit = _CACHE[key] = (road, out, table)
-    return hit
-
-
-def stop_distance(v: float, vehicle: VehicleConfig, delay: float = 0.05) -> float:
-    """Distance [m] to stop from ``v`` at full braking after the actuator lag and ``delay``."""
-    return v * v / (2.0 * -vehicle.a_min) + v * (vehicle.accel_lag + delay)
 
 
 def zone_edge(road: Road, lane: int, c: Conflict, cfg: BarrierConfig) -> float:
@@ -105,60 +62,6 @@ def zone_edge(road: Road, lane: int, c: Conflict, cfg: BarrierConfig) -> float:
     half = 0.5 * cfg.clearance
     geo = zone_entry(road, lane, c.other, c.s_e, c.s_o, cfg.length, cfg.width, half)
     return min(c.s_e - clr, geo)
-
-
-def committed_lanes(
-    road: Road, lane: int, s: float, v: float, cfg: BarrierConfig, vehicle: VehicleConfig
-) -> frozenset[int]:
-    """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
-
-    Committed means that even full braking cannot stop the body before the conflict zone
-    (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
-    fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
-    """
-    clr = cfg.zone_clear
-    reach = s + stop_distance(v, vehicle) + cfg.commit_margin
-    return frozenset(
-        o for o, s_e, _, _w in lane_conflicts(road, lane) if s <= s_e + clr and reach > s_e - clr
-    )
-
-
-def clear_time(d: float, v: float, accel: float, cap: float) -> float:
-    """Time [s] to cover ``d`` [m] from speed ``v`` accelerating at ``accel`` up to ``cap``."""
-    if d <= 0.0:
-        return 0.0
-    v = min(max(v, 0.0), cap)
-    d_acc = (cap * cap - v * v) / (2.0 * accel)
-    if d <= d_acc:
-        return (np.sqrt(v * v + 2.0 * accel * d) - v) / accel
-    return (cap - v) / accel + (d - d_acc) / cap
-
-
-def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approach) -> bool:
-    """May an ego committed to the crossing ``c`` drop the other vehicle's constraint and hurry?
-
-    Only if it leaves the conflict zone (``s_e + clr`` on its lane, ``clr`` half a body length
-    and width plus the clearance) before the other can enter it (``s_o - clr`` on its own lane)
-    in the worst case: the other from the end of its error box nearest the conflict,
-    ``other.s`` [m], at its fastest perceived speed ``other.v`` [m/s], kept constant (it does
-    not react: a red-light runner); the ego from (``ego.s``, ``ego.v``) accelerating at
-    ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed limit.
-    Otherwise the constraint stays although the ego is committed: hurrying blindly into the
-    other's path is no way out; with it the CBF keeps the separation it can, and the fallback
-    brakes in lane (a late yield beats a blind hurry). This matters when the ego committed at
-    speed and was then held up short of the zone (by another conflict or the vehicle ahead): a
-    slow ego cannot clear ahead of a fast one. (:func:`mark_crossings` evaluates it compiled,
-    in :func:`~safe_rmm.control.crossing_kernels.crossing_candidates`.)
-    """
-    cfg = ctx.barrier
-    clr = cfg.zone_clear
-    t_other = (c.s_o - clr - other.s) / other.v if other.v > 0.0 else np.inf
-    if t_other <= 0.0:
-        return False
-    ln = ctx.road.lanes[ego.lane]
-    k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
-    cap = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
-    return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) < t_other
 
 
 def project(road: Road, lane: int, z: np.ndarray, eps):
@@ -207,8 +110,8 @@ def mark_crossings(
     Returns (hurry, stop): hurry is True if the ego should hurry; ``stop`` is the arc length on
     the ego lane it must stop before, or ``inf``: a merge it may not go first at, or (with
     ``cfg.cross_yield``) the zone of a crossing HDV it yields to and cannot clear the zone
-    ahead of (:func:`cross_ahead_ok`) while it can still stop before it (its geometric start,
-    :func:`zone_edge`, with ``commit_margin`` to spare).
+    ahead of (:func:`~safe_rmm.control.commitment.cross_ahead_ok`) while it can still stop
+    before it (its geometric start, :func:`zone_edge`, with ``commit_margin`` to spare).
 
     With ``cfg.cross_chain`` the zones of the HDVs' conflicts that overlap on the ego lane are
     one block (:func:`chain_blocks`, with the zones of the CAVs it yields to): an ego that can
@@ -266,7 +169,7 @@ class _Candidate(NamedTuple):
     j: int  # its world index
     conflict: Conflict
     approach: Approach  # its worst case
-    ahead: bool  # the ego can clear the zone ahead of it (:func:`cross_ahead_ok`)
+    ahead: bool  # the ego can clear the zone ahead of it (commitment.cross_ahead_ok)
 
 
 def _candidates(

@@ -28,7 +28,7 @@ import numpy as np
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier_config import LANE_FRONT, LANE_REAR, BarrierConfig
 from safe_rmm.control.base import Controller, Scene
-from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.commitment import committed_lanes
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
 from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.control.order import gained, may_gain, ranks

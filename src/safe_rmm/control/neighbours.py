@@ -17,7 +17,7 @@ bound ``eps`` on each component:
   the ego's lane (position within the lane, velocity not robustly against it), where neither
   has passed the conflict point (robustly for the other). If the ego can no longer stop before
   the conflict zone it is *committed*: it drops the constraint of a vehicle it can clear the
-  zone ahead of in the worst case (:func:`~safe_rmm.control.crossings.cross_ahead_ok`) and
+  zone ahead of in the worst case (:func:`~safe_rmm.control.commitment.cross_ahead_ok`) and
   hurries through; the others' constraints stay. Before that, an ego that yields to a
   crossing HDV it cannot clear the zone ahead of stops before the zone while it still can
   (``cross_yield``; a virtual stop as below, at the zone's geometric start,

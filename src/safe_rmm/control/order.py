@@ -9,7 +9,7 @@ to every CAV over V2V. Every CAV turns the shared levels into the same pairwise 
 so the more urgent level goes first and equal levels fall back on the paper's rule (the lower
 world index goes first). The key ``(q, index)`` is a strict total order on the CAVs: for two
 distinct CAVs exactly one goes first, whatever the levels, and every CAV computes the same
-answer from the same messages. The commitment bit (:func:`~safe_rmm.control.crossings.
+answer from the same messages. The commitment bit (:func:`~safe_rmm.control.commitment.
 committed_lanes`) still overrides it, as it overrides the index rule: a CAV that can no longer
 stop before the conflict goes first. HDVs are outside the order: every constraint against an
 HDV stays as it is, and HDVs never yield.

@@ -48,7 +48,7 @@ class Seen(NamedTuple):
     others: np.ndarray  # (n, 4) perceived (x, y, vx, vy) of every vehicle [m, m/s]
     kind: np.ndarray  # (n,) CAV / HDV (:data:`safe_rmm.sim.world.CAV`)
     commits: dict[int, frozenset[int]] | None = None  # world index of a CAV -> lanes it is
-    # committed to (:func:`~safe_rmm.control.crossings.committed_lanes`); None: nobody
+    # committed to (:func:`~safe_rmm.control.commitment.committed_lanes`); None: nobody
     reports: np.ndarray | None = None  # (n, n_lanes) lane-report band half-widths [m] (0: not
     # on that lane; used per ``BarrierConfig.lane_reports``), or None: no reports
     priority: np.ndarray | None = None  # (n,) intent levels of the CAV order
@@ -71,7 +71,7 @@ class Marks(NamedTuple):
 
 
 class Conflict(NamedTuple):
-    """A conflict of a lane with another lane (:func:`~safe_rmm.control.crossings.
+    """A conflict of a lane with another lane (:func:`~safe_rmm.control.road_conflicts.
     lane_conflicts`)."""
 
     other: int  # the other lane

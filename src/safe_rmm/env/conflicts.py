@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_rmm.control.crossings import lane_conflicts
+from safe_rmm.control.road_conflicts import lane_conflicts
 from safe_rmm.env.observation import PER_CONFLICT
 from safe_rmm.sim.world import CAV
 

@@ -209,7 +209,7 @@ def cav_ellipses(env, k: int, robust: bool | None = None, with_binding: bool = F
     epsilon in the frame when ``robust`` (default: the controller is a robust MPC-CBF), else 0.
     """
     from safe_rmm.control.barrier_config import BarrierConfig
-    from safe_rmm.control.crossings import committed_lanes
+    from safe_rmm.control.commitment import committed_lanes
     from safe_rmm.control.neighbours import select
     from safe_rmm.control.selection_inputs import ON_CENTRE, EgoView, Seen, SelectContext
 

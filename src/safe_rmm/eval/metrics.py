@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from safe_rmm.control.barrier_config import BarrierConfig
-from safe_rmm.control.crossings import committed_lanes
+from safe_rmm.control.commitment import committed_lanes
 from safe_rmm.control.neighbours import Selection, select
 from safe_rmm.control.selection_inputs import ON_CENTRE, EgoView, Seen, SelectContext
 from safe_rmm.env.perception import lane_reports
