@@ -16,7 +16,7 @@ from safe_rmm.sim.road import project_points
 
 
 @njit(cache=True)
-def _centre_point(pts, cum, s):
+def centre_point(pts, cum, s):
     """``Lane.position(s)`` (d = 0) on one packed polyline, with the same arithmetic."""
     n = cum.shape[0]
     k = np.searchsorted(cum, s, side="right") - 1
@@ -60,7 +60,7 @@ def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius,
             for q in range(count):
                 s = start if q == 0 else start + q * delta
                 s = min(max(s, 0.0), length)
-                samples[q, 0], samples[q, 1] = _centre_point(pts[a:b], cum[a:b], s)
+                samples[q, 0], samples[q, 1] = centre_point(pts[a:b], cum[a:b], s)
             dd = project_points(samples, pts[ea:eb], cum[ea:eb])[1]
             b_lo = min(b_lo, dd.min() - half)
             b_hi = max(b_hi, dd.max() + half)

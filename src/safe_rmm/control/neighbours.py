@@ -58,8 +58,7 @@ from safe_rmm.control.barrier_config import (
     CaseParams,
 )
 from safe_rmm.control.crossings import mark_crossings
-from safe_rmm.control.lane_reports import _centre_point as centre_point
-from safe_rmm.control.lane_reports import report_bands
+from safe_rmm.control.lane_reports import centre_point, report_bands
 from safe_rmm.control.select_kernels import (
     frame_intervals,
     lane_heading_at,

@@ -26,7 +26,7 @@ def lane_conflicts(road: Road, lane: int) -> tuple[Conflict, ...]:
 
 
 def conflict_table(road: Road, lane: int) -> tuple:
-    """The conflicts of ``lane`` as arrays for :func:`~safe_rmm.control.select_kernels.
+    """The conflicts of ``lane`` as arrays for :func:`~safe_rmm.control.crossing_kernels.
     crossing_candidates` (cached): other lane (k,) int64, s_e, s_o (k,) [m], the sorted other
     lanes (m,) int64 and their widths (m,) [m]."""
     return _cached(road, lane)[2]
