@@ -16,6 +16,9 @@ from safe_rmm.control.mpc_model import _cbf_residual
 from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_slots import _stop_wall, fill_slots
 from safe_rmm.control.select_kernels import (
+    Body,
+    EgoRow,
+    OnLane,
     frame_intervals,
     lane_cases,
     lane_heading_at,
@@ -158,7 +161,8 @@ def test_lane_cases_are_the_numpy_cases():
         args = (s, d, ed, vt, ev, seed % n, 10.0, rng.choice([0.0, -0.3, 0.9, -2.5, 3.0]))
         for changing in (False, True):
             rest = (changing, 3.5, 1.8, 4.5, 60.0, 30.0)
-            got = lane_cases(*args, *rest)
+            ego, body = EgoRow(*args[5:], changing), Body(*rest[1:])
+            got = lane_cases(OnLane(*args[:5]), ego, body)
             assert _same(got, _lane_cases_numpy(*args, *rest)), seed
             hits += [(got == c).any() for c in (PRECEDING, LANE_FRONT, LANE_REAR)]
     assert (hits > 20).all(), hits  # every case drawn
@@ -212,7 +216,8 @@ def test_an_ego_within_on_centre_has_its_lane_as_corridor(inside):
     d_i = -(ON_CENTRE - 0.05) if inside else -(ON_CENTRE + 0.05)
     s, d = np.array([10.0, 30.0]), np.array([0.0, half - 0.5 * ON_CENTRE])
     zero, vt = np.zeros(2), np.array([0.0, 8.0])
-    case = lane_cases(s, d, zero, vt, zero, 0, 10.0, d_i, False, w, width, 4.5, 60.0, 30.0)
+    on, body = OnLane(s, d, zero, vt, zero), Body(w, width, 4.5, 60.0, 30.0)
+    case = lane_cases(on, EgoRow(0, 10.0, d_i, False), body)
     assert list(case) == ([-1, PRECEDING] if inside else [-1, -1])
 
 
@@ -237,12 +242,12 @@ def test_lane_marks_is_project_clip_and_lane_cases(road):
         reports = np.where(rng.random((n, len(road.lanes))) < 0.3, rng.uniform(0.5, 2.0), 0.0)
         used = rng.random(n) < 0.6 if seed % 2 else None
         for changing in (False, True):
-            ego = (seed % n, s_i, d_i, changing)
-            body = (ln.width, 1.8, 4.5, 60.0, 30.0)
+            ego = EgoRow(seed % n, s_i, d_i, changing)
+            body = Body(ln.width, 1.8, 4.5, 60.0, 30.0)
             s, d, _, ed, vt, ev = project(road, lane, z, eps)
             if used is not None:
                 d, ed = _clip_to_reports(road, lane, z, reports, used, d, ed, eps)
-            ref = lane_cases(s, d, ed, vt, ev, *ego, *body)
+            ref = lane_cases(OnLane(s, d, ed, vt, ev), ego, body)
             pack = (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1])))
             got = lane_marks(z, reports, used, pack, lane, eps, ego, body)
             assert _same(got, ref), seed

@@ -60,6 +60,8 @@ from safe_rmm.control.barrier_config import (
 from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.lane_reports import centre_point, report_bands
 from safe_rmm.control.select_kernels import (
+    Body,
+    EgoRow,
     frame_intervals,
     lane_heading_at,
     lane_marks,
@@ -209,8 +211,8 @@ def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
         (road.pts, road.cum, road.offsets, const.radius),
         int(lane),
         const.eps,
-        (int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
-        (float(road.lanes[lane].width), *const.body),
+        EgoRow(int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
+        Body(float(road.lanes[lane].width), *const.body),
     )
     return Marks(case, used)
 

@@ -10,6 +10,8 @@ that signed zeros and NaNs come out the same.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -124,14 +126,47 @@ def _shield_nb(case, ds, sure, only, sign, length):
                 case[j] = -1
 
 
+class OnLane(NamedTuple):
+    """The others on the ego lane, each (n,): perceived arc length ``s`` and offset ``d`` [m],
+    ``ed`` the half-width of the box across the lane [m], ``vt`` / ``ev`` the speed along it
+    and its half-width [m/s]."""
+
+    s: np.ndarray
+    d: np.ndarray
+    ed: np.ndarray
+    vt: np.ndarray
+    ev: np.ndarray
+
+
+class EgoRow(NamedTuple):
+    """The ego as the lane kernels see it: its ``world_index``, arc length ``s`` and offset
+    ``d`` on its lane [m], and whether a lane change is under way (``changing``)."""
+
+    world_index: int
+    s: float
+    d: float
+    changing: bool
+
+
+class Body(NamedTuple):
+    """The lane kernels' geometry [m]: ``lane_width``, the body's ``width`` and ``length``, the
+    look-ahead (``ahead``) and look-back (``rear``) ranges."""
+
+    lane_width: float
+    width: float
+    length: float
+    ahead: float
+    rear: float
+
+
 @njit(cache=True)
-def lane_cases(s, d, ed, vt, ev, ego_index, s_i, d_i, changing, w_lane, width, length, ahead, rear):
+def lane_cases(on, ego, body):
     """Cases (i) and (ii) of every vehicle (-1: none), shielded (module doc of
-    :mod:`~safe_rmm.control.neighbours`): ``s``, ``d`` (n,) perceived arc length and offset on
-    the ego lane [m], ``ed`` the half-width of the box across it, ``vt`` / ``ev`` the speed
-    along it and its half-width [m/s]; the ego at (``s_i``, ``d_i``); ``w_lane`` the lane
-    width, ``width``/``length`` the body [m]; ``ahead`` / ``rear`` the look-ahead / look-back
-    ranges [m]."""
+    :mod:`~safe_rmm.control.neighbours`): ``on`` the others on the ego lane (:class:`OnLane`),
+    ``ego`` (:class:`EgoRow`), ``body`` (:class:`Body`)."""
+    s, d, ed, vt, ev = on
+    ego_index, s_i, d_i, changing = ego
+    w_lane, width, length, ahead, rear = body
     n = s.shape[0]
     half = 0.5 * (w_lane + width)
     # ON_CENTRE is frozen into the cached kernel: after changing it, clear this module's
@@ -179,8 +214,7 @@ def lane_marks(z, reports, used, road, lane, eps, ego, body):
     :func:`~safe_rmm.control.neighbours._lane_marks` did in steps.
 
     ``road`` the packed road (pts, cum, offsets, radius: the error radius [m] of the bands);
-    ``eps`` (4,) the error bounds; ``ego`` (world index, s, d [m], changing); ``body`` (lane
-    width, body width, body length, ahead range, rear range) [m].
+    ``eps`` (4,) the error bounds; ``ego`` (:class:`EgoRow`); ``body`` (:class:`Body`).
     """
     pts, cum, offsets, radius = road
     a, b = offsets[lane], offsets[lane + 1]
@@ -191,11 +225,7 @@ def lane_marks(z, reports, used, road, lane, eps, ego, body):
         xy = np.ascontiguousarray(z[:, :2])
         report_bands(xy, reports, used, lo, hi, lane, pts, cum, offsets, radius, 1.0)
         d, ed = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    index, s_i, d_i, changing = ego
-    w_lane, width, length, ahead, rear = body
-    return lane_cases(
-        p[0], d, ed, p[4], p[5], index, s_i, d_i, changing, w_lane, width, length, ahead, rear
-    )
+    return lane_cases(OnLane(p[0], d, ed, p[4], p[5]), ego, body)
 
 
 @njit(cache=True)
