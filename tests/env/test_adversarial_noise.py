@@ -118,7 +118,6 @@ def test_robust_mpc_keeps_the_cav_order_through_a_crossing_under_adv_ctrl():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open (issue 18): a late yield brakes into the zone")
 def test_robust_mpc_survives_adv_ctrl_when_held_up_before_a_committed_crossing():
     """Found by reproduce's adv_ctrl column (docs/reference's evaluation episodes, seed 0):
     every robust method and RULE collide on episode 1355359843 from a spawn inside the safe set
@@ -127,12 +126,17 @@ def test_robust_mpc_survives_adv_ctrl_when_held_up_before_a_committed_crossing()
     the constraint of crossing HDV 3, which slows it (8.6 -> 6.2 m/s by 1.6 s); then it can
     no longer clear ahead of 4, whose constraint returns, the QP is infeasible from 1.8 s,
     and the fallback stops it at y = -7.67 m with its nose in 4's path; 4 hits it at 3.39 s.
-    Strict xfail: it fails (and must lose its mark) once the controller survives it."""
+    The two zones (s = 86.75 and 97.25 m on CAV 1's lane) do not overlap, but CAV 1 could not
+    stop between them after clearing the first: with ``barrier.cross_chain_stop`` they are one
+    block, and CAV 1 stops before it while it still can (negative control: without it, the
+    collision)."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.settings import load_config
 
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1355359843)
-    assert not rec.collided, rec.collisions
+    for stop, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection", None, (f"barrier.cross_chain_stop={stop}",))
+        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1355359843)
+        assert rec.collided == collides, (stop, rec.collisions)

@@ -1,7 +1,7 @@
-"""``reproduce``'s cells phase without evaluating: the cell keys (pinned: the values 049c2b2
-computed, whose cells docs/reference holds; an added column's key as computed when columns got
-files of their own), what changes them, and that a cell file is read back while its key holds
-and redone, and rewritten, when it does not.
+"""``reproduce``'s cell keys without evaluating (pinned: the values since the last change of
+the robust controller's defaults, ``barrier.cross_chain_stop``; an added column's own key),
+what changes them, and that a cell file is read back while its key holds and redone, and
+rewritten, when it does not.
 
 A config field added without joining its section's ``LATER_FIELDS`` changes every key, so
 every saved cell is evaluated again (the pins fail first)."""
@@ -23,9 +23,12 @@ from .test_run_identity import SAVED
 
 PAPER_NOISES = ("none", "rand", "err_v", "err_t")
 RULE = {"policy": "rule", "method": "rule"}
-RULE_KEY, LEARNED_KEY = "c4a1e6ab10ea7d2f", "bc1d67a02904d444"  # computed at 049c2b2
-RULE_ADV_KEY = "7c6290f6ca326830"  # the adv_policy column's own file (cf77ff2)
-PAPER_RULE_KEYS = {"intersection": "a136452c01096954", "highway": "e465d41e1c9489b0"}  # 049c2b2
+# Since barrier.cross_chain_stop (the robust controller changed, so cells saved before it are
+# evaluated again; 049c2b2 to then: c4a1e6ab10ea7d2f, bc1d67a02904d444, a136452c01096954,
+# e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column)
+RULE_KEY, LEARNED_KEY = "cce2b3456fb45ac6", "7dad84fce9d43d99"
+RULE_ADV_KEY = "ca3d699773ae30d5"  # the adv_policy column's own file
+PAPER_RULE_KEYS = {"intersection": "cdd04ef98397667e", "highway": "490c52d001dc1741"}
 
 
 @pytest.fixture
@@ -53,7 +56,7 @@ def test_the_cell_keys_are_the_ones_the_saved_cells_carry(tmp_path, cfg, run):
     assert cell_key(plan, cfg, RULE, PAPER_NOISES) == RULE_KEY  # the paper's columns: old keys
     assert cell_key(plan, cfg, RULE, ("adv_policy",)) == RULE_ADV_KEY
     assert cell_key(plan, cfg, run[1]) == LEARNED_KEY
-    paper = Plan(out=tmp_path, budget=PAPER)  # the RULE cells of docs/reference
+    paper = Plan(out=tmp_path, budget=PAPER)
     for scenario, key in PAPER_RULE_KEYS.items():
         ((_, scenario_cfg, _, labels),) = targets(paper, scenario, "rule", {})
         assert cell_key(paper, scenario_cfg, labels) == key, scenario

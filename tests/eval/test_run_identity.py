@@ -43,6 +43,8 @@ def test_a_later_field_away_from_its_default_changes_the_identity():
 def _other(default, annotation):
     """A valid value other than ``default`` (another choice of a Literal, one more, halved, or
     1 for a zero)."""
+    if isinstance(default, bool):
+        return not default
     if isinstance(default, str):
         return next(c for c in get_args(annotation) if c != default)
     if isinstance(default, int):

@@ -76,6 +76,12 @@ class CaseParams(Frozen):
         return ((hxi + hxj) / (self.a * self.v0)) ** 2 + ((hyi + hyj) / (self.b * self.v0)) ** 2
 
 
+# Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
+# has its default, so that the runs saved before it existed keep theirs (their policies play
+# under the controller as it is now; evaluation cells are keyed on it and so redone).
+LATER_FIELDS = ("cross_chain_stop",)
+
+
 class BarrierConfig(Frozen):
     """Barrier shapes, robustness and neighbour selection of the MPC-CBF controllers."""
 
@@ -120,6 +126,11 @@ class BarrierConfig(Frozen):
         description="case iii with HDVs: conflict zones that overlap on the ego lane (no "
         "standing room between them) are one decision (crossings.chain_blocks): the ego "
         "goes ahead of all their HDVs or stops before the first",
+    )
+    cross_chain_stop: bool = Field(
+        True,
+        description="with cross_chain: zones closer than the ego's stopping distance at its "
+        "speed are one block too (no room to stop between them after clearing the first)",
     )
     merge_accel: float = Field(
         2.0, gt=0, description="ego acceleration assumed after a merge [m/s^2]"

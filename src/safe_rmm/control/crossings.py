@@ -227,8 +227,9 @@ def _chain(
     if not cfg.cross_chain:
         return {}, set()
     clr = cfg.zone_clear
+    room = stop_distance(ego.v, ctx.vehicle) if cfg.cross_chain_stop else 0.0
     zones = {
-        c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr)
+        c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr + room)
         for j, c, _a, _ok in cands
         if kind[j] != CAV or not _cav_first(ego, seen, cfg, j)
     }

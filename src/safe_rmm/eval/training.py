@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 from safe_rmm.config import ConfigError, Frozen, validate
+from safe_rmm.control.barrier_config import LATER_FIELDS as LATER_BARRIER
+from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.env.noise import LATER_FIELDS as LATER_NOISE
 from safe_rmm.env.noise import NoiseConfig
 from safe_rmm.env.observation import n_features, noise_scale
@@ -67,6 +69,7 @@ def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
 LATER: dict[str, tuple[type[Frozen], tuple[str, ...]]] = {
     "train": (TrainConfig, LATER_TRAIN),
     "noise": (NoiseConfig, LATER_NOISE),
+    "barrier": (BarrierConfig, LATER_BARRIER),
 }
 """Per section: its config class and the fields added after runs were saved."""
 
