@@ -109,9 +109,10 @@ def _write_manifest(plan: Plan) -> None:
 
 def write_outputs(plan: Plan, cells: list[dict], runs: dict) -> list[Path]:
     """Tables, figures and (optionally) one rendered conflict episode per method/scenario."""
-    from safe_rmm.eval.figures import noise_comparison, training_figures
+    from safe_rmm.eval.noise_figure import noise_comparison
     from safe_rmm.eval.table_pairs import write_pairs
     from safe_rmm.eval.tables import write_tables
+    from safe_rmm.eval.training_curves import training_figures
 
     written = list(write_tables(cells, plan.out)) + write_pairs(cells, plan.out)
     fig = plan.out / "figures"

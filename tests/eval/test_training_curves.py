@@ -1,31 +1,25 @@
-"""Figures write non-empty PNGs from fixture logs and cells; smoothing and bands are right."""
+"""Training and validation curves (eval/training_curves.py) write non-empty PNGs from fixture
+logs and validation files; smoothing and bands are right; the figures say what they show."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from PIL import Image
 
-from safe_rmm.eval.figures import (
+from safe_rmm.eval import training_curves as training_curves_module
+from safe_rmm.eval.training_curves import (
     curve_band,
     episode_series,
     load_log,
     moving_average,
-    noise_comparison,
     training_curves,
     training_figures,
+    validation_curves,
+    validation_series,
 )
 
 from .cells import write_log
-
-
-def _png(path) -> tuple[int, int]:
-    assert path.exists() and path.stat().st_size > 2000
-    with Image.open(path) as img:
-        assert img.format == "PNG"
-        arr = np.asarray(img.convert("RGB"))
-    assert arr.std() > 5  # something is drawn, not a blank canvas
-    return arr.shape[:2]
+from .figure_texts import figure_texts, png_shape
 
 
 def test_moving_average_matches_a_loop():
@@ -62,7 +56,7 @@ def test_training_curves_from_run_folders_and_lists(tmp_path):
     assert len(rows) == 40 and rows[3]["episode"] == 3
     assert episode_series(rows) == pytest.approx([r["efficiency_return"] for r in rows])
     out = training_curves(runs, tmp_path / "figures" / "training_intersection.png", window=5)
-    h, w = _png(out)
+    h, w = png_shape(out)
     assert w > h > 100
     # loaded per-episode lists (rows or plain numbers), a single seed, band = std
     lists = {
@@ -76,17 +70,10 @@ def test_training_curves_from_run_folders_and_lists(tmp_path):
     )
     assert [p.name for p in paths] == ["training_highway.png", "training_intersection.png"]
     for p in paths:
-        _png(p)
-
-
-def test_noise_comparison(single_seed_cells, multi_seed_cells, tmp_path):
-    _png(noise_comparison(single_seed_cells, tmp_path / "noise.png"))  # with missing cells
-    _png(noise_comparison(multi_seed_cells, tmp_path / "noise_seeds.png"))
+        png_shape(p)
 
 
 def test_validation_curves_from_validation_csv(tmp_path):
-    from safe_rmm.eval.figures import validation_curves, validation_series
-
     runs = {"safe_rmm": [], "safe_mm": [tmp_path / "no_validation"]}
     for s in range(3):
         d = tmp_path / f"rmm_{s}"
@@ -103,32 +90,19 @@ def test_validation_curves_from_validation_csv(tmp_path):
     ep, val, best = validation_series(runs["safe_rmm"][2])
     assert ep.tolist() == [20, 40, 60] and val[1] == 4.5 and best == 40  # a tie keeps 40
     assert validation_series(tmp_path / "no_validation")[0].size == 0
-    _png(validation_curves(runs, tmp_path / "validation.png"))
+    png_shape(validation_curves(runs, tmp_path / "validation.png"))
     assert validation_curves({"safe_mm": runs["safe_mm"]}, tmp_path / "none.png") is None
     assert not (tmp_path / "none.png").exists()
 
 
-def _texts(monkeypatch, draw) -> str:
-    """Every text of the figure ``draw()`` makes (titles, labels, legend, footnotes)."""
-    from safe_rmm.eval import figures
-
-    seen = []
-    monkeypatch.setattr(figures, "_save", lambda fig, out: seen.append(fig) or out)
-    draw()
-    fig = seen[0]
-    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
-    return " ".join(texts)
-
-
-def test_figures_say_what_they_show(monkeypatch, single_seed_cells, multi_seed_cells):
-    text = _texts(monkeypatch, lambda: noise_comparison(single_seed_cells, "x.png"))
-    assert "collision episodes (of 10)" in text  # the fixture cells hold 10 episodes
-    assert "bars: one training seed" in text and "Clopper-Pearson" in text
-    text = _texts(monkeypatch, lambda: noise_comparison(multi_seed_cells, "x.png"))
-    assert "bars: mean over training seeds" in text
+def test_training_curves_say_what_they_show(monkeypatch):
     one = {"mp": [[1.0, 2.0, 3.0]]}
-    text = _texts(monkeypatch, lambda: training_curves(one, "x.png", window=2))
+    text = figure_texts(
+        monkeypatch, training_curves_module, lambda: training_curves(one, "x.png", window=2)
+    )
     assert "one training seed per method" in text and "band" not in text
     three = {"mp": [[1.0, 2.0], [2.0, 3.0], [0.0, 1.0]]}
-    text = _texts(monkeypatch, lambda: training_curves(three, "x.png", window=2))
+    text = figure_texts(
+        monkeypatch, training_curves_module, lambda: training_curves(three, "x.png", window=2)
+    )
     assert "band: min-max" in text and "MP (3 seeds)" in text
