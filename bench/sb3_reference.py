@@ -50,7 +50,7 @@ from safe_rmm.eval.stats import bootstrap_mean_ci
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.generic import train
 from safe_rmm.marl.rollout import play_episode
-from safe_rmm.marl.run import training_seed, validation_seeds
+from safe_rmm.marl.run_seeds import training_seed, validation_seeds
 from safe_rmm.provenance import versions
 
 ROOT = Path(__file__).resolve().parents[1]

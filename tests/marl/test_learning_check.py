@@ -24,7 +24,7 @@ from slot_env import SlotEnv, SlotSpec
 
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.generic import train
-from safe_rmm.marl.run import validation_seeds
+from safe_rmm.marl.run_seeds import validation_seeds
 
 AGENTS = 2
 UPDATES = 30  # 95 % was first reached after 12, 10 and 4 updates (seeds 0, 1, 2)

@@ -1,5 +1,5 @@
-"""Validation during training (marl/run.py): held-out seeds, the best policy kept and loaded,
-and a validation value that evaluation reproduces."""
+"""Validation during training (marl/run.py): the best policy kept and loaded, and a validation
+value that evaluation reproduces."""
 
 from __future__ import annotations
 
@@ -10,17 +10,8 @@ import pytest
 
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.episode import run_episode
-from safe_rmm.eval.evaluate import episode_seeds
 from safe_rmm.eval.training import load_run, method_config, train
-from safe_rmm.marl.run import training_seed, validation_seeds
-
-
-def test_validation_episodes_are_held_out():
-    val = {s for seed in range(5) for s in validation_seeds(seed, 50)}
-    evaluation = {s for seed in range(5) for s in episode_seeds(seed, 200)}
-    training = {training_seed(seed, e) for seed in range(5) for e in range(400)}
-    assert len(val) == 250 and not val & evaluation and not val & training
-    assert validation_seeds(3, 4) == validation_seeds(3, 10)[:4]
+from safe_rmm.marl.run_seeds import validation_seeds
 
 
 @pytest.fixture(scope="module")

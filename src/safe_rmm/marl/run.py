@@ -1,14 +1,15 @@
-"""A training run in a folder: rollouts, updates, logs, checkpoints and resume.
+"""A training run in a folder: rollouts, updates, validation, checkpoints and resume.
 
 Layout of ``out/``: ``config.json`` (resolved config), ``manifest.json`` (seed, versions, git
 commit), ``log.jsonl`` (one row per episode, with its update's statistics and diagnostics:
-:mod:`~safe_rmm.marl.diagnostics`), ``log.csv`` (the scalar columns of ``LOG_FIELDS``), ``tb/``
-(TensorBoard: the episodes' returns under ``train/``, every statistic of an update under
-``update/``), and
-``checkpoints/``. Before the first update, every ``validate_every`` episodes and after the last,
-the greedy policy plays the same ``validate_episodes`` held-out episodes
-(:func:`validation_seeds`); their mean efficiency return goes to ``validation.csv`` and
-TensorBoard, and the best policy so far is kept as ``checkpoints/best`` (what evaluation loads).
+:mod:`~safe_rmm.marl.diagnostics`), ``log.csv`` (its scalar columns), ``validation.csv`` (these
+logs: :mod:`~safe_rmm.marl.run_logs`), ``tb/`` (TensorBoard: the episodes' returns under
+``train/``, every statistic of an update under ``update/``), and ``checkpoints/``. Before the
+first update, every ``validate_every`` episodes and after the last, the greedy policy plays the
+same ``validate_episodes`` held-out episodes (:func:`~safe_rmm.marl.run_seeds.validation_seeds`;
+the training episodes' seeds are :func:`~safe_rmm.marl.run_seeds.training_seed`); their mean
+efficiency return goes to ``validation.csv`` and TensorBoard, and the best policy so far is kept
+as ``checkpoints/best`` (what evaluation loads).
 The initial policy takes part, so a run whose training never beats it keeps it.
 ``resume=True`` restarts from the newest checkpoint that verifies, truncates the logs to it,
 and continues; the result equals that of an uninterrupted run. SIGINT/SIGTERM stop the run at
@@ -17,7 +18,6 @@ the next safe point with a checkpoint (:meth:`TrainingRun.run`).
 
 from __future__ import annotations
 
-import csv
 import json
 import signal
 from pathlib import Path
@@ -30,62 +30,10 @@ from safe_rmm.errors import Interrupted, SolveInterrupted
 from safe_rmm.marl import checkpoint
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.executors import make_executor
+from safe_rmm.marl.run_logs import append_log, append_validation, truncate_logs
+from safe_rmm.marl.run_seeds import training_seed, validation_seeds
 from safe_rmm.marl.trainer import Learner
 from safe_rmm.stop import StopSignals
-
-LOG_FIELDS = (
-    "episode",
-    "seed",
-    "return",
-    "efficiency_return",
-    "collisions",
-    "collided",
-    "fallback_rate",
-    "success",
-    "steps",
-    "kappa",
-    "eps",
-    "value_loss",
-    "policy_loss",
-    "q_loss",
-    "reg",
-    "entropy",
-    "approx_kl",
-    "kl_final",
-    "clip_frac",
-    "explained_variance",
-    "explained_variance_after",
-    "kl_to_init",
-    "greedy_as_init",
-)
-
-
-TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
-VALIDATION_STREAM = 2  # spawn key of the validation episodes
-VALIDATION_FIELDS = (
-    "episode",
-    "efficiency_return",
-    "return",
-    "collisions",
-    "fallback_rate",
-    "best",
-)
-
-
-def training_seed(seed: int, episode: int) -> int:
-    """Seed of training episode ``episode`` of a run seeded ``seed``: a child stream of
-    ``SeedSequence(seed)``, so that it never repeats an evaluation episode seed
-    (:func:`~safe_rmm.eval.evaluate.episode_seeds` draws from the root; ``SeedSequence([seed,
-    0])`` would have repeated the first of them)."""
-    ss = np.random.SeedSequence(seed, spawn_key=(TRAINING_STREAM, episode))
-    return int(ss.generate_state(1)[0])
-
-
-def validation_seeds(seed: int, n: int) -> list[int]:
-    """The ``n`` held-out episode seeds of every validation of a run seeded ``seed`` (their own
-    child stream: neither training nor evaluation episodes)."""
-    ss = np.random.SeedSequence(seed, spawn_key=(VALIDATION_STREAM,))
-    return [int(x) for x in ss.generate_state(n)]
 
 
 class TrainingRun:
@@ -140,7 +88,7 @@ class TrainingRun:
         self.episode = record["episode"]
         self.best = record.get("best")
         self.due_validation = bool(record.get("validation_due", False))
-        self._truncate_logs(self.episode)
+        truncate_logs(self.out, self.episode)
         return True
 
     def _tensors(self) -> tuple[dict, dict]:
@@ -186,44 +134,7 @@ class TrainingRun:
             checkpoint.save_best(
                 self.out / "checkpoints", self.episode, tensors, {**record, "best": self.best}
             )
-        path = self.out / "validation.csv"
-        new = not path.exists()
-        with open(path, "a", newline="") as fh:
-            w = csv.DictWriter(fh, VALIDATION_FIELDS)
-            if new:
-                w.writeheader()
-            w.writerow(row)
-
-    # ---------------------------------------------------------------- logs
-    def _truncate_logs(self, episode: int) -> None:
-        for name in ("log.jsonl", "log.csv"):
-            path = self.out / name
-            if not path.exists():
-                continue
-            lines = path.read_text().splitlines(keepends=True)
-            keep = lines[: episode + (1 if name.endswith(".csv") else 0)]
-            path.write_text("".join(keep))
-        path = self.out / "validation.csv"
-        if path.exists():
-            lines = path.read_text().splitlines(keepends=True)
-            keep = [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= episode]
-            path.write_text("".join(lines[:1] + keep))
-
-    def _log(self, rows: list[dict], writer, update: dict) -> None:
-        csv_path = self.out / "log.csv"
-        new = not csv_path.exists()
-        with open(self.out / "log.jsonl", "a") as js, open(csv_path, "a", newline="") as cf:
-            w = csv.DictWriter(cf, LOG_FIELDS, extrasaction="ignore")
-            if new:
-                w.writeheader()
-            for row in rows:
-                js.write(json.dumps(row) + "\n")
-                w.writerow(row)
-                for k in ("return", "efficiency_return", "collisions", "fallback_rate"):
-                    if k in row:
-                        writer.add_scalar(f"train/{k}", row[k], row["episode"])
-        for k, v in update.items():  # once per update, at its first episode
-            writer.add_scalar(f"update/{k}", v, rows[0]["episode"])
+        append_validation(self.out, row)
 
     # ----------------------------------------------------------------- run
     def run(self, resume: bool = False) -> Path:
@@ -240,7 +151,7 @@ class TrainingRun:
         if not resumed:
             self.episode, self.best = 0, None
             self.due_validation = bool(self.cfg.validate_every)
-            self._truncate_logs(0)
+            truncate_logs(self.out, 0)
             (self.out / "checkpoints" / "best.json").unlink(missing_ok=True)
         self.out.mkdir(parents=True, exist_ok=True)
         for name, record in self.files.items():
@@ -296,7 +207,7 @@ class TrainingRun:
             {"episode": self.episode + k, "seed": r.seed, **r.stats, **stats}
             for k, r in enumerate(results)
         ]
-        self._log(rows, writer, stats)
+        append_log(self.out, rows, writer, stats)
         self.episode += n
         bar.update(n)
         bar.set_postfix(eff=f"{np.mean([r.stats['efficiency_return'] for r in results]):.2f}")
