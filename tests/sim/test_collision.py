@@ -1,4 +1,4 @@
-"""Oriented-rectangle collision checks and the substep collision detection of ``advance``."""
+"""Oriented-rectangle collision checks (``safe_rmm.sim.collision``)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ from hypothesis import strategies as st
 from numba import njit
 
 from safe_rmm.sim.collision import _corners, overlap_matrix, overlaps, rect_overlap
-from safe_rmm.sim.dynamics import VehicleConfig, truth_substep
-from safe_rmm.sim.world import advance
 
 L, W = 4.5, 1.8
 
@@ -214,151 +212,6 @@ def test_overlap_matrix_upper_triangle():
     assert not overlap_matrix(state, length, width)[0, 1]
 
 
-# ------------------------------------------------------------------ advance (substep checks)
-SPEED = 30.0
-TICK, SUB = 0.05, 0.01
-
-
-def crossing_state(lead: float, offset: float) -> np.ndarray:
-    """Vehicle 0 drives +x on y = 0 from x = -lead; vehicle 1 drives +y on x = 0 from
-    y = -lead - offset. Both axis aligned, so they overlap iff the relative position
-    (-u, u - offset), u = 30 t - lead, lies in the 6.3 m x 6.3 m box: u in
-    [offset - 3.15, 3.15]."""
-    return np.array(
-        [[-lead, 0.0, 0.0, SPEED, 0.0, 0.0], [0.0, -lead - offset, np.pi / 2, SPEED, 0.0, 0.0]]
-    )
-
-
-def positions_at(t: float, lead: float, offset: float) -> np.ndarray:
-    st_ = crossing_state(lead, offset)
-    st_[0, 0] += SPEED * t
-    st_[1, 1] += SPEED * t
-    return st_
-
-
-def run_advance(state, duration, tick=TICK, sub=SUB, cfg=None):
-    cfg = cfg or VehicleConfig(v_max=40.0)
-    n = len(state)
-    length, width = np.full(n, cfg.length), np.full(n, cfg.width)
-    touching = np.zeros((n, n), dtype=np.bool_)
-    cmds = np.zeros((n, 2))
-    events, t = [], 0.0
-    n_sub = int(round(tick / sub))
-    for _ in range(int(round(duration / tick))):
-        rows = advance(state, cmds, cfg.truth_params(), sub, n_sub, length, width, touching, t)
-        events.extend(rows.tolist())
-        t += tick
-    return events, touching
-
-
-def test_fast_crossing_caught_between_control_ticks():
-    lead, offset = 10.0, 5.7
-    half = 0.5 * (L + W)
-    t_in, t_out = (lead + offset - half) / SPEED, (lead + half) / SPEED
-    assert 0 < t_out - t_in < TICK
-    # sanity: a checker that only looked at control ticks would miss this collision
-    ticks = np.arange(0.0, 1.0 + 1e-9, TICK)
-    length, width = np.full(2, L), np.full(2, W)
-    assert not any(
-        overlap_matrix(positions_at(t, lead, offset), length, width).any() for t in ticks
-    )
-    assert any(
-        overlap_matrix(positions_at(t, lead, offset), length, width).any()
-        for t in np.arange(0.0, 1.0, SUB)
-    )
-    events, touching = run_advance(crossing_state(lead, offset), 1.0)
-    assert len(events) == 1
-    i, j, t, rel = events[0]
-    assert (i, j) == (0, 1)
-    assert t_in - 1e-9 <= t <= t_in + SUB + 1e-9  # the first substep inside the overlap window
-    assert rel == pytest.approx(SPEED * np.sqrt(2))
-    assert not touching[0, 1]  # they have separated again by the end
-
-
-def test_collision_onset_recorded_once():
-    """Vehicle 1 drives through a stopped vehicle 0 (no crash handling inside ``advance``):
-    the overlap lasts many substeps and ticks, but there is one onset."""
-    state = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [-10.0, 0.5, 0.0, 5.0, 0.0, 0.0]])
-    events, _ = run_advance(state, 4.0)
-    assert len(events) == 1
-    i, j, t, rel = events[0]
-    assert (i, j) == (0, 1)
-    assert t == pytest.approx((10.0 - L) / 5.0, abs=SUB + 1e-9)
-    assert rel == pytest.approx(5.0)
-
-
-def test_new_onset_after_separation_and_several_pairs():
-    """A fast vehicle passes through two stopped ones in turn: one onset per pair."""
-    state = np.array(
-        [
-            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [20.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [-10.0, 0.0, 0.0, 10.0, 0.0, 0.0],
-        ]
-    )
-    events, _ = run_advance(state, 4.0)
-    pairs = [(int(e[0]), int(e[1])) for e in events]
-    assert pairs == [(0, 2), (1, 2)]
-    assert events[0][2] < events[1][2]
-    # a pair that separates and meets again counts twice: vehicle 0 drives two laps of a
-    # 10 m circle through vehicle 1, stopped on the far side
-    cfg = VehicleConfig(v_max=40.0, accel_lag=0.0, steer_lag=0.0, steer_rate_max=1e9)
-    r = cfg.wheelbase / 0.2  # 10 m turning radius
-    state = np.array(
-        [[0.0, 0.0, 0.0, 10.0, 0.0, 0.2], [0.0, 2 * r, np.pi / 2, 0.0, 0.0, 0.0]]
-    )  # stopped on the far side
-    n = 2
-    length, width = np.full(n, cfg.length), np.full(n, cfg.width)
-    touching = np.zeros((n, n), dtype=np.bool_)
-    cmds = np.array([[0.0, 0.2], [0.0, 0.0]])
-    lap = 2 * np.pi * r / 10.0
-    rows = advance(
-        state,
-        cmds,
-        cfg.truth_params(),
-        SUB,
-        int(round(2 * lap / SUB)) + 10,
-        length,
-        width,
-        touching,
-        0.0,
-    )
-    assert len(rows) == 2
-    assert rows[1, 2] - rows[0, 2] == pytest.approx(lap, abs=2 * SUB)
-
-
-def test_advance_without_collisions_returns_empty():
-    state = np.array([[0.0, 0.0, 0.0, 10.0, 0.0, 0.0], [0.0, 3.75, 0.0, 10.0, 0.0, 0.0]])
-    events, touching = run_advance(state, 2.0)
-    assert events == []
-    assert not touching.any()
-
-
-def test_advance_agrees_with_rect_overlap():
-    """``advance`` reports an onset for exactly the pairs ``rect_overlap`` calls overlapping
-    (stationary vehicles, one substep), corner contacts included."""
-    rng = np.random.default_rng(3)
-    cfg = VehicleConfig()
-    for _ in range(300):
-        psi = rng.uniform(-np.pi, np.pi)
-        c, s = np.cos(psi), np.sin(psi)
-        off = np.array([c * L - s * W, s * L + c * W]) * rng.choice([1.0, 1.002, 0.9])
-        state = np.array([[0.0, 0.0, psi, 0, 0, 0], [off[0], off[1], psi, 0, 0, 0]])
-        expected = hit(state[0, :3].tolist() + [L, W], state[1, :3].tolist() + [L, W])
-        rows = advance(
-            state,
-            np.zeros((2, 2)),
-            cfg.truth_params(),
-            SUB,
-            1,
-            np.full(2, L),
-            np.full(2, W),
-            np.zeros((2, 2), dtype=np.bool_),
-            0.0,
-        )
-        assert len(rows) == int(expected)
-
-
 @njit
 def _corners_reference(x, y, psi, length, width):
     """The corners as first written, (4, 2) by a sign loop: the reference of the tuple form."""
@@ -380,28 +233,3 @@ def test_corners_equal_the_reference_bit_for_bit():
         length, width = rng.uniform(1, 6), rng.uniform(0.5, 3)
         got = np.array(_corners(x, y, psi, length, width))
         assert got.tobytes() == _corners_reference(x, y, psi, length, width).tobytes()
-
-
-def test_substep_loop_equals_truth_substep_per_vehicle():
-    """advance_into runs the truth model on scalars; the per-vehicle public kernel agrees."""
-    rng = np.random.default_rng(1)
-    params = VehicleConfig().truth_params()
-    n = 5
-    state = np.column_stack(
-        [
-            rng.uniform(0, 200, n),
-            rng.uniform(0, 200, n),
-            rng.uniform(-3, 3, n),
-            rng.uniform(0, 20, n),
-            rng.uniform(-5, 3, n),
-            rng.uniform(-0.5, 0.5, n),
-        ]
-    )
-    cmds = np.column_stack([rng.uniform(-6, 4, n), rng.uniform(-0.7, 0.7, n)])
-    ref = state.copy()
-    sizes = np.full(n, 0.1)  # tiny bodies far apart: no collisions
-    advance(state, cmds, params, 0.01, 25, sizes, sizes, np.zeros((n, n), dtype=np.bool_), 0.0)
-    for _ in range(25):
-        for i in range(n):
-            truth_substep(ref, i, cmds[i, 0], cmds[i, 1], params, 0.01)
-    assert state.tobytes() == ref.tobytes()

@@ -24,8 +24,9 @@ from safe_rmm.control.base import FastLaw
 from safe_rmm.control.planner import Planner, finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import HdvDrivers, hdv_kernel
-from safe_rmm.sim.world import World, geometry
-from safe_rmm.sim.world import tick as truth_tick
+from safe_rmm.sim.physics import geometry
+from safe_rmm.sim.physics import tick as truth_tick
+from safe_rmm.sim.world import World
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ SUMO steps once per control tick; our physics substeps run inside it. Over one t
    constant acceleration along the chord (SUMO's ballistic update moves a vehicle by
    (v0 + v1) / 2 * dt, so this is exact for straight motion), linear heading.
 4. :func:`check_path` runs our separating-axis check on every substep's true states, recording
-   collision onsets exactly as ``safe_rmm.sim.world.advance_into`` does.
+   collision onsets exactly as ``safe_rmm.sim.physics.advance_into`` does.
 
 :func:`sumo_poses` and :func:`hdv_rows` convert between our rows and SUMO's front-bumper,
 compass-degree poses (:mod:`safe_rmm.sumo.coords`).
@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.sim.dynamics import truth_substep
-from safe_rmm.sim.world import record_onsets
+from safe_rmm.sim.physics import record_onsets
 from safe_rmm.sumo.coords import from_sumo, to_sumo, unwrap_near
 
 
