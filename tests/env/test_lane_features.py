@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 import safe_rmm
+from safe_rmm.env.lane_features import lane_features
 from safe_rmm.env.observation import (
     LANES,
     PER_LANE,
     ObservationConfig,
-    lane_features,
     n_base,
     n_features,
     noise_scale,

@@ -1,7 +1,7 @@
 """The conflict block of the observation (``observation.conflict_features``): what a CAV needs
 to decide its right-of-way intent (:mod:`safe_rmm.control.order`).
 
-For each of the k observed vehicles (the slots of :func:`~safe_rmm.env.observation.observe`),
+For each of the k observed vehicles (the slots of :func:`~safe_rmm.env.base_features.observe`),
 ``PER_CONFLICT`` features:
 
 0. it shares a conflict point ahead with the ego: the nearest point of the ego's lane with a

@@ -14,16 +14,10 @@ import numpy as np
 from numba import njit
 
 from safe_rmm.control.planner import action_masks
+from safe_rmm.env.base_features import ego_features, observe_kernel
 from safe_rmm.env.conflicts import conflict_block
-from safe_rmm.env.observation import (
-    N_EGO,
-    PER_OTHER,
-    ObservationConfig,
-    ego_features,
-    lane_features,
-    lat_scale,
-    observe_kernel,
-)
+from safe_rmm.env.lane_features import lane_features
+from safe_rmm.env.observation import N_EGO, PER_OTHER, ObservationConfig, lat_scale
 from safe_rmm.env.perception import Percept
 
 STATE_PER_VEHICLE = 9  # critic_state's features per vehicle
@@ -121,7 +115,7 @@ def agent_view(
     ``cav_idx`` on stay the same all episode (see :func:`view_constants`); the lane facts
     (``speed_limit``, ``stop_s``, ``left``, ``right``, ``change_lo``, ``change_hi``) are
     (n_lanes,) arrays; the remaining arguments are those of :func:`ego_features`,
-    :func:`observe` and :func:`~safe_rmm.control.planner.action_masks`.
+    :func:`~safe_rmm.env.base_features.observe` and :func:`~safe_rmm.control.planner.action_masks`.
 
     Returns:
         progress (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav,
@@ -191,7 +185,7 @@ def agent_view(
 
 
 def lane_block(cfg: ObservationConfig, world, lanes, percept: Percept) -> np.ndarray:
-    """:func:`~safe_rmm.env.observation.lane_features` of every CAV (n_cav, 9) from the lane
+    """:func:`~safe_rmm.env.lane_features.lane_features` of every CAV (n_cav, 9) from the lane
     reports of ``percept``; ``lanes`` is the road's :class:`~safe_rmm.control.lanes.LaneTable`."""
     on_lane = _reported(percept)
     idx = world.cav_idx
