@@ -35,13 +35,13 @@ def test_cavs_come_from_every_arm_and_hdvs_never_follow_a_cav():
 
 
 def test_the_negative_control_finds_hdvs_behind_cavs_without_the_redraw():
-    from safe_rmm.scenarios import intersection
+    from safe_rmm.scenarios import intersection_spawn
 
     cfg = IntersectionDenseConfig(n_hdvs=4)
     layout = SCENARIOS["intersection_dense"].layout(cfg)
     approach = {lane: (arm, i) for (arm, i, _), lane in layout.index.items()}
     raw = [
-        intersection.spawn(
+        intersection_spawn.spawn(
             cfg, layout.road, layout.index, np.random.default_rng(s), 4.5, 1.8, 3.924
         )
         for s in range(40)

@@ -15,6 +15,7 @@ from safe_rmm.sim.dynamics import VehicleConfig
 
 VC = VehicleConfig()
 CAPS = {"intersection": {"n_cavs": 8, "n_hdvs": 6}, "highway": {"n_cavs": 8, "n_hdvs": 10}}
+SPAWN_MODULE = {"intersection": "intersection_spawn", "highway": "highway"}  # where spawn() is
 
 
 def _caps_of(cls) -> dict:
@@ -57,7 +58,7 @@ def test_defaults_never_use_the_fallback(name, monkeypatch):
         calls.append(1)
         return real(*args, **kwargs)
 
-    mod = __import__(f"safe_rmm.scenarios.{name}", fromlist=["x"])
+    mod = __import__(f"safe_rmm.scenarios.{SPAWN_MODULE[name]}", fromlist=["x"])
     monkeypatch.setattr(mod, "place_one_by_one", spy)
     scen = SCENARIOS[name]
     cfg = scen.config_cls()

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safe_rmm.scenarios import highway, intersection, intersection_dense
+from safe_rmm.scenarios import highway, intersection, intersection_dense, intersection_spawn
 from safe_rmm.scenarios.base import Signal, Spawn
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
@@ -47,7 +47,7 @@ class Intersection(Scenario):
         return Layout(road, intersection.signal(cfg, index), index)
 
     def spawn(self, cfg, layout, rng, vehicle):
-        return intersection.spawn(
+        return intersection_spawn.spawn(
             cfg, layout.road, layout.index, rng, vehicle.length, vehicle.width, vehicle.a_max
         )
 

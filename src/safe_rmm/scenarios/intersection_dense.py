@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from safe_rmm.config import ConfigError
-from safe_rmm.scenarios import intersection
+from safe_rmm.scenarios import intersection_spawn
 from safe_rmm.scenarios.base import Signal, Spawn
 from safe_rmm.scenarios.intersection import ARMS, IntersectionConfig
 from safe_rmm.sim.road import Road, project_points
@@ -80,11 +80,11 @@ def spawn(
     width: float,
     a_max: float,
 ) -> Spawn:
-    """One episode's initial conditions: :func:`intersection.spawn`, redrawn while an HDV
+    """One episode's initial conditions: :func:`intersection_spawn.spawn`, redrawn while an HDV
     would start behind a CAV on its approach lane."""
     approach = {lane: (arm, i) for (arm, i, _), lane in index.items()}
     for _ in range(TRIES):
-        sp = intersection.spawn(cfg, road, index, rng, length, width, a_max)
+        sp = intersection_spawn.spawn(cfg, road, index, rng, length, width, a_max)
         if not hdv_behind_cav(road, sp, approach, cfg.n_cavs):
             return sp
     raise ConfigError(
