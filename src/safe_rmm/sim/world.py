@@ -153,7 +153,7 @@ class World:
         n_sub = self.n_substeps(duration)
         events, road = self.event_buffer(1, n_sub), self.road
         if self.trace is not None:
-            k = self._traced_substeps(cmds, duration, n_sub, events)
+            k = self._traced_substeps(self.trace, cmds, duration, n_sub, events)
         else:
             k, self.s, self.d, self.lane_heading, self.leader, self.gap = tick(
                 self.state,
@@ -179,10 +179,15 @@ class World:
         return self.add_collisions(events[:k])
 
     def _traced_substeps(
-        self, cmds: np.ndarray, duration: float, n_sub: int, events: np.ndarray
+        self,
+        trace: list[np.ndarray],
+        cmds: np.ndarray,
+        duration: float,
+        n_sub: int,
+        events: np.ndarray,
     ) -> int:
         """:func:`~safe_rmm.sim.physics.tick`'s arithmetic one substep at a time, appending each
-        state to ``trace`` (same states and onset times, bit for bit); returns the number of
+        state to ``trace`` (the world's, same states and onset times, bit for bit); returns the number of
         onsets."""
         for i in np.nonzero(self.crashed)[0]:
             cmds[i, 0], cmds[i, 1] = self.vehicle.a_min, 0.0
@@ -203,7 +208,7 @@ class World:
             )
             events[k:k_new, 2] = self.time + (step + 1) * dt  # the kernel's onset time
             k = k_new
-            self.trace.append(self.state[:, :4].copy())
+            trace.append(self.state[:, :4].copy())
         for e in range(k):
             self.crashed[int(events[e, 0])] = self.crashed[int(events[e, 1])] = True
         self.update_geometry()
