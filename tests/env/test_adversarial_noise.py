@@ -140,3 +140,25 @@ def test_robust_mpc_survives_adv_ctrl_when_held_up_before_a_committed_crossing()
         env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
         rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1355359843)
         assert rec.collided == collides, (stop, rec.collisions)
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_behind_a_cav_standing_past_a_diverge():
+    """Found by the adv_ctrl sweep of keep_lane_max at the intersection (seed 0): in episode
+    4177020438 CAV 1 (straight on, lane 0) stands at s = 89 m, just past the split from the
+    left turn (lane 1), 2.63 m off the left turn's centre line; CAV 2 turning left behind it
+    saw it, under the adversary's (+5.5, +5.5) m error, in the case (i) band at some ticks and
+    not at others (the box's far edge 2.653 m from the line, the band 2.65 m), accelerated from
+    rest and hit it at 11.85 s. With ``barrier.diverge_follow`` (control.diverges) CAV 2 follows
+    CAV 1 until its lane is MERGE_APART from the left turn's (negative control: without it,
+    the collision)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    for follow, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection", None, (f"barrier.diverge_follow={follow}",))
+        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 4177020438)
+        assert rec.collided == collides, (follow, rec.collisions)

@@ -79,7 +79,7 @@ class CaseParams(Frozen):
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs (their policies play
 # under the controller as it is now; evaluation cells are keyed on it and so redone).
-LATER_FIELDS = ("cross_chain_stop",)
+LATER_FIELDS = ("cross_chain_stop", "diverge_follow")
 
 
 class BarrierConfig(Frozen):
@@ -131,6 +131,12 @@ class BarrierConfig(Frozen):
         True,
         description="with cross_chain: zones closer than the ego's stopping distance at its "
         "speed are one block too (no room to stop between them after clearing the first)",
+    )
+    diverge_follow: bool = Field(
+        True,
+        description="case i: a vehicle ahead on a lane that leaves the ego lane's approach "
+        "with it (a diverge) is followed until its lane is merges.MERGE_APART from the "
+        "ego's (control.diverges)",
     )
     merge_accel: float = Field(
         2.0, gt=0, description="ego acceleration assumed after a merge [m/s^2]"

@@ -11,6 +11,10 @@ bound ``eps`` on each component:
   Its barrier is evaluated for the in-path hypothesis: lateral offset 0 (the authors'
   ``y_j := y_i``) and longitudinal distance at least the contact distance ``l cos(alpha) + w``
   now (closer, the bodies would already overlap), then the constant-velocity tube.
+  A vehicle ahead on a lane that diverges from the ego's (the other movement of a shared
+  approach lane, past the split) is case (i) too until that lane is ``MERGE_APART`` from the
+  ego's (``diverge_follow``, :mod:`~safe_rmm.control.diverges`): on the curve the lane band
+  lets go of bodies that are still in the ego's path.
 * (ii) ``LANE_FRONT`` / ``LANE_REAR`` while a lane change is under way (``Reference.d0 != 0``):
   the vehicles ahead / behind (``rear_range``) that can be in the target lane.
 * (iii) ``CROSSING``: vehicles whose box is consistent with a lane that crosses or merges with
@@ -58,6 +62,7 @@ from safe_rmm.control.barrier_config import (
     CaseParams,
 )
 from safe_rmm.control.crossings import mark_crossings
+from safe_rmm.control.diverges import mark_diverges
 from safe_rmm.control.lane_reports import centre_point, report_bands
 from safe_rmm.control.select_kernels import (
     Body,
@@ -201,7 +206,9 @@ def select(ego: EgoView, seen: Seen, ctx: SelectContext) -> Selection:
 
 def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
     """Cases (i) and (ii) of every vehicle on the ego lane (shielded), and whose lane reports
-    are used (their offset intervals cut by the reported bands first)."""
+    are used (their offset intervals cut by the reported bands first); with
+    ``cfg.diverge_follow`` also the vehicles ahead on a lane diverging from the ego's
+    (:mod:`~safe_rmm.control.diverges`)."""
     road, cfg, lane, const = ctx.road, ctx.barrier, ego.lane, constants(ctx.barrier)
     used = _reported(seen.reports, seen.kind, cfg)
     case = lane_marks(
@@ -214,7 +221,10 @@ def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
         EgoRow(int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
         Body(float(road.lanes[lane].width), *const.body),
     )
-    return Marks(case, used)
+    marks = Marks(case, used)
+    if cfg.diverge_follow:
+        mark_diverges(ego, seen, ctx, marks)
+    return marks
 
 
 def _reported(
