@@ -187,8 +187,8 @@ class World:
         events: np.ndarray,
     ) -> int:
         """:func:`~safe_rmm.sim.physics.tick`'s arithmetic one substep at a time, appending each
-        state to ``trace`` (the world's, same states and onset times, bit for bit); returns the number of
-        onsets."""
+        state to ``trace`` (the world's; same states and onset times, bit for bit); returns the
+        number of onsets."""
         for i in np.nonzero(self.crashed)[0]:
             cmds[i, 0], cmds[i, 1] = self.vehicle.a_min, 0.0
         dt, k = duration / n_sub, 0
