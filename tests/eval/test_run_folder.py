@@ -165,3 +165,31 @@ def test_evaluate_run_refuses_contradicting_flags(run4, tmp_path, capsys):
         )
         assert message in capsys.readouterr().err
     assert not (tmp_path / "e").exists()
+
+
+def _copy_with_q_epochs(run4, dest, q_epochs):
+    """A copy of ``run4`` whose config.json carries ``train.q_epochs`` (retired; the runs saved
+    before its removal carry 4)."""
+    for name, data in _snapshot(run4).items():
+        (dest / name).parent.mkdir(parents=True, exist_ok=True)
+        (dest / name).write_bytes(data)
+    record = json.loads((dest / "config.json").read_text())
+    record["config"]["train"]["q_epochs"] = q_epochs
+    (dest / "config.json").write_text(json.dumps(record))
+    return dest
+
+
+def test_a_run_saved_with_the_retired_q_epochs_resumes_and_another_value_is_refused(
+    run4, tmp_path, capsys
+):
+    saved = _copy_with_q_epochs(run4, tmp_path / "saved", 4)
+    assert main(["train", "--out", str(saved), "--resume", "--episodes", "6", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "q_epochs" not in captured.out + captured.err
+    assert len((saved / "log.jsonl").read_text().splitlines()) == 6  # resumed from episode 4
+    bad = _copy_with_q_epochs(run4, tmp_path / "bad", 5)
+    before = _snapshot(bad)
+    assert main(["train", "--out", str(bad), "--resume", "--episodes", "6", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "train.q_epochs was removed because nothing read it" in err, err
+    assert _snapshot(bad) == before

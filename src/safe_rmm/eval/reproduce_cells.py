@@ -15,7 +15,7 @@ from safe_rmm.eval.evaluate import NOISE_MODELS
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.reproduce_plan import Plan, Timer
 from safe_rmm.eval.runner import Job, run_jobs
-from safe_rmm.eval.training import CELL_LATER, fingerprint, load_run, without_later
+from safe_rmm.eval.training import CELL_LATER, fingerprint, hashed, load_run
 from safe_rmm.methods import get_method
 from safe_rmm.settings import load_config
 
@@ -58,9 +58,7 @@ def cell_key(plan: Plan, cfg, labels: dict, noises: tuple[str, ...] = NOISE_MODE
             **extra,
             "labels": labels,
             # the robustness section is in its consumers' fields (cells keep their keys)
-            "config": without_later(
-                cfg.model_dump(mode="json", exclude={"robustness"}), CELL_LATER
-            ),
+            "config": hashed(cfg.model_dump(mode="json", exclude={"robustness"}), CELL_LATER),
             "episodes": plan.budget.eval_episodes,
             "seed": plan.eval_seed,
             "run": _run_identity(labels.get("run")),

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from safe_rmm.config import ConfigError, validate
+from safe_rmm.marl.config import without_retired
 from safe_rmm.settings import Config
 
 RUN_FILES = (
@@ -56,9 +57,13 @@ def recorded(out: str | Path) -> dict | None:
 
 
 def upgraded(config: dict) -> dict:
-    """A run's saved config in today's form: one saved before the ``robustness`` section takes
-    it from its ``barrier.epsilon`` (its other consumers' recorded bounds must agree, as
+    """A run's saved config in today's form: without the retired train fields at their retired
+    values (:data:`~safe_rmm.marl.config.RETIRED_FIELDS`; another value stays, for the config
+    to refuse), and one saved before the ``robustness`` section takes it from its
+    ``barrier.epsilon`` (its other consumers' recorded bounds must agree, as
     :class:`~safe_rmm.settings.Config` checks)."""
+    if isinstance(config.get("train"), dict):
+        config = {**config, "train": without_retired(config["train"])}
     barrier = config.get("barrier")
     if "robustness" in config or not isinstance(barrier, dict) or "epsilon" not in barrier:
         return config

@@ -21,7 +21,7 @@ from safe_rmm.eval.run_folder import (
     upgraded,
 )
 from safe_rmm.marl.config import LATER_FIELDS as LATER_TRAIN
-from safe_rmm.marl.config import TrainConfig
+from safe_rmm.marl.config import TrainConfig, with_retired
 from safe_rmm.marl.run import TrainingRun
 from safe_rmm.methods import get_method
 from safe_rmm.provenance import versions
@@ -56,8 +56,9 @@ def _digest(method: str, seed: int, cfg, drop: tuple[str, ...]) -> str:
     """sha256 of method, seed and the config less ``drop`` (train fields) and what no learned
     method reads: the rule policy's and the simple controller's sections, the ``robustness``
     section (added later; its values are in the fields of its consumers, ``barrier.epsilon``
-    holding all four), and the fields added later at their defaults (:func:`without_later`)."""
-    data = without_later(cfg.model_dump(mode="json"))
+    holding all four), the fields added later at their defaults left out and the retired ones
+    put back (:func:`hashed`)."""
+    data = hashed(cfg.model_dump(mode="json"))
     for section in ("rule", "simple", "robustness"):
         data.pop(section, None)
     for name in drop:
@@ -90,6 +91,17 @@ def without_later(data: dict, sections: tuple[str, ...] = tuple(LATER)) -> dict:
             default = model.model_fields[name].default
             if section in data and data[section].get(name) == _json(default):
                 data[section].pop(name)
+    return data
+
+
+def hashed(data: dict, sections: tuple[str, ...] = tuple(LATER)) -> dict:
+    """A config dump as run and cell identities hash it (modified in place and returned): the
+    later fields of ``sections`` at their defaults left out (:func:`without_later`), the
+    retired train fields put back at their retired values
+    (:data:`~safe_rmm.marl.config.RETIRED_FIELDS`)."""
+    data = without_later(data, sections)
+    if "train" in data:
+        data["train"] = with_retired(data["train"])
     return data
 
 

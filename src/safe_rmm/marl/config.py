@@ -4,9 +4,11 @@ worst-case target, kappa ramped from zero."""
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Mapping
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
+from pydantic_core import PydanticCustomError
 
 from safe_rmm.config import Frozen
 from safe_rmm.robustness import PERCEPTION_BOUND
@@ -14,6 +16,25 @@ from safe_rmm.robustness import PERCEPTION_BOUND
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs.
 LATER_FIELDS = ("kl_init", "kl_init_anneal", "critic_warmup")
+
+# Fields removed because nothing read them, each with the value it had when removed. Saved run
+# configs carry them and the identities of runs, cells and generic runs hashed them: loading
+# drops one at that value (any other is refused, naming it), and every identity puts them back
+# (with_retired), so that no saved run or cell changes its key.
+RETIRED_FIELDS: dict[str, Any] = {"q_epochs": 4}
+
+
+def without_retired(train: Mapping[str, Any]) -> dict[str, Any]:
+    """A train section (a saved or given dict) without the fields of :data:`RETIRED_FIELDS`
+    that hold their retired values; one holding another value stays (for
+    :class:`TrainConfig` to refuse)."""
+    return {k: v for k, v in train.items() if not (k in RETIRED_FIELDS and v == RETIRED_FIELDS[k])}
+
+
+def with_retired(train: Mapping[str, Any]) -> dict[str, Any]:
+    """A train section dump (``model_dump(mode="json")``) with the retired fields at their
+    retired values: the section as run identities hashed it before the fields were removed."""
+    return {**train, **RETIRED_FIELDS}
 
 
 class TrainConfig(Frozen):
@@ -96,12 +117,6 @@ class TrainConfig(Frozen):
     reg_steps: int = Field(5, ge=1, description="signed-gradient steps of the KL maximiser")
     wq_target: Literal["ibp", "all"] = Field("ibp", description="worst-case action set")
     tau: float = Field(0.01, gt=0, le=1, description="soft update of the target worst-case Q")
-    q_epochs: int = Field(
-        4,
-        ge=1,
-        description="unused (never read); kept because saved run "
-        "configs and their fingerprints include it",
-    )
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints")
     validate_every: int = Field(
         20,
@@ -119,6 +134,24 @@ class TrainConfig(Frozen):
     )
     keep_checkpoints: int = Field(3, ge=1)
     torch_threads: int = Field(1, ge=1, description="torch threads of the learner")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _retired(cls, data: Any) -> Any:
+        """Drop a retired field at its retired value (saved runs); refuse any other value."""
+        if not isinstance(data, Mapping):
+            return data
+        kept = without_retired(data)
+        refused = sorted(RETIRED_FIELDS.keys() & kept.keys())
+        if refused:
+            name = refused[0]
+            raise PydanticCustomError(
+                "retired_field",
+                "train.{name} was removed because nothing read it (saved runs carry {old}, "
+                "which is dropped); got {got}: remove it",
+                {"name": name, "old": repr(RETIRED_FIELDS[name]), "got": repr(kept[name])},
+            )
+        return kept
 
     @model_validator(mode="after")
     def _check(self) -> TrainConfig:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from safe_rmm.marl.config import TrainConfig
+from safe_rmm.marl.config import TrainConfig, with_retired
 from safe_rmm.marl.run import TrainingRun
 
 
@@ -31,6 +31,17 @@ def env_dims(env) -> tuple[int, int, int]:
             f"space {n_actions} actions"
         )
     return obs_dim, env.state_space.shape[0], n_actions
+
+
+def fingerprint(env_fn, seed: int, gamma: float, cfg: TrainConfig) -> str:
+    """Identity of a generic training run, written into its checkpoints: the env factory's
+    repr, seed, gamma and the train section (its retired fields at their retired values, so
+    that runs saved before their removal keep theirs)."""
+    train = with_retired(cfg.model_dump(mode="json"))
+    blob = json.dumps(
+        {"env": repr(env_fn), "seed": seed, "gamma": gamma, "train": train}, sort_keys=True
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def train(
@@ -52,12 +63,8 @@ def train(
     """
     dims = env_dims(env_fn())
     scale = np.zeros(dims[0], np.float32) if eps_scale is None else np.asarray(eps_scale)
-    blob = json.dumps(
-        {"env": repr(env_fn), "seed": seed, "gamma": gamma, "train": cfg.model_dump(mode="json")},
-        sort_keys=True,
-    )
-    fingerprint = hashlib.sha256(blob.encode()).hexdigest()[:16]
-    meta = {"env": repr(env_fn), "seed": seed, "fingerprint": fingerprint}
+    key = fingerprint(env_fn, seed, gamma, cfg)
+    meta = {"env": repr(env_fn), "seed": seed, "fingerprint": key}
     run = TrainingRun(
         cfg,
         env_fn,
@@ -65,7 +72,7 @@ def train(
         seed,
         dims,
         scale,
-        fingerprint,
+        key,
         {"manifest.json": meta},
         gamma=gamma,
         progress=progress,
