@@ -128,3 +128,15 @@ def test_committed_only_between_the_last_stop_and_the_end_of_the_zone():
     assert RUNNER in committed_lanes(ROAD, EGO, S_E + CLR - 0.1, v, BC, VC)
     assert RUNNER not in committed_lanes(ROAD, EGO, S_E + CLR + 0.1, v, BC, VC)
     assert RUNNER not in committed_lanes(ROAD, EGO, before + 0.1, 0.0, BC, VC)  # it can stop
+
+
+def test_a_vehicle_standing_in_the_zone_is_never_cleared_ahead_of():
+    """A standing vehicle (fastest perceived speed 0 along its lane) never arrives at the zone,
+    so the ego may clear it first, unless its box already reaches into the zone: then it never
+    leaves (intersection_dense, adv_ctrl, episode 1362199694: CAV 2 standing in lane 12's
+    zone on its left turn, CAV 3 committed at 0.5 m/s dropped it and hit it)."""
+    s_ego = S_E - CLR - 0.4
+    assert _clears_ahead(s_ego, 0.9, S_O - CLR - 0.05, v_runner=0.0)  # before the zone
+    assert not _clears_ahead(s_ego, 0.9, S_O - CLR + 0.05, v_runner=0.0)  # in it
+    assert not _clears_ahead(s_ego, 0.9, S_O - CLR, v_runner=0.0)  # at its start
+    assert not _clears_ahead(s_ego, 0.9, S_O - CLR + 0.05, v_runner=5.0)  # moving in it

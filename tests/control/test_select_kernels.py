@@ -16,6 +16,7 @@ from safe_rmm.control.mpc_model import _cbf_residual
 from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_slots import _stop_wall, fill_slots
 from safe_rmm.control.select_kernels import (
+    CORNER_TOL,
     Body,
     EgoRow,
     OnLane,
@@ -62,12 +63,61 @@ def test_project_box_is_the_numpy_projection(road):
             np.cos(h) * z[:, 2] + np.sin(h) * z[:, 3],
             c * eps[2] + sn * eps[3],
         )
-        got = tuple(project_box(z, ln.points, ln.cum_s, *eps))
+        got = tuple(project_box(z, ln.points, ln.cum_s, *eps, False))
         assert all(_same(a, b) for a, b in zip(got, ref, strict=True))
+        spans = _corner_spans_numpy(z, ref, eps, ln)
+        got = tuple(project_box(z, ln.points, ln.cum_s, *eps, True))
+        assert all(_same(a, b) for a, b in zip(got, (*ref[:2], *spans, *ref[4:]), strict=True))
         for s_i in (*s[:3], -5.0, 0.0, ln.length, ln.length + 3.0):
             k = np.clip(np.searchsorted(ln.cum_s, s_i, side="right") - 1, 0, len(ln.cum_s) - 2)
             dp = ln.points[k + 1] - ln.points[k]
             assert lane_heading_at(ln.points, ln.cum_s, s_i) == np.arctan2(dp[1], dp[0])
+
+
+def _corner_spans_numpy(z, ref, eps, ln):
+    """(E_s, E_d) of :func:`corner_spans` with numpy: the linear half-widths, raised to each
+    corner's projection where it lies beyond them by more than ``CORNER_TOL``."""
+    es, ed = ref[2].copy(), ref[3].copy()
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            corner = z[:, :2] + np.array([sx * eps[0], sy * eps[1]])
+            sc, dc, _ = project_points(np.ascontiguousarray(corner), ln.points, ln.cum_s)
+            wide_s, wide_d = (
+                np.abs(sc - ref[0]) > es + CORNER_TOL,
+                np.abs(dc - ref[1]) > ed + CORNER_TOL,
+            )
+            es = np.where(wide_s, np.abs(sc - ref[0]), es)
+            ed = np.where(wide_d, np.abs(dc - ref[1]), ed)
+    return es, ed
+
+
+@pytest.mark.parametrize("eps", [0.5, 5.5])
+def test_the_box_reaches_its_corners_on_a_curve_and_stays_linear_on_a_straight_lane(eps):
+    """On the left turn (lane 1) every corner of the box lies within the projected half-widths
+    with ``corners`` and some lies outside the linear ones (negative control); on the highway's
+    straight lanes the two are the same numbers."""
+    road, e = intersection_road()[0], np.full(4, eps)
+    ln, rng = road.lanes[1], np.random.default_rng(3)
+    z = np.zeros((200, 4))
+    z[:, :2] = ln.position(rng.uniform(75.0, 100.0, 200), rng.uniform(-8.0, 8.0, 200))
+    lin, box = (
+        project_box(z, ln.points, ln.cum_s, *e, False),
+        project_box(z, ln.points, ln.cum_s, *e, True),
+    )
+    outside = np.zeros(len(z), dtype=bool)
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            corner = np.ascontiguousarray(z[:, :2] + np.array([sx * eps, sy * eps]))
+            sc, dc, _ = project_points(corner, ln.points, ln.cum_s)
+            assert np.all(np.abs(sc - box[0]) <= box[2] + 1e-9)
+            assert np.all(np.abs(dc - box[1]) <= box[3] + 1e-9)
+            outside |= (np.abs(sc - lin[0]) > lin[2] + 1e-6) | (np.abs(dc - lin[1]) > lin[3] + 1e-6)
+    assert outside.sum() > 20
+    hw = highway_road()
+    zh = _states(rng, 50, hw)
+    for lane in hw.lanes:
+        a, b = (project_box(zh, lane.points, lane.cum_s, *e, c) for c in (False, True))
+        assert np.array_equal(a, b)
 
 
 def _intervals_numpy(z, case, exact, theta, origin, times, eps, contact, no_reverse):
@@ -248,7 +298,7 @@ def test_lane_marks_is_project_clip_and_lane_cases(road):
             if used is not None:
                 d, ed = _clip_to_reports(road, lane, z, reports, used, d, ed, eps)
             ref = lane_cases(OnLane(s, d, ed, vt, ev), ego, body)
-            pack = (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1])))
+            pack = (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1])), True)
             got = lane_marks(z, reports, used, pack, lane, eps, ego, body)
             assert _same(got, ref), seed
             marked += int((got >= 0).sum())

@@ -17,7 +17,13 @@ def test_constants_are_the_configs_and_cached_per_object():
     assert c.radius == float(np.hypot(cfg.epsilon[0], cfg.epsilon[1]))
     p = cfg.preceding
     assert c.contact == 0.5 * cfg.length * np.cos(p.ego_heading_max) + 0.5 * cfg.width
-    assert c.cross[1:] == (cfg.zone_clear, cfg.cross_range, cfg.merge_accel, cfg.merge_lat_accel)
+    assert c.cross[1:] == (
+        cfg.zone_clear,
+        cfg.cross_range,
+        cfg.merge_accel,
+        cfg.merge_lat_accel,
+        cfg.box_corners,
+    )
     assert c.body == (cfg.width, cfg.length, cfg.ahead_range, cfg.rear_range)
     other = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0), "cross_range": 30.0})
     o = constants(other)  # a copy with other values gets its own constants

@@ -151,14 +151,38 @@ def test_robust_mpc_survives_adv_ctrl_behind_a_cav_standing_past_a_diverge():
     not at others (the box's far edge 2.653 m from the line, the band 2.65 m), accelerated from
     rest and hit it at 11.85 s. With ``barrier.diverge_follow`` (control.diverges) CAV 2 follows
     CAV 1 until its lane is MERGE_APART from the left turn's (negative control: without it,
-    the collision)."""
+    the collision). ``barrier.box_corners`` (the box reaching the truth) mends it too, so it
+    is off here."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.settings import load_config
 
-    for follow, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection", None, (f"barrier.diverge_follow={follow}",))
-        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+    for follow, corners, collides in ((True, False, False), (False, False, True)):
+        sets = (f"barrier.diverge_follow={follow}", f"barrier.box_corners={corners}")
+        env = EnvSpec(load_config("intersection", None, sets), "adv_ctrl", "robust_mpc")()
         rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 4177020438)
-        assert rec.collided == collides, (follow, rec.collisions)
+        assert rec.collided == collides, (follow, corners, rec.collisions)
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_beside_a_cav_standing_in_a_turn():
+    """Found by an adv_ctrl sweep of keep_lane_max on intersection_dense (--seed 2000): in
+    episode 1362199694 CAV 2 stands on its left turn (lane 1) at s = 87.58 m, its body in the
+    zone of lane 12, and CAV 3 on lane 12 (lower priority, committed at 0.5 m/s) dropped it
+    and hit it at 10.98 s. Two holes: the box perceived at the truth's (+5.5, -5.5) m vertex,
+    projected linearly on the curved turn, ended 22 cm short of the truth (87.36 m against
+    87.58 m), just before the zone (87.42 m); and a standing vehicle's box that does reach
+    into the zone counted as one the ego can clear ahead of (it never arrives). With
+    ``barrier.box_corners`` and the rule that a box in the zone is never cleared ahead of, no
+    collision (negative control: without the corners, the collision)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    for corners, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection_dense", None, (f"barrier.box_corners={corners}",))
+        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1362199694)
+        assert rec.collided == collides, (corners, rec.collisions)

@@ -79,7 +79,7 @@ class CaseParams(Frozen):
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs (their policies play
 # under the controller as it is now; evaluation cells are keyed on it and so redone).
-LATER_FIELDS = ("cross_chain_stop", "diverge_follow")
+LATER_FIELDS = ("cross_chain_stop", "diverge_follow", "box_corners")
 
 
 class BarrierConfig(Frozen):
@@ -131,6 +131,11 @@ class BarrierConfig(Frozen):
         True,
         description="with cross_chain: zones closer than the ego's stopping distance at its "
         "speed are one block too (no room to stop between them after clearing the first)",
+    )
+    box_corners: bool = Field(
+        True,
+        description="the perceived error box projected on a lane reaches its corners' "
+        "projections (select_kernels.corner_spans): on a curve the linear extent misses them",
     )
     diverge_follow: bool = Field(
         True,

@@ -54,7 +54,8 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     and width plus the clearance) before the other can enter it (``s_o - clr`` on its own lane)
     in the worst case: the other from the end of its error box nearest the conflict,
     ``other.s`` [m], at its fastest perceived speed ``other.v`` [m/s], kept constant (it does
-    not react: a red-light runner); the ego from (``ego.s``, ``ego.v``) accelerating at
+    not react: a red-light runner; one whose box reaches into the zone already is never
+    cleared ahead of, even standing); the ego from (``ego.s``, ``ego.v``) accelerating at
     ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed limit.
     Otherwise the constraint stays although the ego is committed: hurrying blindly into the
     other's path is no way out; with it the CBF keeps the separation it can, and the fallback
@@ -66,6 +67,8 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     """
     cfg = ctx.barrier
     clr = cfg.zone_clear
+    if other.s >= c.s_o - clr:
+        return False  # its box reaches into the zone already: standing there, it never leaves
     t_other = (c.s_o - clr - other.s) / other.v if other.v > 0.0 else np.inf
     if t_other <= 0.0:
         return False

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.select_kernels import pymax, pymin
+from safe_rmm.control.select_kernels import corner_spans, pymax, pymin
 from safe_rmm.sim.road import project_point
 
 
@@ -47,12 +47,13 @@ def clear_time_nb(d, v, accel, cap):
 
 
 @njit(cache=True)
-def _project_free(z, free, used, reports, lane, half, road, eps):
+def _project_free(z, free, used, reports, lane, half, road, eps, corners):
     """(4, n) rows (s, E_s, v_along + E_v, on) of the free vehicles on ``lane`` (half width
-    ``half`` [m]), computed as :func:`~safe_rmm.control.select_kernels.project_box` does:
-    arc length and half-width of the box along the lane [m], its fastest speed along it
-    [m/s], and 1.0 where its box can be on the lane (on exactly its reported lanes where
-    ``used``) and not robustly travelling it backward. Columns of vehicles not free are 0."""
+    ``half`` [m]), computed as :func:`~safe_rmm.control.select_kernels.project_box` does
+    (``corners`` as there): arc length and half-width of the box along the lane [m], its
+    fastest speed along it [m/s], and 1.0 where its box can be on the lane (on exactly its
+    reported lanes where ``used``) and not robustly travelling it backward. Columns of
+    vehicles not free are 0."""
     pts, cum, offsets = road
     a, b = offsets[lane], offsets[lane + 1]
     n = z.shape[0]
@@ -64,6 +65,8 @@ def _project_free(z, free, used, reports, lane, half, road, eps):
         ch, sh = np.cos(h), np.sin(h)
         c, sn = np.abs(ch), np.abs(sh)
         es, ed = c * eps[0] + sn * eps[1], sn * eps[0] + c * eps[1]
+        if corners:
+            es, ed = corner_spans(z[j, 0], z[j, 1], s, d, es, ed, eps[0], eps[1], pts, cum, a, b)
         vt, ev = ch * z[j, 2] + sh * z[j, 3], c * eps[2] + sn * eps[3]
         on = reports[j, lane] > 0.0 if used[j] else np.abs(d) - ed < half
         out[0, j], out[1, j], out[2, j] = s, es, vt + ev
@@ -76,7 +79,9 @@ def _ahead_ok(s_e, s_o, a_s, a_v, ego, cfg):
     """:func:`safe_rmm.control.commitment.cross_ahead_ok` of one candidate (arguments as in
     :func:`crossing_candidates`)."""
     s_i, v_i, ego_cum, kappa, limit = ego
-    _eps, clr, _range, accel, lat = cfg
+    _eps, clr, _range, accel, lat, _corners = cfg
+    if a_s >= s_o - clr:
+        return False
     t_other = (s_o - clr - a_s) / a_v if a_v > 0.0 else np.inf
     if t_other <= 0.0:
         return False
@@ -95,7 +100,8 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
     ``table`` the ego lane's conflicts (other (k,) int64, s_e, s_o (k,) [m], the sorted other
     lanes (m,) int64, their widths (m,) [m]); ``road`` the packed road (pts, cum, offsets);
     ``ego`` (s [m], v [m/s], its lane's cum_s, kappa, speed limit [m/s]); ``cfg`` (eps (4,),
-    clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2]).
+    clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2], corners: the box's
+    projection as :func:`~safe_rmm.control.select_kernels.project_box`'s).
 
     Returns (c, 5): world index, conflict index, the approach (s [m], v [m/s]) and 1.0 where
     the ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.
@@ -116,7 +122,7 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
             )
         if not near:
             continue
-        p = _project_free(z, free, used, reports, lane, 0.5 * widths[m], road, eps)
+        p = _project_free(z, free, used, reports, lane, 0.5 * widths[m], road, eps, cfg[5])
         for q in range(k):
             if other[q] != lane or s_i > s_e[q] + clr or s_e[q] - s_i > cross_range:
                 continue

@@ -64,12 +64,13 @@ def zone_edge(road: Road, lane: int, c: Conflict, cfg: BarrierConfig) -> float:
     return min(c.s_e - clr, geo)
 
 
-def project(road: Road, lane: int, z: np.ndarray, eps):
-    """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``."""
+def project(road: Road, lane: int, z: np.ndarray, eps, corners: bool = True):
+    """(s, d, E_s, E_d, v_along, E_v) of perceived states ``z`` (n, 4) on ``lane``
+    (``corners``: :func:`~safe_rmm.control.select_kernels.project_box`'s)."""
     ln = road.lanes[lane]
     e0, e1, e2, e3 = (float(e) for e in eps)
     s, d, es, ed, vt, ev = project_box(
-        np.asarray(z, dtype=float), ln.points, ln.cum_s, e0, e1, e2, e3
+        np.asarray(z, dtype=float), ln.points, ln.cum_s, e0, e1, e2, e3, corners
     )
     return s, d, es, ed, vt, ev
 

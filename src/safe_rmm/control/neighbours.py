@@ -11,10 +11,8 @@ bound ``eps`` on each component:
   Its barrier is evaluated for the in-path hypothesis: lateral offset 0 (the authors'
   ``y_j := y_i``) and longitudinal distance at least the contact distance ``l cos(alpha) + w``
   now (closer, the bodies would already overlap), then the constant-velocity tube.
-  A vehicle ahead on a lane that diverges from the ego's (the other movement of a shared
-  approach lane, past the split) is case (i) too until that lane is ``MERGE_APART`` from the
-  ego's (``diverge_follow``, :mod:`~safe_rmm.control.diverges`): on the curve the lane band
-  lets go of bodies that are still in the ego's path.
+  A vehicle ahead on a lane diverging from the ego's (past the split of a shared approach) is
+  case (i) until that lane is ``MERGE_APART`` from the ego's (:mod:`~safe_rmm.control.diverges`).
 * (ii) ``LANE_FRONT`` / ``LANE_REAR`` while a lane change is under way (``Reference.d0 != 0``):
   the vehicles ahead / behind (``rear_range``) that can be in the target lane.
 * (iii) ``CROSSING``: vehicles whose box is consistent with a lane that crosses or merges with
@@ -215,7 +213,7 @@ def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
         np.asarray(seen.others, dtype=float),
         seen.reports,
         used,
-        (road.pts, road.cum, road.offsets, const.radius),
+        (road.pts, road.cum, road.offsets, const.radius, bool(cfg.box_corners)),
         int(lane),
         const.eps,
         EgoRow(int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),

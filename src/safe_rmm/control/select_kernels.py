@@ -34,13 +34,14 @@ def pymin(a, b):
 
 
 @njit(cache=True)
-def project_box(z, pts, cum, e0, e1, e2, e3):
+def project_box(z, pts, cum, e0, e1, e2, e3, corners):
     """Perceived states ``z`` (n, >= 4) on the lane polyline ``pts`` (arc lengths ``cum``).
 
     Returns one (6, n) array, its rows (s, d, E_s, E_d, v_along, E_v): arc length and offset
-    [m], the half-widths along / across the lane of the (x, y) error box (e0, e1) [m], the
-    speed along the lane and the half-width of the (vx, vy) box (e2, e3) along it [m/s]. (One
-    array: each array a kernel returns costs a boxing, more than the work here.)
+    [m], the half-widths along / across the lane of the (x, y) error box (e0, e1) [m] (with
+    ``corners``, reaching its corners' projections: :func:`corner_spans`), the speed along the
+    lane and the half-width of the (vx, vy) box (e2, e3) along it [m/s]. (One array: each
+    array a kernel returns costs a boxing, more than the work here.)
     """
     n = z.shape[0]
     out = np.empty((6, n))
@@ -48,11 +49,46 @@ def project_box(z, pts, cum, e0, e1, e2, e3):
         out[0, q], out[1, q], h = project_point(z[q, 0], z[q, 1], pts, cum, 0, pts.shape[0])
         ch, sh = np.cos(h), np.sin(h)
         c, sn = np.abs(ch), np.abs(sh)
-        out[2, q] = c * e0 + sn * e1
-        out[3, q] = sn * e0 + c * e1
+        out[2, q], out[3, q] = c * e0 + sn * e1, sn * e0 + c * e1
+        if corners:
+            out[2, q], out[3, q] = corner_spans(
+                z[q, 0], z[q, 1], out[0, q], out[1, q], out[2, q], out[3, q], e0, e1,
+                pts, cum, 0, pts.shape[0],
+            )  # fmt: skip
         out[4, q] = ch * z[q, 2] + sh * z[q, 3]
         out[5, q] = c * e2 + sn * e3
     return out
+
+
+CORNER_TOL = 1e-9
+"""[m] A corner's projection widens a box half-width only beyond this (on a straight lane the
+corners lie on the linear bound up to rounding, which must not change it)."""
+
+
+@njit(cache=True)
+def corner_spans(x, y, s, d, es, ed, e0, e1, pts, cum, a, b):
+    """The half-widths (E_s, E_d) [m] along / across a lane of the (x, y) error box (half
+    sides e0, e1) around a perceived point (x, y) projected at (s, d) on the lane
+    ``pts[a:b]``: the linear ones ``es``, ``ed`` (the box's extent along the lane's heading at
+    the projection: exact on a straight lane), widened to reach the projections of the box's
+    four corners.
+
+    On a curve the linear extent misses the corners: a box 7.8 m from a left turn's centre
+    line, perceived at the (+5.5, +5.5) m vertex of the truth, had the truth 2 cm beyond its
+    linear E_d and 22 cm beyond its E_s (the ``adv_ctrl`` episodes 4177020438 and, on
+    intersection_dense, 1362199694). The arc length's extremes over the box are at its
+    corners while the box holds no centre of the lane's curvature (its level sets, the lane's
+    normals, cross each edge once); the offset's are at the corners on the lane's convex side
+    and can lie inside an edge on the side the lane curves towards.
+    """
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            sc, dc, _h = project_point(x + sx * e0, y + sy * e1, pts, cum, a, b)
+            if np.abs(sc - s) > es + CORNER_TOL:
+                es = np.abs(sc - s)
+            if np.abs(dc - d) > ed + CORNER_TOL:
+                ed = np.abs(dc - d)
+    return es, ed
 
 
 @njit(cache=True)
@@ -213,12 +249,13 @@ def lane_marks(z, reports, used, road, lane, eps, ego, body):
     (:func:`~safe_rmm.control.lane_reports.report_bands`, ``reports`` (n, n_lanes)), as
     :func:`~safe_rmm.control.neighbours._lane_marks` did in steps.
 
-    ``road`` the packed road (pts, cum, offsets, radius: the error radius [m] of the bands);
-    ``eps`` (4,) the error bounds; ``ego`` (:class:`EgoRow`); ``body`` (:class:`Body`).
+    ``road`` the packed road with the error box's projection (pts, cum, offsets, radius: the
+    error radius [m] of the bands, corners: :func:`project_box`'s); ``eps`` (4,) the error
+    bounds; ``ego`` (:class:`EgoRow`); ``body`` (:class:`Body`).
     """
-    pts, cum, offsets, radius = road
+    pts, cum, offsets, radius, corners = road
     a, b = offsets[lane], offsets[lane + 1]
-    p = project_box(z, pts[a:b], cum[a:b], eps[0], eps[1], eps[2], eps[3])
+    p = project_box(z, pts[a:b], cum[a:b], eps[0], eps[1], eps[2], eps[3], corners)
     d, ed = p[1], p[3]
     if used is not None:
         lo, hi = d - ed, d + ed

@@ -95,7 +95,8 @@ class Constants(NamedTuple):
     eps: np.ndarray  # (4,) the error bounds ``epsilon`` as an array [m, m, m/s, m/s]
     radius: float  # the position error radius hypot(eps_x, eps_y) [m]
     contact: float  # smallest non-overlapping centre distance in the ego's path [m]
-    cross: tuple  # (eps, zone_clear, cross_range, merge_accel, merge_lat_accel): the ``cfg``
+    cross: tuple  # (eps, zone_clear, cross_range, merge_accel, merge_lat_accel, box_corners):
+    # the ``cfg``
     # of :func:`~safe_rmm.control.crossing_kernels.crossing_candidates`
     body: tuple  # (width, length, ahead_range, rear_range) [m]: the ``body`` of
     # :func:`~safe_rmm.control.select_kernels.lane_marks` after the lane width
@@ -118,7 +119,7 @@ def constants(cfg: BarrierConfig) -> Constants:
         eps,
         float(np.hypot(eps[0], eps[1])),
         0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width,
-        (eps, float(clr), float(rng), float(acc), float(lat)),
+        (eps, float(clr), float(rng), float(acc), float(lat), bool(cfg.box_corners)),
         (float(cfg.width), float(cfg.length), float(cfg.ahead_range), float(cfg.rear_range)),
     )
     _CONSTANTS[id(cfg)] = (cfg, out)
