@@ -13,8 +13,8 @@ from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_bicycle import rollout
+from safe_rmm.control.mpc_fill import heading_bound, wrap
 from safe_rmm.control.mpc_model import MpcConfig, prepare
-from safe_rmm.control.mpc_qp import heading_bound, wrap
 from safe_rmm.control.nmpc import NonlinearMpcCbf
 from safe_rmm.control.registry import make_controller
 from safe_rmm.settings import load_config

@@ -1,56 +1,21 @@
-"""MPC-CBF controllers: QP pattern, status handling, QP vs IPOPT, closed loop."""
+"""MPC-CBF controllers: status handling, QP vs IPOPT, closed loop (the QP's values against its
+pattern: test_mpc_fill.py)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import safe_rmm
 from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_model import MpcConfig, prepare
-from safe_rmm.control.mpc_qp import QpSolver, pattern, sizes
+from safe_rmm.control.mpc_qp import QpSolver
 from safe_rmm.control.nmpc import NonlinearMpcCbf
 from safe_rmm.sim.dynamics import VehicleConfig
 from tests.control.conftest import ClosedLoop, highway_road, intersection_road
 from tests.control.test_mpc_base import INFO_KEYS
 
 VC = VehicleConfig()
-
-
-def _following_problem(gap=25.0, v=12.0, mpc=None, horizon=10):
-    """A prepared problem: CAV behind a slower vehicle on the highway (world index 1)."""
-    loop = ClosedLoop(highway_road(), (1, 20.0, v), [(1, 20.0 + gap, 6.0, "idm")])
-    ctrl = mpc or RobustMpcCbf(cfg=MpcConfig(horizon=horizon))
-    ctrl.reset(1)
-    scene = loop.scene()
-    sel = ctrl.selections(scene)[0]
-    pd = prepare(
-        scene.ego[0],
-        scene.refs[0],
-        sel,
-        ctrl.nominal(0, scene, scene.refs[0]),
-        scene.road,
-        ctrl.cfg,
-        ctrl.barrier,
-        VC,
-        ctrl.slots(),
-    )
-    return ctrl, scene, pd
-
-
-def test_filled_matrices_stay_inside_the_fixed_pattern():
-    ctrl, _, pd = _following_problem()
-    qp = ctrl.solvers[0]
-    qp.load(pd, ctrl.cst, ctrl.w)
-    a_ent, p_ent = pattern(10, ctrl.slots())
-    mask = np.zeros_like(qp.d_a, dtype=bool)
-    mask[tuple(np.array(a_ent).T)] = True
-    assert not np.any(qp.d_a[~mask])
-    pm = np.zeros_like(qp.d_p, dtype=bool)
-    pm[tuple(np.array(p_ent).T)] = True
-    assert not np.any(qp.d_p[~pm])
-    assert (qp.nv, qp.nr) == sizes(10, ctrl.slots())
 
 
 @pytest.mark.parametrize(

@@ -21,8 +21,8 @@ import pytest
 
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.mpc_dense import DenseQpSolver, condense
+from safe_rmm.control.mpc_fill import INF
 from safe_rmm.control.mpc_model import MpcConfig, prepare
-from safe_rmm.control.mpc_qp import INF
 from tests.control.conftest import ClosedLoop, highway_road, recorded_solves
 
 CLEAN = ("solved", "primal infeasible")

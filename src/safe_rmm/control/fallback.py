@@ -32,9 +32,10 @@ import daqp
 import numpy as np
 
 from safe_rmm.control.mpc_dense import DAQP_STATUS, DenseQpSolver, condense, expand
+from safe_rmm.control.mpc_fill import INF, fill_problem
 from safe_rmm.control.mpc_layout import QpLayout, cbf_row
 from safe_rmm.control.mpc_model import ProblemData
-from safe_rmm.control.mpc_qp import INF, fill_problem, max_violation
+from safe_rmm.control.mpc_qp import max_violation
 
 FIRST_STAGE = "first_stage"
 SOFT_LATER = "soft_later"

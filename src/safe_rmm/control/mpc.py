@@ -3,8 +3,9 @@
 Each tick, for every CAV: select the constrained neighbours from the perceived states
 (:mod:`~safe_rmm.control.neighbours`), freeze the problem (:func:`~safe_rmm.control.mpc_model.
 prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times linearise into
-the QP of :mod:`~safe_rmm.control.mpc_qp` (one OSQP problem per CAV, built once, updated) and
-solve. The plan keeps the ego heading within ``BarrierConfig.ego_heading_max`` less
+the QP of :mod:`~safe_rmm.control.mpc_fill` and solve it in :mod:`~safe_rmm.control.mpc_qp` (one
+OSQP problem per CAV, built once, updated). The plan keeps the ego heading within
+``BarrierConfig.ego_heading_max`` less
 ``MpcConfig.heading_margin`` of its lane (the heading the ellipses' coverage assumes; without
 the bound the QP could "escape" a barrier by steering out of its lane). A result counts only if
 OSQP reports a clean ``solved``, the linearised constraints hold

@@ -1,6 +1,6 @@
 """The same QP as :mod:`~safe_rmm.control.mpc_qp`, condensed and solved by DAQP (dense, exact).
 
-:func:`~safe_rmm.control.mpc_qp.fill` writes the sparse form (variables ``z = (X, w)``: states
+:func:`~safe_rmm.control.mpc_fill.fill` writes the sparse form (variables ``z = (X, w)``: states
 X (4 (N + 1)), then ``w`` = inputs, CLF slacks and speed-cap slacks (5N), as laid out by
 :mod:`~safe_rmm.control.mpc_layout`). Its first
 4 (N + 1) rows (initial state, linearised dynamics) are equalities whose state block is unit
@@ -26,9 +26,10 @@ import daqp
 import numpy as np
 from numba import njit
 
+from safe_rmm.control.mpc_fill import INF, fill_problem
 from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, qp_layout
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
-from safe_rmm.control.mpc_qp import INF, count_active, fill_problem, largest_bound, max_violation
+from safe_rmm.control.mpc_qp import count_active, largest_bound, max_violation
 
 DAQP_STATUS = {
     1: "solved",

@@ -10,7 +10,7 @@ sigma_k >= 0; speed CLF; heading CLF; heading bound on psi_{k+1} (one each per s
 DT-CBF of each neighbour slot (N per slot, slot-major).
 
 :func:`qp_layout` is the one place these offsets are written. The sparsity pattern
-(:func:`pattern`) and the values (:func:`~safe_rmm.control.mpc_qp.fill`) both address the QP
+(:func:`pattern`) and the values (:func:`~safe_rmm.control.mpc_fill.fill`) both address the QP
 through it and the index helpers below, which numba compiles into the kernels (a layout built
 inside a kernel costs nothing at the call).
 

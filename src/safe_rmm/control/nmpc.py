@@ -17,9 +17,9 @@ import numpy as np
 
 from safe_rmm.control.barrier_config import STOP, VERTEX
 from safe_rmm.control.mpc_base import MpcCbfBase
+from safe_rmm.control.mpc_fill import heading_bound, lane_heading, wrap
 from safe_rmm.control.mpc_layout import QpWeights, qp_layout
 from safe_rmm.control.mpc_model import ProblemData
-from safe_rmm.control.mpc_qp import heading_bound, lane_heading, wrap
 
 
 def _step(x, u, dt, wb):
