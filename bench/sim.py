@@ -79,7 +79,7 @@ def bench_ours(
     scenario: str, budget: float, episode_time: float | None = None, fused: bool = True
 ) -> dict[str, float]:
     """Ours with the default (lane-keeping) controller; ``fused``: the fused decision loop
-    (:func:`safe_rmm.control.fused.run_decision`), else the per-tick generic path."""
+    (:func:`safe_rmm.control.fused_kernel.run_decision`), else the per-tick generic path."""
     import safe_rmm
 
     extra = {} if episode_time is None else {"episode_time": episode_time}

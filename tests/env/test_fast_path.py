@@ -1,4 +1,4 @@
-"""The fused fast path (FastLaw -> control.fused.run_decision) against the generic path
+"""The fused fast path (FastLaw -> control.fused_kernel.run_decision) against the generic path
 (Controller.control + World.step per tick): same trajectories, observations, rewards and infos,
 bit for bit, for every scenario and noise model, with random masked actions (lane changes too)."""
 

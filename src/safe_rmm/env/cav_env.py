@@ -24,7 +24,7 @@ last results, critic state, rendering) are in :mod:`safe_rmm.env.env_base`.
 Fast path (opt-in, ``CavEnv(..., fused=True)`` or ``make_env(..., fused=True)``): when the
 controller offers a :class:`~safe_rmm.control.base.FastLaw` (only lane keeping, ``simple``, does)
 and the HDVs need no Python (no MOBIL), all ticks of a decision period run in one numba call,
-:func:`~safe_rmm.control.fused.run_decision`, built from the same kernels in the same order
+:func:`~safe_rmm.control.fused_kernel.run_decision`, built from the same kernels in the same order
 (same numbers bit for bit, tests/env/test_fast_path.py; about 3x the decisions per second of lane
 keeping, ``bench/sim.py --generic``).
 """
