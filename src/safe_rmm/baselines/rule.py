@@ -46,7 +46,7 @@ from safe_rmm.baselines.rule_config import RuleConfig
 from safe_rmm.baselines.sequencing import Conflict, choose, ego_profiles, may_claim, reach_time
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT, FIRST_LEVEL, KEEP_LANE_MAX
 from safe_rmm.control.lanes import lane_table
-from safe_rmm.control.planner import speed_cap
+from safe_rmm.control.planner_kernels import speed_cap
 from safe_rmm.sim.road import project_points
 from safe_rmm.sim.tracking import idm_accel
 from safe_rmm.sim.world import CAV

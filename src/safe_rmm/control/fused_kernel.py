@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.planner import finish_lane_changes, plan
+from safe_rmm.control.planner_kernels import finish_lane_changes, plan
 from safe_rmm.control.simple import LANE_KEEPING, lane_keeping
 from safe_rmm.sim.drivers import hdv_kernel
 from safe_rmm.sim.physics import geometry

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from safe_rmm.config import Frozen
 from safe_rmm.control.base import Controller, ControlResult, FastLaw, Scene
-from safe_rmm.control.planner import blend_offset
+from safe_rmm.control.planner_kernels import blend_offset
 from safe_rmm.sim.tracking import pursuit_steer
 
 LANE_KEEPING = 0  # FastLaw.code of this controller

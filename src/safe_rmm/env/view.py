@@ -2,7 +2,7 @@
 
 From the instant's :class:`~safe_rmm.env.perception.Percept` and the world it builds the ego
 features and the observation (:mod:`safe_rmm.env.observation`), the planner's action masks
-(:func:`~safe_rmm.control.planner.action_masks`) and the perception errors on the others
+(:func:`~safe_rmm.control.planner_kernels.action_masks`) and the perception errors on the others
 (``infos[agent]["perception_error"]``); :func:`view_constants` gathers the arguments that stay
 the same all episode. :func:`lane_block` and :func:`conflict_features` add the optional feature
 blocks, and :func:`critic_state` is the true global state of a centralised critic.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.planner import action_masks
+from safe_rmm.control.planner_kernels import action_masks
 from safe_rmm.env.base_features import ego_features, observe_kernel
 from safe_rmm.env.conflicts import conflict_block
 from safe_rmm.env.lane_features import lane_features
@@ -115,7 +115,8 @@ def agent_view(
     ``cav_idx`` on stay the same all episode (see :func:`view_constants`); the lane facts
     (``speed_limit``, ``stop_s``, ``left``, ``right``, ``change_lo``, ``change_hi``) are
     (n_lanes,) arrays; the remaining arguments are those of :func:`ego_features`,
-    :func:`~safe_rmm.env.base_features.observe` and :func:`~safe_rmm.control.planner.action_masks`.
+    :func:`~safe_rmm.env.base_features.observe` and
+    :func:`~safe_rmm.control.planner_kernels.action_masks`.
 
     Returns:
         progress (n_cav,) route progress; features (n_cav, n_features) float32; masks (n_cav,
