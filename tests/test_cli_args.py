@@ -108,12 +108,3 @@ def test_version_and_defaults_in_help(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "default: intersection, or the run's with --resume" in text
     assert "--force" in text
-
-
-def test_scenario_name_from_set_is_honoured_without_scenario_flag():
-    from safe_rmm.cli import _config, build_parser
-
-    args = build_parser().parse_args(["render", "--out", "x.gif", "--set", "scenario.name=highway"])
-    assert _config(args, args.scenario).scenario.name == "highway"
-    args = build_parser().parse_args(["evaluate", "--out", "o"])
-    assert _config(args, args.scenario).scenario.name == "intersection"

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from safe_rmm import cli_parser
 from safe_rmm.cli_args import ArgumentError, check_paths
+from safe_rmm.cli_targets import config_of, evaluation_target
 
 
 def _backend_sets(args) -> list[str]:
@@ -26,79 +27,15 @@ def build_parser() -> argparse.ArgumentParser:
     return cli_parser.build_parser(__doc__ or "")
 
 
-def _config(args, scenario: str | None):
-    from safe_rmm.settings import load_config
-
-    return load_config(scenario, args.config, args.set)
-
-
 def cmd_render(args) -> None:
     from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.eval.render import render_episode
 
-    cfg = _config(args, args.scenario)
+    cfg = config_of(args, args.scenario)
     path = render_episode(
         cfg, args.noise, PolicySpec("scripted", args.policy), args.controller, args.seed, args.out
     )
     print(f"wrote {path}")
-
-
-def _evaluation_target(args, controller: str = "simple"):
-    """(config, policy factory, controller, labels) for the evaluate and falsify commands;
-    ``controller``: the default under a scripted policy."""
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.methods import get_method
-
-    if args.run:
-        return _run_target(args)
-    cfg = _config(args, args.scenario)
-    if args.method:
-        m = get_method(args.method)
-        if m.learned:
-            raise ArgumentError(f"--method {m.name} is learned: evaluate it with --run RUN_DIR")
-        _same("--controller", args.controller, m.controller, f"method {m.name}'s")
-        _same("--policy", args.policy, None, f"method {m.name}'s")
-        return (
-            cfg,
-            PolicySpec("rule", rule=cfg.rule),
-            m.controller,
-            {"policy": "rule", "method": m.name},
-        )
-    policy = args.policy or "keep_lane_max"
-    return cfg, PolicySpec("scripted", policy), args.controller or controller, {"policy": policy}
-
-
-def _run_target(args):
-    """The evaluate target of ``--run``: flags that contradict the run are refused."""
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.eval.training import load_run
-    from safe_rmm.methods import get_method
-    from safe_rmm.settings import load_config
-
-    method, run_cfg, policy = load_run(args.run, args.checkpoint)
-    controller = get_method(method).controller
-    _same("--scenario", args.scenario, run_cfg.scenario.name, "the run's")
-    _same("--method", args.method, method, "the run's")
-    _same("--controller", args.controller, controller, f"the run's (method {method})")
-    _same("--policy", args.policy, None, "the run's (its learned policy)")
-    cfg = load_config(
-        run_cfg.scenario.name, args.config, args.set, base=run_cfg.model_dump(mode="json")
-    )
-    labels = {
-        "policy": "learned",
-        "method": method,
-        "run": str(args.run),
-        "checkpoint": policy.checkpoint,
-    }
-    spec = PolicySpec("learned", run=str(args.run), checkpoint=args.checkpoint)
-    return cfg, spec, controller, labels
-
-
-def _same(flag: str, given, expected, whose: str) -> None:
-    """Refuse a flag that contradicts what the run or method fixes (None: not given)."""
-    if given is not None and given != expected:
-        what = f"{expected!r}" if expected is not None else "none"
-        raise ArgumentError(f"{flag} {given}: contradicts {whose} {what}; drop {flag}")
 
 
 def cmd_evaluate(args) -> None:
@@ -106,7 +43,7 @@ def cmd_evaluate(args) -> None:
     from safe_rmm.eval.runner import evaluate, write_results
 
     args.set = _backend_sets(args)
-    cfg, policy_fn, controller, labels = _evaluation_target(args)
+    cfg, policy_fn, controller, labels = evaluation_target(args)
     noises = list(NOISE_MODELS) if args.noise == "all" else [args.noise]
     cells = evaluate(
         cfg,
@@ -136,7 +73,7 @@ def cmd_falsify(args) -> None:
         if not same:
             raise ArgumentError(f"--replay {args.replay}: the case no longer collides the same way")
         return
-    cfg, policy, controller, labels = _evaluation_target(args, "robust_mpc")
+    cfg, policy, controller, labels = evaluation_target(args, "robust_mpc")
     target = Target(
         cfg,
         policy,
@@ -233,7 +170,7 @@ def cmd_demo(args) -> None:
     out = Path(args.out)
     cells = []
     for scenario in ("intersection", "highway"):
-        cfg = _config(args, scenario)
+        cfg = config_of(args, scenario)
         klm = PolicySpec("scripted", "keep_lane_max")
         gif = render_episode(cfg, "rand", klm, "simple", 0, out / f"{scenario}_seed0.gif")
         print(f"wrote {gif}")
