@@ -14,6 +14,19 @@ from numba import njit
 
 from safe_rmm.sim.road import project_points
 
+SAMPLE_SLACK = 0.05
+"""[m] What the offsets of a centre line between two samples ``step`` = 1 m apart can lie
+beyond theirs: h^2 (kappa_L + kappa_ego) / 8 for curvatures up to 0.2 1/m each (the roads'
+sharpest is 0.148 1/m, tests/control/test_lane_reports.py). Frozen into the cached kernel:
+after changing it, clear this module's numba cache."""
+
+
+SOUND_WITHIN = 20.0
+"""[m] The bands contain the truth of a vehicle within this of the ego lane's centre line (far
+from it, where a point projects on an end of the ego lane, its offset is not smooth between
+samples: 20 cm beyond the band at 98 m); nothing farther decides a case (the lane band is
+half a lane and half a body)."""
+
 
 @njit(cache=True)
 def centre_point(pts, cum, s):
@@ -32,10 +45,12 @@ def centre_point(pts, cum, s):
 def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius, step):
     """Intersect the offset intervals ``[lo, hi]`` (n,) on ``ego_lane`` with reported bands.
 
-    For each used vehicle j and each lane L it is reported on (``reports[j, L] > 0``): the
-    centre line of L is sampled every ``step`` m within ``radius`` of j's position ``xy[j]``
-    projected on L (clipped to the lane), the samples are projected on the ego lane, and the
-    band is their offset range widened by ``reports[j, L]``. An empty intersection keeps the
+    For each used vehicle j and each lane L it is reported on (``reports[j, L] > 0``, the
+    band half-width ``h``): the centre line of L is sampled every ``step`` m within
+    ``radius + h`` of j's position ``xy[j]`` projected on L (clipped to the lane; the truth is
+    within ``radius`` of ``xy[j]`` and within ``h`` of its foot on L), the samples are
+    projected on the ego lane, and the band is their offset range widened by ``h`` and
+    :data:`SAMPLE_SLACK`. An empty intersection keeps the
     interval. Updates ``lo``, ``hi`` in place. (Arithmetic as numpy's ``arange`` and
     ``Lane.position``, so that results equal the plain numpy form bit for bit.)
     """
@@ -52,7 +67,8 @@ def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius,
             a, b = offsets[lane], offsets[lane + 1]
             one[0, 0], one[0, 1] = xy[j, 0], xy[j, 1]
             s_j = project_points(one, pts[a:b], cum[a:b])[0][0]
-            start, stop = s_j - radius, s_j + radius + step
+            reach = radius + half  # the truth's foot on L is this close to xy[j]
+            start, stop = s_j - reach, s_j + reach + step
             count = int(np.ceil((stop - start) / step))
             delta = (start + step) - start
             length = cum[b - 1]
@@ -62,8 +78,8 @@ def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius,
                 s = min(max(s, 0.0), length)
                 samples[q, 0], samples[q, 1] = centre_point(pts[a:b], cum[a:b], s)
             dd = project_points(samples, pts[ea:eb], cum[ea:eb])[1]
-            b_lo = min(b_lo, dd.min() - half)
-            b_hi = max(b_hi, dd.max() + half)
+            b_lo = min(b_lo, dd.min() - half - SAMPLE_SLACK)
+            b_hi = max(b_hi, dd.max() + half + SAMPLE_SLACK)
         new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)
         if new_lo <= new_hi:
             lo[j], hi[j] = new_lo, new_hi

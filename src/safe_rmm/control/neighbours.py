@@ -265,8 +265,9 @@ def _clip_to_reports(
     """Perceived offsets ``d`` +- ``ed`` on ``lane`` (n,) intersected with the reported bands.
 
     For each reported lane L of vehicle j, the centre line of L is sampled every ``step`` m
-    within the error radius of j's perceived position projected on L and projected on the ego
-    lane; the band is that offset range widened by the report's half-width. An empty
+    within the error radius plus the report's half-width of j's perceived position projected
+    on L and projected on the ego lane; the band is that offset range widened by the report's
+    half-width and the sampling slack. An empty
     intersection (a report inconsistent with the perception) keeps the perceived interval.
     (:func:`safe_rmm.control.lane_reports.report_bands`.) :func:`select` runs the same steps
     inside :func:`~safe_rmm.control.select_kernels.lane_marks`; this is their tested form.
