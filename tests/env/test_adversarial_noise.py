@@ -173,16 +173,43 @@ def test_robust_mpc_survives_adv_ctrl_beside_a_cav_standing_in_a_turn():
     and hit it at 10.98 s. Two holes: the box perceived at the truth's (+5.5, -5.5) m vertex,
     projected linearly on the curved turn, ended 22 cm short of the truth (87.36 m against
     87.58 m), just before the zone (87.42 m); and a standing vehicle's box that does reach
-    into the zone counted as one the ego can clear ahead of (it never arrives). With
-    ``barrier.box_corners`` and the rule that a box in the zone is never cleared ahead of, no
-    collision (negative control: without the corners, the collision)."""
+    into the zone counted as one the ego can clear ahead of (it never arrives). Mended by
+    ``barrier.box_corners`` with the rule that a box in the zone is never cleared ahead of
+    (95b795b: without the corners it collided, then). The later mends (the lane-report
+    bands, 7c9d429; ``cross_chain_hurry``) avoid it without the corners too, so the negative
+    controls are the unit tests of the two holes (test_select_kernels' corners on the left
+    turn, test_commitment's standing box in the zone)."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.settings import load_config
 
-    for corners, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection_dense", None, (f"barrier.box_corners={corners}",))
+    env = EnvSpec(load_config("intersection_dense"), "adv_ctrl", "robust_mpc")()
+    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1362199694)
+    assert not rec.collided, rec.collisions
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_when_clearing_a_runner_leaves_no_room_to_stop():
+    """Found by a 1000-episode adv_ctrl sweep of keep_lane_max at the intersection (--seed
+    5000): in episode 440989637 CAV 0 (lane 2, northbound, 4.3 m/s) keeps the crossing
+    constraint of runner 4 (lane 14, 9.65 m/s) without a stop, since it could clear that zone
+    ahead of it, while a stop before the zone of HDV 3 farther on holds its speed; it never
+    hurries, runner 4's zone comes too close to stop before, the QP is infeasible from 4.0 s,
+    and the fallback stops it with its nose in 4's path (5.12 s). The two zones were apart by
+    more than its stopping distance at 4.3 m/s, but not at the speed clearing the first zone
+    ahead of the runner takes: with ``barrier.cross_chain_stop`` the room between zones is the
+    stopping distance at the speed the ego leaves a zone with when it hurries through it
+    (crossings._room, ``barrier.cross_chain_hurry``), so they are one block and it stops
+    before it while it still can (negative control: the room at its speed now, the
+    collision)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    for hurry, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection", None, (f"barrier.cross_chain_hurry={hurry}",))
         env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1362199694)
-        assert rec.collided == collides, (corners, rec.collisions)
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 440989637)
+        assert rec.collided == collides, (hurry, rec.collisions)

@@ -79,7 +79,7 @@ class CaseParams(Frozen):
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs (their policies play
 # under the controller as it is now; evaluation cells are keyed on it and so redone).
-LATER_FIELDS = ("cross_chain_stop", "diverge_follow", "box_corners")
+LATER_FIELDS = ("cross_chain_stop", "diverge_follow", "box_corners", "cross_chain_hurry")
 
 
 class BarrierConfig(Frozen):
@@ -131,6 +131,12 @@ class BarrierConfig(Frozen):
         True,
         description="with cross_chain: zones closer than the ego's stopping distance at its "
         "speed are one block too (no room to stop between them after clearing the first)",
+    )
+    cross_chain_hurry: bool = Field(
+        True,
+        description="with cross_chain_stop: the room to stop between two zones is the "
+        "stopping distance at the speed the ego leaves the first with when it hurries "
+        "through it (not at its speed now)",
     )
     box_corners: bool = Field(
         True,

@@ -228,9 +228,11 @@ def _chain(
     if not cfg.cross_chain:
         return {}, set()
     clr = cfg.zone_clear
-    room = stop_distance(ego.v, ctx.vehicle) if cfg.cross_chain_stop else 0.0
     zones = {
-        c: (c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg), c[1] + clr + room)
+        c: (
+            c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg),
+            c[1] + clr + _room(ego, ctx, c),
+        )
         for j, c, _a, _ok in cands
         if kind[j] != CAV or not _cav_first(ego, seen, cfg, j)
     }
@@ -250,3 +252,19 @@ def _chain(
         if no:
             blocked.add(chain[c][1])
     return chain, blocked
+
+
+def _room(ego: EgoView, ctx: SelectContext, c: Conflict) -> float:
+    """With ``cross_chain_stop``: the ego's stopping distance [m] when it leaves the zone of
+    ``c``, the room it needs before the next zone: at the speed it leaves it with having
+    hurried through it (``cross_chain_hurry``: accelerating at ``merge_accel`` from its speed,
+    at most to the lane's speed limit), else at its speed now; 0 without."""
+    cfg = ctx.barrier
+    if not cfg.cross_chain_stop:
+        return 0.0
+    if not cfg.cross_chain_hurry:
+        return stop_distance(ego.v, ctx.vehicle)
+    limit = float(ctx.road.lanes[ego.lane].speed_limit)
+    run = max(c.s_e + cfg.zone_clear - ego.s, 0.0)
+    v_exit = min(float(np.sqrt(ego.v * ego.v + 2.0 * cfg.merge_accel * run)), limit)
+    return stop_distance(max(ego.v, v_exit), ctx.vehicle)
