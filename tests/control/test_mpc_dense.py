@@ -90,9 +90,7 @@ def _feasible_relaxed(pd, tol: float) -> bool:
     ineq = np.arange(qp.nr) >= qp.nx
     qp.lo[ineq & (qp.lo > -INF / 2)] -= tol
     qp.hi[ineq & (qp.hi < INF / 2)] += tol
-    qp._cond = condense(
-        qp.d_a, qp.d_p, qp.q, qp.lo, qp.hi, qp.nx, qp.h, qp.f, qp.xl, qp.xu, qp.ac, qp.bl, qp.bu
-    )
+    qp.kept = condense(qp.buffers, qp.nx, qp.condensed, qp.rows, qp.tm, qp.t0)
     return qp.solve()[1]
 
 
@@ -128,3 +126,31 @@ def test_daqp_plans_hold_every_row_exactly(problems):
             assert resid <= 1e-6, status
             np.testing.assert_allclose(qp.d_a @ z, qp.az, atol=1e-9)
     assert solved >= 20
+
+
+def test_condense_equals_the_dense_elimination(problems):
+    """The structured :func:`condense` (T formed on the inputs only, the cost entry by entry)
+    against the elimination written densely in numpy."""
+    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="daqp"))
+    ctrl.reset(1)
+    qp: DenseQpSolver = ctrl.solvers[0]
+    nx = qp.nx
+    for pd, _ in problems[::7]:
+        qp.load(copy.deepcopy(pd), ctrl.cst, ctrl.w)
+        a_x, a_w = qp.d_a[:nx, :nx], qp.d_a[:nx, nx:]
+        tm, t0 = np.linalg.solve(a_x, -a_w), np.linalg.solve(a_x, qp.lo[:nx])
+        p = qp.d_p + qp.d_p.T - np.diag(np.diag(qp.d_p))
+        pxx, pxw, pww = p[:nx, :nx], p[:nx, nx:], p[nx:, nx:]
+        h = tm.T @ (pxx @ tm + pxw) + pxw.T @ tm + pww
+        f = tm.T @ (pxx @ t0 + qp.q[:nx]) + pxw.T @ t0 + qp.q[nx:]
+        np.testing.assert_allclose(qp.h, h, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(qp.f, f, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(qp.tm, tm, atol=1e-12)
+        rows = qp.rows[: qp.kept]
+        np.testing.assert_allclose(
+            qp.ac[: qp.kept], qp.d_a[rows, :nx] @ tm + qp.d_a[rows, nx:], atol=1e-9
+        )
+        off = qp.d_a[rows, :nx] @ t0
+        lo = qp.lo[rows]
+        finite = lo > -INF / 2
+        np.testing.assert_allclose(qp.bl[: qp.kept][finite], (lo - off)[finite], atol=1e-9)

@@ -18,7 +18,7 @@ DT-CBF within ``cbf_tol``) and applied with the mode's name as status (``fallbac
 Only when it fails too does the in-lane full braking of
 :func:`~safe_rmm.control.mpc_base.fallback_command` apply. An ellipse box that already covers the
 ego (``barrier_violated``) is left to braking. The relaxed QP is always solved by DAQP
-(condensed, exact, no warm start: an episode stays independent of earlier solves), whatever
+(condensed, exact, never warm-started: one workspace serves every CAV), whatever
 ``mpc.solver`` the full solve used.
 
 Opt-in, default ``"brake"``: measured with ``bench/fallbacks.py --compare``, both modes cut the
@@ -63,7 +63,9 @@ class RelaxedQp(DenseQpSolver):
     stages 1..N-1 dropped (``soft=False``) or softened (``soft=True``: each such row gets a
     slack ``s >= 0`` costing ``SOFT_QUAD s^2 + SOFT_LIN s`` in the row's scaled units, so the
     plan keeps the later decay wherever it can and violates it least where it cannot); the
-    first stage's rows stay hard in both."""
+    first stage's rows stay hard in both. One workspace serves every CAV: no warm start."""
+
+    warm_start = False
 
     def __init__(self, n: int, m: int, cfg, soft: bool) -> None:
         super().__init__(n, m, cfg)
@@ -79,13 +81,13 @@ class RelaxedQp(DenseQpSolver):
         self.lo_hard[:] = self.lo
         self.n_active = int(np.count_nonzero(pd.active))
         drop_later_stages(self.lo, self.layout)
-        self._cond = condense(self.buffers, self.nx, self.condensed)
+        self.kept = condense(self.buffers, self.nx, self.condensed, self.rows, self.tm, self.t0)
 
     def solve(self):
         """Solve; returns (status, solved cleanly, z, largest violation of the hard rows)."""
         if not self.soft:
             return super().solve()
-        tm, t0, kept = self._cond
+        tm, t0, kept = self.tm, self.t0, self.kept
         nw = len(self.f)
         rows = self.soft_rows()
         ns = len(rows)

@@ -8,14 +8,17 @@ lower triangular (row r has a 1 on state r and otherwise only earlier states), s
 are eliminated exactly: ``X = T w + t`` by forward substitution. The other rows become dense
 rows in ``w`` (a row with no finite bound, an unused slot, is left out) and the cost
 ``0.5 z' P z + q' z`` becomes ``0.5 w' H w + f' w`` (H includes the states' part and the
-1e-6 diagonal of every variable, so it is positive definite and factorised by DAQP as it is).
-Slack variables stay variables, so the soft constraints (CLFs, speed cap) are soft exactly as
-in the sparse form; the CBF and every other row stay hard.
+1e-6 diagonal of every variable, so it is positive definite). Slack variables stay variables,
+so the soft constraints (CLFs, speed cap) are soft exactly as in the sparse form; the CBF and
+every other row stay hard.
 
 DAQP is a dual active-set method: its result is the exact optimum of the condensed QP, or a
-verdict (``exitflag`` -1: infeasible). Only ``exitflag == 1`` counts as solved. The solution
-is expanded back to ``z`` so that the checks of :class:`~safe_rmm.control.mpc.RobustMpcCbf`
-(row residuals, active CBF rows) read the very same rows as with OSQP.
+verdict (``exitflag`` -1: infeasible). Only ``exitflag == 1`` counts as solved. It is handed
+the QP as the least-distance problem of :mod:`~safe_rmm.control.mpc_ldp` (formed here with the
+QP's block structure instead of densely by DAQP's set-up) and starts from the active set of
+the CAV's last solve. The solution is expanded back to ``z`` so that the checks of
+:class:`~safe_rmm.control.mpc.RobustMpcCbf` (row residuals, active CBF rows) read the very
+same rows as with OSQP.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from numba import njit
 
 from safe_rmm.control.mpc_fill import INF, fill_problem
 from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, qp_layout
+from safe_rmm.control.mpc_ldp import Ldp, from_ldp, to_ldp
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
 from safe_rmm.control.mpc_qp import count_active, largest_bound, max_violation
 
@@ -58,38 +62,69 @@ class Condensed(NamedTuple):
 
 
 @njit(cache=True)
-def condense(buf, nx, out):
+def condense(buf, nx, out, rows, tm, t0):
     """Eliminate the states (the first ``nx`` rows and columns) of the sparse-form QP.
 
     ``buf`` is the :class:`~safe_rmm.control.mpc_layout.QpBuffers` as written by :func:`fill`.
     Writes :class:`Condensed` ``out`` (the simple bounds from the rows with a single unit entry
-    on one ``w``); returns (T (nx, nw), t (nx,), the number of kept rows).
+    on one ``w``), the sparse-form index of each kept row into ``rows``, and ``X = T w + t``
+    into ``tm`` (nx, nw) and ``t0`` (nx,); returns the number of kept rows.
+
+    Only the first ``nu`` columns of ``w`` (the inputs) enter the dynamics, so the other
+    columns of ``T`` are zero and are never formed; the cost's state block is used entry by
+    entry (it is sparse: the lateral error's 2 x 2 per stage and the diagonal).
     """
     d_a, d_p, q, lo, hi = buf.d_a, buf.d_p, buf.q, buf.lo, buf.hi
     h, f, xl, xu, ac, bl, bu = out.h, out.f, out.xl, out.xu, out.ac, out.bl, out.bu
     nv = d_a.shape[1]
     nw, nr = nv - nx, d_a.shape[0]
-    tm = np.zeros((nx, nw))
-    t0 = np.zeros(nx)
+    nu = 0  # the inputs: columns of w that the dynamics rows touch
+    for r in range(nx):
+        for c in range(nw - 1, nu - 1, -1):
+            if d_a[r, nx + c] != 0.0:
+                nu = c + 1
+                break
+    tm[:, :] = 0.0
     for r in range(nx):  # unit lower-triangular forward substitution: X_r = T_r w + t_r
         t0[r] = lo[r]
-        for c in range(nw):
+        for c in range(nu):
             tm[r, c] = -d_a[r, nx + c]
         for c in range(r):
             e = d_a[r, c]
             if e != 0.0:
                 t0[r] -= e * t0[c]
-                for cc in range(nw):
+                for cc in range(nu):
                     tm[r, cc] -= e * tm[c, cc]
-    pf = d_p + d_p.T
+    # z'Pz with X = T w + t: h = T'(Pxx T + Pxw) + Pxw'T + Pww, f = T'(Pxx t + qx) + Pxw't + qw
+    pt = np.zeros((nx, nu))  # Pxx T
+    y = q[:nx].copy()  # Pxx t + qx
+    h[:, :] = 0.0
+    f[:] = q[nx:]
     for i in range(nv):
-        pf[i, i] = d_p[i, i]
-    pxx = np.ascontiguousarray(pf[:nx, :nx])
-    pxw = np.ascontiguousarray(pf[:nx, nx:])
-    pt = pxx @ tm + pxw
-    tt = np.ascontiguousarray(tm.T)
-    h[:, :] = tt @ pt + pxw.T @ tm + pf[nx:, nx:]
-    f[:] = tt @ (pxx @ t0 + q[:nx]) + pxw.T @ t0 + q[nx:]
+        for j in range(nv):
+            p = d_p[i, j]
+            if p == 0.0:
+                continue
+            for side in range(2 if i != j else 1):  # P is symmetric, stored once
+                a, b = (i, j) if side == 0 else (j, i)
+                if a < nx and b < nx:
+                    for c in range(nu):
+                        pt[a, c] += p * tm[b, c]
+                    y[a] += p * t0[b]
+                elif a < nx:  # Pxw: in h twice (T'Pxw and its transpose), in f once
+                    for c in range(nu):
+                        h[c, b - nx] += p * tm[a, c]
+                        h[b - nx, c] += p * tm[a, c]
+                    f[b - nx] += p * t0[a]
+                elif b >= nx:
+                    h[a - nx, b - nx] += p
+    for s in range(nx):
+        for c in range(nu):
+            e = tm[s, c]
+            if e != 0.0:
+                f[c] += e * y[s]
+                for cc in range(nu):
+                    h[c, cc] += e * pt[s, cc]
     xl[:] = -INF
     xu[:] = INF
     kept = 0
@@ -112,27 +147,41 @@ def condense(buf, nx, out):
             e = d_a[r, s]
             if e != 0.0:
                 off += e * t0[s]
-                for c in range(nw):
+                for c in range(nu):
                     ac[kept, c] += e * tm[s, c]
         bl[kept] = lo[r] - off if lo[r] > -INF / 2 else -INF
         bu[kept] = hi[r] - off if hi[r] < INF / 2 else INF
+        rows[kept] = r
         kept += 1
-    return tm, t0, kept
+    return kept
 
 
 @njit(cache=True)
 def expand(tm, t0, w, d_a, z, az):
-    """``z = (T w + t, w)`` and ``az = A z`` (dense sparse-form rows)."""
-    nx = t0.shape[0]
-    z[:nx] = tm @ w + t0
+    """``z = (T w + t, w)`` and ``az = A z`` (dense sparse-form rows), in plain loops (no BLAS:
+    the same bits in every process)."""
+    nx, nw = tm.shape
+    for r in range(nx):
+        s = t0[r]
+        for c in range(nw):
+            s += tm[r, c] * w[c]
+        z[r] = s
     z[nx:] = w
-    az[:] = d_a @ z
+    for r in range(d_a.shape[0]):
+        s = 0.0
+        for c in range(d_a.shape[1]):
+            s += d_a[r, c] * z[c]
+        az[r] = s
 
 
 class DenseQpSolver:
     """The condensed QP of horizon ``n`` and ``m`` slots, solved by DAQP (same interface as
     :class:`~safe_rmm.control.mpc_qp.QpSolver`: ``warm``, ``load``, ``residual_tol``,
-    ``solve``, ``solution``, ``split``, ``active_cbf``)."""
+    ``solve``, ``solution``, ``split``, ``active_cbf``). One workspace per CAV, fresh each
+    episode (:meth:`~safe_rmm.control.mpc.RobustMpcCbf.reset`): its warm start never carries
+    one episode into another."""
+
+    warm_start = True
 
     def __init__(self, n: int, m: int, cfg: MpcConfig) -> None:
         self.n, self.m, self.cfg = n, m, cfg
@@ -147,41 +196,59 @@ class DenseQpSolver:
         self.xl, self.xu = np.zeros(nw), np.zeros(nw)
         self.ac = np.zeros((self.nr - self.nx, nw))
         self.bl, self.bu = np.zeros(self.nr - self.nx), np.zeros(self.nr - self.nx)
+        self.rows = np.zeros(self.nr - self.nx, dtype=np.int64)
+        self.tm, self.t0 = np.zeros((self.nx, nw)), np.zeros(self.nx)
         self.condensed = Condensed(self.h, self.f, self.xl, self.xu, self.ac, self.bl, self.bu)
-        self.z, self.az = np.zeros(self.nv), np.zeros(self.nr)
+        self.ldp = Ldp.alloc(nw, self.nr - self.nx + nw)
+        self.w, self.z, self.az = np.zeros(nw), np.zeros(self.nv), np.zeros(self.nr)
         self.cbf_first = self.layout.cbf
-        self._cond = None
+        self.kept = 0
+        self.lam: np.ndarray | None = None  # the last solve's duals (its active set)
+        self.lam_rows = np.zeros(0, dtype=np.int64)
 
     def warm(self, pd: ProblemData) -> None:
-        """Nothing to warm: DAQP solves each condensed QP from scratch (exactly)."""
+        """Nothing to set: :meth:`solve` starts from the last solve's active set."""
 
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` (:func:`fill`) and condense."""
         fill_problem(self, pd, cst, w)
-        self._cond = condense(self.buffers, self.nx, self.condensed)
+        self.kept = condense(self.buffers, self.nx, self.condensed, self.rows, self.tm, self.t0)
 
     def residual_tol(self) -> float:
         """The same acceptance bound on row violations as :class:`QpSolver` (OSQP's eps)."""
         return 10.0 * self.cfg.osqp_eps * (1.0 + largest_bound(self.lo))
 
     def solve(self):
-        """Solve; returns (status string, solved cleanly, z, largest row violation)."""
-        tm, t0, kept = self._cond
-        nw = len(self.f)
-        w, _, flag, _ = daqp.solve(
-            self.h,
-            self.f,
-            np.ascontiguousarray(self.ac[:kept]),
-            np.concatenate((self.xu, self.bu[:kept])),
-            np.concatenate((self.xl, self.bl[:kept])),
-            np.zeros(nw + kept, dtype=np.int32),
+        """Solve; returns (status string, solved cleanly, z, largest row violation).
+
+        DAQP solves the LDP of :mod:`~safe_rmm.control.mpc_ldp`, warm-started (when
+        :attr:`warm_start`) from the active set of this workspace's last clean solve if it
+        kept the same rows: the optimum is the same (one strictly convex QP), found in fewer
+        iterations."""
+        kept, nw = self.kept, len(self.f)
+        n_rows = to_ldp(self.condensed, kept, self.ldp)
+        rows, m = self.rows[:kept], nw + n_rows
+        warm = {}
+        if self.warm_start and self.lam is not None and np.array_equal(rows, self.lam_rows):
+            warm["dual_start"] = self.lam
+        v, _, flag, info = daqp.solve(
+            None,
+            None,
+            self.ldp.rows[:n_rows],
+            self.ldp.upper[:m],
+            self.ldp.lower[:m],
+            np.zeros(m, dtype=np.int32),
             eps_prox=0.0,
             iter_limit=self.cfg.daqp_iter_limit,
+            **warm,
         )
         status = DAQP_STATUS.get(int(flag), f"daqp exitflag {int(flag)}")
         if flag != 1:
+            self.lam = None
             return status, False, self.z, 0.0
-        expand(tm, t0, np.asarray(w, dtype=float), self.d_a, self.z, self.az)
+        self.lam, self.lam_rows = np.array(info["lam"], dtype=float), rows.copy()
+        from_ldp(np.asarray(v, dtype=float), self.ldp.linv, self.ldp.span, self.ldp.hf, self.w)
+        expand(self.tm, self.t0, self.w, self.d_a, self.z, self.az)
         return status, True, self.z, max_violation(self.az, self.lo, self.hi)
 
     def solution(self) -> np.ndarray:
