@@ -35,7 +35,7 @@ class _Interrupted:
 
 
 def _env(scenario: str, controller: str):
-    cfg = load_config(scenario)
+    cfg = load_config(scenario, None, ("mpc.solver=osqp",))  # the robust MPC through OSQP
     env = safe_rmm.make_env(scenario, config=cfg, controller=make_controller(controller, cfg))
     env.reset(seed=0)
     return env

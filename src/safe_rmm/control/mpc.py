@@ -1,14 +1,15 @@
-"""Robust MPC with discrete-time CBF and soft CLFs, solved as sparse QPs with OSQP (paper IV-B).
+"""Robust MPC with discrete-time CBF and soft CLFs, solved as QPs (paper IV-B).
 
 Each tick, for every CAV: select the constrained neighbours from the perceived states
 (:mod:`~safe_rmm.control.neighbours`), freeze the problem (:func:`~safe_rmm.control.mpc_model.
 prepare`) around the previous plan shifted by one tick, then ``sqp_iters`` times linearise into
-the QP of :mod:`~safe_rmm.control.mpc_fill` and solve it in :mod:`~safe_rmm.control.mpc_qp` (one
-OSQP problem per CAV, built once, updated). The plan keeps the ego heading within
-``BarrierConfig.ego_heading_max`` less
-``MpcConfig.heading_margin`` of its lane (the heading the ellipses' coverage assumes; without
+the QP of :mod:`~safe_rmm.control.mpc_fill` and solve it: condensed by DAQP
+(:mod:`~safe_rmm.control.mpc_dense`, ``mpc.solver = daqp``, the default) or sparse by OSQP
+(:mod:`~safe_rmm.control.mpc_qp`, the reference), one workspace per CAV. The plan keeps the
+ego heading within ``BarrierConfig.ego_heading_max`` less ``MpcConfig.heading_margin`` of its
+lane (the heading the ellipses' coverage assumes; without
 the bound the QP could "escape" a barrier by steering out of its lane). A result counts only if
-OSQP reports a clean ``solved``, the linearised constraints hold
+the solver reports a clean ``solved``, the linearised constraints hold
 and the *nonlinear* DT-CBF of the first stage holds within ``cbf_tol``. Besides the ellipse of
 each neighbour, one slot holds the stopping-distance barrier (``BarrierConfig.stopping``): the
 ego must be able to stop behind the worst-case stopping point of the vehicles ahead on its
@@ -44,8 +45,8 @@ from safe_rmm.sim.dynamics import VehicleConfig
 
 
 class RobustMpcCbf(MpcCbfBase):
-    """QP-based robust MPC-CBF-CLF: OSQP (fixed sparsity, warm-started SQP) or, with
-    ``MpcConfig(solver="daqp")``, the same QP condensed and solved by DAQP."""
+    """QP-based robust MPC-CBF-CLF: the QP condensed and solved by DAQP (the default) or, with
+    ``MpcConfig(solver="osqp")``, sparse by OSQP (fixed sparsity, warm-started)."""
 
     name = "robust_mpc"
 
@@ -72,7 +73,7 @@ class RobustMpcCbf(MpcCbfBase):
         self.w = QpSolver.weights(self.cfg, v)
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
-        """Fresh OSQP workspaces: a warm start (primal, dual, rho) carried over from another
+        """Fresh QP workspaces: a warm start (primal, dual, rho) carried over from another
         episode would make an episode depend on what was played before it."""
         super().reset(n_agents, seed)
         kind = DenseQpSolver if self.cfg.solver == "daqp" else QpSolver

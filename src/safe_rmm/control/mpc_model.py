@@ -69,9 +69,9 @@ class MpcConfig(Frozen):
     lat_accel_max: float = Field(10.0, gt=0, description="|phi| <= a_lat L / v^2 [m/s^2]")
     decel_ref: float = Field(3.0, gt=0, description="reference deceleration above v_ref")
     solver: Literal["osqp", "daqp"] = Field(
-        "osqp",
-        description="QP solver of robust_mpc: osqp (the sparse QP, the reference) or "
-        "daqp (the same QP condensed to the inputs and slacks, dense active set, exact)",
+        "daqp",
+        description="QP solver of robust_mpc: daqp (the QP condensed to the inputs and "
+        "slacks, dense active set, exact, warm-started) or osqp (the sparse QP, the reference)",
     )
     fallback: Literal["brake", "first_stage", "soft_later"] = Field(
         "brake",
