@@ -140,3 +140,22 @@ def test_a_vehicle_standing_in_the_zone_is_never_cleared_ahead_of():
     assert not _clears_ahead(s_ego, 0.9, S_O - CLR + 0.05, v_runner=0.0)  # in it
     assert not _clears_ahead(s_ego, 0.9, S_O - CLR, v_runner=0.0)  # at its start
     assert not _clears_ahead(s_ego, 0.9, S_O - CLR + 0.05, v_runner=5.0)  # moving in it
+
+
+def test_a_merge_commits_from_its_wait_point():
+    """At a merge the bodies touch before ``s_e - clr`` (the lanes converge): with
+    ``merge_commit`` a vehicle that can no longer stop before the wait point is committed,
+    standing there too; negative controls: without the field it is not (it is still short of
+    ``s_e - clr``), and a vehicle that can stop before the wait point is not either."""
+    lane, c = next(
+        (ln, c)
+        for ln in range(len(ROAD.lanes))
+        for c in lane_conflicts(ROAD, ln)
+        if c.wait == c.wait
+    )
+    past = c.wait + 0.5 - BC.commit_margin  # standing: its reach is 0.5 m past the wait point
+    assert past + BC.commit_margin < c.s_e - CLR  # short of the point-distance zone
+    assert c.other in committed_lanes(ROAD, lane, past, 0.0, BC, VC)
+    off = BC.model_copy(update={"merge_commit": False})
+    assert c.other not in committed_lanes(ROAD, lane, past, 0.0, off, VC)
+    assert c.other not in committed_lanes(ROAD, lane, past - 1.0, 0.0, BC, VC)

@@ -213,3 +213,26 @@ def test_robust_mpc_survives_adv_ctrl_when_clearing_a_runner_leaves_no_room_to_s
         env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
         rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 440989637)
         assert rec.collided == collides, (hurry, rec.collisions)
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_when_a_yielding_cav_stands_past_a_merge_wait_point():
+    """Found by a 1000-episode adv_ctrl sweep of keep_lane_max on intersection_dense (--seed
+    6000, main 3406c99): in episode 2849528649 CAV 4 (lane 10, southbound) yields to CAV 0 at
+    the merge of CAV 0's right turn (lane 15) into its lane, creeps past its wait point (94.5 m)
+    while CAV 0 waits behind another CAV, and when CAV 0 moves off its QP is infeasible and the
+    fallback stops it at 96.58 m: short of ``s_e - zone_clear`` (97.85 m), so not committed,
+    but with its body in lane 15's path. CAV 0, going first by the index rule, ignores it and
+    drives into it (13.22 s). With ``barrier.merge_commit`` a vehicle past a merge's wait point
+    is committed to the merge (it reports so over V2V), so CAV 0 yields to it (negative
+    control: without, the collision)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    for commit, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection_dense", None, (f"barrier.merge_commit={commit}",))
+        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 2849528649)
+        assert rec.collided == collides, (commit, rec.collisions)

@@ -1,5 +1,5 @@
 """``reproduce``'s cell keys without evaluating (pinned: the values since the last change of
-the robust controller's defaults, ``mpc.solver = daqp``; an added column's own key),
+the robust controller's defaults, ``barrier.merge_commit``; an added column's own key),
 what changes them, and that a cell file is read back while its key holds and redone, and
 rewritten, when it does not.
 
@@ -23,18 +23,19 @@ from .test_run_identity import SAVED
 
 PAPER_NOISES = ("none", "rand", "err_v", "err_t")
 RULE = {"policy": "rule", "method": "rule"}
-# Since mpc.solver = daqp became the default (the robust controller changed, so cells saved before
-# it are evaluated again; 049c2b2 to barrier.cross_chain_stop: c4a1e6ab10ea7d2f, bc1d67a02904d444,
-# a136452c01096954, e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column; then to
-# barrier.diverge_follow: cce2b3456fb45ac6, 7dad84fce9d43d99, cdd04ef98397667e, 490c52d001dc1741,
-# ca3d699773ae30d5; then to barrier.box_corners: 04cb34aad3595cfb, 4dfcdb2cc764941d,
-# cb42aa46749d6fef, 35e112d63f96e3dd, 91dbb6ce7abbd0e1; then to barrier.cross_chain_hurry:
-# 07fe6e3c5e32b725, af14bb74f3664ba9, 43c27f3dba7fc198, 4754d0f2f7720444, 9f22a7522fb05941; then to
-# mpc.solver = daqp by default: 3b994ab6b6cade6b, 288eef1002cc3cee, 73fac563733135be,
-# 4e35c50804f5ca2b, 5ac2fc509d16b2bb)
-RULE_KEY, LEARNED_KEY = "8f96cf088bd44623", "858a4df85cf846b0"
-RULE_ADV_KEY = "361bd2b3b1f3de35"  # the adv_policy column's own file
-PAPER_RULE_KEYS = {"intersection": "fc026548ef74315e", "highway": "a832fe3737c480a2"}
+# Since barrier.merge_commit (the robust controller changed, so cells saved before it are evaluated
+# again; 049c2b2 to barrier.cross_chain_stop: c4a1e6ab10ea7d2f, bc1d67a02904d444, a136452c01096954,
+# e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column; then to barrier.diverge_follow:
+# cce2b3456fb45ac6, 7dad84fce9d43d99, cdd04ef98397667e, 490c52d001dc1741, ca3d699773ae30d5; then to
+# barrier.box_corners: 04cb34aad3595cfb, 4dfcdb2cc764941d, cb42aa46749d6fef, 35e112d63f96e3dd,
+# 91dbb6ce7abbd0e1; then to barrier.cross_chain_hurry: 07fe6e3c5e32b725, af14bb74f3664ba9,
+# 43c27f3dba7fc198, 4754d0f2f7720444, 9f22a7522fb05941; then to mpc.solver = daqp by default:
+# 3b994ab6b6cade6b, 288eef1002cc3cee, 73fac563733135be, 4e35c50804f5ca2b, 5ac2fc509d16b2bb; then to
+# barrier.merge_commit: 8f96cf088bd44623, 858a4df85cf846b0, 361bd2b3b1f3de35, fc026548ef74315e,
+# a832fe3737c480a2)
+RULE_KEY, LEARNED_KEY = "6635a9605193efcb", "5f87ed10255ac5ea"
+RULE_ADV_KEY = "411c7828e05cc359"  # the adv_policy column's own file
+PAPER_RULE_KEYS = {"intersection": "d9743b8760bfea7d", "highway": "b88aeb6943b043c4"}
 
 
 @pytest.fixture

@@ -79,7 +79,13 @@ class CaseParams(Frozen):
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs (their policies play
 # under the controller as it is now; evaluation cells are keyed on it and so redone).
-LATER_FIELDS = ("cross_chain_stop", "diverge_follow", "box_corners", "cross_chain_hurry")
+LATER_FIELDS = (
+    "cross_chain_stop",
+    "diverge_follow",
+    "box_corners",
+    "cross_chain_hurry",
+    "merge_commit",
+)
 
 
 class BarrierConfig(Frozen):
@@ -137,6 +143,12 @@ class BarrierConfig(Frozen):
         description="with cross_chain_stop: the room to stop between two zones is the "
         "stopping distance at the speed the ego leaves the first with when it hurries "
         "through it (not at its speed now)",
+    )
+    merge_commit: bool = Field(
+        True,
+        description="a vehicle is committed to a merge once it cannot stop before the merge's "
+        "wait point (where the lanes are apart), not s_e - zone_clear: bodies on converging "
+        "lanes touch before that (commitment.committed_lanes)",
     )
     box_corners: bool = Field(
         True,

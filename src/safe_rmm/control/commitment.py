@@ -25,14 +25,19 @@ def committed_lanes(
 ) -> frozenset[int]:
     """Lanes whose conflict with ``lane`` a vehicle at (s, v) can no longer yield to.
 
-    Committed means that even full braking cannot stop the body before the conflict zone
-    (``s_e - clr``). Short of that, the crossing constraint stays: when it cannot be met the
+    Committed means that even full braking cannot stop the body before the conflict zone:
+    ``s_e - clr`` for a crossing; for a merge, with ``cfg.merge_commit``, its wait point (the
+    last point where the lanes are apart: on converging lanes the bodies touch before
+    ``s_e - clr``, so a vehicle standing past the wait point is in the other's path and cannot
+    yield any more). Short of that, the crossing constraint stays: when it cannot be met the
     fallback brakes in lane, which stops before the zone (a late yield beats a blind hurry).
     """
     clr = cfg.zone_clear
     reach = s + stop_distance(v, vehicle) + cfg.commit_margin
     return frozenset(
-        o for o, s_e, _, _w in lane_conflicts(road, lane) if s <= s_e + clr and reach > s_e - clr
+        o
+        for o, s_e, _, w in lane_conflicts(road, lane)
+        if s <= s_e + clr and reach > (w if cfg.merge_commit and w == w else s_e - clr)
     )
 
 
