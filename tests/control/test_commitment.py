@@ -13,7 +13,7 @@ import pytest
 from conftest import intersection_road
 
 from safe_rmm.control import crossings
-from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, PRECEDING, BarrierConfig
 from safe_rmm.control.commitment import clear_time, committed_lanes, cross_ahead_ok, stop_distance
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
@@ -159,3 +159,38 @@ def test_a_merge_commits_from_its_wait_point():
     off = BC.model_copy(update={"merge_commit": False})
     assert c.other not in committed_lanes(ROAD, lane, past, 0.0, off, VC)
     assert c.other not in committed_lanes(ROAD, lane, past - 1.0, 0.0, BC, VC)
+
+
+def _with_leader(s_leader: float, clear_exit: bool = True):
+    """The committed ego at speed with the runner far away (it would hurry through, above),
+    and a vehicle standing on the ego lane at ``s_leader``: (index, case) of the selection."""
+    v_ego, s_ego, s_runner = 9.0, S_E - CLR - 0.2 - stop_distance(9.0, VC), S_O - CLR - 32.6
+    rows = []
+    for ln, s, v in [(EGO, s_ego, v_ego), (RUNNER, s_runner, 9.75), (EGO, s_leader, 0.0)]:
+        lane = ROAD.lanes[ln]
+        h = float(lane.heading(s))
+        rows.append((*lane.position(s), v * np.cos(h), v * np.sin(h)))
+    others = np.array(rows)
+    bc = BC.model_copy(update={"epsilon": (0.0,) * 4, "clear_exit": clear_exit})
+    ego_state = np.r_[others[0, :2], float(ROAD.lanes[EGO].heading(s_ego)), v_ego, 0.0, 0.0]
+    sel = select(
+        EgoView(ego_state, 0, EGO, s_ego, 0.0, False),
+        Seen(others, np.array([CAV, HDV, CAV]), {}),
+        SelectContext(ROAD, bc, VC),
+    )
+    return sorted((nb.index, nb.case) for nb in sel.neighbours if nb.index >= 0)
+
+
+def test_a_zone_the_vehicle_ahead_may_stop_the_ego_in_is_not_cleared_ahead_of():
+    """intersection_dense, adv_ctrl, episode 3944714542: CAV 0 committed to cross ahead of a
+    crossing HDV behind CAV 1, which slowed in the zone; CAV 0 could no longer clear it, the QP
+    went infeasible and the fallback stopped it in the HDV's path. With ``clear_exit`` the
+    runner stays a constraint while the vehicle ahead could stop the ego inside the zone (its
+    stopping point, less the ego's length and stop margin, short of the zone's end); a vehicle
+    far enough past the zone changes nothing; negative control: without the field the runner
+    is dropped although the ego may be stopped in its path."""
+    exit_end = S_E + CLR  # where the ego's centre has left the zone
+    near = exit_end + VC.length + BC.stop_margin - 0.5  # the ego would stand 0.5 m short
+    assert _with_leader(near) == [(1, CROSSING), (2, PRECEDING)]
+    assert _with_leader(near, clear_exit=False) == [(2, PRECEDING)]
+    assert _with_leader(exit_end + VC.length + BC.stop_margin + 0.5) == [(2, PRECEDING)]

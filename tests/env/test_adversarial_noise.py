@@ -236,3 +236,25 @@ def test_robust_mpc_survives_adv_ctrl_when_a_yielding_cav_stands_past_a_merge_wa
         env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
         rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 2849528649)
         assert rec.collided == collides, (commit, rec.collisions)
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_could_stop_it_in_a_zone():
+    """Found by the same sweep (intersection_dense, adv_ctrl, --seed 6000): in episode
+    3944714542 CAV 0 (lane 5) follows CAV 1 through the box and is committed to crossing ahead
+    of HDV 6 (lane 2, 9.9 m/s, it keeps its speed), so it drops HDV 6's constraint; CAV 1
+    slows in front of it, at 3.75 s CAV 0 can no longer clear the zone ahead of HDV 6, its QP
+    is infeasible from 3.8 s and the fallback stops it in HDV 6's path (5.44 s). With
+    ``barrier.clear_exit`` a zone the vehicle ahead may stop the ego in is not cleared ahead of,
+    so it stops before the zone ("don't block the box"; negative control: without, the
+    collision)."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    for clear, collides in ((True, False), (False, True)):
+        cfg = load_config("intersection_dense", None, (f"barrier.clear_exit={clear}",))
+        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
+        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 3944714542)
+        assert rec.collided == collides, (clear, rec.collisions)

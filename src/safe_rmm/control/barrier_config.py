@@ -85,6 +85,7 @@ LATER_FIELDS = (
     "box_corners",
     "cross_chain_hurry",
     "merge_commit",
+    "clear_exit",
 )
 
 
@@ -143,6 +144,13 @@ class BarrierConfig(Frozen):
         description="with cross_chain_stop: the room to stop between two zones is the "
         "stopping distance at the speed the ego leaves the first with when it hurries "
         "through it (not at its speed now)",
+    )
+    clear_exit: bool = Field(
+        True,
+        description="the ego clears a conflict zone ahead of another vehicle only if the "
+        "vehicles ahead of it (case i, the front of case ii) cannot stop it inside the zone: "
+        "the worst-case stopping point of each, less the ego's length and stop_margin, lies "
+        "past the zone's end (crossings._exit_room)",
     )
     merge_commit: bool = Field(
         True,

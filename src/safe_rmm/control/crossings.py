@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from safe_rmm.control.barrier_config import CROSSING, BarrierConfig
+from safe_rmm.control.barrier_config import CROSSING, LANE_FRONT, PRECEDING, BarrierConfig
 from safe_rmm.control.commitment import committed_lanes, stop_distance
 from safe_rmm.control.crossing_kernels import crossing_candidates
 from safe_rmm.control.merges import merge_ahead_ok
@@ -128,6 +128,10 @@ def mark_crossings(
     cands, free = _candidates(ego, seen, ctx, marks)
     if not cands:
         return False, np.inf
+    room = _exit_room(ego, seen, ctx, marks)
+    if room < np.inf:  # a zone it may be stopped inside is no zone it can clear ahead of
+        clr = cfg.zone_clear
+        cands = [cd._replace(ahead=cd.ahead and room >= cd.conflict.s_e + clr) for cd in cands]
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     chain, blocked = _chain(ego, seen, ctx, cands)
@@ -206,6 +210,25 @@ def _candidates(
         for j, q, a_s, a_v, ok in rows.tolist()
     ]
     return cands, free
+
+
+def _exit_room(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) -> float:
+    """With ``cfg.clear_exit``: how far along its lane [m] the ego's centre surely gets past
+    the vehicles ahead of it (case i, the front of case ii, in ``marks``): each may brake at
+    the hardest any vehicle can (``-vehicle.a_min``) from the slowest speed of its error box,
+    from the box's rear end; the ego then stops ``vehicle.length + stop_margin`` behind it (as
+    the stopping barrier does). ``inf`` without such a vehicle or without the field."""
+    cfg, vehicle = ctx.barrier, ctx.vehicle
+    if not cfg.clear_exit:
+        return np.inf
+    ahead = np.flatnonzero((marks.case == PRECEDING) | (marks.case == LANE_FRONT))
+    if not len(ahead):
+        return np.inf
+    z = np.asarray(seen.others, dtype=float)[ahead]
+    s, _d, e_s, _e_d, v_t, e_v = project(ctx.road, ego.lane, z, cfg.epsilon, cfg.box_corners)
+    v_min = np.maximum(v_t - e_v, 0.0)
+    stop = s - e_s + v_min * v_min / (2.0 * -vehicle.a_min)
+    return float(stop.min()) - (vehicle.length + cfg.stop_margin)
 
 
 def _cav_first(ego: EgoView, seen: Seen, cfg: BarrierConfig, j: int) -> bool:
