@@ -64,6 +64,18 @@ def test_adv_ctrl_in_the_environment_follows_the_truth():
     assert np.allclose(np.abs(err), PERCEPTION_BOUND)
 
 
+def _episode(scenario: str, seed: int, sets: tuple[str, ...] = ()):
+    """The :class:`~safe_rmm.eval.episode.EpisodeRecord` of episode ``seed`` of ``scenario``
+    (with the ``sets`` overrides): keep_lane_max over the robust MPC under adv_ctrl."""
+    from safe_rmm.eval.envspec import EnvSpec
+    from safe_rmm.eval.episode import run_episode
+    from safe_rmm.eval.policies import PolicySpec
+    from safe_rmm.settings import load_config
+
+    env = EnvSpec(load_config(scenario, None, sets), "adv_ctrl", "robust_mpc")()
+    return run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
+
+
 @pytest.mark.slow
 def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
     """Issue 18's adversary found it: CAV 2 hit runner 3 at 4.9 s (11.7 m/s) from a spawn
@@ -71,13 +83,7 @@ def test_robust_mpc_survives_adv_ctrl_on_the_found_episode():
     short of its zone by another crossing HDV, and hurried off from walking pace blind to the
     runner; a committed CAV now keeps the constraint of a vehicle it cannot clear the zone ahead
     of (tests/control/test_commitment.py has the mechanism and its negative control)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 742431198)
+    rec = _episode("intersection", 742431198)
     assert not rec.collided, rec.collisions
 
 
@@ -90,13 +96,7 @@ def test_robust_mpc_survives_adv_ctrl_with_an_oncoming_priority_cav(seed):
     vehicle whose approach ``no_reverse`` hid, and the yielder crept into its path. no_reverse
     now holds only for vehicles whose reported lanes run the ego's way
     (tests/control/test_oncoming.py has the mechanism and its negative control)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
+    rec = _episode("intersection", seed)
     assert not rec.collided, rec.collisions
 
 
@@ -107,13 +107,7 @@ def test_robust_mpc_keeps_the_cav_order_through_a_crossing_under_adv_ctrl():
     (S0-straight, fast) at 3.15 s. A rule that ranks the commit bit first and breaks the
     both-committed tie by index moved CAV 1 from first to second at 3.15 s; it fell back
     inside the zone and CAV 0 hit it at 4.65 s."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 3863515468)
+    rec = _episode("intersection", 3863515468)
     assert not rec.collided, rec.collisions
 
 
@@ -130,15 +124,8 @@ def test_robust_mpc_survives_adv_ctrl_when_held_up_before_a_committed_crossing()
     stop between them after clearing the first: with ``barrier.cross_chain_stop`` they are one
     block, and CAV 1 stops before it while it still can (negative control: without it, the
     collision)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
     for stop, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection", None, (f"barrier.cross_chain_stop={stop}",))
-        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1355359843)
+        rec = _episode("intersection", 1355359843, (f"barrier.cross_chain_stop={stop}",))
         assert rec.collided == collides, (stop, rec.collisions)
 
 
@@ -153,15 +140,9 @@ def test_robust_mpc_survives_adv_ctrl_behind_a_cav_standing_past_a_diverge():
     CAV 1 until its lane is MERGE_APART from the left turn's (negative control: without it,
     the collision). ``barrier.box_corners`` (the box reaching the truth) mends it too, so it
     is off here."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
     for follow, corners, collides in ((True, False, False), (False, False, True)):
         sets = (f"barrier.diverge_follow={follow}", f"barrier.box_corners={corners}")
-        env = EnvSpec(load_config("intersection", None, sets), "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 4177020438)
+        rec = _episode("intersection", 4177020438, sets)
         assert rec.collided == collides, (follow, corners, rec.collisions)
 
 
@@ -179,13 +160,7 @@ def test_robust_mpc_survives_adv_ctrl_beside_a_cav_standing_in_a_turn():
     bands, 7c9d429; ``cross_chain_hurry``) avoid it without the corners too, so the negative
     controls are the unit tests of the two holes (test_select_kernels' corners on the left
     turn, test_commitment's standing box in the zone)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
-    env = EnvSpec(load_config("intersection_dense"), "adv_ctrl", "robust_mpc")()
-    rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 1362199694)
+    rec = _episode("intersection_dense", 1362199694)
     assert not rec.collided, rec.collisions
 
 
@@ -203,15 +178,8 @@ def test_robust_mpc_survives_adv_ctrl_when_clearing_a_runner_leaves_no_room_to_s
     (crossings._room, ``barrier.cross_chain_hurry``), so they are one block and it stops
     before it while it still can (negative control: the room at its speed now, the
     collision)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
     for hurry, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection", None, (f"barrier.cross_chain_hurry={hurry}",))
-        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 440989637)
+        rec = _episode("intersection", 440989637, (f"barrier.cross_chain_hurry={hurry}",))
         assert rec.collided == collides, (hurry, rec.collisions)
 
 
@@ -226,15 +194,8 @@ def test_robust_mpc_survives_adv_ctrl_when_a_yielding_cav_stands_past_a_merge_wa
     drives into it (13.22 s). With ``barrier.merge_commit`` a vehicle past a merge's wait point
     is committed to the merge (it reports so over V2V), so CAV 0 yields to it (negative
     control: without, the collision)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
     for commit, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection_dense", None, (f"barrier.merge_commit={commit}",))
-        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 2849528649)
+        rec = _episode("intersection_dense", 2849528649, (f"barrier.merge_commit={commit}",))
         assert rec.collided == collides, (commit, rec.collisions)
 
 
@@ -248,13 +209,6 @@ def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_could_stop_it_in_a_
     ``barrier.clear_exit`` a zone the vehicle ahead may stop the ego in is not cleared ahead of,
     so it stops before the zone ("don't block the box"; negative control: without, the
     collision)."""
-    from safe_rmm.eval.envspec import EnvSpec
-    from safe_rmm.eval.episode import run_episode
-    from safe_rmm.eval.policies import PolicySpec
-    from safe_rmm.settings import load_config
-
     for clear, collides in ((True, False), (False, True)):
-        cfg = load_config("intersection_dense", None, (f"barrier.clear_exit={clear}",))
-        env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
-        rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), 3944714542)
+        rec = _episode("intersection_dense", 3944714542, (f"barrier.clear_exit={clear}",))
         assert rec.collided == collides, (clear, rec.collisions)
