@@ -6,8 +6,10 @@ episodes per training seed with the project's trainer (no validation: the last p
 scored), then its greedy policy plays ``--eval-episodes`` unseen evaluation episodes
 (:func:`~safe_rmm.eval.evaluate.episode_seeds` of ``--eval-seed``, neither training nor
 validation episodes) over the method's controller, noise-free, paired with the scripted
-``keep_lane_max`` on the same episodes. Per variant: the paired difference of the discounted
-efficiency return to ``keep_lane_max`` with its 95 % t-interval, per training seed and pooled
+``keep_lane_max`` (and each ``--reference`` scripted policy) on the same episodes. ``--set``
+applies to every run and every policy (e.g. ``planner.action_set=coordinated``). Per variant: the
+paired difference of the discounted efficiency return to ``keep_lane_max`` (and to each
+reference) with its 95 % t-interval, per training seed and pooled
 (each episode's difference averaged over the seeds, the interval over episodes: it does not
 cover the spread between training seeds), and the learner's diagnostics from the runs'
 ``log.jsonl`` (final explained variance, mean approximate KL per update, final entropy, KL to
@@ -15,10 +17,13 @@ the initial policy and the share of visited states where the greedy action is st
 initial one).
 
     nice -n 10 .venv/bin/python bench/ablation.py --out /tmp/abl --episodes 40 --seeds 0 1 \\
-        --variant default --variant "mappo:train.lr_actor=5e-4,train.episodes_per_update=8" \\
+        --set planner.action_set=coordinated --reference first_come --variant default \\
+        --variant "mappo:train.lr_actor=5e-4,train.episodes_per_update=8" \\
         --json results/bench/ablation.json
 
-Finished runs and evaluations are kept in ``--out`` and read back when the command is repeated.
+Finished runs and evaluations are kept in ``--out`` and read back when the command is repeated
+with the same ``--scenario``, ``--method``, ``--episodes``, ``--set`` and evaluation episodes
+(recorded in ``--out``/``settings.json``; other ones are refused: use another folder).
 """
 
 from __future__ import annotations
@@ -43,6 +48,22 @@ from headroom import paired  # noqa: E402
 DIAGNOSTICS = ("explained_variance", "approx_kl", "entropy", "kl_to_init", "greedy_as_init")
 
 
+def check_out(args) -> None:
+    """Record the settings that ``--out``'s cached runs and cells depend on; refuse other ones."""
+    keep = ("scenario", "method", "episodes", "set", "eval_episodes", "eval_seed")
+    settings = {k: getattr(args, k) for k in keep}
+    path = Path(args.out) / "settings.json"
+    if path.exists():
+        saved = json.loads(path.read_text())
+        if saved != settings:
+            differ = sorted(k for k in keep if saved.get(k) != settings[k])
+            sys.exit(
+                f"{args.out} holds runs made with other {', '.join(differ)}: use another --out"
+            )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(settings, indent=1))
+
+
 def parse_variant(text: str) -> tuple[str, list[str]]:
     """``name`` or ``name:key=value,key=value`` -> (name, [key=value, ...])."""
     name, _, sets = text.partition(":")
@@ -62,7 +83,7 @@ def train_variant(args, name: str, sets: list[str], seed: int) -> Path:
         "train.validate_every=0",
         f"train.checkpoint_every={args.episodes}",
     ]
-    cfg = method_config(args.method, args.scenario, sets=[*base, *sets])
+    cfg = method_config(args.method, args.scenario, sets=[*args.set, *base, *sets])
     t0, c0 = time.perf_counter(), time.process_time()
     train(args.method, cfg, seed, folder, resume=True, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -75,7 +96,7 @@ def evaluate(args, key: str, policy: PolicySpec, sets: list[str]) -> np.ndarray:
     path = Path(args.out) / "cells" / f"{key}.json"
     if path.exists():
         return np.array(json.loads(path.read_text()))
-    cfg = method_config(args.method, args.scenario, sets=sets)
+    cfg = method_config(args.method, args.scenario, sets=[*args.set, *sets])
     job = Job(
         cfg,
         ("none",),
@@ -110,10 +131,17 @@ def diagnostics(folder: Path) -> dict:
     return out
 
 
+def interval(diff: np.ndarray) -> dict:
+    """{"diff", "low", "high"}: the mean of the paired differences (E,) and its 95 % t-interval."""
+    return dict(zip(("diff", "low", "high"), paired(diff), strict=True))
+
+
 def row_of(name: str, diffs: list[np.ndarray], diags: list[dict], seeds) -> dict:
+    """A variant's row: ``diffs`` (one (E,) array per training seed) are its returns minus
+    keep_lane_max's on the same episodes."""
     pooled = np.mean(diffs, axis=0)
     m, lo, hi = paired(pooled)
-    per_seed = [dict(zip(("diff", "low", "high"), paired(d), strict=True)) for d in diffs]
+    per_seed = [interval(d) for d in diffs]
     mean_diag = {k: float(np.nanmean([d[k] for d in diags])) for k in diags[0]}
     return {
         "variant": name,
@@ -136,9 +164,19 @@ def main() -> None:
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--eval-seed", type=int, default=0)
     ap.add_argument("--variant", action="append", help="name[:key=value,...] (repeatable)")
+    ap.add_argument(
+        "--set", action="append", default=[], help="key=value for every run and policy (repeatable)"
+    )
+    ap.add_argument(
+        "--reference",
+        action="append",
+        default=[],
+        help="a scripted policy to score beside keep_lane_max, e.g. first_come (repeatable)",
+    )
     ap.add_argument("--json", help="write the table here")
     args = ap.parse_args()
     variants = [parse_variant(v) for v in args.variant or ["default"]]
+    check_out(args)
     c0 = time.process_time()
     base = evaluate(args, "keep_lane_max", PolicySpec("scripted", "keep_lane_max"), [])
     eval_cpu = (time.process_time() - c0) / len(base)  # ~0 when read back from --out
@@ -146,6 +184,12 @@ def main() -> None:
         f"keep_lane_max: {base.mean():.3f} on {len(base)} episodes, CPU {eval_cpu:.2f} s per "
         f"episode ({load_text()})"
     )
+    references = {
+        ref: evaluate(args, ref, PolicySpec("scripted", ref), []) - base for ref in args.reference
+    }
+    for ref, diff in references.items():
+        r = interval(diff)
+        print(f"{ref} - keep_lane_max: {r['diff']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]")
     rows = []
     for name, sets in variants:
         diffs, diags = [], []
@@ -156,6 +200,9 @@ def main() -> None:
             diags.append(diagnostics(folder))
         row = row_of(name, diffs, diags, args.seeds)
         row["sets"] = sets
+        row["vs_reference"] = {
+            ref: interval(np.mean(diffs, axis=0) - diff) for ref, diff in references.items()
+        }
         rows.append(row)
         print(
             f"{name:>24}: {row['diff']:+.3f} [{row['low']:+.3f}, {row['high']:+.3f}]  "
@@ -165,6 +212,8 @@ def main() -> None:
             f"CPU {row['train_cpu_per_episode_s']:.1f} s/episode  ({load_text()})",
             flush=True,
         )
+        for ref, r in row["vs_reference"].items():
+            print(f"{'- ' + ref:>26}: {r['diff']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]")
     if args.json:
         record = {
             "scenario": args.scenario,
@@ -172,7 +221,11 @@ def main() -> None:
             "episodes": args.episodes,
             "eval_episodes": args.eval_episodes,
             "eval_seed": args.eval_seed,
+            "sets": args.set,
             "keep_lane_max_mean": float(base.mean()),
+            "reference_minus_keep_lane_max": {
+                ref: interval(diff) for ref, diff in references.items()
+            },
             "keep_lane_max_cpu_per_episode_s": eval_cpu,
             "rows": rows,
             "load": load_text(),

@@ -92,8 +92,12 @@ SMOKE: dict[str, tuple[list[str], str]] = {
             "2",
             "--variant",
             "short:scenario.episode_time=2",
+            "--set",
+            "planner.action_set=coordinated",
+            "--reference",
+            "first_come",
         ],
-        "greedy=init",
+        "- first_come",
     ),
     "sb3_reference.py": (
         ["--work", "slot", "--episodes", "16", "--seeds", "0", "--eval-episodes", "4"],
