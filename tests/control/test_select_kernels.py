@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from safe_rmm.control.barrier_config import CROSSING, LANE_FRONT, LANE_REAR, PRECEDING
+from safe_rmm.control.lane_reports import no_gaps
 from safe_rmm.control.mpc_model import _cbf_residual
 from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_slots import _stop_wall, fill_slots
@@ -299,7 +300,7 @@ def test_lane_marks_is_project_clip_and_lane_cases(road):
                 d, ed = _clip_to_reports(road, lane, z, reports, used, d, ed, eps)
             ref = lane_cases(OnLane(s, d, ed, vt, ev), ego, body)
             pack = (road.pts, road.cum, road.offsets, float(np.hypot(eps[0], eps[1])), True)
-            got = lane_marks(z, reports, used, pack, lane, eps, ego, body)
+            got = lane_marks(z, reports, used, pack, lane, eps, ego, body, no_gaps(len(z)))
             assert _same(got, ref), seed
             marked += int((got >= 0).sum())
     assert marked > 100

@@ -86,6 +86,7 @@ LATER_FIELDS = (
     "cross_chain_hurry",
     "merge_commit",
     "clear_exit",
+    "clear_bits",
 )
 
 
@@ -151,6 +152,13 @@ class BarrierConfig(Frozen):
         "vehicles ahead of it (case i, the front of case ii) cannot stop it inside the zone: "
         "the worst-case stopping point of each, less the ego's length and stop_margin, lies "
         "past the zone's end (crossings._exit_room)",
+    )
+    clear_bits: bool = Field(
+        False,
+        description="each CAV tells the others (V2V, one bit per lane) whether it is outside "
+        "the stretch of its lane that runs near theirs, and their bands of its lane report "
+        "leave that stretch out: a CAV waiting short of a crossing is not taken for one "
+        "standing in the path (control.clear_bits)",
     )
     merge_commit: bool = Field(
         True,

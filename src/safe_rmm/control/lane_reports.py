@@ -41,8 +41,13 @@ def centre_point(pts, cum, s):
     return pts[k, 0] + t * ex + 0.0 * nx, pts[k, 1] + t * ey + 0.0 * ny
 
 
+def no_gaps(n: int) -> np.ndarray:
+    """(n, 3) ``gaps`` of :func:`report_bands` that exclude nothing."""
+    return np.full((n, 3), -1.0)
+
+
 @njit(cache=True)
-def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius, step):
+def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius, step, gaps):
     """Intersect the offset intervals ``[lo, hi]`` (n,) on ``ego_lane`` with reported bands.
 
     For each used vehicle j and each lane L it is reported on (``reports[j, L] > 0``, the
@@ -50,7 +55,11 @@ def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius,
     ``radius + h`` of j's position ``xy[j]`` projected on L (clipped to the lane; the truth is
     within ``radius`` of ``xy[j]`` and within ``h`` of its foot on L), the samples are
     projected on the ego lane, and the band is their offset range widened by ``h`` and
-    :data:`SAMPLE_SLACK`. An empty intersection keeps the
+    :data:`SAMPLE_SLACK`. ``gaps`` (n, 3) (lane, lo, hi): where ``gaps[j, 0]`` is L, j's foot on
+    L is known to lie outside ``(lo, hi)`` (a CAV's V2V bit,
+    :mod:`~safe_rmm.control.clear_bits`), so the samples inside it are dropped
+    and ``lo``, ``hi`` themselves are sampled (within the reach) so that the spacing stays at
+    most ``step``; ``gaps[j, 0] < 0``: none. An empty intersection (or no sample left) keeps the
     interval. Updates ``lo``, ``hi`` in place. (Arithmetic as numpy's ``arange`` and
     ``Lane.position``, so that results equal the plain numpy form bit for bit.)
     """
@@ -72,12 +81,25 @@ def report_bands(xy, reports, used, lo, hi, ego_lane, pts, cum, offsets, radius,
             count = int(np.ceil((stop - start) / step))
             delta = (start + step) - start
             length = cum[b - 1]
-            samples = np.empty((count, 2))
+            g_lo, g_hi = np.inf, -np.inf
+            if gaps[j, 0] == lane:
+                g_lo, g_hi = gaps[j, 1], gaps[j, 2]
+            samples = np.empty((count + 2, 2))
+            kept = 0
             for q in range(count):
                 s = start if q == 0 else start + q * delta
                 s = min(max(s, 0.0), length)
-                samples[q, 0], samples[q, 1] = centre_point(pts[a:b], cum[a:b], s)
-            dd = project_points(samples, pts[ea:eb], cum[ea:eb])[1]
+                if g_lo < s < g_hi:
+                    continue
+                samples[kept, 0], samples[kept, 1] = centre_point(pts[a:b], cum[a:b], s)
+                kept += 1
+            for s in (g_lo, g_hi):
+                if s_j - reach <= s <= s_j + reach and 0.0 <= s <= length:
+                    samples[kept, 0], samples[kept, 1] = centre_point(pts[a:b], cum[a:b], s)
+                    kept += 1
+            if kept == 0:
+                continue
+            dd = project_points(samples[:kept], pts[ea:eb], cum[ea:eb])[1]
             b_lo = min(b_lo, dd.min() - half - SAMPLE_SLACK)
             b_hi = max(b_hi, dd.max() + half + SAMPLE_SLACK)
         new_lo, new_hi = max(lo[j], b_lo), min(hi[j], b_hi)

@@ -28,6 +28,7 @@ import numpy as np
 from safe_rmm.control.actions import CHANGE_LANE_LEFT, CHANGE_LANE_RIGHT
 from safe_rmm.control.barrier_config import LANE_FRONT, LANE_REAR, BarrierConfig
 from safe_rmm.control.base import Controller, Scene
+from safe_rmm.control.clear_bits import clear_gaps, clear_lanes
 from safe_rmm.control.commitment import committed_lanes
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
 from safe_rmm.control.neighbours import Selection, select
@@ -81,6 +82,7 @@ class MpcSelection(Controller):
         commits = self.commits(scene) if commits is None else commits
         rank = self.priority(scene) if rank is False else rank
         ctx = SelectContext(scene.road, bc, vc)
+        told = self.clear_bits(scene) if bc.clear_bits else None
         out = [
             select(
                 EgoView(
@@ -91,13 +93,41 @@ class MpcSelection(Controller):
                     float(scene.ego_d[k]),
                     self.changing(scene, k) if changing is None else changing,
                 ),
-                Seen(scene.others[k], scene.kind, commits, scene.lane_reports, rank),
+                Seen(
+                    scene.others[k],
+                    scene.kind,
+                    commits,
+                    scene.lane_reports,
+                    rank,
+                    None if told is None else self.gaps(scene, k, told),
+                ),
                 ctx,
             )
             for k, i in enumerate(scene.ego_index)
             if only is None or k == only
         ]
         return out[0] if only is not None else out
+
+    def clear_bits(self, scene: Scene) -> dict[int, tuple[int, frozenset[int]]]:
+        """World index of every CAV -> its lane and the lanes of the other CAVs whose path it
+        is clear of (its V2V bits, :func:`~safe_rmm.control.clear_bits.clear_lanes`)."""
+        lanes = {int(x) for x in scene.ego_lane}
+        return {
+            int(i): (
+                int(scene.ego_lane[k]),
+                clear_lanes(
+                    scene.road, int(scene.ego_lane[k]), float(scene.ego_s[k]), lanes, self.barrier
+                ),
+            )
+            for k, i in enumerate(scene.ego_index)
+        }
+
+    def gaps(self, scene: Scene, k: int, told: dict) -> np.ndarray:
+        """(n, 3) the arcs left out of the other CAVs' bands for CAV ``k`` (``told``:
+        :meth:`clear_bits`)."""
+        told = {j: v for j, v in told.items() if j != int(scene.ego_index[k])}
+        lane = int(scene.ego_lane[k])
+        return clear_gaps(scene.road, lane, told, len(scene.kind), self.barrier)
 
     @staticmethod
     def changing(scene: Scene, k: int, offset: float = ON_CENTRE) -> bool:

@@ -61,7 +61,7 @@ from safe_rmm.control.barrier_config import (
 )
 from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.diverges import mark_diverges
-from safe_rmm.control.lane_reports import centre_point, report_bands
+from safe_rmm.control.lane_reports import centre_point, no_gaps, report_bands
 from safe_rmm.control.select_kernels import (
     Body,
     EgoRow,
@@ -218,6 +218,7 @@ def _lane_marks(ego: EgoView, seen: Seen, ctx: SelectContext) -> Marks:
         const.eps,
         EgoRow(int(ego.index), float(ego.s), float(ego.d), bool(ego.changing)),
         Body(float(road.lanes[lane].width), *const.body),
+        no_gaps(len(seen.kind)) if seen.gaps is None else seen.gaps,
     )
     marks = Marks(case, used)
     if cfg.diverge_follow:
@@ -261,13 +262,15 @@ def _clip_to_reports(
     ed: np.ndarray,
     eps,
     step: float = 1.0,
+    gaps: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Perceived offsets ``d`` +- ``ed`` on ``lane`` (n,) intersected with the reported bands.
 
     For each reported lane L of vehicle j, the centre line of L is sampled every ``step`` m
     within the error radius plus the report's half-width of j's perceived position projected
     on L and projected on the ego lane; the band is that offset range widened by the report's
-    half-width and the sampling slack. An empty
+    half-width and the sampling slack; ``gaps`` (n, 3): the arcs of a lane where a CAV is
+    known not to be (the kernel's doc). An empty
     intersection (a report inconsistent with the perception) keeps the perceived interval.
     (:func:`safe_rmm.control.lane_reports.report_bands`.) :func:`select` runs the same steps
     inside :func:`~safe_rmm.control.select_kernels.lane_marks`; this is their tested form.
@@ -285,6 +288,7 @@ def _clip_to_reports(
         road.offsets,
         float(np.hypot(eps[0], eps[1])),
         step,
+        no_gaps(len(d)) if gaps is None else gaps,
     )
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 

@@ -242,12 +242,12 @@ def lane_cases(on, ego, body):
 
 
 @njit(cache=True)
-def lane_marks(z, reports, used, road, lane, eps, ego, body):
+def lane_marks(z, reports, used, road, lane, eps, ego, body, gaps):
     """Cases (i) and (ii) of every vehicle (:func:`lane_cases`) from the perceived states
     ``z`` (n, >= 4) projected on ``lane`` (:func:`project_box`), their offset intervals cut by
     the reported bands first where ``used`` is an (n,) bool array
-    (:func:`~safe_rmm.control.lane_reports.report_bands`, ``reports`` (n, n_lanes)), as
-    :func:`~safe_rmm.control.neighbours._lane_marks` did in steps.
+    (:func:`~safe_rmm.control.lane_reports.report_bands`, ``reports`` (n, n_lanes), ``gaps``
+    (n, 3) its excluded arcs), as :func:`~safe_rmm.control.neighbours._lane_marks` did in steps.
 
     ``road`` the packed road with the error box's projection (pts, cum, offsets, radius: the
     error radius [m] of the bands, corners: :func:`project_box`'s); ``eps`` (4,) the error
@@ -260,7 +260,7 @@ def lane_marks(z, reports, used, road, lane, eps, ego, body):
     if used is not None:
         lo, hi = d - ed, d + ed
         xy = np.ascontiguousarray(z[:, :2])
-        report_bands(xy, reports, used, lo, hi, lane, pts, cum, offsets, radius, 1.0)
+        report_bands(xy, reports, used, lo, hi, lane, pts, cum, offsets, radius, 1.0, gaps)
         d, ed = 0.5 * (lo + hi), 0.5 * (hi - lo)
     return lane_cases(OnLane(p[0], d, ed, p[4], p[5]), ego, body)
 

@@ -53,6 +53,8 @@ class Seen(NamedTuple):
     # on that lane; used per ``BarrierConfig.lane_reports``), or None: no reports
     priority: np.ndarray | None = None  # (n,) intent levels of the CAV order
     # (:mod:`safe_rmm.control.order`), or None for the index rule
+    gaps: np.ndarray | None = None  # (n, 3) (lane, lo, hi): arcs of its lane where a CAV
+    # says it is not (:mod:`safe_rmm.control.clear_bits`; lane -1: none), or None
 
 
 class SelectContext(NamedTuple):
