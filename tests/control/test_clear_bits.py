@@ -127,3 +127,39 @@ def test_two_cavs_short_of_their_crossing_no_longer_hold_each_other(clear_bits):
     else:
         assert w.s[i0] < 82.0 and w.state[i0, 3] < 0.1
         assert cases.get(i1) == PRECEDING
+
+
+def _past_the_crossing(gaps):
+    """Case (iii) candidates of a CAV standing on S0-straight short of the box (83.3 m) when a
+    CAV on N0-left is perceived 10 m past their conflict point (s = 100 m, eps 5.5)."""
+    from safe_rmm.control.crossings import _candidates
+    from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext
+    from safe_rmm.sim.dynamics import VehicleConfig
+
+    straight, left = NAMES["S0-straight"], NAMES["N0-left"]
+    ln_e, ln_o = ROAD.lanes[straight], ROAD.lanes[left]
+    z = np.zeros((2, 4))
+    z[0, :2] = ln_e.position(83.3)
+    z[1, :2] = ln_o.position(100.0)
+    h = float(ln_o.heading(100.0))
+    z[1, 2:] = 6.4 * np.array([np.cos(h), np.sin(h)])
+    reports = np.zeros((2, len(ROAD.lanes)))
+    reports[0, straight] = reports[1, left] = 0.5
+    ego = EgoView(np.array([*z[0, :2], 0.5 * np.pi, 0.0, 0.0, 0.0]), 0, straight, 83.3, 0.0, False)
+    seen = Seen(
+        z, np.zeros(2, dtype=np.int64), {0: frozenset(), 1: frozenset()}, reports, None, gaps
+    )
+    marks = Marks(np.full(2, -1, dtype=np.int64), np.array([True, True]))
+    cands, _ = _candidates(ego, seen, SelectContext(ROAD, CFG, VehicleConfig()), marks)
+    return [c.j for c in cands]
+
+
+def test_a_cav_past_its_stretch_is_past_the_crossing():
+    """Its perceived box (7.8 m each way along N0-left) reaches back before the zone's end (the
+    conflict point at 90 m plus zone_clear), so without the bit it stays a candidate; its bit
+    says it is outside the stretch, and the box's front end is past the stretch: it is past."""
+    left, straight = NAMES["N0-left"], NAMES["S0-straight"]
+    lo, hi = stretch(ROAD, left, straight, CFG)
+    assert lo < 90.0 < hi < 100.0 + 7.8
+    assert _past_the_crossing(None) == [1]
+    assert _past_the_crossing(np.array([[-1.0, -1, -1], [left, lo, hi]])) == []

@@ -91,7 +91,7 @@ def _ahead_ok(s_e, s_o, a_s, a_v, ego, cfg):
 
 
 @njit(cache=True)
-def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
+def crossing_candidates(z, free, used, reports, table, road, ego, cfg, gaps):
     """Case (iii) candidates (:func:`safe_rmm.control.crossings._candidates`), in its order:
     by other lane (sorted), by conflict, by world index.
 
@@ -101,7 +101,10 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
     lanes (m,) int64, their widths (m,) [m]); ``road`` the packed road (pts, cum, offsets);
     ``ego`` (s [m], v [m/s], its lane's cum_s, kappa, speed limit [m/s]); ``cfg`` (eps (4,),
     clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2], corners: the box's
-    projection as :func:`~safe_rmm.control.select_kernels.project_box`'s).
+    projection as :func:`~safe_rmm.control.select_kernels.project_box`'s); ``gaps`` (n, 3)
+    (lane, lo, hi): arcs of its lane where a CAV is not (:mod:`~safe_rmm.control.clear_bits`;
+    lane -1: none): a box whose rear end lies in the gap and whose front end beyond it is
+    that of a vehicle past ``hi``.
 
     Returns (c, 5): world index, conflict index, the approach (s [m], v [m/s]) and 1.0 where
     the ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.
@@ -128,7 +131,10 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg):
                 continue
             for j in range(n):
                 s, es = p[0, j], p[1, j]
-                if p[3, j] == 0.0 or not (s - es <= s_o[q] + clr and s_o[q] - s < cross_range):
+                rear = s - es
+                if gaps[j, 0] == lane and gaps[j, 1] < rear < gaps[j, 2] <= s + es:
+                    rear = gaps[j, 2]
+                if p[3, j] == 0.0 or not (rear <= s_o[q] + clr and s_o[q] - s < cross_range):
                     continue
                 out[count, 0], out[count, 1], out[count, 2] = j, q, s + es
                 out[count, 3] = p[2, j]

@@ -28,6 +28,7 @@ import numpy as np
 from safe_rmm.control.barrier_config import CROSSING, LANE_FRONT, PRECEDING, BarrierConfig
 from safe_rmm.control.commitment import committed_lanes, stop_distance
 from safe_rmm.control.crossing_kernels import crossing_candidates
+from safe_rmm.control.lane_reports import no_gaps
 from safe_rmm.control.merges import merge_ahead_ok
 from safe_rmm.control.order import goes_first
 from safe_rmm.control.road_conflicts import conflict_table, lane_conflicts
@@ -185,7 +186,9 @@ def _candidates(
     A candidate is a vehicle without a case yet (``free`` (n,) bool, the ego excluded) whose box
     can be on the conflict's other lane (on exactly its reported lanes where ``marks.used``),
     not robustly travelling it backward, where neither the ego nor it is past the conflict
-    point (by ``clr``) and both are within ``cross_range`` of it.
+    point (by ``clr``; a CAV outside the stretch of its lane near the ego's, by its bit in
+    ``seen.gaps``, whose box reaches past the stretch is past it) and both are within
+    ``cross_range`` of it.
     """
     road, cfg, lane = ctx.road, ctx.barrier, ego.lane
     others, reports, (case, used) = seen.others, seen.reports, marks
@@ -204,6 +207,7 @@ def _candidates(
         (road.pts, road.cum, road.offsets),
         (float(ego.s), ego.v, ln.cum_s, ln.kappa, float(ln.speed_limit)),
         constants(cfg).cross,
+        no_gaps(len(others)) if seen.gaps is None else seen.gaps,
     )
     cands = [
         _Candidate(int(j), conflicts[int(q)], Approach(a_s, a_v), ok > 0.0)

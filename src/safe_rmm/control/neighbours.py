@@ -42,6 +42,9 @@ used through :mod:`safe_rmm.control.lane_reports`; ``BarrierConfig.lane_reports`
 vehicle's lanes are reported, its lateral offset interval is the intersection of the perceived
 box with the band of those lanes (:func:`_clip_to_reports`), and case (iii) takes it on exactly
 the lanes it is reported on. The error box stays as it is along the lane and for the velocity.
+With ``BarrierConfig.clear_bits``, a CAV that says it is outside the stretch of its lane near
+the ego's (:mod:`~safe_rmm.control.clear_bits`) has that stretch left out of its band, and
+case (iii) counts it past the conflict once its box reaches past the stretch.
 """
 
 from __future__ import annotations
