@@ -45,8 +45,8 @@ def _other(default, annotation):
     1 for a zero)."""
     if isinstance(default, bool):
         return not default
-    if isinstance(default, str):
-        return next(c for c in get_args(annotation) if c != default)
+    if isinstance(default, str):  # a Literal's other choice, or any other text
+        return next((c for c in get_args(annotation) if c != default), default + "x")
     if isinstance(default, int):
         return default + 1
     return default / 2 if default else 1.0

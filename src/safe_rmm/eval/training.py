@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
+from safe_rmm.baselines.scripted import SCRIPTED
 from safe_rmm.config import ConfigError, Frozen, validate
 from safe_rmm.control.barrier_config import LATER_FIELDS as LATER_BARRIER
 from safe_rmm.control.barrier_config import BarrierConfig
@@ -159,6 +161,7 @@ def train(
     m = get_method(method)
     if not m.learned:
         raise ValueError(f"method {method!r} has no training (it is rule-based)")
+    tutor = teacher(cfg)
     out = Path(out)
     record = recorded(out) if resume else None
     if record is not None:
@@ -193,8 +196,32 @@ def train(
         gamma=cfg.env.gamma,
         progress=progress,
         accept=tuple(accept),
+        teacher_fn=tutor,
     )
     return run.run(resume=resume)
+
+
+@dataclass(frozen=True)
+class Teacher:
+    """The scripted policy ``name`` as a teacher factory: ``Teacher(name)(env)``."""
+
+    name: str
+
+    def __call__(self, env):
+        return SCRIPTED[self.name](env)
+
+
+def teacher(cfg) -> Teacher | None:
+    """The teacher ``train.imitate`` names (a scripted policy), or None; an unknown name is
+    refused naming the field."""
+    name = cfg.train.imitate
+    if not name:
+        return None
+    if name not in SCRIPTED:
+        raise ConfigError(
+            f"train.imitate: unknown teacher {name!r}; choose from {', '.join(sorted(SCRIPTED))}"
+        )
+    return Teacher(name)
 
 
 def load_run(run_dir, which: str = "best"):

@@ -15,7 +15,14 @@ from safe_rmm.robustness import PERCEPTION_BOUND
 
 # Fields added after runs were saved: a run's identity (eval.training) leaves each out while it
 # has its default, so that the runs saved before it existed keep theirs.
-LATER_FIELDS = ("kl_init", "kl_init_anneal", "critic_warmup")
+LATER_FIELDS = (
+    "kl_init",
+    "kl_init_anneal",
+    "critic_warmup",
+    "imitate",
+    "imitate_episodes",
+    "imitate_epochs",
+)
 
 # Fields removed because nothing read them, each with the value it had when removed. Saved run
 # configs carry them and the identities of runs, cells and generic runs hashed them: loading
@@ -100,6 +107,16 @@ class TrainConfig(Frozen):
         ge=0,
         description="episodes at the start whose updates train only the critic (and the "
         "worst-case Q); the actor stays at its initial policy (0: none)",
+    )
+    imitate: str = Field(
+        "",
+        description="a teacher policy (a scripted one: first_come, keep_lane_max, ...) that "
+        "the actor imitates before the first update; the clone is the initial policy pi_0 "
+        "(kl_init's reference, validated first) (marl.imitation; '': none)",
+    )
+    imitate_episodes: int = Field(32, ge=1, description="episodes the teacher plays for imitate")
+    imitate_epochs: int = Field(
+        200, ge=1, description="full-batch cross-entropy steps of the imitation"
     )
     max_grad_norm: float = Field(10.0, gt=0)
     value_huber: float = Field(10.0, gt=0)

@@ -52,12 +52,15 @@ def train(
     gamma: float = 0.99,
     eps_scale: np.ndarray | None = None,
     progress: bool = False,
+    teacher_fn=None,
 ) -> TrainingRun:
     """Train on episodes of ``env_fn()`` (a picklable zero-argument factory) into ``out``.
 
     Args:
         eps_scale: (F,) feature change per unit of perception error, for the robust terms
             (default: zeros, no perturbed features).
+        teacher_fn: ``teacher_fn(env)`` -> the teacher of ``cfg.imitate``
+            (:mod:`~safe_rmm.marl.imitation`).
     Returns:
         the finished run (its ``learner`` holds the trained networks).
     """
@@ -76,6 +79,7 @@ def train(
         {"manifest.json": meta},
         gamma=gamma,
         progress=progress,
+        teacher_fn=teacher_fn,
     )
     run.run()
     return run

@@ -46,9 +46,13 @@ class EpisodeResult:
     stats: dict = field(default_factory=dict)
 
 
-def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = False) -> EpisodeResult:
+def play_episode(
+    env, actor: Actor, seed: int, gamma: float, greedy: bool = False, teacher=None
+) -> EpisodeResult:
     """Play one episode of ``env`` with ``actor``: sampled actions (training), or the most
-    likely allowed one (``greedy``, validation).
+    likely allowed one (``greedy``, validation); with a ``teacher`` (a policy: ``reset(seed)``,
+    ``act(obs) -> {agent: action}``), the teacher's actions, and ``logp`` the actor's of them
+    (:mod:`~safe_rmm.marl.imitation`).
 
     ``env`` is any PettingZoo ParallelEnv with observations ``{"observation", "action_mask"}``
     and a global ``state()``. The episode's summary (validation reads its
@@ -59,6 +63,8 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
     """
     gen = torch.Generator().manual_seed(int(seed))
     obs, _ = env.reset(seed=int(seed))
+    if teacher is not None:
+        teacher.reset(int(seed))
     rec: dict[str, dict[str, list]] = {
         a: {k: [] for k in ("obs", "mask", "state", "act", "logp", "rew")}
         for a in env.possible_agents
@@ -74,7 +80,10 @@ def play_episode(env, actor: Actor, seed: int, gamma: float, greedy: bool = Fals
         with torch.no_grad():
             dist = actor.dist(torch.as_tensor(o), torch.as_tensor(m))
             probs = dist.probs
-            if greedy:
+            if teacher is not None:
+                chosen = teacher.act(obs)
+                act = torch.as_tensor([int(chosen[a]) for a in agents])
+            elif greedy:
                 act = probs.argmax(1)
             else:
                 act = torch.multinomial(probs, 1, generator=gen).squeeze(1)

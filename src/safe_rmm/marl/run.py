@@ -10,7 +10,9 @@ same ``validate_episodes`` held-out episodes (:func:`~safe_rmm.marl.run_seeds.va
 the training episodes' seeds are :func:`~safe_rmm.marl.run_seeds.training_seed`); their mean
 efficiency return goes to ``validation.csv`` and TensorBoard, and the best policy so far is kept
 as ``checkpoints/best`` (what evaluation loads).
-The initial policy takes part, so a run whose training never beats it keeps it.
+The initial policy takes part, so a run whose training never beats it keeps it. With
+``train.imitate``, the initial policy is a clone of that teacher (:mod:`~safe_rmm.marl.
+imitation`, fitted before anything else; its figures in ``imitation.json``).
 ``resume=True`` restarts from the newest checkpoint that verifies, truncates the logs to it,
 and continues; the result equals that of an uninterrupted run. SIGINT/SIGTERM stop the run at
 the next safe point with a checkpoint (:meth:`TrainingRun.run`).
@@ -27,11 +29,11 @@ import torch
 from tqdm import tqdm
 
 from safe_rmm.errors import Interrupted, SolveInterrupted
-from safe_rmm.marl import checkpoint
+from safe_rmm.marl import checkpoint, imitation
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.executors import make_executor
 from safe_rmm.marl.run_logs import append_log, append_validation, truncate_logs
-from safe_rmm.marl.run_seeds import training_seed, validation_seeds
+from safe_rmm.marl.run_seeds import imitation_seeds, training_seed, validation_seeds
 from safe_rmm.marl.trainer import Learner
 from safe_rmm.stop import StopSignals
 
@@ -45,6 +47,8 @@ class TrainingRun:
         files: JSON records written into the folder (``config.json``, ``manifest.json``) once
             the checkpoint to resume from has been verified, never before.
         accept: the identities of checkpoints this run may resume from (default: fingerprint).
+        teacher_fn: ``teacher_fn(env)`` -> the policy ``train.imitate`` names (picklable; needed
+            only with ``train.imitate``).
     """
 
     def __init__(
@@ -60,8 +64,12 @@ class TrainingRun:
         gamma: float = 0.99,
         progress: bool = True,
         accept: tuple[str, ...] = (),
+        teacher_fn=None,
     ) -> None:
+        if cfg.imitate and teacher_fn is None:
+            raise ValueError(f"train.imitate = {cfg.imitate!r} needs a teacher_fn")
         self.cfg, self.env_fn, self.out, self.seed = cfg, env_fn, Path(out), seed
+        self.teacher_fn = teacher_fn
         self.fingerprint, self.files, self.progress = fingerprint, files, progress
         self.accept = accept or (fingerprint,)
         torch.set_num_threads(cfg.torch_threads)
@@ -157,6 +165,8 @@ class TrainingRun:
         for name, record in self.files.items():
             (self.out / name).write_text(json.dumps(record, indent=1))
         cfg = self.cfg
+        if not resumed and cfg.imitate:
+            self._imitate()
         if self.episode >= cfg.episodes and not self.due_validation:
             print(
                 f"{self.out}: already complete ({self.episode} of {cfg.episodes} episodes); "
@@ -177,6 +187,24 @@ class TrainingRun:
             writer.close()
             executor.close()
         return self.out
+
+    def _imitate(self) -> None:
+        """Fit the actor to the teacher's episodes; the clone becomes the initial policy."""
+        learner, cfg = self.learner, self.cfg
+        env = self.env_fn()
+        seeds = imitation_seeds(self.seed, cfg.imitate_episodes)
+        results = imitation.teacher_episodes(
+            env, self.teacher_fn(env), learner.actor, seeds, learner.gamma
+        )
+        stats = imitation.fit(learner.actor, results, cfg.imitate_epochs)
+        learner.actor_init.load_state_dict(learner.actor.state_dict())
+        record = {"teacher": cfg.imitate, "episodes": len(seeds), **stats}
+        (self.out / "imitation.json").write_text(json.dumps(record, indent=1))
+        if self.progress:
+            print(
+                f"imitated {cfg.imitate} on {stats['imitation_rows']} decisions of "
+                f"{len(seeds)} episodes: accuracy {stats['imitation_accuracy']:.3f}"
+            )
 
     def _loop(self, executor, writer, bar, stop: StopSignals, prefix: str) -> None:
         cfg = self.cfg

@@ -1,7 +1,7 @@
-"""The episode seeds of a training run: its training episodes and its validation episodes.
+"""The episode seeds of a training run: its training, validation and imitation episodes.
 
-Both are child streams of ``SeedSequence(seed)`` (spawn keys :data:`TRAINING_STREAM` and
-:data:`VALIDATION_STREAM`), while evaluation draws from the root
+They are child streams of ``SeedSequence(seed)`` (spawn keys :data:`TRAINING_STREAM`,
+:data:`VALIDATION_STREAM` and :data:`IMITATION_STREAM`), while evaluation draws from the root
 (:func:`~safe_rmm.eval.evaluate.episode_seeds`), so that no training or validation episode
 repeats an evaluation episode, nor one of each other.
 """
@@ -12,6 +12,7 @@ import numpy as np
 
 TRAINING_STREAM = 1  # spawn key of the training episodes; evaluation draws from the root
 VALIDATION_STREAM = 2  # spawn key of the validation episodes
+IMITATION_STREAM = 3  # spawn key of the teacher's episodes (marl.imitation)
 
 
 def training_seed(seed: int, episode: int) -> int:
@@ -27,4 +28,11 @@ def validation_seeds(seed: int, n: int) -> list[int]:
     """The ``n`` held-out episode seeds of every validation of a run seeded ``seed`` (their own
     child stream: neither training nor evaluation episodes)."""
     ss = np.random.SeedSequence(seed, spawn_key=(VALIDATION_STREAM,))
+    return [int(x) for x in ss.generate_state(n)]
+
+
+def imitation_seeds(seed: int, n: int) -> list[int]:
+    """The ``n`` episode seeds the teacher plays for the imitation of a run seeded ``seed``
+    (:mod:`~safe_rmm.marl.imitation`; their own child stream)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(IMITATION_STREAM,))
     return [int(x) for x in ss.generate_state(n)]

@@ -73,13 +73,18 @@ class Learner:
         return self.obs_dim, self.n_actions, self.cfg.hidden
 
     def modules(self) -> dict[str, nn.Module]:
-        return {
+        """What a checkpoint holds; ``actor_init`` too where it is a teacher's clone
+        (:mod:`~safe_rmm.marl.imitation`), not the seed's initial actor."""
+        out = {
             "actor": self.actor,
             "critic": self.critic,
             "q": self.q,
             "q_target": self.q_target,
             "vnorm": self.vnorm,
         }
+        if self.cfg.imitate:
+            out["actor_init"] = self.actor_init
+        return out
 
     def values(self, critic_in: np.ndarray) -> np.ndarray:
         with torch.no_grad():
