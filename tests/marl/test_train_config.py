@@ -1,7 +1,7 @@
 """Retired train fields (``marl.config.RETIRED_FIELDS``): gone from :class:`TrainConfig`, a
 saved value equal to the retired one is dropped, any other is refused naming the field, and the
-generic trainer's fingerprint hashes them back at their retired values (its pins are the
-values computed before ``q_epochs`` was removed)."""
+generic trainer's fingerprint hashes them back at their retired values and leaves the later
+fields out at their defaults (its pins)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,12 @@ from slot_env import SlotSpec
 from safe_rmm.marl import generic
 from safe_rmm.marl.config import RETIRED_FIELDS, TrainConfig, with_retired, without_retired
 
-# generic.fingerprint(SlotSpec(3), 0, 0.99, cfg) at 1dd72cf, when q_epochs (4) was a field
+# generic.fingerprint(SlotSpec(3), 0, 0.99, cfg) since it leaves the later fields at their
+# defaults out (train.imitate); at 1dd72cf, when q_epochs (4) was a field: 8531a4f5d4c957b9 and
+# e5ae5f5149639c47
 PINS = {
-    "defaults": ("8531a4f5d4c957b9", {}),
-    "small": ("e5ae5f5149639c47", {"episodes": 4, "episodes_per_update": 2, "workers": 1}),
+    "defaults": ("29911c2dbc5471b6", {}),
+    "small": ("438071d2e7ead3a0", {"episodes": 4, "episodes_per_update": 2, "workers": 1}),
 }
 
 
@@ -50,3 +52,10 @@ def test_the_generic_fingerprint_is_the_one_before_the_removal(name, monkeypatch
     # negative control: without the retired fields hashed back the identity changes
     monkeypatch.setattr(generic, "with_retired", dict)
     assert generic.fingerprint(SlotSpec(3), 0, 0.99, cfg) != pin
+
+
+def test_a_later_field_counts_in_the_generic_fingerprint_only_away_from_its_default():
+    base = generic.fingerprint(SlotSpec(3), 0, 0.99, TrainConfig())
+    assert generic.fingerprint(SlotSpec(3), 0, 0.99, TrainConfig(imitate_episodes=32)) == base
+    assert generic.fingerprint(SlotSpec(3), 0, 0.99, TrainConfig(imitate_episodes=8)) != base
+    assert generic.fingerprint(SlotSpec(3), 0, 0.99, TrainConfig(kl_init=0.1)) != base

@@ -38,6 +38,14 @@ def without_retired(train: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in train.items() if not (k in RETIRED_FIELDS and v == RETIRED_FIELDS[k])}
 
 
+def without_later(train: Mapping[str, Any]) -> dict[str, Any]:
+    """A train section dump without the fields of :data:`LATER_FIELDS` that hold their defaults
+    (the generic trainer's identity, :func:`safe_rmm.marl.generic.fingerprint`, as the driving
+    runs' leave them out: a field added later leaves the runs saved before it theirs)."""
+    fields = TrainConfig.model_fields
+    return {k: v for k, v in train.items() if not (k in LATER_FIELDS and v == fields[k].default)}
+
+
 def with_retired(train: Mapping[str, Any]) -> dict[str, Any]:
     """A train section dump (``model_dump(mode="json")``) with the retired fields at their
     retired values: the section as run identities hashed it before the fields were removed."""

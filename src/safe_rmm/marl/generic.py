@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from safe_rmm.marl.config import TrainConfig, with_retired
+from safe_rmm.marl.config import TrainConfig, with_retired, without_later
 from safe_rmm.marl.run import TrainingRun
 
 
@@ -35,9 +35,9 @@ def env_dims(env) -> tuple[int, int, int]:
 
 def fingerprint(env_fn, seed: int, gamma: float, cfg: TrainConfig) -> str:
     """Identity of a generic training run, written into its checkpoints: the env factory's
-    repr, seed, gamma and the train section (its retired fields at their retired values, so
-    that runs saved before their removal keep theirs)."""
-    train = with_retired(cfg.model_dump(mode="json"))
+    repr, seed, gamma and the train section (its retired fields at their retired values and its
+    later fields at their defaults left out, so that runs saved before either keep theirs)."""
+    train = with_retired(without_later(cfg.model_dump(mode="json")))
     blob = json.dumps(
         {"env": repr(env_fn), "seed": seed, "gamma": gamma, "train": train}, sort_keys=True
     )
