@@ -1,5 +1,5 @@
 """``reproduce``'s cell keys without evaluating (pinned: the values since the last change of
-the config's fields, ``barrier.clear_bits`` and ``train.imitate``; an added column's own key),
+the robust controller's defaults, ``barrier.clear_bits``; an added column's own key),
 what changes them, and that a cell file is read back while its key holds and redone, and
 rewritten, when it does not.
 
@@ -23,22 +23,24 @@ from .test_run_identity import SAVED
 
 PAPER_NOISES = ("none", "rand", "err_v", "err_t")
 RULE = {"policy": "rule", "method": "rule"}
-# Since barrier.clear_bits and train.imitate (new fields, off by default: every key changes with the
-# fields, so cells saved before are evaluated again; 049c2b2 to barrier.cross_chain_stop:
-# c4a1e6ab10ea7d2f, bc1d67a02904d444, a136452c01096954, e465d41e1c9489b0, and 7c6290f6ca326830 for
-# the adv_policy column; then to barrier.diverge_follow: cce2b3456fb45ac6, 7dad84fce9d43d99,
-# cdd04ef98397667e, 490c52d001dc1741, ca3d699773ae30d5; then to barrier.box_corners:
-# 04cb34aad3595cfb, 4dfcdb2cc764941d, cb42aa46749d6fef, 35e112d63f96e3dd, 91dbb6ce7abbd0e1; then to
-# barrier.cross_chain_hurry: 07fe6e3c5e32b725, af14bb74f3664ba9, 43c27f3dba7fc198, 4754d0f2f7720444,
-# 9f22a7522fb05941; then to mpc.solver = daqp by default: 3b994ab6b6cade6b, 288eef1002cc3cee,
-# 73fac563733135be, 4e35c50804f5ca2b, 5ac2fc509d16b2bb; then to barrier.merge_commit:
-# 8f96cf088bd44623, 858a4df85cf846b0, 361bd2b3b1f3de35, fc026548ef74315e, a832fe3737c480a2; then to
+# Since barrier.clear_bits on by default (the robust controller changed, so cells saved before it
+# are evaluated again; 049c2b2 to barrier.cross_chain_stop: c4a1e6ab10ea7d2f, bc1d67a02904d444,
+# a136452c01096954, e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column; then to
+# barrier.diverge_follow: cce2b3456fb45ac6, 7dad84fce9d43d99, cdd04ef98397667e, 490c52d001dc1741,
+# ca3d699773ae30d5; then to barrier.box_corners: 04cb34aad3595cfb, 4dfcdb2cc764941d,
+# cb42aa46749d6fef, 35e112d63f96e3dd, 91dbb6ce7abbd0e1; then to barrier.cross_chain_hurry:
+# 07fe6e3c5e32b725, af14bb74f3664ba9, 43c27f3dba7fc198, 4754d0f2f7720444, 9f22a7522fb05941; then to
+# mpc.solver = daqp by default: 3b994ab6b6cade6b, 288eef1002cc3cee, 73fac563733135be,
+# 4e35c50804f5ca2b, 5ac2fc509d16b2bb; then to barrier.merge_commit: 8f96cf088bd44623,
+# 858a4df85cf846b0, 361bd2b3b1f3de35, fc026548ef74315e, a832fe3737c480a2; then to
 # barrier.clear_exit: 6635a9605193efcb, 5f87ed10255ac5ea, 411c7828e05cc359, d9743b8760bfea7d,
-# b88aeb6943b043c4; then to barrier.clear_bits and train.imitate: cda6d7dc0ef4297b,
-# a49d63ae3a7d35c1, deb39100a0cb4c9f, 4c4e895499a35dbe, 3adf54ab08ee91cb)
-RULE_KEY, LEARNED_KEY = "91ea77658030ef04", "2d3b756035e06056"
-RULE_ADV_KEY = "fbb2f00d98cccbcd"  # the adv_policy column's own file
-PAPER_RULE_KEYS = {"intersection": "0ac0c694aee36175", "highway": "e4f2271e0ea52ecc"}
+# b88aeb6943b043c4; then to barrier.clear_bits and train.imitate, new fields off by default (every
+# key changes with the fields): cda6d7dc0ef4297b, a49d63ae3a7d35c1, deb39100a0cb4c9f,
+# 4c4e895499a35dbe, 3adf54ab08ee91cb; then to barrier.clear_bits on by default: 91ea77658030ef04,
+# 2d3b756035e06056, fbb2f00d98cccbcd, 0ac0c694aee36175, e4f2271e0ea52ecc)
+RULE_KEY, LEARNED_KEY = "97e471ef41f199f8", "38693395f45ed158"
+RULE_ADV_KEY = "5c83e885bf107ad6"  # the adv_policy column's own file
+PAPER_RULE_KEYS = {"intersection": "3efba4b16e805988", "highway": "4fb687729244ba86"}
 
 
 @pytest.fixture

@@ -154,7 +154,7 @@ class BarrierConfig(Frozen):
         "past the zone's end (crossings._exit_room)",
     )
     clear_bits: bool = Field(
-        False,
+        True,
         description="each CAV tells the others (V2V, one bit per lane) whether it is outside "
         "the stretch of its lane that runs near theirs, and their bands of its lane report "
         "leave that stretch out: a CAV waiting short of a crossing is not taken for one "
