@@ -139,9 +139,11 @@ def test_robust_mpc_survives_adv_ctrl_behind_a_cav_standing_past_a_diverge():
     rest and hit it at 11.85 s. With ``barrier.diverge_follow`` (control.diverges) CAV 2 follows
     CAV 1 until its lane is MERGE_APART from the left turn's (negative control: without it,
     the collision). ``barrier.box_corners`` (the box reaching the truth) mends it too, so it
-    is off here."""
+    is off here; so is ``barrier.clear_bits``, which ends the standstill of CAV 1 that sets
+    the scene up (tests/control/test_clear_bits.py)."""
     for follow, corners, collides in ((True, False, False), (False, False, True)):
         sets = (f"barrier.diverge_follow={follow}", f"barrier.box_corners={corners}")
+        sets += ("barrier.clear_bits=false",)
         rec = _episode("intersection", 4177020438, sets)
         assert rec.collided == collides, (follow, corners, rec.collisions)
 
