@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from safe_rmm.control.mpc import RobustMpcCbf
-from safe_rmm.control.mpc_dense import DenseQpSolver, condense
+from safe_rmm.control.mpc_dense import DaqpIo, DenseQpSolver, condense, remember, starts_warm
 from safe_rmm.control.mpc_fill import INF
 from safe_rmm.control.mpc_model import MpcConfig, prepare
 from tests.control.conftest import ClosedLoop, highway_road, recorded_solves
@@ -154,3 +154,19 @@ def test_condense_equals_the_dense_elimination(problems):
         lo = qp.lo[rows]
         finite = lo > -INF / 2
         np.testing.assert_allclose(qp.bl[: qp.kept][finite], (lo - off)[finite], atol=1e-9)
+
+
+def test_a_warm_start_needs_the_same_rows_and_ldp_size():
+    """The duals of the last clean solve start the next one only for the same condensed rows
+    and the same LDP size: an input's bound turning finite adds an LDP row on the same rows,
+    and a dual vector one entry short would be read past its end."""
+    io = DaqpIo.alloc(4, 10, 5)
+    rows = np.array([3, 5, 7, 0, 0], dtype=np.int64)
+    assert not starts_warm(io, rows, 3, 8)  # nothing solved yet
+    remember(io, rows, 3, 8, True)
+    assert starts_warm(io, rows, 3, 8)
+    assert not starts_warm(io, rows, 3, 9)
+    assert not starts_warm(io, rows, 2, 8)
+    assert not starts_warm(io, np.array([3, 6, 7, 0, 0], dtype=np.int64), 3, 8)
+    remember(io, rows, 3, 8, False)  # a failed solve leaves no start
+    assert not starts_warm(io, rows, 3, 8)

@@ -93,7 +93,7 @@ def test_a_warm_start_changes_nothing_but_the_start(problems):
     started, worst = 0, 0.0
     for pd in problems:
         cold.reset(1)
-        started += warm.solvers[0].lam is not None
+        started += warm.solvers[0].has_start
         st_w, us_w, _ = warm.solve(0, copy.deepcopy(pd))
         st_c, us_c, _ = cold.solve(0, copy.deepcopy(pd))
         assert st_w == st_c

@@ -18,7 +18,10 @@ the QP as the least-distance problem of :mod:`~safe_rmm.control.mpc_ldp` (formed
 QP's block structure instead of densely by DAQP's set-up) and starts from the active set of
 the CAV's last solve. The solution is expanded back to ``z`` so that the checks of
 :class:`~safe_rmm.control.mpc.RobustMpcCbf` (row residuals, active CBF rows) read the very
-same rows as with OSQP.
+same rows as with OSQP. The LDP, DAQP's C solver (:mod:`~safe_rmm.control.daqp_c`) and the
+expansion run in one compiled call (:func:`solve_direct`); ``daqp.solve``, the Python
+wrapper, makes the same C calls (the reference of the tests, and the path for a daqp version
+whose structs :mod:`~safe_rmm.control.daqp_c` does not know).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import daqp
 import numpy as np
 from numba import njit
 
+from safe_rmm.control.daqp_c import DIRECT, Workspace, quadprog
 from safe_rmm.control.mpc_fill import INF, fill_problem
 from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, qp_layout
 from safe_rmm.control.mpc_ldp import Ldp, from_ldp, to_ldp
@@ -59,6 +63,86 @@ class Condensed(NamedTuple):
     ac: np.ndarray
     bl: np.ndarray
     bu: np.ndarray
+
+
+class DaqpIo(NamedTuple):
+    """DAQP's buffers for an LDP of ``nw`` variables and at most ``m_max`` bounds and rows:
+    ``sense`` (m_max,) int32, the solution ``v`` (nw,) and duals ``lam`` (m_max,); ``last``
+    (rows,) the condensed rows of the last clean solve, ``size`` (2,) their number and the
+    LDP's number of bounds and rows then (-1: no clean solve yet, or the last one failed),
+    whose ``lam`` warm-starts the next solve of the same layout."""
+
+    sense: np.ndarray
+    v: np.ndarray
+    lam: np.ndarray
+    last: np.ndarray
+    size: np.ndarray
+
+    @staticmethod
+    def alloc(nw: int, m_max: int, rows: int) -> DaqpIo:
+        return DaqpIo(
+            np.zeros(m_max, dtype=np.int32),
+            np.zeros(nw),
+            np.zeros(m_max),
+            np.zeros(rows, dtype=np.int64),
+            np.full(2, -1, dtype=np.int64),
+        )
+
+
+class Expansion(NamedTuple):
+    """What :func:`expand` reads and writes, and the sparse-form bounds a solution is checked
+    against (the arrays of :class:`DenseQpSolver`)."""
+
+    tm: np.ndarray
+    t0: np.ndarray
+    w: np.ndarray
+    d_a: np.ndarray
+    z: np.ndarray
+    az: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@njit(cache=True)
+def starts_warm(io, rows, kept, m):
+    """The last clean solve kept the same ``kept`` condensed rows ``rows`` and its LDP had the
+    same ``m`` bounds and rows (an input's bound may turn finite on the same rows): its duals
+    are those of the same constraints."""
+    if io.size[0] != kept or io.size[1] != m:
+        return False
+    for r in range(kept):
+        if rows[r] != io.last[r]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def remember(io, rows, kept, m, ok):
+    """Record the outcome of a solve of the condensed rows ``rows[:kept]`` with ``m`` LDP
+    bounds and rows (``ok``: clean)."""
+    if not ok:
+        io.size[:] = -1
+        return
+    io.last[:kept] = rows[:kept]
+    io.size[0], io.size[1] = kept, m
+
+
+@njit(cache=True)
+def solve_direct(cond, kept, rows, ldp, ws, io, warm_start, ex):
+    """LDP of the condensed QP ``cond`` (``kept`` rows, their sparse-form indices ``rows``),
+    DAQP's C solver on it (warm when ``warm_start`` and :func:`starts_warm`), and on success
+    the solution expanded into ``ex``. Returns (DAQP exit flag, largest row violation)."""
+    n_rows = to_ldp(cond, kept, ldp)
+    m = cond.f.shape[0] + n_rows
+    warm = warm_start and starts_warm(io, rows, kept, m)
+    upper, lower = ldp.upper[:m], ldp.lower[:m]
+    flag, _ = quadprog(ws, ldp.rows[:n_rows], upper, lower, io.sense[:m], io.v, io.lam, warm)
+    remember(io, rows, kept, m, flag == 1)
+    if flag != 1:
+        return flag, 0.0
+    from_ldp(io.v, ldp.linv, ldp.span, ldp.hf, ex.w)
+    expand(ex.tm, ex.t0, ex.w, ex.d_a, ex.z, ex.az)
+    return flag, max_violation(ex.az, ex.lo, ex.hi)
 
 
 @njit(cache=True)
@@ -203,8 +287,15 @@ class DenseQpSolver:
         self.w, self.z, self.az = np.zeros(nw), np.zeros(self.nv), np.zeros(self.nr)
         self.cbf_first = self.layout.cbf
         self.kept = 0
-        self.lam: np.ndarray | None = None  # the last solve's duals (its active set)
-        self.lam_rows = np.zeros(0, dtype=np.int64)
+        self.io = DaqpIo.alloc(nw, len(self.ldp.upper), self.nr - self.nx)
+        self.ex = Expansion(self.tm, self.t0, self.w, self.d_a, self.z, self.az, self.lo, self.hi)
+        self.direct = DIRECT  # DAQP's C solver from compiled code, else daqp.solve
+        self.ws = Workspace(cfg.daqp_iter_limit).records() if DIRECT else None
+
+    @property
+    def has_start(self) -> bool:
+        """The next solve may start from the last one's active set (a clean solve before)."""
+        return bool(self.io.size[0] >= 0)
 
     def warm(self, pd: ProblemData) -> None:
         """Nothing to set: :meth:`solve` starts from the last solve's active set."""
@@ -225,12 +316,22 @@ class DenseQpSolver:
         :attr:`warm_start`) from the active set of this workspace's last clean solve if it
         kept the same rows: the optimum is the same (one strictly convex QP), found in fewer
         iterations."""
-        kept, nw = self.kept, len(self.f)
+        if self.direct:
+            args = (self.condensed, self.kept, self.rows, self.ldp, self.ws, self.io)
+            flag, resid = solve_direct(*args, self.warm_start, self.ex)
+        else:
+            flag, resid = self.solve_wrapped()
+        status = DAQP_STATUS.get(int(flag), f"daqp exitflag {int(flag)}")
+        return status, flag == 1, self.z, resid
+
+    def solve_wrapped(self) -> tuple[int, float]:
+        """:func:`solve_direct` through ``daqp.solve``: (exit flag, largest row violation)."""
+        kept, nw, io = self.kept, len(self.f), self.io
         n_rows = to_ldp(self.condensed, kept, self.ldp)
         rows, m = self.rows[:kept], nw + n_rows
         warm = {}
-        if self.warm_start and self.lam is not None and np.array_equal(rows, self.lam_rows):
-            warm["dual_start"] = self.lam
+        if self.warm_start and starts_warm(io, rows, kept, m):
+            warm["dual_start"] = io.lam[:m]
         v, _, flag, info = daqp.solve(
             None,
             None,
@@ -242,14 +343,13 @@ class DenseQpSolver:
             iter_limit=self.cfg.daqp_iter_limit,
             **warm,
         )
-        status = DAQP_STATUS.get(int(flag), f"daqp exitflag {int(flag)}")
+        remember(io, rows, kept, m, flag == 1)
         if flag != 1:
-            self.lam = None
-            return status, False, self.z, 0.0
-        self.lam, self.lam_rows = np.array(info["lam"], dtype=float), rows.copy()
+            return int(flag), 0.0
+        io.lam[:m] = info["lam"]
         from_ldp(np.asarray(v, dtype=float), self.ldp.linv, self.ldp.span, self.ldp.hf, self.w)
         expand(self.tm, self.t0, self.w, self.d_a, self.z, self.az)
-        return status, True, self.z, max_violation(self.az, self.lo, self.hi)
+        return 1, max_violation(self.az, self.lo, self.hi)
 
     def solution(self) -> np.ndarray:
         """The last solution vector ``z`` (nv,) in the sparse form's variables."""
