@@ -159,16 +159,13 @@ class MpcCbfBase(MpcSelection):
         plan, ``extra["min_stop"]`` its smallest predicted stopping barrier."""
         status, us, extra = self.solve(k, pd)
         if us is not None and pd.active.any():
-            res, val = pd.nonlinear_cbf(
-                us, self.cfg.dt, scene.vehicle.wheelbase, self.barrier.gamma
-            )
-            if res[pd.active][:, 0].min() < -self.cfg.cbf_tol:
+            check = pd.plan_check(us, self.cfg.dt, scene.vehicle.wheelbase, self.barrier.gamma)
+            if check.residual < -self.cfg.cbf_tol:
                 status, us = "nonlinear_cbf_violated", None
             else:
-                stop = pd.par[:, 4] == STOP
-                for key, mask in (("min_b", pd.active & ~stop), ("min_stop", pd.active & stop)):
-                    if mask.any():
-                        extra[key] = float(val[mask].min())
+                for key in ("min_b", "min_stop"):
+                    if getattr(check, key) < np.inf:  # a slot of that kind is active
+                        extra[key] = float(getattr(check, key))
         return status, us, extra
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:

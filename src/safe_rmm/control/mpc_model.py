@@ -14,7 +14,7 @@ and the NLP then solve the same problem.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -139,11 +139,42 @@ class ProblemData:
         """The arrays a QP kernel reads (:class:`~safe_rmm.control.mpc_layout.QpData`)."""
         return QpData(*(getattr(self, name) for name in QpData._fields))
 
-    def nonlinear_cbf(self, us: np.ndarray, dt: float, wb: float, gamma: float):
-        """(DT-CBF residual (m, N), barrier (m, N + 1)) of the true model under inputs ``us``."""
-        xs = rollout(self.x0, us, dt, wb)
-        val, _ = cbf_values(xs, self.cth, self.sth, self.iv, self.par)
-        return _cbf_residual(val, self.shift, self.active, float(gamma))
+    def plan_check(self, us: np.ndarray, dt: float, wb: float, gamma: float) -> PlanCheck:
+        """The nonlinear DT-CBF of the true model under inputs ``us`` (N, 2) (:func:`_check`)."""
+        xs = (self.x0, us, float(dt), float(wb))
+        slots = (self.cth, self.sth, self.iv, self.par, self.shift, self.active)
+        return PlanCheck(*_check(xs, slots, float(gamma)))
+
+
+class PlanCheck(NamedTuple):
+    """A plan's nonlinear DT-CBF over the active slots: the smallest first-stage residual
+    ``residual``, the smallest predicted ellipse barrier ``min_b`` and stopping barrier
+    ``min_stop`` over the horizon (``inf`` where no such slot is active)."""
+
+    residual: float
+    min_b: float
+    min_stop: float
+
+
+@njit(cache=True)
+def _check(plan, slots, gamma):
+    """:class:`PlanCheck` of ``plan`` = (x0, us, dt, wb) against ``slots`` = (cth, sth, iv,
+    par, shift, active) of a :class:`ProblemData`."""
+    x0, us, dt, wb = plan
+    cth, sth, iv, par, shift, active = slots
+    val, _ = cbf_values(rollout(x0, us, dt, wb), cth, sth, iv, par)
+    res, out = _cbf_residual(val, shift, active, gamma)
+    first, min_b, min_stop = np.inf, np.inf, np.inf
+    for j in range(res.shape[0]):
+        if not active[j]:
+            continue
+        first = min(first, res[j, 0])
+        for k in range(out.shape[1]):
+            if par[j, 4] == STOP:
+                min_stop = min(min_stop, out[j, k])
+            else:
+                min_b = min(min_b, out[j, k])
+    return first, min_b, min_stop
 
 
 @njit(cache=True)
