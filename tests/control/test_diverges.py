@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from safe_rmm.control.barrier_config import PRECEDING, BarrierConfig
-from safe_rmm.control.diverges import STEP, lane_diverges
+from safe_rmm.control.diverges import STEP, _mark, diverge_table, lane_diverges
 from safe_rmm.control.merges import MERGE_APART
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.selection_inputs import EgoView, Seen, SelectContext
@@ -90,3 +90,33 @@ def test_without_reports_nothing_is_added():
     world, ego, seen = _stopped_ahead(89.6)
     blind = seen._replace(reports=None)
     assert _marked(ego, blind, world, follow=True) == _marked(ego, blind, world, follow=False)
+
+
+def test_the_marking_kernel_equals_the_projections_it_stands_for():
+    """``_mark`` against the same rule written with each lane's own projection
+    (``Lane.to_frenet``), for random perceived positions around the intersection's approaches
+    and random lane reports."""
+    road = intersection_road()[0]
+    rng = np.random.default_rng(11)
+    radius, ahead = 2.0, 40.0
+    marked = 0
+    for lane in range(len(road.lanes)):
+        table = diverge_table(road, lane)
+        ego_s = float(rng.uniform(0.0, 90.0))
+        ego_xy = road.lanes[lane].position(ego_s)
+        xy = ego_xy + rng.uniform(-30.0, 30.0, (12, 2))
+        reports = (rng.uniform(size=(12, len(road.lanes))) < 0.5).astype(float)
+        free = rng.uniform(size=12) < 0.8
+        want_case, want_free = np.full(12, -1), free.copy()
+        for o, apart in table:
+            s_o, _ = road.lanes[int(o)].to_frenet(xy)
+            ds = road.lanes[lane].to_frenet(xy)[0] - ego_s
+            near = want_free & (reports[:, int(o)] > 0) & (s_o - radius < apart)
+            near &= (ds > 0.0) & (ds < ahead)
+            want_case[near], want_free[near] = PRECEDING, False
+        case = np.full(12, -1)
+        packed = (road.pts, road.cum, road.offsets)
+        _mark(xy, reports, free, table, (lane, ego_s), packed, (radius, ahead), case)
+        assert np.array_equal(case, want_case) and np.array_equal(free, want_free)
+        marked += int((case == PRECEDING).sum())
+    assert marked > 0  # some vehicle was marked

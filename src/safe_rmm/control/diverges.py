@@ -24,11 +24,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from safe_rmm.control.barrier_config import PRECEDING
 from safe_rmm.control.merges import MERGE_APART
 from safe_rmm.control.selection_inputs import EgoView, Marks, Seen, SelectContext, constants
-from safe_rmm.sim.road import Road, project_points
+from safe_rmm.sim.road import Road, nearest_segment
 
 SAME_START = 1e-6  # [m] two lanes whose first points are this close leave one approach
 STEP = 0.25  # [m] sampling step along a diverging lane's centre line
@@ -43,6 +44,7 @@ class Diverge(NamedTuple):
 
 
 _CACHE: dict[tuple[int, int], tuple[Road, tuple[Diverge, ...]]] = {}
+_TABLES: dict[tuple[int, int], tuple[Road, np.ndarray]] = {}
 
 
 def lane_diverges(road: Road, lane: int) -> tuple[Diverge, ...]:
@@ -80,23 +82,47 @@ def mark_diverges(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) ->
     case, used = marks
     if used is None or seen.reports is None:
         return
-    diverges = lane_diverges(ctx.road, ego.lane)
-    if not diverges:
+    table = diverge_table(ctx.road, ego.lane)
+    if not len(table):
         return
     free = used & (case < 0)
     if 0 <= ego.index < len(free):
         free[ego.index] = False
-    if not free.any():
-        return
-    road, radius = ctx.road, constants(ctx.barrier).radius
-    for o, apart in diverges:
-        rows = np.nonzero(free & (seen.reports[:, o] > 0.0))[0]
-        if not len(rows):
-            continue
-        xy = np.ascontiguousarray(np.asarray(seen.others, dtype=float)[rows, :2])
-        s_o = project_points(xy, road.lanes[o].points, road.lanes[o].cum_s)[0]
-        ln = road.lanes[ego.lane]
-        ds = project_points(xy, ln.points, ln.cum_s)[0] - ego.s
-        near = (s_o - radius < apart) & (ds > 0.0) & (ds < ctx.barrier.ahead_range)
-        case[rows[near]] = PRECEDING
-        free[rows[near]] = False
+    road, cfg = ctx.road, ctx.barrier
+    limits = (float(constants(cfg).radius), float(cfg.ahead_range))
+    packed = (road.pts, road.cum, road.offsets)
+    xy = np.ascontiguousarray(np.asarray(seen.others, dtype=float)[:, :2])
+    _mark(xy, seen.reports, free, table, (int(ego.lane), float(ego.s)), packed, limits, case)
+
+
+def diverge_table(road: Road, lane: int) -> np.ndarray:
+    """(k, 2) :func:`lane_diverges` as an array: each diverging lane and its ``apart`` [m]."""
+    key = (id(road), lane)
+    hit = _TABLES.get(key)
+    if hit is None or hit[0] is not road:
+        table = np.array([(d.other, d.apart) for d in lane_diverges(road, lane)], dtype=float)
+        hit = _TABLES[key] = (road, table.reshape(-1, 2))
+    return hit[1]
+
+
+@njit(cache=True)
+def _mark(xy, reports, free, table, ego, road, limits, case):
+    """The marking of :func:`mark_diverges` for perceived positions ``xy`` (n, 2), lane reports
+    (n, n_lanes), the still unmarked ``free`` (n,) (updated), ``table`` of
+    :func:`diverge_table`, ``ego`` = (lane, arc length [m]), the packed ``road`` = (pts, cum,
+    offsets), ``limits`` = (position error radius, ahead range) [m]."""
+    pts, cum, offsets = road
+    lane, s_ego = ego
+    radius, ahead = limits
+    a, b = offsets[lane], offsets[lane + 1]
+    for q in range(table.shape[0]):
+        o, apart = int(table[q, 0]), table[q, 1]
+        a_o, b_o = offsets[o], offsets[o + 1]
+        for j in range(xy.shape[0]):
+            if not free[j] or not reports[j, o] > 0.0:
+                continue
+            s_o = nearest_segment(xy[j, 0], xy[j, 1], pts, cum, a_o, b_o)[0]
+            ds = nearest_segment(xy[j, 0], xy[j, 1], pts, cum, a, b)[0] - s_ego
+            if s_o - radius < apart and ds > 0.0 and ds < ahead:
+                case[j] = PRECEDING
+                free[j] = False
