@@ -90,7 +90,7 @@ def _feasible_relaxed(pd, tol: float) -> bool:
     ineq = np.arange(qp.nr) >= qp.nx
     qp.lo[ineq & (qp.lo > -INF / 2)] -= tol
     qp.hi[ineq & (qp.hi < INF / 2)] += tol
-    qp.kept = condense(qp.buffers, qp.nx, qp.condensed, qp.rows, qp.tm, qp.t0)
+    qp.kept = condense(qp.buffers, qp.sp, qp.nx, qp.condensed, qp.rows, qp.tm, qp.t0)
     return qp.solve()[1]
 
 
@@ -170,3 +170,27 @@ def test_a_warm_start_needs_the_same_rows_and_ldp_size():
     assert not starts_warm(io, np.array([3, 6, 7, 0, 0], dtype=np.int64), 3, 8)
     remember(io, rows, 3, 8, False)  # a failed solve leaves no start
     assert not starts_warm(io, rows, 3, 8)
+
+
+def test_fill_writes_only_the_structural_nonzeros(problems):
+    """The condensation and the residual visit only :func:`sparsity`'s entries: every nonzero
+    that ``fill`` writes, in A and in P's stored (upper) triangle, must be one of them."""
+    ctrl = RobustMpcCbf(cfg=MpcConfig(solver="daqp"))
+    ctrl.reset(1)
+    qp: DenseQpSolver = ctrl.solvers[0]
+    sp = qp.sp
+    in_a = np.zeros(qp.d_a.shape, dtype=bool)
+    for r in range(qp.nr):
+        in_a[r, sp.a_col[sp.a_ptr[r] : sp.a_ptr[r + 1]]] = True
+    in_p = np.zeros(qp.d_p.shape, dtype=bool)
+    in_p[sp.p_row, sp.p_col] = True
+    for r in range(qp.nr):  # ascending within a row: the order of a dense sweep
+        assert np.all(np.diff(sp.a_col[sp.a_ptr[r] : sp.a_ptr[r + 1]]) > 0)
+    assert np.all(np.diff(sp.p_row * qp.nv + sp.p_col) > 0) and np.all(sp.p_row <= sp.p_col)
+    written = 0
+    for pd, _ in problems[::4]:
+        qp.load(copy.deepcopy(pd), ctrl.cst, ctrl.w)
+        assert not np.any((qp.d_a != 0.0) & ~in_a)
+        assert not np.any((qp.d_p != 0.0) & ~in_p)
+        written += int(np.count_nonzero(qp.d_a))
+    assert written > 0

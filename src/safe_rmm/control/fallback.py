@@ -81,7 +81,8 @@ class RelaxedQp(DenseQpSolver):
         self.lo_hard[:] = self.lo
         self.n_active = int(np.count_nonzero(pd.active))
         drop_later_stages(self.lo, self.layout)
-        self.kept = condense(self.buffers, self.nx, self.condensed, self.rows, self.tm, self.t0)
+        args = (self.buffers, self.sp, self.nx, self.condensed, self.rows, self.tm, self.t0)
+        self.kept = condense(*args)
 
     def solve(self):
         """Solve; returns (status, solved cleanly, z, largest violation of the hard rows)."""
@@ -116,7 +117,7 @@ class RelaxedQp(DenseQpSolver):
         status = DAQP_STATUS.get(int(flag), f"daqp exitflag {int(flag)}")
         if flag != 1:
             return status, False, self.z, 0.0
-        expand(tm, t0, np.asarray(sol[:nw], dtype=float), self.d_a, self.z, self.az)
+        expand(tm, t0, np.asarray(sol[:nw], dtype=float), self.d_a, self.sp, self.z, self.az)
         return status, True, self.z, max_violation(self.az, self.lo, self.hi)
 
     def soft_rows(self) -> np.ndarray:

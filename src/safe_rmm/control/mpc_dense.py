@@ -26,6 +26,7 @@ whose structs :mod:`~safe_rmm.control.daqp_c` does not know).
 
 from __future__ import annotations
 
+from functools import cache
 from typing import NamedTuple
 
 import daqp
@@ -34,7 +35,7 @@ from numba import njit
 
 from safe_rmm.control.daqp_c import DIRECT, Workspace, quadprog
 from safe_rmm.control.mpc_fill import INF, fill_problem
-from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, qp_layout
+from safe_rmm.control.mpc_layout import N_INPUT, N_STATE, QpBuffers, pattern, qp_layout
 from safe_rmm.control.mpc_ldp import Ldp, from_ldp, to_ldp
 from safe_rmm.control.mpc_model import MpcConfig, ProblemData
 from safe_rmm.control.mpc_qp import count_active, largest_bound, max_violation
@@ -63,6 +64,33 @@ class Condensed(NamedTuple):
     ac: np.ndarray
     bl: np.ndarray
     bu: np.ndarray
+
+
+class Sparsity(NamedTuple):
+    """The structural nonzeros of the sparse form (:func:`~safe_rmm.control.mpc_layout.pattern`):
+    row ``r`` of A has its columns ``a_col[a_ptr[r]:a_ptr[r + 1]]`` (ascending); P's stored
+    triangle its entries (``p_row``, ``p_col``) in row-major order."""
+
+    a_ptr: np.ndarray
+    a_col: np.ndarray
+    p_row: np.ndarray
+    p_col: np.ndarray
+
+
+@cache
+def sparsity(n: int, m: int) -> Sparsity:
+    """The :class:`Sparsity` of horizon ``n`` and ``m`` slots (built once per size)."""
+    a_ent, p_ent = pattern(n, m)
+    nr = qp_layout(n, m).nr
+    a = sorted(set(a_ent))
+    a_ptr = np.searchsorted(np.array([r for r, _ in a]), np.arange(nr + 1)).astype(np.int64)
+    p = sorted(set(p_ent))
+    return Sparsity(
+        a_ptr,
+        np.array([c for _, c in a], dtype=np.int64),
+        np.array([r for r, _ in p], dtype=np.int64),
+        np.array([c for _, c in p], dtype=np.int64),
+    )
 
 
 class DaqpIo(NamedTuple):
@@ -97,6 +125,7 @@ class Expansion(NamedTuple):
     t0: np.ndarray
     w: np.ndarray
     d_a: np.ndarray
+    sp: Sparsity
     z: np.ndarray
     az: np.ndarray
     lo: np.ndarray
@@ -141,15 +170,17 @@ def solve_direct(cond, kept, rows, ldp, ws, io, warm_start, ex):
     if flag != 1:
         return flag, 0.0
     from_ldp(io.v, ldp.linv, ldp.span, ldp.hf, ex.w)
-    expand(ex.tm, ex.t0, ex.w, ex.d_a, ex.z, ex.az)
+    expand(ex.tm, ex.t0, ex.w, ex.d_a, ex.sp, ex.z, ex.az)
     return flag, max_violation(ex.az, ex.lo, ex.hi)
 
 
 @njit(cache=True)
-def condense(buf, nx, out, rows, tm, t0):
+def condense(buf, sp, nx, out, rows, tm, t0):
     """Eliminate the states (the first ``nx`` rows and columns) of the sparse-form QP.
 
-    ``buf`` is the :class:`~safe_rmm.control.mpc_layout.QpBuffers` as written by :func:`fill`.
+    ``buf`` is the :class:`~safe_rmm.control.mpc_layout.QpBuffers` as written by :func:`fill`,
+    ``sp`` the :class:`Sparsity` of its size: only the structural nonzeros are visited, in the
+    order a dense sweep meets them (so the sums are the same).
     Writes :class:`Condensed` ``out`` (the simple bounds from the rows with a single unit entry
     on one ``w``), the sparse-form index of each kept row into ``rows``, and ``X = T w + t``
     into ``tm`` (nx, nw) and ``t0`` (nx,); returns the number of kept rows.
@@ -173,7 +204,10 @@ def condense(buf, nx, out, rows, tm, t0):
         t0[r] = lo[r]
         for c in range(nu):
             tm[r, c] = -d_a[r, nx + c]
-        for c in range(r):
+        for t in range(sp.a_ptr[r], sp.a_ptr[r + 1]):
+            c = sp.a_col[t]
+            if c >= r:
+                break
             e = d_a[r, c]
             if e != 0.0:
                 t0[r] -= e * t0[c]
@@ -184,11 +218,10 @@ def condense(buf, nx, out, rows, tm, t0):
     y = q[:nx].copy()  # Pxx t + qx
     h[:, :] = 0.0
     f[:] = q[nx:]
-    for i in range(nv):
-        for j in range(nv):
-            p = d_p[i, j]
-            if p == 0.0:
-                continue
+    for t in range(sp.p_row.shape[0]):
+        i, j = sp.p_row[t], sp.p_col[t]
+        p = d_p[i, j]
+        if p != 0.0:
             for side in range(2 if i != j else 1):  # P is symmetric, stored once
                 a, b = (i, j) if side == 0 else (j, i)
                 if a < nx and b < nx:
@@ -216,18 +249,23 @@ def condense(buf, nx, out, rows, tm, t0):
         if lo[r] <= -INF / 2 and hi[r] >= INF / 2:
             continue
         n_x, n_w, col = 0, 0, -1
-        for c in range(nx):
-            n_x += d_a[r, c] != 0.0
-        for c in range(nw):
-            if d_a[r, nx + c] != 0.0:
-                n_w, col = n_w + 1, c
+        for t in range(sp.a_ptr[r], sp.a_ptr[r + 1]):
+            c = sp.a_col[t]
+            if d_a[r, c] != 0.0:
+                if c < nx:
+                    n_x += 1
+                else:
+                    n_w, col = n_w + 1, c - nx
         if n_x == 0 and n_w == 1 and d_a[r, nx + col] == 1.0:  # a simple bound on w[col]
             xl[col], xu[col] = max(xl[col], lo[r]), min(xu[col], hi[r])
             continue
         off = 0.0
         for c in range(nw):
             ac[kept, c] = d_a[r, nx + c]
-        for s in range(nx):  # each row has a few state entries
+        for t in range(sp.a_ptr[r], sp.a_ptr[r + 1]):  # each row has a few state entries
+            s = sp.a_col[t]
+            if s >= nx:
+                break
             e = d_a[r, s]
             if e != 0.0:
                 off += e * t0[s]
@@ -241,9 +279,10 @@ def condense(buf, nx, out, rows, tm, t0):
 
 
 @njit(cache=True)
-def expand(tm, t0, w, d_a, z, az):
-    """``z = (T w + t, w)`` and ``az = A z`` (dense sparse-form rows), in plain loops (no BLAS:
-    the same bits in every process)."""
+def expand(tm, t0, w, d_a, sp, z, az):
+    """``z = (T w + t, w)`` and ``az = A z`` (the sparse-form rows over their structural
+    nonzeros ``sp``, a :class:`Sparsity`), in plain loops (no BLAS: the same bits in every
+    process)."""
     nx, nw = tm.shape
     for r in range(nx):
         s = t0[r]
@@ -253,8 +292,8 @@ def expand(tm, t0, w, d_a, z, az):
     z[nx:] = w
     for r in range(d_a.shape[0]):
         s = 0.0
-        for c in range(d_a.shape[1]):
-            s += d_a[r, c] * z[c]
+        for t in range(sp.a_ptr[r], sp.a_ptr[r + 1]):
+            s += d_a[r, sp.a_col[t]] * z[sp.a_col[t]]
         az[r] = s
 
 
@@ -288,7 +327,10 @@ class DenseQpSolver:
         self.cbf_first = self.layout.cbf
         self.kept = 0
         self.io = DaqpIo.alloc(nw, len(self.ldp.upper), self.nr - self.nx)
-        self.ex = Expansion(self.tm, self.t0, self.w, self.d_a, self.z, self.az, self.lo, self.hi)
+        self.sp = sparsity(n, m)
+        self.ex = Expansion(
+            self.tm, self.t0, self.w, self.d_a, self.sp, self.z, self.az, self.lo, self.hi
+        )
         self.direct = DIRECT  # DAQP's C solver from compiled code, else daqp.solve
         self.ws = Workspace(cfg.daqp_iter_limit).records() if DIRECT else None
 
@@ -303,7 +345,8 @@ class DenseQpSolver:
     def load(self, pd: ProblemData, cst: np.ndarray, w: np.ndarray) -> None:
         """Linearise around ``pd.xbar``/``pd.ubar`` (:func:`fill`) and condense."""
         fill_problem(self, pd, cst, w)
-        self.kept = condense(self.buffers, self.nx, self.condensed, self.rows, self.tm, self.t0)
+        args = (self.buffers, self.sp, self.nx, self.condensed, self.rows, self.tm, self.t0)
+        self.kept = condense(*args)
 
     def residual_tol(self) -> float:
         """The same acceptance bound on row violations as :class:`QpSolver` (OSQP's eps)."""
@@ -348,7 +391,7 @@ class DenseQpSolver:
             return int(flag), 0.0
         io.lam[:m] = info["lam"]
         from_ldp(np.asarray(v, dtype=float), self.ldp.linv, self.ldp.span, self.ldp.hf, self.w)
-        expand(self.tm, self.t0, self.w, self.d_a, self.z, self.az)
+        expand(self.tm, self.t0, self.w, self.d_a, self.sp, self.z, self.az)
         return 1, max_violation(self.az, self.lo, self.hi)
 
     def solution(self) -> np.ndarray:
