@@ -151,7 +151,8 @@ def worker(out: Path, scenes: Path, solver: str | None = None) -> None:
         from safe_rmm.control.mpc_model import MpcConfig
 
         ctrl = RobustMpcCbf(cfg=MpcConfig(solver=solver))
-    replay(ctrl, runs[:1], limit=200)  # JIT and caches
+    for run in runs:  # JIT and caches: every scenario's kernels, before any timing
+        replay(ctrl, [run], limit=200)
     c0, w0 = time.process_time(), time.perf_counter()
     rows = replay(ctrl, runs)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
@@ -313,7 +314,8 @@ def full(args) -> int:
             ctrl = RobustMpcCbf(
                 cfg=MpcConfig(horizon=horizon), barrier=BarrierConfig(max_neighbours=m)
             )
-            replay(ctrl, runs[:1], limit=200)  # JIT and caches
+            for run in runs:  # JIT and caches: every scenario's kernels, before any timing
+        replay(ctrl, [run], limit=200)
             cases.append(summarise("robust_mpc", horizon, m, replay(ctrl, runs)))
     nlp = NonlinearMpcCbf(cfg=MpcConfig(horizon=10))
     picked = runs[::2]
