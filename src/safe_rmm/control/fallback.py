@@ -31,7 +31,8 @@ from __future__ import annotations
 import daqp
 import numpy as np
 
-from safe_rmm.control.mpc_dense import DAQP_STATUS, DenseQpSolver, condense, expand
+from safe_rmm.control.mpc_condense import condense, expand
+from safe_rmm.control.mpc_dense import DAQP_STATUS, DenseQpSolver
 from safe_rmm.control.mpc_fill import INF, fill_problem
 from safe_rmm.control.mpc_layout import QpLayout, cbf_row
 from safe_rmm.control.mpc_model import ProblemData

@@ -13,7 +13,7 @@ Cost: ``((a - a_r)/a_max)^2``, ``(phi/phi_max)^2``, input increments, the latera
 ``n_k . (p_k - c_k) - d_ref,k`` over the lane's normal, CLF slacks, and the speed-cap slack.
 :func:`fill` writes the dense matrices, which :mod:`~safe_rmm.control.mpc_qp` gathers into the
 CSC data arrays of :func:`~safe_rmm.control.mpc_layout.pattern` for OSQP and
-:mod:`~safe_rmm.control.mpc_dense` condenses for DAQP (``INF`` is OSQP's infinity).
+:mod:`~safe_rmm.control.mpc_condense` condenses for DAQP (``INF`` is OSQP's infinity).
 """
 
 from __future__ import annotations

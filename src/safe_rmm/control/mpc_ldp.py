@@ -1,4 +1,4 @@
-"""The condensed QP of :mod:`~safe_rmm.control.mpc_dense` as a least-distance problem (LDP).
+"""The condensed QP of :mod:`~safe_rmm.control.mpc_condense` as a least-distance problem (LDP).
 
 DAQP solves every QP ``min 0.5 w'Hw + f'w`` as the LDP ``min 0.5 |v|^2`` with ``H = L L'``
 (Cholesky) and ``v = L'w + L^{-1} f``, so ``w = L^{-T} v - H^{-1} f``. A row
@@ -133,7 +133,7 @@ def _shifted(lo, hi, off, upper, lower, at):
 
 @njit(cache=True)
 def to_ldp(cond, kept, ldp):
-    """Write :class:`Ldp` ``ldp`` from the :class:`~safe_rmm.control.mpc_dense.Condensed`
+    """Write :class:`Ldp` ``ldp`` from the :class:`~safe_rmm.control.mpc_condense.Condensed`
     ``cond`` with ``kept`` general rows; returns the number of general rows of the LDP."""
     h, f, xl, xu, ac, bl, bu = cond
     linv, hf, rows, upper, lower, span = ldp
