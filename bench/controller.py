@@ -315,7 +315,7 @@ def full(args) -> int:
                 cfg=MpcConfig(horizon=horizon), barrier=BarrierConfig(max_neighbours=m)
             )
             for run in runs:  # JIT and caches: every scenario's kernels, before any timing
-        replay(ctrl, [run], limit=200)
+                replay(ctrl, [run], limit=200)
             cases.append(summarise("robust_mpc", horizon, m, replay(ctrl, runs)))
     nlp = NonlinearMpcCbf(cfg=MpcConfig(horizon=10))
     picked = runs[::2]
