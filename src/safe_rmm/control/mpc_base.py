@@ -163,9 +163,10 @@ class MpcCbfBase(MpcSelection):
             if check.residual < -self.cfg.cbf_tol:
                 status, us = "nonlinear_cbf_violated", None
             else:
-                for key in ("min_b", "min_stop"):
-                    if getattr(check, key) < np.inf:  # a slot of that kind is active
-                        extra[key] = float(getattr(check, key))
+                if check.min_b < np.inf:  # an ellipse slot is active
+                    extra["min_b"] = float(check.min_b)
+                if check.min_stop < np.inf:  # the stopping slot is active
+                    extra["min_stop"] = float(check.min_stop)
         return status, us, extra
 
     def result(self, k, scene, pd: ProblemData, status, us, extra, elapsed) -> ControlResult:

@@ -119,9 +119,16 @@ def solve_direct(cond, kept, rows, ldp, ws, io, warm_start, ex):
     remember(io, rows, kept, m, flag == 1)
     if flag != 1:
         return flag, 0.0
-    from_ldp(io.v, ldp.linv, ldp.span, ldp.hf, ex.w)
+    return flag, finish(io.v, ldp, ex)
+
+
+@njit(cache=True)
+def finish(v, ldp, ex):
+    """The condensed and sparse-form variables and rows (into ``ex``) of an LDP solution ``v``
+    (nw,) of ``ldp``; returns the largest row violation."""
+    from_ldp(v, ldp.linv, ldp.span, ldp.hf, ex.w)
     expand(ex.tm, ex.t0, ex.w, ex.d_a, ex.sp, ex.z, ex.az)
-    return flag, max_violation(ex.az, ex.lo, ex.hi)
+    return max_violation(ex.az, ex.lo, ex.hi)
 
 
 class DenseQpSolver:
@@ -217,9 +224,7 @@ class DenseQpSolver:
         if flag != 1:
             return int(flag), 0.0
         io.lam[:m] = info["lam"]
-        from_ldp(np.asarray(v, dtype=float), self.ldp.linv, self.ldp.span, self.ldp.hf, self.w)
-        expand(self.tm, self.t0, self.w, self.d_a, self.sp, self.z, self.az)
-        return 1, max_violation(self.az, self.lo, self.hi)
+        return 1, finish(np.asarray(v, dtype=float), self.ldp, self.ex)
 
     def solution(self) -> np.ndarray:
         """The last solution vector ``z`` (nv,) in the sparse form's variables."""
