@@ -116,7 +116,7 @@ def test_nominal_is_clipped_physical_and_bounds_the_steering():
         VC.steer_max, ctrl.cfg.lat_accel_max * VC.wheelbase / np.maximum(pd.xbar[:10, 3], 1.0) ** 2
     )
     np.testing.assert_allclose(pd.phimax, expect)
-    v, a = speed_profile(2.0, scene.refs[0], 10, 0.1, 3.0, 3.0)
+    v, a = speed_profile(2.0, scene.refs[0].v_ref, 10, 0.1, 3.0, 3.0)
     assert v[0] == 2.0 and np.all(np.diff(v) > 0)
     np.testing.assert_allclose(a, np.diff(v) / 0.1)
 

@@ -2,7 +2,7 @@
 
 :class:`MpcCbfBase` runs, each tick and for every CAV: the neighbour selection
 (:class:`~safe_rmm.control.mpc_selection.MpcSelection`), the problem frozen around the previous
-plan shifted by one tick (:func:`~safe_rmm.control.mpc_model.prepare`), the subclass's
+plan shifted by one tick (:func:`~safe_rmm.control.mpc_model.freeze`), the subclass's
 :meth:`~MpcCbfBase.solve`, the check of the plan's *nonlinear* first-stage DT-CBF, the held
 lane change (:func:`held_reference`), the first-stage fallback
 (:mod:`~safe_rmm.control.fallback`) and, when all fail, full braking in lane
@@ -20,7 +20,13 @@ import numpy as np
 from safe_rmm.control.barrier_config import STOP, BarrierConfig
 from safe_rmm.control.base import CONTROL_TICK, ControlResult, Reference, Scene
 from safe_rmm.control.fallback import first_stage_solve
-from safe_rmm.control.mpc_model import MpcConfig, ProblemData, prepare
+from safe_rmm.control.mpc_model import (
+    MpcConfig,
+    ProblemData,
+    TickConstants,
+    freeze,
+    tick_constants,
+)
 from safe_rmm.control.mpc_nominal import shift_inputs
 from safe_rmm.control.mpc_selection import MpcSelection
 from safe_rmm.control.mpc_slots import slot_count
@@ -77,6 +83,7 @@ class MpcCbfBase(MpcSelection):
         self.wants_lane_reports = self.barrier.lane_reports != "none"
         self.plans: list[np.ndarray | None] = []
         self.last_tick: float | None = None
+        self._constants: tuple[MpcConfig, BarrierConfig, VehicleConfig, TickConstants] | None = None
 
     def reset(self, n_agents: int, seed: int | None = None) -> None:
         self.plans = [None] * n_agents
@@ -141,17 +148,22 @@ class MpcCbfBase(MpcSelection):
 
     def problem(self, k: int, scene: Scene, ref: Reference, sel: Selection) -> ProblemData:
         """CAV ``k``'s problem for ``ref`` and the neighbours ``sel``, frozen for this tick."""
-        return prepare(
-            scene.ego[k],
-            ref,
-            sel,
-            self.nominal(k, scene, ref),
-            scene.road,
-            self.cfg,
-            self.barrier,
-            scene.vehicle,
-            self.slots(),
-        )
+        ubar = self.nominal(k, scene, ref)
+        return freeze(scene.ego[k], ref, sel, ubar, scene.road, self.constants(scene.vehicle))
+
+    def constants(self, vehicle: VehicleConfig) -> TickConstants:
+        """The :class:`TickConstants` of this controller's configs and ``vehicle``, made again
+        only when one of them is another object (the configs are frozen)."""
+        made = self._constants  # holds the three objects, so no other can take their ids
+        if (
+            made is None
+            or made[0] is not self.cfg
+            or made[1] is not self.barrier
+            or made[2] is not vehicle
+        ):
+            tc = tick_constants(self.cfg, self.barrier, vehicle, self.slots())
+            made = self._constants = (self.cfg, self.barrier, vehicle, tc)
+        return made[3]
 
     def checked_solve(self, k: int, scene: Scene, pd: ProblemData):
         """Solve ``pd`` and check the plan's nonlinear first-stage DT-CBF: (status, plan,

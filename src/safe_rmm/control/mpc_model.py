@@ -28,6 +28,7 @@ from safe_rmm.control.mpc_layout import QpData
 from safe_rmm.control.mpc_nominal import nominal, speed_profile, stage_refs
 from safe_rmm.control.mpc_slots import cbf_values, fill_slots, slot_count
 from safe_rmm.control.neighbours import Selection
+from safe_rmm.control.select_kernels import ROW_CASE, ROW_ELLIPSE, ROW_FIXED, neighbour_intervals
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 
@@ -192,6 +193,63 @@ def _cbf_residual(val, shift, active, gamma):
     return res, out
 
 
+class TickConstants(NamedTuple):
+    """What :func:`freeze` reads of the configs, gathered once per controller and vehicle
+    (:func:`tick_constants`): horizon ``n``, stage length ``dt`` [s], the vehicle's
+    ``wheelbase`` [m] and acceleration bounds [m/s^2], ``lat_accel_max`` [m/s^2], ``steer_max``
+    [rad], ``decel_ref`` [m/s^2], the error bounds ``eps`` (4,) (zero for the non-robust MPC),
+    ``max_neighbours``, ``no_reverse``, the stopping slot's ``stop_par`` (5,) (empty: none), the
+    ellipse ``mode``, ``recovery`` and the slot count ``m``."""
+
+    n: int
+    dt: float
+    wheelbase: float
+    a_min: float
+    a_max: float
+    lat_accel_max: float
+    steer_max: float
+    decel_ref: float
+    eps: np.ndarray
+    max_neighbours: int
+    no_reverse: bool
+    stop_par: np.ndarray
+    mode: float
+    recovery: bool
+    m: int
+
+
+def tick_constants(
+    cfg: MpcConfig, bcfg: BarrierConfig, vehicle: VehicleConfig, m: int
+) -> TickConstants:
+    """The :class:`TickConstants` of ``m`` slots (:func:`slot_count`)."""
+    if m != slot_count(bcfg):
+        raise ValueError(f"prepare: {m} slots, the barrier config needs {slot_count(bcfg)}")
+    stop_par = np.empty(0)
+    if bcfg.stopping:
+        d0 = vehicle.length + bcfg.stop_margin
+        stop_par = np.array(
+            [bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0, float(STOP)]
+        )
+    eps = bcfg.epsilon if cfg.robust else (0.0, 0.0, 0.0, 0.0)
+    return TickConstants(
+        cfg.horizon,
+        float(cfg.dt),
+        float(vehicle.wheelbase),
+        float(vehicle.a_min),
+        float(vehicle.a_max),
+        float(cfg.lat_accel_max),
+        float(vehicle.steer_max),
+        float(cfg.decel_ref),
+        np.asarray(eps, dtype=float),
+        bcfg.max_neighbours,
+        bool(bcfg.no_reverse),
+        stop_par,
+        float(bcfg.mode),
+        bool(bcfg.recovery),
+        m,
+    )
+
+
 def prepare(
     ego: np.ndarray,
     ref: Reference,
@@ -204,72 +262,62 @@ def prepare(
     m: int,
 ) -> ProblemData:
     """Freeze one tick's problem for one CAV (``ego`` (6,) exact state) with ``m`` slots
-    (:func:`slot_count`)."""
-    n, wb = cfg.horizon, vehicle.wheelbase
-    x0 = np.array([0.0, 0.0, ego[2], ego[3]])
-    ubar = ubar.copy()
-    xbar, phimax = nominal(
-        x0, ubar, cfg.dt, wb, vehicle.a_min, vehicle.a_max, cfg.lat_accel_max, vehicle.steer_max
-    )
+    (:func:`slot_count`): :func:`freeze` with the configs' :func:`tick_constants`."""
+    return freeze(ego, ref, sel, ubar, road, tick_constants(cfg, bcfg, vehicle, m))
+
+
+def freeze(
+    ego: np.ndarray, ref: Reference, sel: Selection, ubar: np.ndarray, road: Road, tc: TickConstants
+) -> ProblemData:
+    """One tick's problem for one CAV (``ego`` (6,) exact state, ``ubar`` (N, 2) the nominal
+    inputs before clipping) in one compiled call (:func:`_freeze`)."""
     lane = road.lanes[ref.lane]
-    refs = stage_refs(
-        xbar,
-        ego[0],
-        ego[1],
-        ref.lane,
-        ref.d0,
-        ref.s0,
-        ref.length,
-        road.pts,
-        road.cum,
-        road.offsets,
-        lane.points,
-        lane.cum_s,
-    )
-    a_ref = vehicle.a_max if sel.hurry else ref.a_ref
-    vref, aref = speed_profile(ego[3], ref, n, cfg.dt, a_ref, cfg.decel_ref)
-    eps = bcfg.epsilon if cfg.robust else (0.0, 0.0, 0.0, 0.0)
-    if m != slot_count(bcfg):
-        raise ValueError(f"prepare: {m} slots, the barrier config needs {slot_count(bcfg)}")
-    nb = sel.neighbours[: bcfg.max_neighbours]
-    k = len(nb)
-    iv_nb = sel.intervals(np.arange(n + 1) * cfg.dt, eps, bcfg.no_reverse)[:k]
-    par_nb = np.empty((k, 4))
-    cases = np.empty(k, dtype=np.int64)
-    for j, nbj in enumerate(nb):
-        p = nbj.params
-        par_nb[j, 0], par_nb[j, 1], par_nb[j, 2], par_nb[j, 3] = p.a, p.b, p.v0, nbj.fixed_speed
-        cases[j] = nbj.case
-    stop_par = np.empty(0)
-    if bcfg.stopping:
-        d0 = vehicle.length + bcfg.stop_margin
-        stop_par = np.array(
-            [bcfg.stop_lag, min(bcfg.stop_decel, -vehicle.a_min), d0, -1.0, float(STOP)]
-        )
-    iv, par, active = fill_slots(
-        iv_nb, par_nb, cases, m, n + 1, float(bcfg.mode), stop_par, cfg.dt, -vehicle.a_min
-    )
+    a_ref = tc.a_max if sel.hurry else float(ref.a_ref)
+    plan = (ref.lane, float(ref.d0), float(ref.s0), float(ref.length), float(ref.v_ref), a_ref)
+    geometry = (road.pts, road.cum, road.offsets, lane.points, lane.cum_s)
     cth, sth = float(np.cos(sel.theta)), float(np.sin(sel.theta))
-    b0, _ = cbf_values(x0[None, :], cth, sth, iv[:, :1], par)
-    shift = np.minimum(b0[:, 0], 0.0) if bcfg.recovery else np.zeros(m)
-    return ProblemData(
-        x0,
-        np.array([ego[4], ego[5]]),
-        ubar,
-        xbar,
-        refs,
-        vref,
-        aref,
-        float(ref.v_ref),
-        phimax,
-        iv,
-        par,
-        active,
-        cth,
-        sth,
-        shift,
-        vehicle.a_min,
-        vehicle.a_max,
-        sel,
-        b0[:, 0],
+    nbs = (sel.packed(tc.max_neighbours), sel.frame_params(), (cth, sth))
+    x0, ub, xbar, phimax, refs, vref, aref, iv, par, active, b0, shift = _freeze(
+        (np.asarray(ego, dtype=float), np.asarray(ubar, dtype=float)), plan, geometry, nbs, tc
     )
+    u_cur = np.array([ego[4], ego[5]])
+    vcap = float(ref.v_ref)
+    slots = (iv, par, active, cth, sth, shift)
+    return ProblemData(
+        x0, u_cur, ub, xbar, refs, vref, aref, vcap, phimax, *slots, tc.a_min, tc.a_max, sel, b0
+    )
+
+
+@njit(cache=True)
+def _freeze(state, plan, geometry, nbs, tc):
+    """The arrays of :class:`ProblemData`: (x0, ubar, xbar, phimax, refs, vref, aref, iv, par,
+    active, b0, shift) from ``state`` = (ego (6,), ubar (N, 2)), ``plan`` = (lane, d0, s0,
+    length, v_ref, a_ref) of the reference, ``geometry`` = (road pts, cum, offsets, the lane's
+    points, cum_s), ``nbs`` = (packed neighbour rows (k, ROW_WIDTH), the barrier frame
+    (:meth:`Selection.frame_params`), (cos, sin) of its heading), and the
+    :class:`TickConstants` ``tc``: the nominal plan and its references
+    (:mod:`~safe_rmm.control.mpc_nominal`), then the neighbour intervals in their slots and the
+    barrier now (:mod:`~safe_rmm.control.mpc_slots`)."""
+    ego, ubar = state
+    lane, d0, s0, length, v_ref, a_ref = plan
+    pts, cum, offsets, lane_pts, lane_cum = geometry
+    rows, frame, (cth, sth) = nbs
+    n, dt = tc.n, tc.dt
+    x0 = np.array([0.0, 0.0, ego[2], ego[3]])
+    ub = ubar.copy()
+    xbar, phimax = nominal(
+        x0, ub, dt, tc.wheelbase, tc.a_min, tc.a_max, tc.lat_accel_max, tc.steer_max
+    )
+    refs = stage_refs(
+        xbar, ego[0], ego[1], lane, d0, s0, length, pts, cum, offsets, lane_pts, lane_cum
+    )
+    vref, aref = speed_profile(ego[3], v_ref, n, dt, a_ref, tc.decel_ref)
+    iv_nb = neighbour_intervals(rows, frame, np.arange(n + 1) * dt, tc.eps, tc.no_reverse)
+    cases = rows[:, ROW_CASE].astype(np.int64)
+    par_nb = rows[:, ROW_ELLIPSE : ROW_FIXED + 1]
+    iv, par, active = fill_slots(
+        iv_nb, par_nb, cases, tc.m, n + 1, tc.mode, tc.stop_par, dt, -tc.a_min
+    )
+    b0, _ = cbf_values(x0.reshape(1, 4), cth, sth, iv[:, :1], par)
+    shift = np.minimum(b0[:, 0], 0.0) if tc.recovery else np.zeros(tc.m)
+    return x0, ub, xbar, phimax, refs, vref, aref, iv, par, active, b0[:, 0], shift

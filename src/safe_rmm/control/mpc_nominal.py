@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.base import Reference
 from safe_rmm.control.mpc_bicycle import rollout, step
 from safe_rmm.sim.road import lane_point, project_points
 
@@ -48,15 +47,10 @@ def stage_refs(xs, ox, oy, lane, d0, s0, length, pts, cum, offsets, lane_pts, la
     return out
 
 
-def speed_profile(
-    v0: float, ref: Reference, n: int, dt: float, a_ref: float, decel: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Reference speeds (n + 1,) from ``v0`` at ``a_ref`` toward ``v_ref``, and their rates (n,)."""
-    return _speed_profile(float(v0), float(ref.v_ref), n, dt, float(a_ref), decel)
-
-
 @njit(cache=True)
-def _speed_profile(v0, v_ref, n, dt, a_ref, decel):
+def speed_profile(v0, v_ref, n, dt, a_ref, decel):
+    """Reference speeds (n + 1,) from ``v0`` at ``a_ref`` toward ``v_ref`` [m/s] (slowing at
+    ``decel`` [m/s^2] from above it), and their rates (n,)."""
     v = np.empty(n + 1)
     v[0] = v0
     for k in range(n):

@@ -66,11 +66,12 @@ from safe_rmm.control.crossings import mark_crossings
 from safe_rmm.control.diverges import mark_diverges
 from safe_rmm.control.lane_reports import centre_point, no_gaps, report_bands
 from safe_rmm.control.select_kernels import (
+    ROW_WIDTH,
     Body,
     EgoRow,
-    frame_intervals,
     lane_heading_at,
     lane_marks,
+    neighbour_intervals,
     reported_forward,
     reported_rows,
 )
@@ -125,29 +126,23 @@ class Selection:
         enclosing box otherwise); with ``no_reverse``, vehicles travelling the ego's way
         (:attr:`Neighbour.forward`, not case iii) never move backward.
         """
-        nbs = self.neighbours
-        z = np.empty((len(nbs), 4))
-        case = np.empty(len(nbs), dtype=np.int64)
-        exact = np.empty(len(nbs), dtype=np.bool_)
-        forward = np.empty(len(nbs), dtype=np.bool_)
-        for n, nb in enumerate(nbs):
-            z[n], case[n], exact[n], forward[n] = nb.z[:4], nb.case, nb.exact, nb.forward
-        args = (
-            z,
-            case,
-            exact,
-            float(self.theta),
-            float(self.origin[0]),
-            float(self.origin[1]),
-            np.asarray(times, dtype=float),
-            np.asarray(eps, dtype=float),
-            float(self.contact),
-        )
-        out = frame_intervals(*args, bool(no_reverse))
-        if no_reverse and not forward.all():
-            back = ~forward
-            out[back] = frame_intervals(*args, False)[back]
-        return out
+        args = (np.asarray(times, dtype=float), np.asarray(eps, dtype=float), bool(no_reverse))
+        return neighbour_intervals(self.packed(), self.frame_params(), *args)
+
+    def packed(self, k: int | None = None) -> np.ndarray:
+        """The first ``k`` (default all) neighbours as rows (k, ROW_WIDTH), the columns named
+        in :mod:`~safe_rmm.control.select_kernels` (``ROW_*``)."""
+        nbs = self.neighbours[:k]
+        rows = np.empty((len(nbs), ROW_WIDTH))
+        for j, nb in enumerate(nbs):
+            p = nb.params
+            rows[j, :4] = nb.z[:4]
+            rows[j, 4:] = (nb.case, nb.exact, nb.forward, p.a, p.b, p.v0, nb.fixed_speed)
+        return rows
+
+    def frame_params(self) -> tuple[float, float, float, float]:
+        """The barrier frame for a kernel: (theta [rad], origin x, origin y [m], contact [m])."""
+        return float(self.theta), float(self.origin[0]), float(self.origin[1]), float(self.contact)
 
     def worst_values(self, x_i: np.ndarray, eps, mode: int = VERTEX) -> np.ndarray:
         """(m,) worst-case barrier of each neighbour at ego state ``x_i`` (4,) now."""

@@ -140,6 +140,27 @@ def frame_intervals(z, case, exact, theta, ox, oy, times, eps, contact, no_rever
     return out
 
 
+# Columns of a neighbour packed as one row (:meth:`~safe_rmm.control.neighbours.Selection.packed`):
+# perceived (x, y, vx, vy), case, exact, forward (0/1), ellipse (a, b, v0), fixed_speed.
+ROW_CASE, ROW_EXACT, ROW_FORWARD, ROW_ELLIPSE, ROW_FIXED, ROW_WIDTH = 4, 5, 6, 7, 10, 11
+
+
+@njit(cache=True)
+def neighbour_intervals(rows, frame, times, eps, no_reverse):
+    """(k, len(times), 4) frame intervals of the packed neighbours ``rows`` (k, ROW_WIDTH) in
+    ``frame`` = (theta [rad], origin x, y, contact [m]) (:meth:`Selection.intervals`): with
+    ``no_reverse``, only the rows marked forward are kept from moving backward."""
+    z, case, exact = rows[:, :4], rows[:, ROW_CASE].astype(np.int64), rows[:, ROW_EXACT] != 0.0
+    theta, ox, oy, contact = frame
+    out = frame_intervals(z, case, exact, theta, ox, oy, times, eps, contact, no_reverse)
+    if no_reverse and (rows[:, ROW_FORWARD] == 0.0).any():
+        back = frame_intervals(z, case, exact, theta, ox, oy, times, eps, contact, False)
+        for j in range(rows.shape[0]):
+            if rows[j, ROW_FORWARD] == 0.0:
+                out[j] = back[j]
+    return out
+
+
 @njit(cache=True)
 def _shield_nb(case, ds, sure, only, sign, length):
     """Drop candidates hidden behind the nearest vehicle surely in the band (``sign`` side)."""
