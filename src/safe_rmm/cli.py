@@ -14,7 +14,7 @@ from pathlib import Path
 
 from safe_rmm import cli_parser
 from safe_rmm.cli_args import ArgumentError, check_paths
-from safe_rmm.cli_targets import config_of, evaluation_target
+from safe_rmm.cli_targets import config_of, evaluation_target, falsify_target
 
 
 def _backend_sets(args) -> list[str]:
@@ -64,7 +64,7 @@ def cmd_evaluate(args) -> None:
 
 
 def cmd_falsify(args) -> None:
-    from safe_rmm.eval.falsify import Target, falsify, replay
+    from safe_rmm.eval.falsify import falsify, replay
 
     if args.replay:
         rec, gif, same = replay(args.replay, args.out)
@@ -73,17 +73,14 @@ def cmd_falsify(args) -> None:
         if not same:
             raise ArgumentError(f"--replay {args.replay}: the case no longer collides the same way")
         return
-    cfg, policy, controller, labels = evaluation_target(args, "robust_mpc")
-    target = Target(
-        cfg,
-        policy,
-        controller,
-        args.noise,
-        labels.get("method") or labels["policy"],
-        list(args.set),
-    )
+    target, search = falsify_target(args)
     s = falsify(
-        target, args.budget, args.out, args.seed, args.restart_every, progress=not args.no_progress
+        target,
+        search,
+        args.out,
+        progress=not args.no_progress,
+        resume=args.resume,
+        force=args.force,
     )
     print(
         f"{s['method']} over {s['controller']} on {s['scenario']} ({s['noise']}): "

@@ -125,7 +125,14 @@ def _evaluate_parser(sub) -> None:
 
 
 def _falsify_parser(sub) -> None:
-    f = _sub(sub, "falsify", "search the scenario's ranges for collisions (CMA-ES)")
+    f = _sub(
+        sub,
+        "falsify",
+        "search the scenario's ranges for collisions (CMA-ES)",
+        epilog="falsify.json is saved after every CMA-ES restart; SIGINT/SIGTERM stop after the "
+        "evaluation under way with the search saved, and 'safe-rmm falsify --out DIR --resume' "
+        "continues it (the result equals an uninterrupted search's).",
+    )
     _scenario(f, None, "scenario (default: intersection, or the run's with --run)")
     f.add_argument("--method", choices=METHODS, help="a method (learned: with --run)")
     f.add_argument("--run", help="trained run folder (its method, scenario and config)")
@@ -145,16 +152,28 @@ def _falsify_parser(sub) -> None:
         choices=CONTROLLERS,
         help="low-level controller (default: robust_mpc, or the method's with --method or --run)",
     )
-    f.add_argument("--noise", choices=NOISES, default="none", help="uncertainty model")
-    f.add_argument("--budget", type=positive_int, default=200, help="episodes to spend")
+    f.add_argument("--noise", choices=NOISES, help="uncertainty model (default: none)")
+    f.add_argument(
+        "--budget",
+        type=positive_int,
+        help="episodes to spend (default: 200; with --resume a larger value extends the search)",
+    )
     f.add_argument(
         "--restart-every",
         type=positive_int,
-        default=50,
-        help="evaluations per CMA-ES run before a new episode seed",
+        help="evaluations per CMA-ES run before a new episode seed (default: 50)",
     )
-    f.add_argument("--seed", type=seed_int, default=0, help="search seed")
+    f.add_argument("--seed", type=seed_int, help="search seed (default: 0)")
     f.add_argument("--out", required=True, help="output directory (falsify.json, cases/)")
+    f.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the search saved in --out (what it falsifies, its seed and its "
+        "restarts are the saved ones)",
+    )
+    f.add_argument(
+        "--force", action="store_true", help="start anew in --out, deleting its earlier search"
+    )
     f.add_argument("--replay", metavar="CASE", help="play a case file again and render it")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common(f)

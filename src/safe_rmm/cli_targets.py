@@ -68,6 +68,37 @@ def run_target(args):
     return cfg, spec, controller, labels
 
 
+FALSIFY_TARGET_FLAGS = ("run", "method", "policy", "controller", "scenario", "noise", "config")
+
+
+def falsify_target(args):
+    """(target, search) of ``falsify``: from the flags, or with ``--resume`` the search saved in
+    ``--out``, whose target holds (a flag naming what is falsified is refused), with a larger
+    ``--budget`` if given."""
+    from pathlib import Path
+
+    from safe_rmm.eval.falsify import Target, saved_target
+    from safe_rmm.eval.falsify_state import Search, load, resumed_search
+
+    if args.resume:
+        given = [f"--{n}" for n in FALSIFY_TARGET_FLAGS if getattr(args, n) is not None]
+        given += ["--set"] if args.set else []
+        given += ["--force"] if args.force else []
+        if given:
+            raise ArgumentError(
+                f"{given[0]}: --resume continues the search saved in {args.out}, whose target "
+                f"and settings hold; drop {given[0]}"
+            )
+        state = load(Path(args.out))
+        search = resumed_search(state, args.budget, args.seed, args.restart_every)
+        return saved_target(state["target"]), search
+    cfg, policy, controller, labels = evaluation_target(args, "robust_mpc")
+    label = labels.get("method") or labels["policy"]
+    target = Target(cfg, policy, controller, args.noise or "none", label, list(args.set))
+    given = {"budget": args.budget, "seed": args.seed, "restart_every": args.restart_every}
+    return target, Search(**{k: v for k, v in given.items() if v is not None})
+
+
 def same(flag: str, given, expected, whose: str) -> None:
     """Refuse a flag that contradicts what the run or method fixes (None: not given)."""
     if given is not None and given != expected:

@@ -12,6 +12,7 @@ import pytest
 from safe_rmm.cli import main
 from safe_rmm.eval.falsify import INVALID, Target, _poly_gap, _spawn_rng, body_gap, falsify
 from safe_rmm.eval.falsify_space import decode, describe, dimension
+from safe_rmm.eval.falsify_state import Search
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.scenarios import SCENARIOS
 from safe_rmm.settings import load_config
@@ -57,7 +58,7 @@ def test_decode_maps_the_cube_onto_the_documented_ranges(name):
 def test_falsify_finds_and_replays_the_collisions_of_a_blind_controller(tmp_path, capsys):
     cfg = load_config("intersection", sets=["scenario.episode_time=6.0"])
     s = falsify(
-        Target(cfg, KLM, "simple", "none", "klm"), 8, tmp_path, restart_every=8, progress=False
+        Target(cfg, KLM, "simple", "none", "klm"), Search(8, restart_every=8), tmp_path, False
     )
     assert s["evaluations"] == 8 and s["collisions"] >= 1
     assert s["avoidable"] + s["unavoidable_at_spawn"] == s["collisions"]

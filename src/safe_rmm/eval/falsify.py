@@ -14,7 +14,8 @@ state) and classified: ``unavoidable_at_spawn`` when the spawned state was alrea
 robust controller's safe set (smallest true barrier < 0, so its guarantee did not apply), else
 ``avoidable`` (a counterexample to the guarantee, for a robust method). ``safe-rmm falsify
 --replay CASE --out DIR`` plays a case again, checks that it collides the same way and renders
-it.
+it. The search is saved after every restart and resumes exactly
+(:mod:`~safe_rmm.eval.falsify_state`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
+from safe_rmm.errors import Interrupted
 from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.episode import EpisodeRecord, run_episode
 from safe_rmm.eval.falsify_space import FixedSpawn, decode, describe, dimension
+from safe_rmm.eval.falsify_state import Progress, Search, check_fresh, load, progress_of, save
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.eval.policies import PolicySpec
+from safe_rmm.stop import StopSignals
 
 INVALID = 100.0  # objective of a point whose spawn the scenario rejects
 
@@ -120,78 +124,175 @@ def classify(rec: EpisodeRecord) -> str:
 
 
 def falsify(
-    target: Target, budget: int, out, seed: int = 0, restart_every: int = 50, progress: bool = True
+    target: Target,
+    search: Search,
+    out,
+    progress: bool = True,
+    resume: bool = False,
+    force: bool = False,
 ) -> dict:
-    """Spend ``budget`` episodes searching for collisions; writes ``out/falsify.json`` and one
-    case per colliding episode under ``out/cases/``; returns the summary."""
-    import cma
-
+    """Spend ``search.budget`` episodes searching for collisions; writes ``out/falsify.json``
+    (after every restart: :mod:`~safe_rmm.eval.falsify_state`) and one case per colliding
+    episode under ``out/cases/``; returns the summary. ``resume`` continues the search saved in
+    ``out`` (``target`` must be its :func:`saved_target`); without it an earlier search there is
+    refused unless ``force``. SIGINT or SIGTERM stop it after the evaluation under way, with the
+    search saved (:class:`~safe_rmm.errors.Interrupted` says how to resume)."""
     out = Path(out)
+    if resume:
+        found = progress_of(load(out))
+    else:
+        check_fresh(out, force)
+        found = Progress()
     (out / "cases").mkdir(parents=True, exist_ok=True)
     env = EnvSpec(target.cfg, target.noise, target.controller)()
-    policy = target.policy(env)
-    dim = dimension(target.cfg.scenario)
-    seeds = np.random.SeedSequence(seed).generate_state(budget // max(restart_every, 1) + 1)
-    used, history, cases, best = 0, [], [], (np.inf, None)
-    for restart, base_seed in enumerate(int(x) for x in seeds):
-        if used >= budget:
-            break
-        es = cma.CMAEvolutionStrategy(
-            np.full(dim, 0.5),
-            0.3,
-            {"bounds": [0.0, 1.0], "seed": restart + 1 + seed * 1000, "verbose": -9},
-        )
-        spent = 0
-        while used < budget and spent < restart_every and not es.stop():
-            xs = es.ask()
-            xs = xs[: budget - used]
-            scores = []
-            for u in xs:
-                f, rec, sp = evaluate_point(target, env, policy, base_seed, np.asarray(u))
-                used, spent = used + 1, spent + 1
-                scores.append(f)
-                history.append({"evaluation": used, "restart": restart, "objective": f})
-                if f < best[0]:
-                    best = (f, {"seed": base_seed, "u": [float(x) for x in u]})
-                if rec is not None and rec.collided:
-                    cases.append(_write_case(target, out, len(cases), base_seed, u, rec, sp))
-                if progress:
-                    print(
-                        f"\r{used}/{budget} evaluations, best {best[0]:.3f}, "
-                        f"{len(cases)} collisions",
-                        end="",
-                        flush=True,
-                    )
-            if len(xs) < es.popsize:  # the budget ran out inside a generation
+    run = _Run(target, search, out, env, target.policy(env), found, progress)
+    with StopSignals("stopping after this evaluation; the search so far is saved") as stop:
+        run.stop = stop
+        for restart, base_seed in enumerate(_episode_seeds(search)):
+            if found.used >= search.budget or stop.signum:
                 break
-            es.tell(xs, scores)
+            if restart < found.restarts_done:
+                continue
+            if run.restart(restart, base_seed):
+                found.restarts_done = restart + 1
+            run.save()
     if progress:
         print()
-    summary = _summary(target, budget, used, best, cases, history)
-    (out / "falsify.json").write_text(json.dumps(summary, indent=1))
+    summary = run.save()
+    if stop.signum:
+        raise Interrupted(
+            f"falsify stopped after {found.used} of {search.budget} evaluations; the search is "
+            f"saved in {out}: safe-rmm falsify --out {out} --resume",
+            stop.signum,
+        )
     return summary
 
 
-def _summary(target: Target, budget, used, best, cases, history) -> dict:
-    classes = [c["class"] for c in cases]
+def _episode_seeds(search: Search) -> list[int]:
+    """The episode seed of each restart (word r of ``SeedSequence(seed)``: the same for any
+    budget)."""
+    return [int(x) for x in np.random.SeedSequence(search.seed).generate_state(search.restarts())]
+
+
+@dataclass
+class _Run:
+    """One falsification under way: what it searches, where it writes, what it found."""
+
+    target: Target
+    search: Search
+    out: Path
+    env: object
+    policy: object
+    found: Progress
+    show: bool
+    stop: StopSignals | None = None
+
+    def restart(self, restart: int, base_seed: int) -> bool:
+        """Play CMA-ES restart ``restart`` on episode seed ``base_seed`` until its evaluations
+        (``restart_every``), its convergence, the budget or a stop signal; True when it
+        finished (neither the budget nor a signal cut it short)."""
+        import cma
+
+        search, found = self.search, self.found
+        es = cma.CMAEvolutionStrategy(
+            np.full(dimension(self.target.cfg.scenario), 0.5),
+            0.3,
+            {"bounds": [0.0, 1.0], "seed": restart + 1 + search.seed * 1000, "verbose": -9},
+        )
+        spent = 0
+        while found.used < search.budget and spent < search.restart_every and not es.stop():
+            xs = es.ask()
+            xs = xs[: search.budget - found.used]
+            scores = []
+            for u in xs:
+                if self.stop is not None and self.stop.signum:
+                    return False
+                scores.append(self.evaluate(restart, base_seed, np.asarray(u)))
+                spent += 1
+            if len(xs) < es.popsize:  # the budget ran out inside a generation
+                return False
+            es.tell(xs, scores)
+        return spent >= search.restart_every or bool(es.stop())
+
+    def evaluate(self, restart: int, base_seed: int, u: np.ndarray) -> float:
+        """One evaluation, recorded (and its case written when it collides)."""
+        found = self.found
+        f, rec, sp = evaluate_point(self.target, self.env, self.policy, base_seed, u)
+        found.history.append({"evaluation": found.used + 1, "restart": restart, "objective": f})
+        found.note_best(restart, f, base_seed, [float(x) for x in u])
+        if rec is not None and rec.collided:
+            case = _write_case(self.target, self.out, len(found.cases), base_seed, u, rec, sp)
+            found.cases.append({"path": case["path"], "class": case["class"], "restart": restart})
+        if self.show:
+            print(
+                f"\r{found.used}/{self.search.budget} evaluations, best {found.best()[0]:.3f}, "
+                f"{len(found.cases)} collisions",
+                end="",
+                flush=True,
+            )
+        return f
+
+    def save(self) -> dict:
+        """Write the state file; returns the summary."""
+        summary = _summary(self.target, self.search, self.found)
+        save(self.out, summary, self.found, self.search, target_record(self.target))
+        return summary
+
+
+def _summary(target: Target, search: Search, found: Progress) -> dict:
+    classes = [c["class"] for c in found.cases]
+    history = found.history
+    best = found.best()
     return {
         "method": target.label,
         "controller": target.controller,
         "noise": target.noise,
         "scenario": target.cfg.scenario.name,
         "sets": list(target.sets),
-        "budget": budget,
-        "evaluations": used,
+        "budget": search.budget,
+        "evaluations": found.used,
         "invalid": sum(h["objective"] == INVALID for h in history),
-        "collisions": len(cases),
+        "collisions": len(found.cases),
         "avoidable": classes.count("avoidable"),
         "unavoidable_at_spawn": classes.count("unavoidable_at_spawn"),
         "first_collision_at": next((h["evaluation"] for h in history if h["objective"] <= 0), None),
         "best_objective": best[0],
         "best": best[1],
-        "cases": [c["path"] for c in cases],
+        "cases": [c["path"] for c in found.cases],
         "history": history,
     }
+
+
+def target_record(target: Target) -> dict:
+    """What a case file and the state file record of ``target`` (:func:`saved_target` reads
+    it back)."""
+    return {
+        "method": target.label,
+        "controller": target.controller,
+        "policy": {k: v for k, v in vars(target.policy).items() if k != "rule"},  # in config
+        "noise": target.noise,
+        "scenario": target.cfg.scenario.name,
+        "sets": list(target.sets),
+        "config": target.cfg.model_dump(mode="json"),
+    }
+
+
+def saved_target(record: dict) -> Target:
+    """The :class:`Target` of a :func:`target_record` (a case file or a state file's
+    ``target``)."""
+    from safe_rmm.config import validate
+    from safe_rmm.settings import Config
+
+    cfg = validate(Config, record["config"])
+    policy = record["policy"]
+    return Target(
+        cfg,
+        PolicySpec(**policy, rule=cfg.rule if policy["kind"] == "rule" else None),
+        record["controller"],
+        record["noise"],
+        record["method"],
+        record["sets"],
+    )
 
 
 def _write_case(
@@ -200,13 +301,7 @@ def _write_case(
     path = out / "cases" / f"case_{k:04d}.json"
     case = {
         "class": classify(rec),
-        "method": target.label,
-        "controller": target.controller,
-        "policy": vars(target.policy),
-        "noise": target.noise,
-        "scenario": target.cfg.scenario.name,
-        "sets": list(target.sets),
-        "config": target.cfg.model_dump(mode="json"),
+        **target_record(target),
         "episode_seed": int(base_seed),
         "u": [float(x) for x in u],
         "spawn": describe(target.cfg.scenario, sp),
@@ -222,21 +317,12 @@ def _write_case(
 def replay(case_path, out) -> tuple[EpisodeRecord, Path, bool]:
     """Play a case again; returns its record, the rendered GIF and whether the collisions are
     those of the case file."""
-    from safe_rmm.config import validate
     from safe_rmm.env.render import write_gif
     from safe_rmm.eval.render import play_frames
-    from safe_rmm.settings import Config
 
     case = json.loads(Path(case_path).read_text())
-    cfg = validate(Config, case["config"])
-    target = Target(
-        cfg,
-        PolicySpec(**case["policy"]),
-        case["controller"],
-        case["noise"],
-        case["method"],
-        case["sets"],
-    )
+    target = saved_target(case)
+    cfg = target.cfg
     env = EnvSpec(cfg, target.noise, target.controller)()
     base = _scenario_of(cfg).spawn(
         cfg.scenario, env.layout, _spawn_rng(case["episode_seed"]), cfg.vehicle
