@@ -82,7 +82,10 @@ def test_a_signal_stops_the_search_saved_and_a_resume_finishes_it(
     monkeypatch.setattr(falsify_module, "evaluate_point", inner)
     assert main(["falsify", "--out", str(tmp_path), "--resume", "--no-progress"]) == 0
     assert _found(tmp_path) == uninterrupted
-    assert load(tmp_path)["complete"]
+    state = load(tmp_path)
+    assert state["complete"]
+    assert [x["from_evaluation"] for x in state["sessions"]] == [0, 10]  # restart 1 again
+    assert all(x["versions"]["git_commit"] for x in state["sessions"])
 
 
 def test_an_earlier_search_is_kept_unless_forced(tmp_path):

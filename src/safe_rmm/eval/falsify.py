@@ -143,6 +143,7 @@ def falsify(
     else:
         check_fresh(out, force)
         found = Progress()
+    found.begin_session()
     (out / "cases").mkdir(parents=True, exist_ok=True)
     env = EnvSpec(target.cfg, target.noise, target.controller)()
     run = _Run(target, search, out, env, target.policy(env), found, progress)

@@ -11,8 +11,8 @@ extends the search the same way.
 
 The file is the summary of :func:`~safe_rmm.eval.falsify.falsify` plus the record a resume
 needs: ``search`` (budget, seed, restart_every), ``target`` (what is falsified, as a case file
-records it), ``restarts_done``, the best point of each restart and ``complete`` (False while the
-budget is not spent).
+records it), ``restarts_done``, the best point of each restart, the sessions that ran it (with
+their commits) and ``complete`` (False while the budget is not spent).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from safe_rmm.config import ConfigError
+from safe_rmm.provenance import versions
 
 STATE_FILE = "falsify.json"
 
@@ -46,13 +47,15 @@ class Search:
 class Progress:
     """What a search has found so far: one ``history`` entry per evaluation (``evaluation``,
     ``restart``, ``objective``), the written ``cases`` (``path``, ``class``, ``restart``), the
-    best point of each restart (``restart``, ``objective``, ``seed``, ``u``), and how many
-    restarts finished (``restarts_done``)."""
+    best point of each restart (``restart``, ``objective``, ``seed``, ``u``), how many
+    restarts finished (``restarts_done``), and the ``sessions`` that ran it (the evaluation
+    each started from and its :func:`~safe_rmm.provenance.versions`, commit included)."""
 
     history: list[dict] = field(default_factory=list)
     cases: list[dict] = field(default_factory=list)
     bests: list[dict] = field(default_factory=list)
     restarts_done: int = 0
+    sessions: list[dict] = field(default_factory=list)
 
     @property
     def used(self) -> int:
@@ -82,7 +85,12 @@ class Progress:
             [c for c in self.cases if c["restart"] < done],
             [b for b in self.bests if b["restart"] < done],
             done,
+            self.sessions,
         )
+
+    def begin_session(self) -> None:
+        """Record that a session (a start or a resume) runs the search from here."""
+        self.sessions.append({"from_evaluation": self.used, "versions": versions()})
 
 
 def save(out: Path, summary: dict, progress: Progress, search: Search, target: dict) -> None:
@@ -95,6 +103,7 @@ def save(out: Path, summary: dict, progress: Progress, search: Search, target: d
         "target": target,
         "case_records": progress.cases,
         "bests": progress.bests,
+        "sessions": progress.sessions,
     }
     path = out / STATE_FILE
     tmp = path.with_name(path.name + ".tmp")
@@ -122,7 +131,11 @@ def load(out: Path) -> dict:
 def progress_of(state: dict) -> Progress:
     """The :class:`Progress` of a saved state, less its unfinished restart."""
     saved = Progress(
-        state["history"], state["case_records"], state["bests"], state["restarts_done"]
+        state["history"],
+        state["case_records"],
+        state["bests"],
+        state["restarts_done"],
+        state.get("sessions", []),
     )
     return saved.finished_only()
 
