@@ -43,6 +43,7 @@ class MpcSelection(Controller):
 
     barrier: BarrierConfig
     cfg: MpcConfig
+    _told: tuple[Scene, dict[int, tuple[int, frozenset[int]]]] | None = None
 
     def commits(self, scene: Scene) -> dict[int, frozenset[int]]:
         """World index of every CAV -> the lanes it is committed to cross (its V2V bit)."""
@@ -82,7 +83,7 @@ class MpcSelection(Controller):
         commits = self.commits(scene) if commits is None else commits
         rank = self.priority(scene) if rank is False else rank
         ctx = SelectContext(scene.road, bc, vc)
-        told = self.clear_bits(scene) if bc.clear_bits else None
+        told = self.told(scene) if bc.clear_bits else None
         out = [
             select(
                 EgoView(
@@ -107,6 +108,14 @@ class MpcSelection(Controller):
             if only is None or k == only
         ]
         return out[0] if only is not None else out
+
+    def told(self, scene: Scene) -> dict[int, tuple[int, frozenset[int]]]:
+        """:meth:`clear_bits` of ``scene``, made once per scene: a CAV selected again in the
+        same tick (a held lane change, a refused *go*, the certification) reads the same bits."""
+        made = self._told  # holds the scene, so no other can take its id
+        if made is None or made[0] is not scene:
+            made = self._told = (scene, self.clear_bits(scene))
+        return made[1]
 
     def clear_bits(self, scene: Scene) -> dict[int, tuple[int, frozenset[int]]]:
         """World index of every CAV -> its lane and the lanes of the other CAVs whose path it
