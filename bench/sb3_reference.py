@@ -101,7 +101,7 @@ class SharedPolicyView(ParallelEnv):
             seed, self.episode = training_seed(self.seed, self.episode), self.episode + 1
         obs, infos = self.env.reset(seed=seed, options=options)
         self.agents = list(self.possible_agents)
-        return self._view(obs), {a: infos.get(a, {}) for a in self.agents}
+        return self._view(obs), {a: _for_sb3(infos.get(a, {})) for a in self.agents}
 
     def step(self, actions: dict):
         live = list(self.env.agents)
@@ -116,7 +116,7 @@ class SharedPolicyView(ParallelEnv):
             {a: float(rew.get(a, 0.0)) for a in agents},
             dict.fromkeys(agents, done),
             dict.fromkeys(agents, False),
-            {a: infos.get(a, {}) for a in agents},
+            {a: _for_sb3(infos.get(a, {})) for a in agents},
         )
 
     def _view(self, obs: dict) -> dict:
@@ -239,6 +239,13 @@ def evaluate(work: Work, actor, seeds: list[int]) -> list[float]:
     """Greedy scores of ``actor`` on the episodes of ``seeds``."""
     env = work.env_fn()
     return [work.score(play_episode(env, actor, s, work.gamma, greedy=True).stats) for s in seeds]
+
+
+def _for_sb3(info: dict) -> dict:
+    """An agent's info without ``"episode"``: SB3 reads that key as its Monitor's episode
+    record (``{"r", "l", "t"}``), and the environment's own episode summary
+    (:mod:`safe_rmm.env.summary`) under it would end training at the first log."""
+    return {k: v for k, v in info.items() if k != "episode"}
 
 
 def steps_per_episode(work: Work, seeds: list[int]) -> float:

@@ -42,6 +42,23 @@ def test_resets_without_a_seed_replay_the_same_training_episodes():
     assert not np.array_equal(first[0], first[1])  # a new episode each time
 
 
+class _Summarised(SlotEnv):
+    """The slot game with an episode summary in its infos, as the driving environment has."""
+
+    def step(self, actions):
+        obs, rew, term, trunc, infos = super().step(actions)
+        return obs, rew, term, trunc, {a: {"episode": {"efficiency_return": 1.0}} for a in infos}
+
+
+def test_sb3_never_sees_the_environments_episode_summary():
+    """SB3 takes ``info["episode"]`` for its Monitor's record and reads ``["r"]`` from it."""
+    view = SharedPolicyView(_Summarised(2), seed=0)
+    view.reset()
+    while view.agents:
+        *_, infos = view.step(dict.fromkeys(view.agents, GO))
+        assert infos and all("episode" not in info for info in infos.values())
+
+
 class _Fixed:
     """A policy whose distribution is fixed: (0.5, 0.3, 0.2) for every observation."""
 
