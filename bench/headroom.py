@@ -111,6 +111,8 @@ def compare(rows: list[dict]) -> list[dict]:
                 )
             }
             | {
+                "episode_seeds": r["episode_seeds"],  # to pair with another run's cells
+                "efficiency_returns": [x["efficiency_return"] for x in r["records"]],
                 "diff": m,
                 "diff_low": lo,
                 "diff_high": hi,
