@@ -90,7 +90,7 @@ def falsify_target(args):
                 f"and settings hold; drop {given[0]}"
             )
         state = load(Path(args.out))
-        search = resumed_search(state, args.budget, args.seed, args.restart_every)
+        search = resumed_search(state, Path(args.out), args.budget, args.seed, args.restart_every)
         return saved_target(state["target"]), search
     cfg, policy, controller, labels = evaluation_target(args, "robust_mpc")
     label = labels.get("method") or labels["policy"]

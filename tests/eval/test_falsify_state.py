@@ -56,8 +56,8 @@ def test_an_extended_search_equals_one_search_of_the_larger_budget(tmp_path, uni
     falsify(TARGET, Search(13, 0, 3), tmp_path, progress=False)  # cuts restart 1 short
     state = load(tmp_path)
     assert state["complete"] and state["restarts_done"] == 1 and len(state["history"]) == 13
-    falsify(saved_target(state["target"]), resumed_search(state, 23, None, None), tmp_path,
-            progress=False, resume=True)  # fmt: skip
+    longer = resumed_search(state, tmp_path, 23, None, None)
+    falsify(saved_target(state["target"]), longer, tmp_path, progress=False, resume=True)
     assert _found(tmp_path) == uninterrupted
 
 
@@ -106,8 +106,8 @@ def test_an_earlier_search_is_kept_unless_forced(tmp_path):
     ("flags", "message"),
     [
         (["--method", "rule"], "--method: --resume continues the search saved in"),
-        (["--seed", "5"], "--seed 5: the search being resumed has 0"),
-        (["--restart-every", "7"], "--restart-every 7: the search being resumed has 4"),
+        (["--seed", "5"], "has 0, this command gives 5; drop --seed"),
+        (["--restart-every", "7"], "has 4, this command gives 7; drop --restart-every"),
         (["--budget", "2"], "--budget 2: the search being resumed has spent 4"),
         (["--force"], "--force: --resume continues"),
     ],

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from safe_rmm.config import ConfigError
+from safe_rmm.eval.run_folder import check_flag
 from safe_rmm.provenance import versions
 
 STATE_FILE = "falsify.json"
@@ -140,16 +141,14 @@ def progress_of(state: dict) -> Progress:
     return saved.finished_only()
 
 
-def resumed_search(state: dict, budget: int | None, seed: int | None, every: int | None) -> Search:
-    """The saved :class:`Search`, with a larger ``budget`` if given; a ``seed`` or
+def resumed_search(
+    state: dict, out: Path, budget: int | None, seed: int | None, every: int | None
+) -> Search:
+    """The :class:`Search` saved in ``out``, with a larger ``budget`` if given; a ``seed`` or
     ``restart_every`` given that differs from the saved one is refused, naming it."""
     saved = Search(**state["search"])
-    for flag, given, value in (
-        ("--seed", seed, saved.seed),
-        ("--restart-every", every, saved.restart_every),
-    ):
-        if given is not None and given != value:
-            raise ConfigError(f"{flag} {given}: the search being resumed has {value}")
+    check_flag("--seed", seed, saved.seed, out)
+    check_flag("--restart-every", every, saved.restart_every, out)
     if budget is None:
         return saved
     if budget < len(state["history"]):
@@ -162,9 +161,9 @@ def resumed_search(state: dict, budget: int | None, seed: int | None, every: int
 def check_fresh(out: Path, force: bool) -> None:
     """Refuse to start a search in ``out`` over an earlier one unless ``force``; with ``force``
     delete that search's files (``falsify.json`` and ``cases/``), nothing else."""
-    held = [p for p in (out / STATE_FILE, out / "cases") if p.exists()]
-    if (out / "cases").is_dir() and not any((out / "cases").iterdir()):
-        held = [p for p in held if p.name != "cases"]
+    cases = out / "cases"
+    held = [out / STATE_FILE] if (out / STATE_FILE).exists() else []
+    held += [cases] if cases.is_dir() and any(cases.iterdir()) else []
     if not held:
         return
     if not force:
