@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from safe_rmm.files import write_atomic
+
 FORMAT = 1
 
 
@@ -52,10 +54,13 @@ def write_trajectory(env, path, meta: dict) -> Path:
     """Write ``env``'s traced episode to ``path`` (``.npz``, compressed); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **trajectory_arrays(env, meta))
-    tmp.replace(path)
-    return path
+    arrays = trajectory_arrays(env, meta)
+
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: numpy appends no ".npz" to its name
+            np.savez_compressed(fh, **arrays)
+
+    return write_atomic(path, save)
 
 
 def read_trajectory(path) -> dict:

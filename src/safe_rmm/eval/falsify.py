@@ -33,6 +33,7 @@ from safe_rmm.eval.falsify_space import FixedSpawn, decode, describe, dimension
 from safe_rmm.eval.falsify_state import Progress, Search, check_fresh, load, progress_of, save
 from safe_rmm.eval.metrics import true_min_barrier
 from safe_rmm.eval.policies import PolicySpec
+from safe_rmm.files import write_json
 from safe_rmm.stop import StopSignals
 
 INVALID = 100.0  # objective of a point whose spawn the scenario rejects
@@ -311,7 +312,7 @@ def _write_case(
         "path": str(path),
         "replay": f"safe-rmm falsify --replay {path} --out {out / 'replay'}",
     }
-    path.write_text(json.dumps(case, indent=1))
+    write_json(path, case)
     return case
 
 

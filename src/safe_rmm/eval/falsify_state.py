@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from safe_rmm.config import ConfigError
 from safe_rmm.eval.run_folder import check_flag
+from safe_rmm.files import write_json
 from safe_rmm.provenance import versions
 
 STATE_FILE = "falsify.json"
@@ -106,10 +106,7 @@ def save(out: Path, summary: dict, progress: Progress, search: Search, target: d
         "bests": progress.bests,
         "sessions": progress.sessions,
     }
-    path = out / STATE_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    os.replace(tmp, path)
+    write_json(out / STATE_FILE, payload)
 
 
 def load(out: Path) -> dict:

@@ -24,7 +24,6 @@ This module runs the phases in order and writes the outputs; the plan and timer 
 
 from __future__ import annotations
 
-import json
 import signal
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ from safe_rmm.eval.reproduce_cells import evaluate_all, targets
 from safe_rmm.eval.reproduce_plan import Plan, Timer
 from safe_rmm.eval.reproduce_train import train_all
 from safe_rmm.eval.runner import write_results
+from safe_rmm.files import write_json
 from safe_rmm.methods import get_method
 from safe_rmm.parallel import stop_workers
 from safe_rmm.settings import load_config
@@ -104,7 +104,7 @@ def _write_manifest(plan: Plan) -> None:
         "versions": versions(),
         "git_commit": git_commit(),
     }
-    (plan.out / "reproduce.json").write_text(json.dumps(record, indent=1))
+    write_json(plan.out / "reproduce.json", record)
 
 
 def write_outputs(plan: Plan, cells: list[dict], runs: dict) -> list[Path]:

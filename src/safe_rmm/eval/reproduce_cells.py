@@ -16,6 +16,7 @@ from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.reproduce_plan import Plan, Timer
 from safe_rmm.eval.runner import Job, run_jobs
 from safe_rmm.eval.training import CELL_LATER, fingerprint, hashed, load_run
+from safe_rmm.files import write_json
 from safe_rmm.methods import get_method
 from safe_rmm.settings import load_config
 
@@ -130,8 +131,6 @@ def evaluate_all(plan: Plan, runs: dict, timer: Timer) -> list[dict]:
         timer.add(f"evaluate/{scenario}", time.perf_counter() - t0)
         for (path, key, _), job_cells in zip(pending, got, strict=True):
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"key": key, "cells": job_cells}))
-            tmp.replace(path)
+            write_json(path, {"key": key, "cells": job_cells}, indent=None)
             cells += job_cells
     return cells

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from safe_rmm.eval.evaluate import NOISE_MODELS
+from safe_rmm.files import write_json
 from safe_rmm.methods import get_method
 from safe_rmm.settings import PAPER_SCENARIOS
 
@@ -79,6 +80,4 @@ class Timer:
         return sum(self.wall.values())
 
     def _save(self) -> None:
-        self.path.write_text(
-            json.dumps({"wall": self.wall, "total_s": self.total, "parts": self.parts}, indent=1)
-        )
+        write_json(self.path, {"wall": self.wall, "total_s": self.total, "parts": self.parts})

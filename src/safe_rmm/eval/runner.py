@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,6 +10,7 @@ from safe_rmm.eval.envspec import EnvSpec
 from safe_rmm.eval.evaluate import episode_seeds, summarise
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.eval.pool import run_tasks
+from safe_rmm.files import write_json
 from safe_rmm.provenance import versions
 from safe_rmm.settings import Config
 
@@ -114,9 +114,5 @@ def write_results(out_dir, cells: list[dict], cfg) -> Path:
     """Write ``out_dir/results.json`` with the cells, the resolved config and the versions."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "results.json"
     payload = {"cells": cells, "config": cfg.model_dump(mode="json"), "versions": versions()}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    tmp.replace(path)
-    return path
+    return write_json(out / "results.json", payload)

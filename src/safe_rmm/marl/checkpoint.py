@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import torch
@@ -21,6 +20,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from safe_rmm.errors import CheckpointError
+from safe_rmm.files import write_atomic, write_json
 
 __all__ = ["CheckpointError", "best", "latest_good", "load", "save", "save_best"]
 
@@ -31,14 +31,6 @@ def _sha256(path: Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
-
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def flatten_optimizer(prefix: str, opt: torch.optim.Optimizer) -> tuple[dict, dict]:
@@ -69,9 +61,9 @@ def restore_optimizer(prefix: str, opt: torch.optim.Optimizer, tensors: dict, me
 def _write(st_path: Path, js: Path, episode: int, tensors: dict, record: dict) -> Path:
     """The tensors to ``st_path``, then the record ``js`` with the episode and their sha256."""
     st_path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(st_path, lambda p: save_file(tensors, str(p)))
+    write_atomic(st_path, lambda p: save_file(tensors, str(p)))
     record = {**record, "episode": episode, "sha256": _sha256(st_path), "tensors": st_path.name}
-    _atomic_write(js, lambda p: p.write_text(json.dumps(record, indent=1)))
+    write_json(js, record)
     return js
 
 

@@ -20,7 +20,6 @@ the next safe point with a checkpoint (:meth:`TrainingRun.run`).
 
 from __future__ import annotations
 
-import json
 import signal
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import torch
 from tqdm import tqdm
 
 from safe_rmm.errors import Interrupted, SolveInterrupted
+from safe_rmm.files import write_json
 from safe_rmm.marl import checkpoint, imitation
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.executors import make_executor
@@ -163,7 +163,7 @@ class TrainingRun:
             (self.out / "checkpoints" / "best.json").unlink(missing_ok=True)
         self.out.mkdir(parents=True, exist_ok=True)
         for name, record in self.files.items():
-            (self.out / name).write_text(json.dumps(record, indent=1))
+            write_json(self.out / name, record)
         cfg = self.cfg
         if not resumed and cfg.imitate:
             self._imitate()
@@ -199,7 +199,7 @@ class TrainingRun:
         stats = imitation.fit(learner.actor, results, cfg.imitate_epochs)
         learner.actor_init.load_state_dict(learner.actor.state_dict())
         record = {"teacher": cfg.imitate, "episodes": len(seeds), **stats}
-        (self.out / "imitation.json").write_text(json.dumps(record, indent=1))
+        write_json(self.out / "imitation.json", record)
         if self.progress:
             print(
                 f"imitated {cfg.imitate} on {stats['imitation_rows']} decisions of "

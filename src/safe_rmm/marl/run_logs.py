@@ -13,6 +13,8 @@ import csv
 import json
 from pathlib import Path
 
+from safe_rmm.files import write_atomic
+
 LOG_FIELDS = (
     "episode",
     "seed",
@@ -58,12 +60,17 @@ def truncate_logs(out: Path, episode: int) -> None:
             continue
         lines = path.read_text().splitlines(keepends=True)
         keep = lines[: episode + (1 if name.endswith(".csv") else 0)]
-        path.write_text("".join(keep))
+        _rewrite(path, "".join(keep))
     path = out / "validation.csv"
     if path.exists():
         lines = path.read_text().splitlines(keepends=True)
         keep = [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= episode]
-        path.write_text("".join(lines[:1] + keep))
+        _rewrite(path, "".join(lines[:1] + keep))
+
+
+def _rewrite(path: Path, text: str) -> None:
+    """Replace ``path``'s content whole (an interrupted resume keeps the old logs)."""
+    write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 def append_log(out: Path, rows: list[dict], writer, update: dict) -> None:
