@@ -88,6 +88,31 @@ def test_a_signal_stops_the_search_saved_and_a_resume_finishes_it(
     assert all(x["versions"]["git_commit"] for x in state["sessions"])
 
 
+def test_restarts_that_converge_early_still_spend_the_whole_budget(tmp_path, monkeypatch):
+    # a flat objective makes every CMA-ES run stop by itself after a few generations, long
+    # before restart_every: the search must go on with new restarts until the budget is spent
+    monkeypatch.setattr(falsify_module, "evaluate_point", lambda *args: (1.0, None, None))
+    s = falsify(TARGET, Search(400, 0, 1000), tmp_path, progress=False)
+    state = load(tmp_path)
+    assert s["evaluations"] == 400 and state["complete"]
+    assert state["restarts_done"] >= 2  # converged restarts, none cut by restart_every
+    per = [sum(h["restart"] == r for h in state["history"]) for r in range(state["restarts_done"])]
+    assert max(per) < 1000
+
+
+def test_resuming_a_finished_search_says_so_and_touches_nothing(tmp_path, monkeypatch, capsys):
+    falsify(TARGET, Search(4, 0, 4), tmp_path, progress=False)
+    before = (tmp_path / STATE_FILE).read_bytes()
+
+    def evaluate_point(*args):
+        raise AssertionError("a finished search was evaluated again")
+
+    monkeypatch.setattr(falsify_module, "evaluate_point", evaluate_point)
+    assert main(["falsify", "--out", str(tmp_path), "--resume", "--no-progress"]) == 0
+    assert "already complete (4 of 4 evaluations); nothing to do" in capsys.readouterr().out
+    assert (tmp_path / STATE_FILE).read_bytes() == before
+
+
 def test_an_earlier_search_is_kept_unless_forced(tmp_path):
     falsify(TARGET, Search(4, 0, 4), tmp_path, progress=False)
     before = (tmp_path / STATE_FILE).read_bytes()

@@ -6,7 +6,8 @@ and controller streams; :mod:`safe_rmm.eval.falsify_space`) and a point of the u
 continuous spawn parameters). The objective is the smallest gap [m] between the body of a CAV
 and any other body, over the decision steps, and ``-relative speed`` at the first collision
 (so a harder one is preferred). CMA-ES restarts on a new episode seed every ``restart_every``
-evaluations. A point the scenario's spawn checks reject scores :data:`INVALID`.
+evaluations, or sooner when it converges, until the budget is spent. A point the scenario's
+spawn checks reject scores :data:`INVALID`.
 
 Every collision found is written as a case ``DIR/cases/case_NNNN.json`` (everything needed to
 play it again: method, config overrides, noise, episode seed, the point and its decoded
@@ -135,12 +136,20 @@ def falsify(
     """Spend ``search.budget`` episodes searching for collisions; writes ``out/falsify.json``
     (after every restart: :mod:`~safe_rmm.eval.falsify_state`) and one case per colliding
     episode under ``out/cases/``; returns the summary. ``resume`` continues the search saved in
-    ``out`` (``target`` must be its :func:`saved_target`); without it an earlier search there is
-    refused unless ``force``. SIGINT or SIGTERM stop it after the evaluation under way, with the
+    ``out`` (``target`` must be its :func:`saved_target`; a search whose budget is spent is
+    returned as saved, untouched); without it an earlier search there is refused unless
+    ``force``. SIGINT or SIGTERM stop it after the evaluation under way, with the
     search saved (:class:`~safe_rmm.errors.Interrupted` says how to resume)."""
     out = Path(out)
     if resume:
-        found = progress_of(load(out))
+        state = load(out)
+        if len(state["history"]) >= search.budget:
+            print(
+                f"{out}: already complete ({len(state['history'])} of {search.budget} "
+                "evaluations); nothing to do (--budget N --resume with a larger N extends it)"
+            )
+            return state
+        found = progress_of(state)
     else:
         check_fresh(out, force)
         found = Progress()

@@ -33,15 +33,18 @@ STATE_FILE = "falsify.json"
 @dataclass(frozen=True)
 class Search:
     """How a search spends its episodes: ``budget`` evaluations in all, CMA-ES restarts of
-    ``restart_every`` evaluations, each on a new episode seed drawn from ``seed``."""
+    at most ``restart_every`` evaluations (fewer when one converges), each on a new episode
+    seed drawn from ``seed``."""
 
     budget: int = 200
     seed: int = 0
     restart_every: int = 50
 
     def restarts(self) -> int:
-        """How many restarts the budget can start (the last may be cut short)."""
-        return self.budget // max(self.restart_every, 1) + 1
+        """The most restarts the budget can start: one per evaluation, since a restart that
+        converges (CMA-ES's own stop, e.g. on a flat objective) ends before ``restart_every``
+        and the next one takes over, until the budget is spent."""
+        return max(self.budget, 1)
 
 
 @dataclass
