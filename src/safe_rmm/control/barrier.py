@@ -54,12 +54,16 @@ and is applied, not the fallback; (d) the worst case ``b_k`` over the box is ``>
 the case-``c`` barrier at ``j``'s true position one stage later is
 ``>= (1 - gamma) b_k - cbf_tol >= -cbf_tol``: the vertex value is
 the exact minimum over the tube's box, which contains the truth by (a) and (b). By induction
-the barrier stays ``>= -cbf_tol`` while the pair stays selected with the same case and frame,
-with no fallback, and (a) and (b) hold. Nothing is claimed across: a pair newly selected or
-whose case changed; a fallback; a worst case already negative (recovery asks only
+the barrier stays ``>= -cbf_tol`` while the pair stays selected with the same case, frame and
+scale, with no fallback, and (a) and (b) hold. Nothing is claimed across: a pair newly selected
+or whose case changed; a fallback; a worst case already negative (recovery asks only
 ``b_{k+1} >= b_k``); a vehicle that moves backward along the ego lane while (b) assumes it
 does not (an unreported oncoming vehicle whose velocity error makes it look possibly along: it
-is then a case-i vehicle, not a crossing one); the frame turning between ticks. Contact needs
+is then a case-i vehicle, not a crossing one); the frame turning between ticks; the scale of a
+lane-change rear vehicle growing between ticks (it is that vehicle's worst-case speed over its
+box, ``|v_hat| + eps`` (:attr:`~safe_rmm.control.neighbours.Neighbour.fixed_speed`): a
+perception that moves inside the box from one tick to the next can raise it, which widens the
+ellipse, a larger margin than the one kept, with nothing moving closer). Contact needs
 more than a negative barrier: ``b >= 0`` of *any* case excludes overlap (coverage,
 :mod:`~safe_rmm.control.barrier_config`), and the crossing ellipse (``a v0`` = 7 m) reaches
 beyond the conflict zone a yielder stops at.

@@ -18,6 +18,11 @@ statement that failed at the tick before (:data:`CLASSES`, checked in this order
   the tick before, which ``barrier.no_reverse`` excludes for a vehicle whose reported lanes
   run the ego's way (``Neighbour.forward``);
 * ``frame``: the barrier frame (the ego lane's heading) turned since the tick before;
+* ``rescaled``: a lane-change rear vehicle's scale (its worst-case speed over the perceived
+  box, ``Neighbour.fixed_speed``) grew since the tick before: the barrier is a wider one;
+* ``tube``: the other vehicle's true position left the constant-velocity tube of the box it
+  was perceived in at the tick before (premise (b): e.g. a vehicle braking hard at the edge of
+  its box, the perception error not moving with it);
 * ``tolerance``: none of these, and the value is within ``mpc.cbf_tol`` of 0 (an accepted
   plan may violate the nonlinear DT-CBF by that much);
 * ``unexplained``: none of these: the statement itself failed.
@@ -32,7 +37,18 @@ import numpy as np
 
 from safe_rmm.control.barrier_config import CASE_NAMES, CROSSING
 
-CLASSES = ("first", "new", "fallback", "recovery", "reverse", "frame", "tolerance", "unexplained")
+CLASSES = (
+    "first",
+    "new",
+    "fallback",
+    "recovery",
+    "reverse",
+    "frame",
+    "rescaled",
+    "tube",
+    "tolerance",
+    "unexplained",
+)
 
 
 @dataclass(frozen=True)
@@ -93,11 +109,23 @@ class BarrierAudit:
                 if not nb.virtual
             }
             along = {nb.index: float(sel.frame(truth[nb.index, 2:] + sel.origin)[0]) for nb in nbs}
-            cur[int(i)] = (keyed, bool(results[k].fallback), sel.theta, along)
+            scale = {(nb.index, nb.case): nb.fixed_speed for nb in nbs}
+            boxes = {(nb.index, nb.case): (sel, n) for n, nb in enumerate(sel.neighbours)}
+            cur[int(i)] = (keyed, bool(results[k].fallback), sel.theta, along, scale, boxes)
             if nbs and not world.crashed[i]:
                 self._classify(int(i), sel, nbs, x, truth, cur[int(i)])
         self._prev = cur
         return results
+
+    def _left_tube(self, before, truth_j: np.ndarray, tol: float = 1e-6) -> bool:
+        """Whether ``truth_j`` (4,) now lies outside the frame interval that the selection
+        ``before`` = (selection, neighbour position) of the tick before predicted for it one
+        tick (``ctrl.tick`` [s]) later (:meth:`Selection.intervals`, the controller's tube)."""
+        psel, n = before
+        eps, no_reverse = self.ctrl.selection_barrier().epsilon, self.ctrl.barrier.no_reverse
+        lo_l, hi_l, lo_t, hi_t = psel.intervals(np.array([self.ctrl.tick]), eps, no_reverse)[n, 0]
+        p_l, p_t = psel.frame(truth_j[:2])
+        return not (lo_l - tol <= p_l <= hi_l + tol and lo_t - tol <= p_t <= hi_t + tol)
 
     def _classify(self, i, sel, nbs, x, truth, cur) -> None:
         at_truth = copy.copy(sel)
@@ -122,6 +150,10 @@ class BarrierAudit:
                 cls = "reverse"
             elif abs(prev[2] - sel.theta) > 1e-9:
                 cls = "frame"
+            elif nb.fixed_speed > prev[4][key] + 1e-9:
+                cls = "rescaled"
+            elif self._left_tube(prev[5][key], truth[nb.index]):
+                cls = "tube"
             elif v >= -self.ctrl.cfg.cbf_tol:
                 cls = "tolerance"
             else:
