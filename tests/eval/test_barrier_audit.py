@@ -14,14 +14,20 @@ from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.settings import load_config
 
 
+def _audited(scenario: str, policy: str, seed: int):
+    """(env, negatives, their classes) of one adv_ctrl episode of the scripted ``policy`` over
+    the robust MPC on ``scenario``; the episode must not collide."""
+    env = EnvSpec(load_config(scenario), "adv_ctrl", "robust_mpc")()
+    negatives, collided = audit(env, PolicySpec("scripted", policy)(env), [seed])
+    assert collided == 0
+    return env, negatives, {n.cls for n in negatives}
+
+
 @pytest.mark.slow
 def test_every_negative_kept_barrier_is_a_documented_exception():
     # adv_ctrl intersection episodes (keep_lane_max) found by the audit with several classes,
     # the spawns inside the safe set, no collision
-    env = EnvSpec(load_config("intersection"), "adv_ctrl", "robust_mpc")()
-    negatives, collided = audit(env, PolicySpec("scripted", "keep_lane_max")(env), [574372308])
-    assert collided == 0
-    found = {n.cls for n in negatives}
+    env, negatives, found = _audited("intersection", "keep_lane_max", 574372308)
     assert {"fallback", "new", "recovery"} <= found  # the audit sees them
     assert found <= set(CLASSES) - {"unexplained"}, [n for n in negatives if n.cls == "unexplained"]
     within = [n.value for n in negatives if n.cls == "tolerance"]
@@ -81,9 +87,6 @@ def test_a_vehicle_that_left_its_tube_is_filed_as_such():
 def test_on_the_highway_a_rear_vehicles_grown_scale_is_the_only_exception_beyond_the_rest():
     # free_lane changes lanes; under adv_ctrl the perceived speed of a rear vehicle in the
     # target lane moves inside its box, and the ellipse widens with it (seed found by search)
-    env = EnvSpec(load_config("highway"), "adv_ctrl", "robust_mpc")()
-    negatives, collided = audit(env, PolicySpec("scripted", "free_lane")(env), [26])
-    assert collided == 0
-    found = {n.cls for n in negatives}
+    _, negatives, found = _audited("highway", "free_lane", 26)
     assert "rescaled" in found
     assert found <= set(CLASSES) - {"unexplained"}, [n for n in negatives if n.cls == "unexplained"]
