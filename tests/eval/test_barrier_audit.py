@@ -6,10 +6,11 @@ controller keeps, at the truth, falls into one of the documented exceptions
 import numpy as np
 import pytest
 
-from safe_rmm.control.barrier_config import LANE_REAR
+from safe_rmm.control.barrier_config import CASE_NAMES, LANE_REAR
 from safe_rmm.control.neighbours import Neighbour, Selection
 from safe_rmm.eval.barrier_audit import CLASSES, BarrierAudit, audit
 from safe_rmm.eval.envspec import EnvSpec
+from safe_rmm.eval.episode import run_episode
 from safe_rmm.eval.policies import PolicySpec
 from safe_rmm.settings import load_config
 
@@ -84,9 +85,24 @@ def test_a_vehicle_that_left_its_tube_is_filed_as_such():
 
 
 @pytest.mark.slow
-def test_on_the_highway_a_rear_vehicles_grown_scale_is_the_only_exception_beyond_the_rest():
-    # free_lane changes lanes; under adv_ctrl the perceived speed of a rear vehicle in the
-    # target lane moves inside its box, and the ellipse widens with it (seed found by search)
-    _, negatives, found = _audited("highway", "free_lane", 26)
-    assert "rescaled" in found
-    assert found <= set(CLASSES) - {"unexplained"}, [n for n in negatives if n.cls == "unexplained"]
+def test_a_held_lane_change_is_audited_on_the_neighbours_its_plan_kept():
+    # free_lane changes lanes; under adv_ctrl some are found unsafe and held, and the plan
+    # applied is the one solved again with the ego lane's neighbours (seed found by search:
+    # the lane change's own first selection goes negative at the truth on its target lane)
+    env = EnvSpec(load_config("highway"), "adv_ctrl", "robust_mpc")()
+    aud, held = BarrierAudit(env), []
+    audited_tick = env.controller.control
+
+    def spy(scene):
+        results = audited_tick(scene)
+        for k, r in enumerate(results):
+            if r.status == "lane_change_held":
+                held.append({CASE_NAMES[nb.case] for nb in aud._used[k].neighbours})
+        return results
+
+    env.controller.control = spy
+    aud.start(26)
+    assert not run_episode(env, PolicySpec("scripted", "free_lane")(env), 26).collided
+    assert len(held) > 10  # the episode holds lane changes
+    assert not any({"lane_change_front", "lane_change_rear"} & cases for cases in held)
+    assert aud.negatives == []  # the barriers it kept stay non-negative at the truth

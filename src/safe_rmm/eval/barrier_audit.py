@@ -5,8 +5,11 @@ the barrier each CAV keeps, on the pairs and cases it chose, evaluated at the TR
 pairs and cases can differ from the controller's (a vehicle whose box allows both a crossing
 lane and the ego's corridor is a crossing vehicle for the metric and a preceding one for the
 controller: different ellipses). This audit instead takes, at every control tick, the
-controller's own selection (neighbour, case, frame, scale, in-path hypothesis), evaluates it
-at the true (x, y, vx, vy) and classifies every negative value by the premise of the one-step
+controller's own selection (neighbour, case, frame, scale, in-path hypothesis) -- the one
+its applied plan was solved with: a lane change found unsafe is held and solved again with
+the neighbours of the ego's own lane, and a refused *go* again as a yielder, so the first
+selection of the tick is not always the kept one -- evaluates it at the true (x, y, vx, vy)
+and classifies every negative value by the premise of the one-step
 statement that failed at the tick before (:data:`CLASSES`, checked in this order):
 
 * ``first``: the first tick of the episode (the spawn);
@@ -36,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from safe_rmm.control.barrier_config import CASE_NAMES, CROSSING
+from safe_rmm.control.neighbours import Selection
 
 CLASSES = (
     "first",
@@ -65,7 +69,7 @@ class Negative:
 
 
 class BarrierAudit:
-    """Wraps ``env``'s MPC-CBF controller (its ``selections`` and ``control``) for auditing.
+    """Wraps ``env``'s MPC-CBF controller (its ``problem`` and ``control``) for auditing.
 
     ``negatives`` collects :class:`Negative` records over the episodes played with ``env``
     after :meth:`start` (one call per episode, before ``env.reset``).
@@ -74,22 +78,24 @@ class BarrierAudit:
     def __init__(self, env) -> None:
         self.env, self.ctrl = env, env.controller
         self.negatives: list[Negative] = []
-        self._sel_of = self.ctrl.selections
+        self._problem = self.ctrl.problem
         self._control = self.ctrl.control
-        self.ctrl.selections = self._selections
+        self.ctrl.problem = self._problem_of
         self.ctrl.control = self._tick
-        self.seed, self._prev, self._sels = -1, None, None
+        self.seed, self._prev = -1, None
+        self._used: dict[int, Selection] = {}
 
     def start(self, seed: int) -> None:
         self.seed, self._prev = int(seed), None
 
-    def _selections(self, *args, **kw):
-        out = self._sel_of(*args, **kw)
-        if len(args) < 2 and kw.get("only") is None:  # every CAV's selection of this tick
-            self._sels = out
-        return out
+    def _problem_of(self, k: int, scene, ref, sel: Selection):
+        """The controller's problem for CAV ``k``; its selection ``sel`` is kept as the one
+        CAV ``k`` uses this tick (the last problem made is the one solved)."""
+        self._used[k] = sel
+        return self._problem(k, scene, ref, sel)
 
     def _tick(self, scene):
+        self._used = {}
         results = self._control(scene)
         world, eps, mode = (
             self.env.world,
@@ -99,7 +105,7 @@ class BarrierAudit:
         truth = world.truth()
         cur = {}
         for k, i in enumerate(world.cav_idx):
-            sel = self._sels[k]
+            sel = self._used[k]
             x = np.asarray(scene.ego[k, :4], float)
             nbs = [nb for nb in sel.neighbours if not nb.virtual]
             worst = sel.worst_values(x, eps, mode) if sel.neighbours else []
