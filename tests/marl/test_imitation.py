@@ -15,6 +15,8 @@ from slot_env import SlotEnv, SlotSpec, all_go, by_weight
 
 from safe_rmm.marl.config import TrainConfig
 from safe_rmm.marl.generic import train
+from safe_rmm.marl.imitation import fit
+from safe_rmm.marl.networks import Actor
 from safe_rmm.marl.run_seeds import validation_seeds
 
 VALIDATION_EPISODES = 32
@@ -66,6 +68,7 @@ def test_the_clone_of_the_optimal_teacher_plays_as_it(tmp_path):
     run, shares = _run(tmp_path, by_weight)
     record = json.loads((tmp_path / "imitation.json").read_text())
     assert record["imitation_accuracy"] > 0.98 and record["episodes"] == 64
+    assert min(record["imitation_recall"].values()) > 0.9, record["imitation_recall"]
     assert shares[0] >= 0.98  # validated before the first update: the clone itself
     learner = run.learner
     for k, v in learner.actor.state_dict().items():  # lr 0: still the clone, which is pi_0
@@ -105,3 +108,33 @@ def test_without_a_teacher_nothing_is_imitated(tmp_path):
     assert "actor_init" not in run.learner.modules()
     with pytest.raises(ValueError, match="imitate"):
         train(SlotSpec(3), cfg.model_copy(update={"imitate": "x"}), tmp_path / "b", 0)
+
+
+@dataclass
+class _Rows:
+    """A teacher's episode as :func:`fit` reads it: one trajectory, its stats."""
+
+    obs: np.ndarray
+    mask: np.ndarray
+    act: np.ndarray
+
+    @property
+    def trajectories(self):
+        return [self]
+
+    stats = {"efficiency_return": 0.0}
+
+
+def test_a_clone_that_never_makes_the_teachers_rare_choice_shows_in_its_recall():
+    # the teacher takes action 1 exactly when feature 0 is positive, 2 % of the rows
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2000, 4)).astype(np.float32)
+    obs[:, 0] = np.where(np.arange(2000) % 50 == 0, 1.0, -1.0)
+    rows = _Rows(obs, np.ones((2000, 3), np.float32), (obs[:, 0] > 0).astype(np.int64))
+    torch.manual_seed(0)
+    few = fit(Actor(4, 3, 16, first_bias=1.5), [rows], epochs=5)
+    assert few["imitation_accuracy"] == pytest.approx(0.98)  # the majority alone
+    assert few["imitation_recall"] == {"0": 1.0, "1": 0.0}
+    torch.manual_seed(0)
+    enough = fit(Actor(4, 3, 16, first_bias=1.5), [rows], epochs=2000)
+    assert enough["imitation_recall"]["1"] == 1.0

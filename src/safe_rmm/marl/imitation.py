@@ -33,7 +33,10 @@ def teacher_episodes(env, teacher, actor: Actor, seeds, gamma: float) -> list[Ep
 def fit(actor: Actor, results: list[EpisodeResult], epochs: int) -> dict:
     """Fit ``actor`` (in place) to the teacher's actions in ``results``; returns the final
     cross-entropy [nats], the share of rows where the actor's most likely action is the
-    teacher's, the rows, and the teacher's mean efficiency return."""
+    teacher's, that share per action the teacher chose (its recall: a teacher whose telling
+    choices are rare, e.g. ``free_lane``'s lane changes at 1.5 % of its decisions, is cloned
+    by a policy that never makes them at 98.5 % accuracy), the rows, and the teacher's mean
+    efficiency return."""
     trajs = [t for r in results for t in r.trajectories]
     obs = torch.as_tensor(np.concatenate([t.obs for t in trajs]))
     mask = torch.as_tensor(np.concatenate([t.mask for t in trajs]))
@@ -47,10 +50,13 @@ def fit(actor: Actor, results: list[EpisodeResult], epochs: int) -> dict:
     with torch.no_grad():
         logits = actor.logits(obs, mask)
         loss = F.cross_entropy(logits, act)
-        accuracy = (logits.argmax(-1) == act).float().mean()
+        hit = logits.argmax(-1) == act
     return {
         "imitation_loss": float(loss),
-        "imitation_accuracy": float(accuracy),
+        "imitation_accuracy": float(hit.float().mean()),
+        "imitation_recall": {
+            str(int(a)): float(hit[act == a].float().mean()) for a in torch.unique(act)
+        },
         "imitation_rows": len(act),
         "teacher_efficiency_return": float(
             np.mean([r.stats["efficiency_return"] for r in results])

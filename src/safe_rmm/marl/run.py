@@ -201,9 +201,12 @@ class TrainingRun:
         record = {"teacher": cfg.imitate, "episodes": len(seeds), **stats}
         write_json(self.out / "imitation.json", record)
         if self.progress:
+            recall = stats["imitation_recall"]
+            rarest = min(recall, key=recall.__getitem__)
             print(
                 f"imitated {cfg.imitate} on {stats['imitation_rows']} decisions of "
-                f"{len(seeds)} episodes: accuracy {stats['imitation_accuracy']:.3f}"
+                f"{len(seeds)} episodes: accuracy {stats['imitation_accuracy']:.3f}, "
+                f"lowest recall {recall[rarest]:.3f} (action {rarest})"
             )
 
     def _loop(self, executor, writer, bar, stop: StopSignals, prefix: str) -> None:
