@@ -161,17 +161,22 @@ def test_a_merge_commits_from_its_wait_point():
     assert c.other not in committed_lanes(ROAD, lane, past - 1.0, 0.0, BC, VC)
 
 
-def _with_leader(s_leader: float, clear_exit: bool = True):
+def _with_leader(
+    s_leader: float, clear_exit: bool = True, v_leader: float = 0.0, follow: bool = True
+):
     """The committed ego at speed with the runner far away (it would hurry through, above),
-    and a vehicle standing on the ego lane at ``s_leader``: (index, case) of the selection."""
+    and a vehicle on the ego lane at ``s_leader`` at ``v_leader`` (standing by default):
+    (index, case) of the selection, with ``barrier.clear_exit`` and ``clear_follow`` as
+    given."""
     v_ego, s_ego, s_runner = 9.0, S_E - CLR - 0.2 - stop_distance(9.0, VC), S_O - CLR - 32.6
     rows = []
-    for ln, s, v in [(EGO, s_ego, v_ego), (RUNNER, s_runner, 9.75), (EGO, s_leader, 0.0)]:
+    for ln, s, v in [(EGO, s_ego, v_ego), (RUNNER, s_runner, 9.75), (EGO, s_leader, v_leader)]:
         lane = ROAD.lanes[ln]
         h = float(lane.heading(s))
         rows.append((*lane.position(s), v * np.cos(h), v * np.sin(h)))
     others = np.array(rows)
-    bc = BC.model_copy(update={"epsilon": (0.0,) * 4, "clear_exit": clear_exit})
+    update = {"epsilon": (0.0,) * 4, "clear_exit": clear_exit, "clear_follow": follow}
+    bc = BC.model_copy(update=update)
     ego_state = np.r_[others[0, :2], float(ROAD.lanes[EGO].heading(s_ego)), v_ego, 0.0, 0.0]
     sel = select(
         EgoView(ego_state, 0, EGO, s_ego, 0.0, False),
@@ -192,5 +197,22 @@ def test_a_zone_the_vehicle_ahead_may_stop_the_ego_in_is_not_cleared_ahead_of():
     exit_end = S_E + CLR  # where the ego's centre has left the zone
     near = exit_end + VC.length + BC.stop_margin - 0.5  # the ego would stand 0.5 m short
     assert _with_leader(near) == [(1, CROSSING), (2, PRECEDING)]
-    assert _with_leader(near, clear_exit=False) == [(2, PRECEDING)]
-    assert _with_leader(exit_end + VC.length + BC.stop_margin + 0.5) == [(2, PRECEDING)]
+    assert _with_leader(near, clear_exit=False, follow=False) == [(2, PRECEDING)]
+    far = exit_end + VC.length + BC.stop_margin + 0.5
+    assert _with_leader(far, follow=False) == [(2, PRECEDING)]
+
+
+def test_a_zone_the_vehicle_ahead_may_hold_the_ego_up_in_is_not_cleared_ahead_of():
+    """intersection, adv_ctrl, episode 2: CAV 1, committed to cross ahead of a runner, dropped
+    its constraint and was to hurry, but the ellipse of the vehicle ahead held it at its speed;
+    0.5 s later it could no longer clear the zone in time, its QP went infeasible and the
+    fallback stopped it in the runner's path. With ``clear_follow`` the runner stays a
+    constraint while the ego's hurry out of the zone would enter the ellipse of a vehicle
+    ahead braking from its slowest speed; a leader far ahead at speed changes nothing;
+    negative control: without the field the runner is dropped."""
+    exit_end = S_E + CLR
+    far = exit_end + VC.length + BC.stop_margin + 0.5  # it cannot stop the ego in the zone
+    assert _with_leader(far) == [(1, CROSSING), (2, PRECEDING)]  # but it holds it up
+    assert _with_leader(far, follow=False) == [(2, PRECEDING)]
+    gone = exit_end + 40.0
+    assert _with_leader(gone, v_leader=9.0) == [(2, PRECEDING)]

@@ -214,3 +214,30 @@ def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_could_stop_it_in_a_
     for clear, collides in ((True, False), (False, True)):
         rec = _episode("intersection_dense", 3944714542, (f"barrier.clear_exit={clear}",))
         assert rec.collided == collides, (clear, rec.collisions)
+
+
+@pytest.mark.slow
+def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_holds_it_up():
+    """Found by the barrier audit's sweep (intersection, adv_ctrl, episode seed 2): CAV 1 on
+    its left turn is committed to cross ahead of runner 4 (10.25 m/s) and drops its constraint
+    to hurry, but the ellipse of HDV 3 ahead of it holds it at 5.3 m/s; from 3.15 s it can no
+    longer clear the zone ahead of the runner, its QP is infeasible and the fallback stops it
+    in the runner's path (4.8 s, 10.2 m/s). With ``barrier.clear_follow`` a zone the ego cannot
+    hurry out of behind the vehicles ahead is not cleared ahead of, so it yields in time
+    (negative control: without, the collision)."""
+    for follow, collides in ((True, False), (False, True)):
+        rec = _episode("intersection", 2, (f"barrier.clear_follow={follow}",))
+        assert rec.collided == collides, (follow, rec.collisions)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="open: the hurry is not checked against kept crossings")
+def test_a_kept_crossing_that_slows_the_hurry_is_still_open():
+    """intersection, adv_ctrl, episode seed 15 (the same sweep): CAV 1 (lane 8, 8.7 m/s) drops
+    runner 3 (lane 6, 9.6 m/s) to hurry through its zone, but the ellipse of HDV 4, a crossing
+    vehicle it keeps, slows it to 7.2 m/s; at 2.2 s runner 3 is a constraint again with its
+    worst case at -0.35, the QP is infeasible and the fallback stops CAV 1 in its path (3.09 s,
+    9.8 m/s), from a spawn inside the safe set. Passes once the hurry is checked against
+    every constraint the ego keeps."""
+    rec = _episode("intersection", 15)
+    assert not rec.collided, rec.collisions

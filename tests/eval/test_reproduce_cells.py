@@ -1,5 +1,5 @@
 """``reproduce``'s cell keys without evaluating (pinned: the values since the last change of
-the robust controller's defaults, ``barrier.clear_bits``; an added column's own key),
+the robust controller's defaults, ``barrier.clear_follow``; an added column's own key),
 what changes them, and that a cell file is read back while its key holds and redone, and
 rewritten, when it does not.
 
@@ -23,7 +23,7 @@ from .test_run_identity import SAVED
 
 PAPER_NOISES = ("none", "rand", "err_v", "err_t")
 RULE = {"policy": "rule", "method": "rule"}
-# Since barrier.clear_bits on by default (the robust controller changed, so cells saved before it
+# Since barrier.clear_follow (the robust controller changed, so cells saved before it
 # are evaluated again; 049c2b2 to barrier.cross_chain_stop: c4a1e6ab10ea7d2f, bc1d67a02904d444,
 # a136452c01096954, e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column; then to
 # barrier.diverge_follow: cce2b3456fb45ac6, 7dad84fce9d43d99, cdd04ef98397667e, 490c52d001dc1741,
@@ -37,10 +37,12 @@ RULE = {"policy": "rule", "method": "rule"}
 # b88aeb6943b043c4; then to barrier.clear_bits and train.imitate, new fields off by default (every
 # key changes with the fields): cda6d7dc0ef4297b, a49d63ae3a7d35c1, deb39100a0cb4c9f,
 # 4c4e895499a35dbe, 3adf54ab08ee91cb; then to barrier.clear_bits on by default: 91ea77658030ef04,
-# 2d3b756035e06056, fbb2f00d98cccbcd, 0ac0c694aee36175, e4f2271e0ea52ecc)
-RULE_KEY, LEARNED_KEY = "97e471ef41f199f8", "38693395f45ed158"
-RULE_ADV_KEY = "5c83e885bf107ad6"  # the adv_policy column's own file
-PAPER_RULE_KEYS = {"intersection": "3efba4b16e805988", "highway": "4fb687729244ba86"}
+# 2d3b756035e06056, fbb2f00d98cccbcd, 0ac0c694aee36175, e4f2271e0ea52ecc; then to
+# barrier.clear_follow: 97e471ef41f199f8, 38693395f45ed158, 5c83e885bf107ad6, 3efba4b16e805988,
+# 4fb687729244ba86)
+RULE_KEY, LEARNED_KEY = "23664b3848db7be2", "ab976c4aa744f9ad"
+RULE_ADV_KEY = "609d89a79dc85720"  # the adv_policy column's own file
+PAPER_RULE_KEYS = {"intersection": "6b054cb3e708f48b", "highway": "49cf07ae57e3c2d8"}
 
 
 @pytest.fixture

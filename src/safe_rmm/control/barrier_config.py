@@ -87,6 +87,7 @@ LATER_FIELDS = (
     "merge_commit",
     "clear_exit",
     "clear_bits",
+    "clear_follow",
 )
 
 
@@ -152,6 +153,13 @@ class BarrierConfig(Frozen):
         "vehicles ahead of it (case i, the front of case ii) cannot stop it inside the zone: "
         "the worst-case stopping point of each, less the ego's length and stop_margin, lies "
         "past the zone's end (crossings._exit_room)",
+    )
+    clear_follow: bool = Field(
+        True,
+        description="the ego clears a conflict zone ahead of another vehicle only if it can "
+        "hurry out of it without entering the ellipse of a vehicle ahead (case i, the front "
+        "of case ii) that brakes at the hardest from the slowest speed of its box: a "
+        "barrier that holds it back would leave it in the zone (crossings._hurry_free)",
     )
     clear_bits: bool = Field(
         True,

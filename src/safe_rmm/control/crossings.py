@@ -133,6 +133,12 @@ def mark_crossings(
     if room < np.inf:  # a zone it may be stopped inside is no zone it can clear ahead of
         clr = cfg.zone_clear
         cands = [cd._replace(ahead=cd.ahead and room >= cd.conflict.s_e + clr) for cd in cands]
+    if cfg.clear_follow and any(cd.ahead for cd in cands):
+        lead = _leaders(ego, seen, ctx, marks)
+        if lead is not None:  # nor one it cannot hurry through behind them
+            cands = [
+                cd._replace(ahead=cd.ahead and _hurry_free(ego, lead, cd, ctx)) for cd in cands
+            ]
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     chain, blocked = _chain(ego, seen, ctx, cands)
@@ -233,6 +239,60 @@ def _exit_room(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) -> fl
     v_min = np.maximum(v_t - e_v, 0.0)
     stop = s - e_s + v_min * v_min / (2.0 * -vehicle.a_min)
     return float(stop.min()) - (vehicle.length + cfg.stop_margin)
+
+
+class Leaders(NamedTuple):
+    """The vehicles ahead of the ego (case i, the front of case ii) for :func:`_hurry_free`:
+    the nearest end of each one's box along the ego lane ``near`` (k,) [m], its slowest speed
+    ``v`` (k,) [m/s], and its case's ellipse weights ``axis`` (k,) [s] and ``v0`` (k,) [m/s]
+    (the ego must stay ``axis (v_ego + v0)`` behind it)."""
+
+    near: np.ndarray
+    v: np.ndarray
+    axis: np.ndarray
+    v0: np.ndarray
+
+
+def _leaders(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) -> Leaders | None:
+    """The :class:`Leaders` of the vehicles ahead in ``marks``, or None without one."""
+    cfg = ctx.barrier
+    ahead = np.flatnonzero((marks.case == PRECEDING) | (marks.case == LANE_FRONT))
+    if not len(ahead):
+        return None
+    z = np.asarray(seen.others, dtype=float)[ahead]
+    s, _d, e_s, _e_d, v_t, e_v = project(ctx.road, ego.lane, z, cfg.epsilon, cfg.box_corners)
+    params = [cfg.case(int(c)) for c in marks.case[ahead]]
+    axis, v0 = np.array([p.a for p in params]), np.array([p.v0 for p in params])
+    return Leaders(s - e_s, np.maximum(v_t - e_v, 0.0), axis, v0)
+
+
+HURRY_STEP = 0.05  # [s] time step of :func:`_hurry_free`'s check of the hurried path
+
+
+def _hurry_free(ego: EgoView, lead: Leaders, cd: _Candidate, ctx: SelectContext) -> bool:
+    """With ``cfg.clear_follow``: can the ego hurry out of ``cd``'s zone (its centre past
+    ``s_e + zone_clear``) as :func:`~safe_rmm.control.commitment.cross_ahead_ok` assumes
+    (accelerating at ``merge_accel`` to the lane's curve speed and speed limit) without
+    entering the ellipse of a vehicle ahead, whose box's nearest end brakes from its slowest
+    speed at the hardest any vehicle can (``-vehicle.a_min``)? Its barrier (case i or ii)
+    would hold the ego back, and a zone it is held up in is no zone it can clear ahead of the
+    other vehicle."""
+    cfg, brake = ctx.barrier, -ctx.vehicle.a_min
+    exit_end = cd.conflict.s_e + cfg.zone_clear
+    ln = ctx.road.lanes[ego.lane]
+    k = ln.max_curvature(ego.s - 2.0, exit_end)
+    limit = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    s, v, t = float(ego.s), min(float(ego.v), limit), 0.0
+    t_stop = lead.v / brake
+    while s < exit_end:
+        tl = np.minimum(t, t_stop)
+        s_lead = lead.near + lead.v * tl - 0.5 * brake * tl * tl
+        if ((s_lead - s) < lead.axis * (v + lead.v0)).any():
+            return False
+        v_next = min(v + cfg.merge_accel * HURRY_STEP, limit)
+        s += 0.5 * (v + v_next) * HURRY_STEP
+        v, t = v_next, t + HURRY_STEP
+    return True
 
 
 def _cav_first(ego: EgoView, seen: Seen, cfg: BarrierConfig, j: int) -> bool:
