@@ -62,8 +62,8 @@ def test_robust_mpc_dense_coordinated_clears_or_yields(seed, chain):
     (E1-straight), committed ahead of runner HDV 6 (its box on S1- and S0-straight), was held
     by the CAVs it yields to (the CAV order); with ``barrier.cross_chain`` their zones are part
     of the block, so it stops before it. Negative control: without it, CAV 4 and HDV 6
-    collide as on main 2aeaeb2 (and, since ``barrier.clear_exit``, which keeps 3790172777 safe
-    on its own, without that too)."""
+    collide as on main 2aeaeb2 (and, since ``barrier.clear_exit`` and ``barrier.clear_follow``,
+    which keep 3790172777 safe on their own, without those too)."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec
@@ -71,7 +71,7 @@ def test_robust_mpc_dense_coordinated_clears_or_yields(seed, chain):
 
     sets = ["planner.action_set=coordinated", f"barrier.cross_chain={str(chain).lower()}"]
     if not chain:
-        sets.append("barrier.clear_exit=false")
+        sets += ["barrier.clear_exit=false", "barrier.clear_follow=false"]
     env = EnvSpec(load_config("intersection_dense", sets=sets), "adv_ctrl", "robust_mpc")()
     rec = run_episode(env, PolicySpec("scripted", "first_come")(env), seed)
     if chain:

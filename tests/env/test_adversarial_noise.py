@@ -179,9 +179,10 @@ def test_robust_mpc_survives_adv_ctrl_when_clearing_a_runner_leaves_no_room_to_s
     stopping distance at the speed the ego leaves a zone with when it hurries through it
     (crossings._room, ``barrier.cross_chain_hurry``), so they are one block and it stops
     before it while it still can (negative control: the room at its speed now, the
-    collision)."""
+    collision; ``barrier.clear_follow``, which keeps it safe on its own, off there too)."""
     for hurry, collides in ((True, False), (False, True)):
-        rec = _episode("intersection", 440989637, (f"barrier.cross_chain_hurry={hurry}",))
+        sets = (f"barrier.cross_chain_hurry={hurry}", f"barrier.clear_follow={hurry}")
+        rec = _episode("intersection", 440989637, sets)
         assert rec.collided == collides, (hurry, rec.collisions)
 
 
@@ -211,8 +212,9 @@ def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_could_stop_it_in_a_
     ``barrier.clear_exit`` a zone the vehicle ahead may stop the ego in is not cleared ahead of,
     so it stops before the zone ("don't block the box"; negative control: without, the
     collision)."""
-    for clear, collides in ((True, False), (False, True)):
-        rec = _episode("intersection_dense", 3944714542, (f"barrier.clear_exit={clear}",))
+    for clear, collides in ((True, False), (False, True)):  # clear_follow keeps it safe too
+        sets = (f"barrier.clear_exit={clear}", f"barrier.clear_follow={clear}")
+        rec = _episode("intersection_dense", 3944714542, sets)
         assert rec.collided == collides, (clear, rec.collisions)
 
 
