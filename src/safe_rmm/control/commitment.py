@@ -10,7 +10,13 @@ import numpy as np
 
 from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.control.road_conflicts import lane_conflicts
-from safe_rmm.control.selection_inputs import Approach, Conflict, EgoView, SelectContext
+from safe_rmm.control.selection_inputs import (
+    Approach,
+    Conflict,
+    EgoView,
+    SelectContext,
+    hurry_cap,
+)
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.road import Road
 
@@ -77,7 +83,5 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     t_other = (c.s_o - clr - other.s) / other.v if other.v > 0.0 else np.inf
     if t_other <= 0.0:
         return False
-    ln = ctx.road.lanes[ego.lane]
-    k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
-    cap = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    cap = hurry_cap(ctx.road.lanes[ego.lane], ego.s, c.s_e + clr, cfg)
     return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) < t_other

@@ -41,6 +41,7 @@ from safe_rmm.control.selection_inputs import (
     Seen,
     SelectContext,
     constants,
+    hurry_cap,
 )
 from safe_rmm.control.zones import zone_entry
 from safe_rmm.sim.road import Road
@@ -129,16 +130,14 @@ def mark_crossings(
     cands, free = _candidates(ego, seen, ctx, marks)
     if not cands:
         return False, np.inf
-    room = _exit_room(ego, seen, ctx, marks)
+    lead = _leaders(ego, seen, ctx, marks)
+    room = _exit_room(lead, ctx)
     if room < np.inf:  # a zone it may be stopped inside is no zone it can clear ahead of
         clr = cfg.zone_clear
         cands = [cd._replace(ahead=cd.ahead and room >= cd.conflict.s_e + clr) for cd in cands]
-    if cfg.clear_follow and any(cd.ahead for cd in cands):
-        lead = _leaders(ego, seen, ctx, marks)
-        if lead is not None:  # nor one it cannot hurry through behind them
-            cands = [
-                cd._replace(ahead=cd.ahead and _hurry_free(ego, lead, cd, ctx)) for cd in cands
-            ]
+    if cfg.clear_follow and lead is not None and any(cd.ahead for cd in cands):
+        # nor one it cannot hurry through behind them
+        cands = [cd._replace(ahead=cd.ahead and _hurry_free(ego, lead, cd, ctx)) for cd in cands]
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
     chain, blocked = _chain(ego, seen, ctx, cands)
@@ -222,27 +221,9 @@ def _candidates(
     return cands, free
 
 
-def _exit_room(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) -> float:
-    """With ``cfg.clear_exit``: how far along its lane [m] the ego's centre surely gets past
-    the vehicles ahead of it (case i, the front of case ii, in ``marks``): each may brake at
-    the hardest any vehicle can (``-vehicle.a_min``) from the slowest speed of its error box,
-    from the box's rear end; the ego then stops ``vehicle.length + stop_margin`` behind it (as
-    the stopping barrier does). ``inf`` without such a vehicle or without the field."""
-    cfg, vehicle = ctx.barrier, ctx.vehicle
-    if not cfg.clear_exit:
-        return np.inf
-    ahead = np.flatnonzero((marks.case == PRECEDING) | (marks.case == LANE_FRONT))
-    if not len(ahead):
-        return np.inf
-    z = np.asarray(seen.others, dtype=float)[ahead]
-    s, _d, e_s, _e_d, v_t, e_v = project(ctx.road, ego.lane, z, cfg.epsilon, cfg.box_corners)
-    v_min = np.maximum(v_t - e_v, 0.0)
-    stop = s - e_s + v_min * v_min / (2.0 * -vehicle.a_min)
-    return float(stop.min()) - (vehicle.length + cfg.stop_margin)
-
-
 class Leaders(NamedTuple):
-    """The vehicles ahead of the ego (case i, the front of case ii) for :func:`_hurry_free`:
+    """The vehicles ahead of the ego (case i, the front of case ii) for :func:`_exit_room` and
+    :func:`_hurry_free`:
     the nearest end of each one's box along the ego lane ``near`` (k,) [m], its slowest speed
     ``v`` (k,) [m/s], and its case's ellipse weights ``axis`` (k,) [s] and ``v0`` (k,) [m/s]
     (the ego must stay ``axis (v_ego + v0)`` behind it)."""
@@ -266,6 +247,19 @@ def _leaders(ego: EgoView, seen: Seen, ctx: SelectContext, marks: Marks) -> Lead
     return Leaders(s - e_s, np.maximum(v_t - e_v, 0.0), axis, v0)
 
 
+def _exit_room(lead: Leaders | None, ctx: SelectContext) -> float:
+    """With ``cfg.clear_exit``: how far along its lane [m] the ego's centre surely gets past
+    the vehicles ahead ``lead`` (:func:`_leaders`): each may brake at the hardest any vehicle
+    can (``-vehicle.a_min``) from the slowest speed of its error box, from the box's rear end;
+    the ego then stops ``vehicle.length + stop_margin`` behind it (as the stopping barrier
+    does). ``inf`` without such a vehicle or without the field."""
+    cfg, vehicle = ctx.barrier, ctx.vehicle
+    if not cfg.clear_exit or lead is None:
+        return np.inf
+    stop = lead.near + lead.v * lead.v / (2.0 * -vehicle.a_min)
+    return float(stop.min()) - (vehicle.length + cfg.stop_margin)
+
+
 HURRY_STEP = 0.05  # [s] time step of :func:`_hurry_free`'s check of the hurried path
 
 
@@ -279,9 +273,7 @@ def _hurry_free(ego: EgoView, lead: Leaders, cd: _Candidate, ctx: SelectContext)
     other vehicle."""
     cfg, brake = ctx.barrier, -ctx.vehicle.a_min
     exit_end = cd.conflict.s_e + cfg.zone_clear
-    ln = ctx.road.lanes[ego.lane]
-    k = ln.max_curvature(ego.s - 2.0, exit_end)
-    limit = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    limit = hurry_cap(ctx.road.lanes[ego.lane], ego.s, exit_end, cfg)
     s, v, t = float(ego.s), min(float(ego.v), limit), 0.0
     t_stop = lead.v / brake
     while s < exit_end:

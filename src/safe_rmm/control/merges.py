@@ -12,7 +12,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safe_rmm.control.selection_inputs import Approach, Conflict, EgoView, SelectContext
+from safe_rmm.control.selection_inputs import (
+    Approach,
+    Conflict,
+    EgoView,
+    SelectContext,
+    hurry_cap,
+)
 from safe_rmm.sim.road import Road
 
 MERGE_APART = 4.85  # [m] centre distance beyond which two 4.5 x 1.8 m bodies cannot touch
@@ -60,8 +66,7 @@ def merge_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     ``c.s_e`` ahead of a vehicle approaching the merge as ``other`` on lane ``c.other``."""
     cfg, ln = ctx.barrier, ctx.road.lanes[ego.lane]
     clr = cfg.zone_clear
-    k = ln.max_curvature(ego.s - 2.0, c.s_e + clr)
-    v_curve = min(ln.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
+    v_curve = hurry_cap(ln, ego.s, c.s_e + clr, cfg)
     need = cfg.length + cfg.clearance + cfg.merge_headway * max(other.v, 0.0)
     return bool(
         merge_gap_ok(

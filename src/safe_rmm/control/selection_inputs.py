@@ -18,7 +18,7 @@ import numpy as np
 
 from safe_rmm.control.barrier_config import BarrierConfig
 from safe_rmm.sim.dynamics import VehicleConfig
-from safe_rmm.sim.road import Road
+from safe_rmm.sim.road import Lane, Road
 
 ON_CENTRE = 0.5
 """[m] A CAV within this of its lane's centre line is on the lane: no lane change is under way
@@ -88,6 +88,14 @@ class Approach(NamedTuple):
 
     s: float  # arc length of its error box's end nearest the conflict, on its lane [m]
     v: float  # its fastest perceived speed along its lane [m/s], kept constant
+
+
+def hurry_cap(lane: Lane, s: float, end: float, cfg: BarrierConfig) -> float:
+    """The top speed [m/s] an ego hurrying from ``s`` to ``end`` [m] on ``lane`` is assumed to
+    reach: the lane's speed limit, capped by the curve speed ``sqrt(merge_lat_accel / kappa)``
+    of the largest curvature from ``s - 2``."""
+    k = lane.max_curvature(s - 2.0, end)
+    return min(lane.speed_limit, float(np.sqrt(cfg.merge_lat_accel / k)) if k > 1e-6 else np.inf)
 
 
 class Constants(NamedTuple):
