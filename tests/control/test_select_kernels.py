@@ -8,6 +8,8 @@ standing or reversing, the ego off its lane centre, lane changes). Equality is e
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -72,7 +74,9 @@ def test_project_box_is_the_numpy_projection(road):
         for s_i in (*s[:3], -5.0, 0.0, ln.length, ln.length + 3.0):
             k = np.clip(np.searchsorted(ln.cum_s, s_i, side="right") - 1, 0, len(ln.cum_s) - 2)
             dp = ln.points[k + 1] - ln.points[k]
-            assert lane_heading_at(ln.points, ln.cum_s, s_i) == np.arctan2(dp[1], dp[0])
+            # libm's atan2, as numba compiles it: numpy's own loops (SIMD on AVX-512 machines)
+            # may differ in the last bit
+            assert lane_heading_at(ln.points, ln.cum_s, s_i) == math.atan2(dp[1], dp[0])
 
 
 def _corner_spans_numpy(z, ref, eps, ln):
