@@ -18,7 +18,13 @@ from safe_rmm.control.commitment import clear_time, committed_lanes, cross_ahead
 from safe_rmm.control.mpc import RobustMpcCbf
 from safe_rmm.control.neighbours import select
 from safe_rmm.control.road_conflicts import lane_conflicts
-from safe_rmm.control.selection_inputs import Approach, EgoView, Seen, SelectContext
+from safe_rmm.control.selection_inputs import (
+    Approach,
+    EgoView,
+    Seen,
+    SelectContext,
+    hurry_cap,
+)
 from safe_rmm.sim.dynamics import VehicleConfig
 from safe_rmm.sim.world import CAV, HDV
 
@@ -40,14 +46,14 @@ def test_clear_time_matches_a_fine_integration():
     assert clear_time(0.0, 5.0, 2.0, 10.0) == 0.0
 
 
-def _selection(s_ego, v_ego, s_runner, v_runner=9.75):
+def _selection(s_ego, v_ego, s_runner, v_runner=9.75, update=None):
     state = np.zeros((2, 4))
     for k, (ln, s, v) in enumerate([(EGO, s_ego, v_ego), (RUNNER, s_runner, v_runner)]):
         lane = ROAD.lanes[ln]
         h = float(lane.heading(s))
         state[k] = (*lane.position(s), h, v)
     others = np.c_[state[:, :2], state[:, 3:4] * np.c_[np.cos(state[:, 2]), np.sin(state[:, 2])]]
-    bc = BC.model_copy(update={"epsilon": (0.0,) * 4})
+    bc = BC.model_copy(update={"epsilon": (0.0,) * 4, **(update or {})})
     sel = select(
         EgoView(np.r_[state[0], 0.0, 0.0], 0, EGO, s_ego, 0.0, False),
         Seen(others, np.array([CAV, HDV]), {}),
@@ -80,6 +86,32 @@ def test_a_committed_crawler_keeps_the_runner_it_cannot_clear_ahead_of():
         assert sel.neighbours == [] and sel.hurry
 
 
+def test_an_ego_that_can_still_stop_goes_on_only_with_time_to_spare():
+    """intersection, adv_ctrl, episode seed 15: CAV 1 went on towards two zones it could clear
+    ahead of their HDVs with 0.024 s to spare, committed one tick later with 0.001 s, and its
+    hurry from cruising lagged the model (actuator lag), so at the next tick it could no
+    longer clear one of them: that HDV's constraint came back inside the block, slowed it, and
+    the runner of the other zone hit it. Short of commitment the ego now stops before a zone
+    it would clear with less than ``commit_spare`` to spare; with more, or with no spare
+    asked (the negative control), it goes on, the runner a constraint until it commits."""
+    v_ego = 8.0
+    s_ego = S_E - CLR - stop_distance(v_ego, VC) - BC.commit_margin - 3.0  # not committed
+    cap = hurry_cap(ROAD.lanes[EGO], s_ego, S_E + CLR, BC)
+    t_clear = clear_time(S_E + CLR - s_ego, v_ego, BC.merge_accel, cap)
+
+    def chosen(spare_left: float, spare: float):
+        s_runner = S_O - CLR - 9.75 * (t_clear + spare_left)
+        sel, mine = _selection(s_ego, v_ego, s_runner, update={"commit_spare": spare})
+        assert RUNNER not in mine
+        return sorted((nb.index, nb.case) for nb in sel.neighbours)
+
+    stop = (-1, PRECEDING)  # the virtual stop before the zone
+    assert BC.commit_spare == 0.2
+    assert stop in chosen(0.1, 0.2) and (1, CROSSING) in chosen(0.1, 0.2)
+    assert chosen(0.3, 0.2) == [(1, CROSSING)]
+    assert chosen(0.1, 0.0) == [(1, CROSSING)]
+
+
 def _crawler_meets_runner(closed_loop):
     """Closed loop from the found episode's state: robust MPC, exact perception."""
     loop = closed_loop(
@@ -97,9 +129,9 @@ def test_the_crawler_waits_for_the_runner(closed_loop):
 def test_negative_control_the_blind_hurry_collides(closed_loop, monkeypatch):
     real = crossings.crossing_candidates
 
-    def blind(*args):  # every candidate's cross_ahead_ok forced true
+    def blind(*args):  # every candidate's cross_ahead_ok forced true (with time to spare too)
         rows = real(*args)
-        rows[:, 4] = 1.0
+        rows[:, 4:6] = 1.0
         return rows
 
     monkeypatch.setattr(crossings, "crossing_candidates", blind)

@@ -39,13 +39,15 @@ def test_robust_mpc_clears_or_yields_a_chained_crossing(seed, pair, chain):
     """From spawns inside the safe set (intersection, robust_mpc, keep_lane_max, adv_ctrl), no
     collision with ``barrier.cross_chain`` (overlapping zones are one decision,
     :func:`~safe_rmm.control.crossings.chain_blocks`). Negative control: without it, CAV
-    ``pair[0]`` and runner ``pair[1]`` collide as on main 2aeaeb2."""
+    ``pair[0]`` and runner ``pair[1]`` collide as on main 2aeaeb2 (with no time to spare asked
+    of a go, ``barrier.commit_spare``, which keeps 2631050512 safe on its own)."""
     from safe_rmm.eval.envspec import EnvSpec
     from safe_rmm.eval.episode import run_episode
     from safe_rmm.eval.policies import PolicySpec
     from safe_rmm.settings import load_config
 
-    cfg = load_config("intersection", sets=[f"barrier.cross_chain={str(chain).lower()}"])
+    sets = [f"barrier.cross_chain={str(chain).lower()}"]
+    cfg = load_config("intersection", sets=sets + ([] if chain else ["barrier.commit_spare=0"]))
     env = EnvSpec(cfg, "adv_ctrl", "robust_mpc")()
     rec = run_episode(env, PolicySpec("scripted", "keep_lane_max")(env), seed)
     if chain:

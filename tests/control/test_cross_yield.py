@@ -110,8 +110,9 @@ def test_negative_control_without_cross_yield_only_the_ellipse_stays():
 
 
 def test_no_stop_when_it_can_go_first_cannot_stop_before_the_zone_or_the_other_is_a_cav():
-    # the runner 4.6 s away: the ego clears the zone first (the ellipse stays)
-    sel = _selection(EDGE - 15.0, 5.0, S_O - CLR - 45.0)
+    # the runner 5.1 s away: the ego clears the zone first (the ellipse stays), the zone of
+    # the right turn the runner's box may take too with commit_spare to spare
+    sel = _selection(EDGE - 15.0, 5.0, S_O - CLR - 50.0)
     assert _stops(sel) == [] and [(nb.index, nb.case) for nb in sel.neighbours] == [(1, CROSSING)]
     # it can no longer stop before the zone's geometric start (with commit_margin to spare):
     # no stop it cannot keep; a quarter metre earlier it gets one. Commitment (s_e - clr, the

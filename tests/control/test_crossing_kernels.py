@@ -3,9 +3,10 @@
 :func:`~safe_rmm.control.crossing_kernels.crossing_candidates` against the numpy candidate scan
 below (the form of ``crossings._candidates`` before the kernel: :func:`~safe_rmm.control.
 crossings.project` per conflicting lane, numpy masks, :func:`~safe_rmm.control.commitment.
-cross_ahead_ok` per candidate), on random scenes of the intersection: vehicles near and on its
-lanes, standing or reversing, some placed by lane reports, the ego anywhere on a lane with
-conflicts. Equality is exact (the same candidates in the same order, the same floats).
+cross_ahead_ok` per candidate, with no time to spare and with ``commit_spare``), on random
+scenes of the intersection: vehicles near and on its lanes, standing or reversing, some placed
+by lane reports, the ego anywhere on a lane with conflicts. Equality is exact (the same
+candidates in the same order, the same floats).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def _candidates_numpy(ego, seen, ctx, marks):
     """The numpy form of ``crossings._candidates`` (its reference)."""
     road, cfg, lane, s_i = ctx.road, ctx.barrier, ego.lane, ego.s
     others, reports, (case, used) = seen.others, seen.reports, marks
-    conflicts, clr = lane_conflicts(road, lane), cfg.zone_clear
+    conflicts, clr, spare = lane_conflicts(road, lane), cfg.zone_clear, cfg.commit_spare
     free = (case < 0) & (np.arange(len(others)) != ego.index)
     cands = []
     for other in sorted({c[0] for c in conflicts}):
@@ -45,7 +46,8 @@ def _candidates_numpy(ego, seen, ctx, marks):
             live = on & (s - es <= s_o + clr) & (s_o - s < cfg.cross_range)
             for j in np.nonzero(live)[0].tolist():
                 a = Approach(float(s[j] + es[j]), float(vt[j] + ev[j]))
-                cands.append((j, c, a, bool(cross_ahead_ok(ego, ctx, c, a))))
+                ok, sure = (bool(cross_ahead_ok(ego, ctx, c, a, t)) for t in (0.0, spare))
+                cands.append((j, c, a, ok, sure))
     return cands, free
 
 
@@ -69,7 +71,10 @@ def test_crossing_candidates_are_the_numpy_candidates():
     for seed in range(300):
         n = 1 + seed % 10
         eps = tuple(rng.uniform(0.0, 1.0, 4) * (seed % 5 != 0))
-        cfg = BarrierConfig(epsilon=eps, cross_range=float(rng.choice([80.0, 30.0])))
+        spare = float(rng.choice([0.0, 0.2, rng.uniform(0.0, 4.0)]))
+        cfg = BarrierConfig(
+            epsilon=eps, cross_range=float(rng.choice([80.0, 30.0])), commit_spare=spare
+        )
         lane = LANES[seed % len(LANES)]
         s_e = float(rng.uniform(-2.0, ROAD.lanes[lane].length))
         state = np.array([0.0, 0.0, 0.0, rng.choice([0.0, rng.uniform(-1.0, 15.0)])])
@@ -84,11 +89,12 @@ def test_crossing_candidates_are_the_numpy_candidates():
         ref, ref_free = _candidates_numpy(ego, seen, ctx, Marks(case.copy(), used))
         got, free = _candidates(ego, seen, ctx, Marks(case.copy(), used))
         assert np.array_equal(free, ref_free)
-        assert [(c.j, c.conflict, c.approach, bool(c.ahead)) for c in got] == ref, seed
-        seen_ahead |= {c.ahead for c in got}
+        assert [(c.j, c.conflict, c.approach, c.ahead, c.sure) for c in got] == ref, seed
+        seen_ahead |= {(c.ahead, c.sure) for c in got}
         seen_used += sum(used is not None and bool(used[c.j]) for c in got)
         total += len(got)
-    assert total > 100 and seen_ahead == {True, False} and seen_used > 10, (total, seen_used)
+    both = {(True, True), (True, False), (False, False)}  # sure implies ahead
+    assert total > 100 and seen_ahead == both and seen_used > 10, (total, seen_used, seen_ahead)
 
 
 def test_max_curvature_and_clear_time_are_the_python_forms():

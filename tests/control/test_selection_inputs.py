@@ -23,6 +23,7 @@ def test_constants_are_the_configs_and_cached_per_object():
         cfg.merge_accel,
         cfg.merge_lat_accel,
         cfg.box_corners,
+        cfg.commit_spare,
     )
     assert c.body == (cfg.width, cfg.length, cfg.ahead_range, cfg.rear_range)
     other = cfg.model_copy(update={"epsilon": (0.0, 0.0, 0.0, 0.0), "cross_range": 30.0})

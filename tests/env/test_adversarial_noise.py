@@ -179,9 +179,11 @@ def test_robust_mpc_survives_adv_ctrl_when_clearing_a_runner_leaves_no_room_to_s
     stopping distance at the speed the ego leaves a zone with when it hurries through it
     (crossings._room, ``barrier.cross_chain_hurry``), so they are one block and it stops
     before it while it still can (negative control: the room at its speed now, the
-    collision; ``barrier.clear_follow``, which keeps it safe on its own, off there too)."""
+    collision; ``barrier.clear_follow`` and ``barrier.commit_spare``, which keep it safe on
+    their own, off there too)."""
     for hurry, collides in ((True, False), (False, True)):
         sets = (f"barrier.cross_chain_hurry={hurry}", f"barrier.clear_follow={hurry}")
+        sets += () if hurry else ("barrier.commit_spare=0",)
         rec = _episode("intersection", 440989637, sets)
         assert rec.collided == collides, (hurry, rec.collisions)
 
@@ -212,8 +214,9 @@ def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_could_stop_it_in_a_
     ``barrier.clear_exit`` a zone the vehicle ahead may stop the ego in is not cleared ahead of,
     so it stops before the zone ("don't block the box"; negative control: without, the
     collision)."""
-    for clear, collides in ((True, False), (False, True)):  # clear_follow keeps it safe too
+    for clear, collides in ((True, False), (False, True)):  # clear_follow, commit_spare too
         sets = (f"barrier.clear_exit={clear}", f"barrier.clear_follow={clear}")
+        sets += () if clear else ("barrier.commit_spare=0",)
         rec = _episode("intersection_dense", 3944714542, sets)
         assert rec.collided == collides, (clear, rec.collisions)
 
@@ -226,20 +229,26 @@ def test_robust_mpc_survives_adv_ctrl_when_the_vehicle_ahead_holds_it_up():
     longer clear the zone ahead of the runner, its QP is infeasible and the fallback stops it
     in the runner's path (4.8 s, 10.2 m/s). With ``barrier.clear_follow`` a zone the ego cannot
     hurry out of behind the vehicles ahead is not cleared ahead of, so it yields in time
-    (negative control: without, the collision)."""
+    (negative control: without, the collision; ``barrier.commit_spare``, which keeps it safe
+    on its own, off there too)."""
     for follow, collides in ((True, False), (False, True)):
-        rec = _episode("intersection", 2, (f"barrier.clear_follow={follow}",))
+        sets = (f"barrier.clear_follow={follow}",) + (() if follow else ("barrier.commit_spare=0",))
+        rec = _episode("intersection", 2, sets)
         assert rec.collided == collides, (follow, rec.collisions)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: the hurry is not checked against kept crossings")
-def test_a_kept_crossing_that_slows_the_hurry_is_still_open():
-    """intersection, adv_ctrl, episode seed 15 (the same sweep): CAV 1 (lane 8, 8.7 m/s) drops
-    runner 3 (lane 6, 9.6 m/s) to hurry through its zone, but the ellipse of HDV 4, a crossing
-    vehicle it keeps, slows it to 7.2 m/s; at 2.2 s runner 3 is a constraint again with its
-    worst case at -0.35, the QP is infeasible and the fallback stops CAV 1 in its path (3.09 s,
-    9.8 m/s), from a spawn inside the safe set. Passes once the hurry is checked against
-    every constraint the ego keeps."""
-    rec = _episode("intersection", 15)
-    assert not rec.collided, rec.collisions
+def test_robust_mpc_survives_adv_ctrl_when_a_go_had_no_time_to_spare():
+    """intersection, adv_ctrl, episode seed 15 (the same sweep): CAV 1 (lane 8, 8.3 m/s) went
+    on towards the block of the zones of runner 3 (lane 6, 9.6 m/s) and HDV 4 (9.65 m/s)
+    since it could clear both ahead of them, HDV 4's with 0.024 s to spare; it committed one
+    tick later with 0.001 s, and its hurry from cruising lagged the model (actuator lag), so at
+    the next tick it could no longer clear HDV 4's zone ahead: HDV 4's constraint came back
+    inside the block, its ellipse slowed CAV 1 from 8.7 to 7.4 m/s, runner 3's constraint came
+    back with its worst case negative, the QP was infeasible and the fallback stopped CAV 1 in
+    the runner's path (3.09 s, 9.8 m/s). With ``barrier.commit_spare`` an ego that can still
+    stop goes on only with time to spare, so CAV 1 stops before the block (negative control:
+    with no spare, the collision)."""
+    for sets, collides in (((), False), (("barrier.commit_spare=0",), True)):
+        rec = _episode("intersection", 15, sets)
+        assert rec.collided == collides, (sets, rec.collisions)

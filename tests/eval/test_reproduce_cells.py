@@ -1,5 +1,5 @@
 """``reproduce``'s cell keys without evaluating (pinned: the values since the last change of
-the robust controller's defaults, ``barrier.clear_follow``; an added column's own key),
+the robust controller's defaults, ``barrier.commit_spare``; an added column's own key),
 what changes them, and that a cell file is read back while its key holds and redone, and
 rewritten, when it does not.
 
@@ -23,7 +23,7 @@ from .test_run_identity import SAVED
 
 PAPER_NOISES = ("none", "rand", "err_v", "err_t")
 RULE = {"policy": "rule", "method": "rule"}
-# Since barrier.clear_follow (the robust controller changed, so cells saved before it
+# Since barrier.commit_spare (the robust controller changed, so cells saved before it
 # are evaluated again; 049c2b2 to barrier.cross_chain_stop: c4a1e6ab10ea7d2f, bc1d67a02904d444,
 # a136452c01096954, e465d41e1c9489b0, and 7c6290f6ca326830 for the adv_policy column; then to
 # barrier.diverge_follow: cce2b3456fb45ac6, 7dad84fce9d43d99, cdd04ef98397667e, 490c52d001dc1741,
@@ -39,10 +39,11 @@ RULE = {"policy": "rule", "method": "rule"}
 # 4c4e895499a35dbe, 3adf54ab08ee91cb; then to barrier.clear_bits on by default: 91ea77658030ef04,
 # 2d3b756035e06056, fbb2f00d98cccbcd, 0ac0c694aee36175, e4f2271e0ea52ecc; then to
 # barrier.clear_follow: 97e471ef41f199f8, 38693395f45ed158, 5c83e885bf107ad6, 3efba4b16e805988,
-# 4fb687729244ba86)
-RULE_KEY, LEARNED_KEY = "23664b3848db7be2", "ab976c4aa744f9ad"
-RULE_ADV_KEY = "609d89a79dc85720"  # the adv_policy column's own file
-PAPER_RULE_KEYS = {"intersection": "6b054cb3e708f48b", "highway": "49cf07ae57e3c2d8"}
+# 4fb687729244ba86; then to barrier.commit_spare: 23664b3848db7be2, ab976c4aa744f9ad,
+# 609d89a79dc85720, 6b054cb3e708f48b, 49cf07ae57e3c2d8)
+RULE_KEY, LEARNED_KEY = "6b41e5763945710f", "f05c59a6740c99ae"
+RULE_ADV_KEY = "e47a5030157551fa"  # the adv_policy column's own file
+PAPER_RULE_KEYS = {"intersection": "9f6d0d1a1a7208d9", "highway": "d95598bb4c1af198"}
 
 
 @pytest.fixture

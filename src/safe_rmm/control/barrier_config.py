@@ -88,6 +88,7 @@ LATER_FIELDS = (
     "clear_exit",
     "clear_bits",
     "clear_follow",
+    "commit_spare",
 )
 
 
@@ -160,6 +161,15 @@ class BarrierConfig(Frozen):
         "hurry out of it without entering the ellipse of a vehicle ahead (case i, the front "
         "of case ii) that brakes at the hardest from the slowest speed of its box: a "
         "barrier that holds it back would leave it in the zone (crossings._hurry_free)",
+    )
+    commit_spare: float = Field(
+        0.2,
+        ge=0,
+        description="[s] an ego that can still stop before a crossing (or a block of them) "
+        "goes on towards it, to clear the zone ahead of an HDV, only with this much time to "
+        "spare over commitment.cross_ahead_ok's worst case; once committed it needs none. "
+        "Its hurry lags the model (actuator lag, the ticks before it commits): a go with no "
+        "time to spare turns into a kept constraint inside the zone (crossings.mark_crossings)",
     )
     clear_bits: bool = Field(
         True,

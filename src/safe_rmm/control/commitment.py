@@ -58,7 +58,9 @@ def clear_time(d: float, v: float, accel: float, cap: float) -> float:
     return (cap - v) / accel + (d - d_acc) / cap
 
 
-def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approach) -> bool:
+def cross_ahead_ok(
+    ego: EgoView, ctx: SelectContext, c: Conflict, other: Approach, spare: float = 0.0
+) -> bool:
     """May an ego committed to the crossing ``c`` drop the other vehicle's constraint and hurry?
 
     Only if it leaves the conflict zone (``s_e + clr`` on its lane, ``clr`` half a body length
@@ -67,7 +69,8 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     ``other.s`` [m], at its fastest perceived speed ``other.v`` [m/s], kept constant (it does
     not react: a red-light runner; one whose box reaches into the zone already is never
     cleared ahead of, even standing); the ego from (``ego.s``, ``ego.v``) accelerating at
-    ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed limit.
+    ``merge_accel`` up to the lane's curve speed (``merge_lat_accel``) and speed limit, with
+    ``spare`` [s] to spare (``cfg.commit_spare`` for the ego that can still stop before it).
     Otherwise the constraint stays although the ego is committed: hurrying blindly into the
     other's path is no way out; with it the CBF keeps the separation it can, and the fallback
     brakes in lane (a late yield beats a blind hurry). This matters when the ego committed at
@@ -84,4 +87,4 @@ def cross_ahead_ok(ego: EgoView, ctx: SelectContext, c: Conflict, other: Approac
     if t_other <= 0.0:
         return False
     cap = hurry_cap(ctx.road.lanes[ego.lane], ego.s, c.s_e + clr, cfg)
-    return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) < t_other
+    return clear_time(c.s_e + clr - ego.s, ego.v, cfg.merge_accel, cap) + spare < t_other

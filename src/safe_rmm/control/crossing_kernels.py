@@ -77,17 +77,18 @@ def _project_free(z, free, used, reports, lane, half, road, eps, corners):
 @njit(cache=True)
 def _ahead_ok(s_e, s_o, a_s, a_v, ego, cfg):
     """:func:`safe_rmm.control.commitment.cross_ahead_ok` of one candidate (arguments as in
-    :func:`crossing_candidates`)."""
+    :func:`crossing_candidates`) with no time to spare and with ``commit_spare``: (ok, sure)."""
     s_i, v_i, ego_cum, kappa, limit = ego
-    _eps, clr, _range, accel, lat, _corners = cfg
+    _eps, clr, _range, accel, lat, _corners, spare = cfg
     if a_s >= s_o - clr:
-        return False
+        return False, False
     t_other = (s_o - clr - a_s) / a_v if a_v > 0.0 else np.inf
     if t_other <= 0.0:
-        return False
+        return False, False
     k = max_curvature(ego_cum, kappa, s_i - 2.0, s_e + clr)
     cap = pymin(limit, np.sqrt(lat / k) if k > 1e-6 else np.inf)
-    return clear_time_nb(s_e + clr - s_i, v_i, accel, cap) < t_other
+    t_clear = clear_time_nb(s_e + clr - s_i, v_i, accel, cap)
+    return t_clear < t_other, t_clear + spare < t_other
 
 
 @njit(cache=True)
@@ -101,20 +102,21 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg, gaps):
     lanes (m,) int64, their widths (m,) [m]); ``road`` the packed road (pts, cum, offsets);
     ``ego`` (s [m], v [m/s], its lane's cum_s, kappa, speed limit [m/s]); ``cfg`` (eps (4,),
     clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2], corners: the box's
-    projection as :func:`~safe_rmm.control.select_kernels.project_box`'s); ``gaps`` (n, 3)
+    projection as :func:`~safe_rmm.control.select_kernels.project_box`'s, commit_spare [s]);
+    ``gaps`` (n, 3)
     (lane, lo, hi): arcs of its lane where a CAV is not (:mod:`~safe_rmm.control.clear_bits`;
     lane -1: none): a box whose rear end lies in the gap and whose front end beyond it is
     that of a vehicle past ``hi``.
 
-    Returns (c, 5): world index, conflict index, the approach (s [m], v [m/s]) and 1.0 where
-    the ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.
-    cross_ahead_ok`), else 0.0.
+    Returns (c, 6): world index, conflict index, the approach (s [m], v [m/s]), 1.0 where the
+    ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.cross_ahead_ok`),
+    else 0.0, and the same with ``commit_spare`` to spare.
     """
     other, s_e, s_o, lanes, widths = table
     s_i = ego[0]
     eps, clr, cross_range = cfg[0], cfg[1], cfg[2]
     n, k = z.shape[0], other.shape[0]
-    out = np.empty((n * k, 5))
+    out = np.empty((n * k, 6))
     count = 0
     for m in range(lanes.shape[0]):
         lane = lanes[m]
@@ -138,7 +140,8 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg, gaps):
                     continue
                 out[count, 0], out[count, 1], out[count, 2] = j, q, s + es
                 out[count, 3] = p[2, j]
-                ok = _ahead_ok(s_e[q], s_o[q], s + es, p[2, j], ego, cfg)
+                ok, sure = _ahead_ok(s_e[q], s_o[q], s + es, p[2, j], ego, cfg)
                 out[count, 4] = 1.0 if ok else 0.0
+                out[count, 5] = 1.0 if sure else 0.0
                 count += 1
     return out[:count]

@@ -114,7 +114,10 @@ def mark_crossings(
     the ego lane it must stop before, or ``inf``: a merge it may not go first at, or (with
     ``cfg.cross_yield``) the zone of a crossing HDV it yields to and cannot clear the zone
     ahead of (:func:`~safe_rmm.control.commitment.cross_ahead_ok`) while it can still stop
-    before it (its geometric start, :func:`zone_edge`, with ``commit_margin`` to spare).
+    before it (its geometric start, :func:`zone_edge`, with ``commit_margin`` to spare). An ego
+    that can still stop asks ``cfg.commit_spare`` [s] to spare of the clearing (``sure``); the
+    committed one none (``ahead``): its hurry lags the model, and a go decided with no time to
+    spare would turn into a constraint it cannot keep inside the zone.
 
     With ``cfg.cross_chain`` the zones of the HDVs' conflicts that overlap on the ego lane are
     one block (:func:`chain_blocks`, with the zones of the CAVs it yields to): an ego that can
@@ -134,15 +137,15 @@ def mark_crossings(
     room = _exit_room(lead, ctx)
     if room < np.inf:  # a zone it may be stopped inside is no zone it can clear ahead of
         clr = cfg.zone_clear
-        cands = [cd._replace(ahead=cd.ahead and room >= cd.conflict.s_e + clr) for cd in cands]
+        cands = [_unless(cd, room >= cd.conflict.s_e + clr) for cd in cands]
     if cfg.clear_follow and lead is not None and any(cd.ahead for cd in cands):
         # nor one it cannot hurry through behind them
-        cands = [cd._replace(ahead=cd.ahead and _hurry_free(ego, lead, cd, ctx)) for cd in cands]
+        cands = [_unless(cd, not cd.ahead or _hurry_free(ego, lead, cd, ctx)) for cd in cands]
     mine = committed_lanes(road, lane, s_i, v_i, cfg, vehicle)
     reach = s_i + stop_distance(v_i, vehicle) + cfg.commit_margin
-    chain, blocked = _chain(ego, seen, ctx, cands)
+    chain, (blocked, held) = _chain(ego, seen, ctx, cands)
     hurry, stop = False, np.inf
-    for j, c, a, ahead in cands:
+    for j, c, a, ahead, sure in cands:
         if not free[j]:
             continue
         o, s_e, s_o, wait = c
@@ -160,14 +163,14 @@ def mark_crossings(
         case[j] = CROSSING
         free[j] = False
         if block is not None:
-            if not committed and block[1] in blocked and reach <= block[0]:
+            if not committed and block[1] in held and reach <= block[0]:
                 stop = min(stop, block[0])
             elif wait == wait and s_i < s_e and block[1] in blocked:
                 if not merge_ahead_ok(ego, ctx, c, a):
                     stop = min(stop, wait)  # a merge keeps its wait point (committed or not)
         elif wait != wait:
             edge = zone_edge(road, lane, c, cfg)
-            if cfg.cross_yield and hdv and reach <= edge and not ahead:
+            if cfg.cross_yield and hdv and reach <= edge and not sure:
                 stop = min(stop, edge)
         elif cfg.merge_yield and hdv and s_i < s_e and not merge_ahead_ok(ego, ctx, c, a):
             stop = min(stop, wait)
@@ -181,6 +184,12 @@ class _Candidate(NamedTuple):
     conflict: Conflict
     approach: Approach  # its worst case
     ahead: bool  # the ego can clear the zone ahead of it (commitment.cross_ahead_ok)
+    sure: bool  # and with ``commit_spare`` to spare (the ego that can still stop)
+
+
+def _unless(cd: _Candidate, ok: bool) -> _Candidate:
+    """``cd`` cleared ahead of (both flags) only if ``ok`` too."""
+    return cd._replace(ahead=cd.ahead and ok, sure=cd.sure and ok)
 
 
 def _candidates(
@@ -215,8 +224,8 @@ def _candidates(
         no_gaps(len(others)) if seen.gaps is None else seen.gaps,
     )
     cands = [
-        _Candidate(int(j), conflicts[int(q)], Approach(a_s, a_v), ok > 0.0)
-        for j, q, a_s, a_v, ok in rows.tolist()
+        _Candidate(int(j), conflicts[int(q)], Approach(a_s, a_v), ok > 0.0, sure > 0.0)
+        for j, q, a_s, a_v, ok, sure in rows.tolist()
     ]
     return cands, free
 
@@ -299,25 +308,27 @@ def _cav_first(ego: EgoView, seen: Seen, cfg: BarrierConfig, j: int) -> bool:
 
 def _chain(
     ego: EgoView, seen: Seen, ctx: SelectContext, cands: list[_Candidate]
-) -> tuple[dict, set]:
+) -> tuple[dict, tuple[set, set]]:
     """The blocks of overlapping zones (``cfg.cross_chain``; :func:`chain_blocks` of the zones
-    of the HDVs' conflicts and of the CAVs the ego yields to) and those of them blocked: with a
-    vehicle the ego yields to and cannot go first at. Without ``cross_chain``: no blocks."""
+    of the HDVs' conflicts and of the CAVs the ego yields to) and (blocked, held): the block
+    keys with a vehicle the ego yields to and cannot go first at, for an ego committed to the
+    block, and for one that can still stop before it (a crossing HDV it cannot clear the zone
+    ahead of with ``commit_spare`` to spare). Without ``cross_chain``: no blocks."""
     road, cfg, lane, kind = ctx.road, ctx.barrier, ego.lane, seen.kind
     if not cfg.cross_chain:
-        return {}, set()
+        return {}, (set(), set())
     clr = cfg.zone_clear
     zones = {
         c: (
             c[3] if c[3] == c[3] else zone_edge(road, lane, c, cfg),
             c[1] + clr + _room(ego, ctx, c),
         )
-        for j, c, _a, _ok in cands
+        for j, c, *_ in cands
         if kind[j] != CAV or not _cav_first(ego, seen, cfg, j)
     }
     chain = chain_blocks(zones)
-    blocked = set()
-    for j, c, a, ahead in cands:
+    blocked, held = set(), set()
+    for j, c, a, ahead, sure in cands:
         if c not in chain:
             continue
         o, s_e, s_o, wait = c
@@ -328,9 +339,12 @@ def _chain(
             no = no and not merge_ahead_ok(ego, ctx, c, a)
         else:
             no = cfg.cross_yield and not ahead
+            if cfg.cross_yield and not sure:
+                held.add(chain[c][1])
         if no:
             blocked.add(chain[c][1])
-    return chain, blocked
+            held.add(chain[c][1])
+    return chain, (blocked, held)
 
 
 def _room(ego: EgoView, ctx: SelectContext, c: Conflict) -> float:

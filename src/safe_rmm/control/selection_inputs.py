@@ -105,8 +105,8 @@ class Constants(NamedTuple):
     eps: np.ndarray  # (4,) the error bounds ``epsilon`` as an array [m, m, m/s, m/s]
     radius: float  # the position error radius hypot(eps_x, eps_y) [m]
     contact: float  # smallest non-overlapping centre distance in the ego's path [m]
-    cross: tuple  # (eps, zone_clear, cross_range, merge_accel, merge_lat_accel, box_corners):
-    # the ``cfg``
+    cross: tuple  # (eps, zone_clear, cross_range, merge_accel, merge_lat_accel, box_corners,
+    # commit_spare): the ``cfg``
     # of :func:`~safe_rmm.control.crossing_kernels.crossing_candidates`
     body: tuple  # (width, length, ahead_range, rear_range) [m]: the ``body`` of
     # :func:`~safe_rmm.control.select_kernels.lane_marks` after the lane width
@@ -125,11 +125,12 @@ def constants(cfg: BarrierConfig) -> Constants:
         _CONSTANTS.clear()
     eps = np.asarray(cfg.epsilon, dtype=float)
     clr, rng, acc, lat = cfg.zone_clear, cfg.cross_range, cfg.merge_accel, cfg.merge_lat_accel
+    spare = float(cfg.commit_spare)
     out = Constants(
         eps,
         float(np.hypot(eps[0], eps[1])),
         0.5 * cfg.length * np.cos(cfg.preceding.ego_heading_max) + 0.5 * cfg.width,
-        (eps, float(clr), float(rng), float(acc), float(lat), bool(cfg.box_corners)),
+        (eps, float(clr), float(rng), float(acc), float(lat), bool(cfg.box_corners), spare),
         (float(cfg.width), float(cfg.length), float(cfg.ahead_range), float(cfg.rear_range)),
     )
     _CONSTANTS[id(cfg)] = (cfg, out)
