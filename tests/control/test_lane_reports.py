@@ -204,13 +204,68 @@ def test_the_roads_bend_within_the_sampling_slack(scenario):
     assert 1.0**2 * (2 * 0.2) / 8 <= SAMPLE_SLACK
 
 
-@pytest.mark.xfail(strict=True, reason="open: a 3 mm miss that random search found (2026-12-24)")
-def test_the_found_3_mm_miss_is_still_open():
-    """A randomised run of the property above found the truth 3.1 mm outside the clipped
-    interval (6.9327 against 6.9358 m) for a vehicle on lane 13 at its arc length 81.5, on its
-    centre line, perceived (1.25, 1.0) m off, seen from ego lane 11; the property runs
-    derandomised (the same 200 cases every run) so that the suite is deterministic, and this
-    case stays here until the bands cover it."""
-    test_clipped_interval_contains_the_truth.hypothesis.inner_test(
-        lane=13, s=81.5, d=0.0, w=(1.25, 1.0), ego_lane=11, ego_s=0.0
+# misses a random search found (lane, s, d, perception error (x, y), ego lane): 3 mm at 6.93 m
+# from the ego lane, 1 mm at 6.33 m (the nearest in 3.3 million cases)
+MISSES = [
+    (13, 81.5, 0.0, (1.25, 1.0), 11),
+    (1, 83.48368405404963, 0.6131377835075931, (-3.7922931795684347, -1.540563162614319), 15),
+]
+
+
+@pytest.mark.parametrize("lane, s, d, w, ego_lane", MISSES)
+def test_sound_within_stops_short_of_the_found_misses(lane, s, d, w, ego_lane):
+    """Each found case is a real miss (the truth outside the clipped interval), and it lies
+    farther from the ego lane than SOUND_WITHIN, which still covers the widest corridor a
+    case reads (half a lane and half a body past the centre of the next lane)."""
+    road, _ = intersection_road()
+    truth = road.lanes[lane].position(s, d)
+    eps = (5.5,) * 4
+    z = np.array([[*(truth + np.array(w)), 0.0, 0.0]])
+    reports = np.zeros((1, len(road.lanes)))
+    reports[0, lane] = max(abs(d), 1e-3)
+    _, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
+    dc, ec = _clip_to_reports(
+        road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
     )
+    _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
+    assert abs(d_true[0] - dc[0]) > ec[0] + 1e-4  # missed
+    assert abs(d_true[0]) > SOUND_WITHIN
+    width = max(ln.width for ln in road.lanes)
+    assert width + 0.5 * (width + BarrierConfig().width) <= SOUND_WITHIN
+
+
+def _miss(road, rng) -> tuple[float, float]:
+    """One random case of the soundness property: (|true offset| [m], how far the truth lies
+    outside the clipped interval [m], <= 0 inside), or (nan, 0) when the truth is outside the
+    error box's projection (nothing is claimed there)."""
+    lane, ego_lane = int(rng.integers(len(road.lanes))), int(rng.integers(len(road.lanes)))
+    ln = road.lanes[lane]
+    s, d, w = (
+        min(rng.uniform(0.0, 150.0), ln.length),
+        rng.uniform(-2.0, 2.0),
+        rng.uniform(-5.5, 5.5, 2),
+    )
+    truth = ln.position(s, d)
+    eps = (5.5,) * 4
+    z = np.array([[*(truth + w), 0.0, 0.0]])
+    reports = np.zeros((1, len(road.lanes)))
+    reports[0, lane] = max(abs(d), 1e-3)
+    _, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
+    dc, ec = _clip_to_reports(
+        road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
+    )
+    d_true = float(road.lanes[ego_lane].to_frenet(truth[None])[1][0])
+    if not d_p[0] - ed[0] - 1e-9 <= d_true <= d_p[0] + ed[0] + 1e-9:
+        return np.nan, 0.0
+    return abs(d_true), float(abs(d_true - dc[0]) - ec[0])
+
+
+@pytest.mark.slow
+def test_a_million_random_cases_miss_nothing_within_sound_within():
+    """The search behind SOUND_WITHIN, one of its seeds: no miss within it (negative control:
+    the same search does find misses farther out, so it can see one)."""
+    road, _ = intersection_road()
+    rng = np.random.default_rng(3)
+    found = [_miss(road, rng) for _ in range(1_000_000)]
+    misses = [far for far, out in found if out > 1e-6]
+    assert misses and min(misses) > SOUND_WITHIN, sorted(misses)[:5]

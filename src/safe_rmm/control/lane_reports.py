@@ -21,11 +21,15 @@ sharpest is 0.148 1/m, tests/control/test_lane_reports.py). Frozen into the cach
 after changing it, clear this module's numba cache."""
 
 
-SOUND_WITHIN = 20.0
-"""[m] The bands contain the truth of a vehicle within this of the ego lane's centre line (far
-from it, where a point projects on an end of the ego lane, its offset is not smooth between
-samples: 20 cm beyond the band at 98 m); nothing farther decides a case (the lane band is
-half a lane and half a body)."""
+SOUND_WITHIN = 6.2
+"""[m] The bands contain the truth of a vehicle within this of the ego lane's centre line. The
+corridor a case reads (:func:`~safe_rmm.control.select_kernels.lane_cases`) reaches half a
+lane and half a body past the ego's offset from the lane, 6.15 m at the intersection for an ego
+on the centre of the next lane. Farther, the offset of a sampled point is not smooth between
+samples: inside a turn, near or past its centre of curvature (6.76 m on the sharpest), the foot
+on the ego lane jumps, and where a point projects on an end of the ego lane, it bends. A random
+search of 3.3 million cases at the intersection (2026-12-24) found the nearest miss at 6.33 m
+(1 mm) and misses up to 1.9 m beyond 7.7 m (``tests/control/test_lane_reports.py``)."""
 
 
 @njit(cache=True)
