@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pytest
 from hypothesis import example, given, settings
@@ -108,24 +110,43 @@ def test_clipped_interval_contains_the_truth(lane, s, d, w, ego_lane, ego_s):
     SOUND_WITHIN of the ego lane (a random search of 20000 cases found 16 misses of 1-3 cm
     before the samples reached radius + half and the band took SAMPLE_SLACK, 0 after)."""
     road, _ = intersection_road()
-    ln = road.lanes[lane]
-    s = min(s, ln.length)
-    truth = ln.position(s, d)
-    eps = (5.5, 5.5, 5.5, 5.5)
-    z = np.array([[*(truth + np.array(w)), 0.0, 0.0]])
+    c = _clipped(road, (lane, min(s, road.lanes[lane].length), d, w), ego_lane)
+    if (
+        c.in_box and abs(c.truth) <= SOUND_WITHIN
+    ):  # (the enclosing box of a rotated frame may not hold the projection)
+        assert c.lo - 1e-6 <= c.truth <= c.hi + 1e-6
+    assert c.half <= c.box_half + 1e-12
+
+
+class Clipped(NamedTuple):
+    """One case of the soundness property: the truth's offset on the ego lane [m], whether it
+    lies in the error box's projection, the clipped interval [lo, hi] [m], its half-width and
+    the box's [m]."""
+
+    truth: float
+    in_box: bool
+    lo: float
+    hi: float
+    half: float
+    box_half: float
+
+
+def _clipped(road: Road, where: tuple, ego_lane: int) -> Clipped:
+    """The clipped interval on ``ego_lane`` of a vehicle at ``where`` = (lane, s, d [m],
+    perception error (x, y) [m]), reported on its lane (band half-width |d|), eps 5.5."""
+    lane, s, d, w = where
+    truth = road.lanes[lane].position(s, d)
+    eps = (5.5,) * 4
+    z = np.array([[*(truth + np.asarray(w)), 0.0, 0.0]])
     reports = np.zeros((1, len(road.lanes)))
     reports[0, lane] = max(abs(d), 1e-3)
-    s_p, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
+    _, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
     dc, ec = _clip_to_reports(
         road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
     )
-    _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
-    in_box = d_p[0] - ed[0] - 1e-9 <= d_true[0] <= d_p[0] + ed[0] + 1e-9
-    if (
-        in_box and abs(d_true[0]) <= SOUND_WITHIN
-    ):  # (the enclosing box of a rotated frame may not hold the projection)
-        assert dc[0] - ec[0] - 1e-6 <= d_true[0] <= dc[0] + ec[0] + 1e-6
-    assert ec[0] <= ed[0] + 1e-12
+    d_true = float(road.lanes[ego_lane].to_frenet(truth[None])[1][0])
+    in_box = bool(d_p[0] - ed[0] - 1e-9 <= d_true <= d_p[0] + ed[0] + 1e-9)
+    return Clipped(d_true, in_box, dc[0] - ec[0], dc[0] + ec[0], ec[0], ed[0])
 
 
 @pytest.mark.parametrize("scenario", ["highway", "intersection"])
@@ -218,18 +239,9 @@ def test_sound_within_stops_short_of_the_found_misses(lane, s, d, w, ego_lane):
     farther from the ego lane than SOUND_WITHIN, which still covers the widest corridor a
     case reads (half a lane and half a body past the centre of the next lane)."""
     road, _ = intersection_road()
-    truth = road.lanes[lane].position(s, d)
-    eps = (5.5,) * 4
-    z = np.array([[*(truth + np.array(w)), 0.0, 0.0]])
-    reports = np.zeros((1, len(road.lanes)))
-    reports[0, lane] = max(abs(d), 1e-3)
-    _, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
-    dc, ec = _clip_to_reports(
-        road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
-    )
-    _, d_true = road.lanes[ego_lane].to_frenet(truth[None])
-    assert abs(d_true[0] - dc[0]) > ec[0] + 1e-4  # missed
-    assert abs(d_true[0]) > SOUND_WITHIN
+    c = _clipped(road, (lane, s, d, w), ego_lane)
+    assert not c.lo - 1e-4 <= c.truth <= c.hi + 1e-4  # missed
+    assert abs(c.truth) > SOUND_WITHIN
     width = max(ln.width for ln in road.lanes)
     assert width + 0.5 * (width + BarrierConfig().width) <= SOUND_WITHIN
 
@@ -239,25 +251,11 @@ def _miss(road, rng) -> tuple[float, float]:
     outside the clipped interval [m], <= 0 inside), or (nan, 0) when the truth is outside the
     error box's projection (nothing is claimed there)."""
     lane, ego_lane = int(rng.integers(len(road.lanes))), int(rng.integers(len(road.lanes)))
-    ln = road.lanes[lane]
-    s, d, w = (
-        min(rng.uniform(0.0, 150.0), ln.length),
-        rng.uniform(-2.0, 2.0),
-        rng.uniform(-5.5, 5.5, 2),
-    )
-    truth = ln.position(s, d)
-    eps = (5.5,) * 4
-    z = np.array([[*(truth + w), 0.0, 0.0]])
-    reports = np.zeros((1, len(road.lanes)))
-    reports[0, lane] = max(abs(d), 1e-3)
-    _, d_p, _, ed, _, _ = project(road, ego_lane, z, eps)
-    dc, ec = _clip_to_reports(
-        road, ego_lane, z, reports, np.array([True]), d_p.copy(), ed.copy(), eps
-    )
-    d_true = float(road.lanes[ego_lane].to_frenet(truth[None])[1][0])
-    if not d_p[0] - ed[0] - 1e-9 <= d_true <= d_p[0] + ed[0] + 1e-9:
+    s = min(rng.uniform(0.0, 150.0), road.lanes[lane].length)
+    c = _clipped(road, (lane, s, rng.uniform(-2.0, 2.0), rng.uniform(-5.5, 5.5, 2)), ego_lane)
+    if not c.in_box:
         return np.nan, 0.0
-    return abs(d_true), float(abs(d_true - dc[0]) - ec[0])
+    return abs(c.truth), max(c.lo - c.truth, c.truth - c.hi)
 
 
 @pytest.mark.slow
