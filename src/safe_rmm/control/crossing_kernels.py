@@ -103,10 +103,9 @@ def crossing_candidates(z, free, used, reports, table, road, ego, cfg, gaps):
     ``ego`` (s [m], v [m/s], its lane's cum_s, kappa, speed limit [m/s]); ``cfg`` (eps (4,),
     clr, cross_range [m], merge_accel [m/s^2], merge_lat_accel [m/s^2], corners: the box's
     projection as :func:`~safe_rmm.control.select_kernels.project_box`'s, commit_spare [s]);
-    ``gaps`` (n, 3)
-    (lane, lo, hi): arcs of its lane where a CAV is not (:mod:`~safe_rmm.control.clear_bits`;
-    lane -1: none): a box whose rear end lies in the gap and whose front end beyond it is
-    that of a vehicle past ``hi``.
+    ``gaps`` (n, 3) (lane, lo, hi): arcs of its lane where a CAV is not
+    (:mod:`~safe_rmm.control.clear_bits`; lane -1: none): a box whose rear end lies in the gap
+    and whose front end beyond it is that of a vehicle past ``hi``.
 
     Returns (c, 6): world index, conflict index, the approach (s [m], v [m/s]), 1.0 where the
     ego can clear the zone ahead of it (:func:`~safe_rmm.control.commitment.cross_ahead_ok`),

@@ -333,16 +333,15 @@ def _chain(
             continue
         o, s_e, s_o, wait = c
         if kind[j] == CAV:
-            no = not _cav_first(ego, seen, cfg, j)  # it cannot hurry through the block
+            no = hold = not _cav_first(ego, seen, cfg, j)  # it cannot hurry through the block
         elif wait == wait:
             no = cfg.merge_yield and ego.s < s_e
-            no = no and not merge_ahead_ok(ego, ctx, c, a)
-        else:
-            no = cfg.cross_yield and not ahead
-            if cfg.cross_yield and not sure:
-                held.add(chain[c][1])
+            no = hold = no and not merge_ahead_ok(ego, ctx, c, a)
+        else:  # without the time to spare (sure) for an ego that can still stop
+            no, hold = cfg.cross_yield and not ahead, cfg.cross_yield and not sure
         if no:
             blocked.add(chain[c][1])
+        if hold:
             held.add(chain[c][1])
     return chain, (blocked, held)
 
